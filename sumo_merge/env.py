@@ -1,0 +1,343 @@
+"""SumoMergeEnv: the paper's highway on-ramp merge as a Gymnasium environment on libsumo."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+
+from . import traffic
+from .config import ScenarioConfig
+from .driver_model import UniformStream, acceleration_from_uniform, algorithm1
+from .network import load_geometry, load_vehicle_types
+from .observation import OBSERVATION_SIZE, ObservationScale, neighbours, normalise, slot
+from .reward import reward_terms, total_reward
+from .sumo_backend import SumoBackend
+
+EGO_ID = "ego"
+"""SUMO vehicle id of the ego."""
+HIGHWAY_PREFIX = "hw."
+"""SUMO vehicle ids of highway cars are this prefix plus a per-episode counter."""
+LANE_CHANGE_PROB_RANGE = (-0.1, 1.1)
+"""Range of the ego's lane-change probability action l_p."""
+RAMP_END_TOLERANCE_M = 1e-9
+"""SUMO stops a car at the dead end of the ramp exactly at the ramp end; this absorbs rounding."""
+
+
+class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
+    """Highway on-ramp merge (Gurses et al.) simulated by SUMO through libsumo.
+
+    ## Description
+    A straight road along the x axis: one highway lane and an on-ramp to its right that ends at
+    ``ramp_end_m``; merging is legal from ``merge_start_m``; the highway ends at
+    ``road_length_m``. All three come from the SUMO network (default 65 / 213 / 263 m). The ego
+    starts on the ramp at 0 m; highway cars are driven by the paper's Algorithm 1 through SUMO
+    speed commands and never change lanes (they see the ego as their leader once it has merged in
+    front of them). SUMO vehicle ids: ``ego`` and ``hw.<n>``.
+
+    ## Action Space
+    ``Box([-a_max, -0.1], [a_max, 1.1], (2,), float32)``: acceleration a (m/s^2, a_max = 4.5) and
+    lane-change probability l_p. Values outside the box are clipped to it; NaN, inf or a shape
+    other than (2,) raise ``ValueError``. On the ramp at x >= merge start: l_p >= 1 merges,
+    0 < l_p < 1 merges with probability l_p, l_p <= 0 stays; elsewhere l_p is ignored. The new
+    speed is v + a dt clipped to [v_min, v_max]; the position advances by v dt + a' dt^2 / 2 with
+    the effective (clipped) acceleration a'.
+
+    ## Observation Space
+    ``Box(low, high, (12,), float32)``, entries as in :mod:`sumo_merge.observation`:
+
+    ===  ====================  ======================================
+    0    speed                 (v - v_min) / (v_max - v_min)
+    1,2  on_highway, on_ramp   one-hot lane
+    3    merge_legal           on the ramp and x >= merge start
+    4,5  front                 relative speed / (v_max - v_min), gap / d_max
+    6,7  rear                  same
+    8,9  front-left            same (highway car ahead, ramp only)
+    10,11 rear-left            same (highway car behind, ramp only)
+    ===  ====================  ======================================
+
+    ## Rewards
+    r = c w_c + h w_h + m w_m + nm w_nm (:mod:`sumo_merge.reward`); the unweighted terms are in
+    ``info["reward_terms"]`` every step.
+
+    ## Starting State
+    Ego on the ramp at 0 m with speed N(9.01, 1); highway traffic from the preset ("paper": n cars
+    at 50 (i-1) + N(23.28, 1) m with speeds N(9.01, 1); "dense": the authors' code). All speeds are
+    clipped to [v_min, v_max].
+
+    ## Episode End
+    Terminated on a collision (the ego overlaps a car on its lane, a merge into an occupied spot
+    included) or when the ego reaches the ramp end unmerged (c = -1), or when the ego's front
+    passes the road end (finished). Truncated after ``max_episode_s`` of simulated time.
+
+    ## Arguments
+    ``gymnasium.make("SumoMerge-v0", config=ScenarioConfig(...))`` or ``SumoMergeEnv(config)``.
+    The network and vehicle types are read and checked in ``__init__``; SUMO starts at the first
+    ``reset``. One live env per process (libsumo's limit); ``close()`` is safe to call twice.
+
+    ## Info
+    ``ego_x_m``, ``ego_speed_mps``, ``ego_lane`` ("ramp" | "highway"), ``merged``, ``collision``,
+    ``finished``, ``sim_time_s`` (since the episode start), ``reward_terms``, ``episode``.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+
+    def __init__(self, config: ScenarioConfig | None = None) -> None:
+        self.config = config = config if config is not None else ScenarioConfig()
+        if not isinstance(config, ScenarioConfig):
+            raise TypeError(f"config must be a ScenarioConfig, got {type(config).__name__}")
+        self.geometry = load_geometry(config.net_file, config.edges)
+        self.vehicle_types = load_vehicle_types(config.vtype_file)
+        p = config.driver
+        self.scale = ObservationScale(config.min_speed_mps, p.max_speed_mps, p.observation_range_m)
+        low, high = self.scale.bounds()
+        self.observation_space = gym.spaces.Box(low, high, (OBSERVATION_SIZE,), np.float32)
+        self.action_space = gym.spaces.Box(
+            np.array([-p.max_accel_mps2, LANE_CHANGE_PROB_RANGE[0]], dtype=np.float32),
+            np.array([p.max_accel_mps2, LANE_CHANGE_PROB_RANGE[1]], dtype=np.float32),
+            dtype=np.float32,
+        )
+        self._backend = SumoBackend(
+            self.geometry, config.vtype_file, config.dt_s, config.fcd_path, config.fcd_precision
+        )
+        self._episode = -1
+        self._live = False
+        self._uniform: UniformStream | None = None
+        # Vehicle state, highway cars front-first.
+        self._hw_ids: list[str] = []
+        self._hw_x: list[float] = []
+        self._hw_v: list[float] = []
+        self._ego_x = 0.0
+        self._ego_v = 0.0
+        self._ego_on_ramp = True
+        self._steps = 0
+        self._t0 = 0.0
+        self._next_car = 0
+        self._entry_gap_m = math.inf
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def road_length_m(self) -> float:
+        return self.geometry.road_length_m
+
+    @property
+    def ramp_end_m(self) -> float:
+        return self.geometry.ramp_end_m
+
+    @property
+    def merge_start_m(self) -> float:
+        return self.geometry.merge_start_m
+
+    @property
+    def fcd_path(self) -> Path | None:
+        return self._backend.fcd_path
+
+    # ------------------------------------------------------------------ gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"SumoMergeEnv.reset takes no options, got {sorted(options)}")
+        cfg = self.config
+        rng = self.np_random
+        backend = self._backend
+        if not backend.running:
+            sumo_seed = cfg.sumo_seed
+            if sumo_seed is None:
+                sumo_seed = seed % 2**31 if seed is not None else int(rng.integers(2**31))
+            backend.start(sumo_seed)
+        else:
+            backend.clear()
+        self._episode += 1
+        self._uniform = UniformStream(rng)
+        v_min, v_max = cfg.min_speed_mps, cfg.driver.max_speed_mps
+        ego_v = traffic.ego_speed(rng, v_min, v_max)
+        if cfg.traffic == "paper":
+            cars = traffic.paper_cars(rng, cfg.n_highway_cars, self.road_length_m, v_min, v_max)
+            self._entry_gap_m = math.inf
+        else:
+            cars = traffic.dense_cars(rng, self.road_length_m, v_min, v_max)
+            self._entry_gap_m = traffic.dense_gap(rng)
+        cars.sort(key=lambda c: -c[0])  # front-first
+        types = self.vehicle_types
+        backend.add(EGO_ID, types.ego_type, "ramp", 0.0, ego_v, self._episode)
+        self._hw_ids = [f"{HIGHWAY_PREFIX}{i}" for i in range(len(cars))]
+        self._next_car = len(cars)
+        for vid, (x, v) in zip(self._hw_ids, cars, strict=True):
+            backend.add(vid, types.highway_type, "highway", x, v, self._episode)
+        backend.step((), ())  # inserts everybody at their exact position and speed
+        (self._ego_x,), (self._ego_v,) = backend.read((EGO_ID,))
+        self._hw_x, self._hw_v = backend.read(self._hw_ids)
+        self._ego_on_ramp = True
+        self._steps = 0
+        self._t0 = backend.time_s
+        self._live = True
+        obs, front_gap, _ = self._observe()
+        terms = reward_terms(False, front_gap, self._ego_v, True, cfg.driver, cfg.reward)
+        return obs, self._info(False, False, terms)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if not self._live:
+            raise RuntimeError("SumoMergeEnv.step called before reset() or after the episode ended")
+        accel, lane_p = self._action_values(action)
+        cfg = self.config
+        p = cfg.driver
+        dt = cfg.dt_s
+        v_min, v_max = cfg.min_speed_mps, p.max_speed_mps
+        uniform = self._uniform
+        backend = self._backend
+
+        # The ego's decision, from its state at t.
+        ex, ev = self._ego_x, self._ego_v
+        on_ramp = self._ego_on_ramp
+        merge = False
+        if on_ramp and ex >= self.geometry.merge_start_m:
+            if lane_p >= 1.0:
+                merge = True
+            elif lane_p > 0.0:
+                merge = uniform() < lane_p
+        ev_new = min(max(ev + accel * dt, v_min), v_max)
+
+        # Algorithm 1 for every highway car, front-first, from the state at t.
+        ids, xs, vs = self._hw_ids, self._hw_x, self._hw_v
+        d_max = p.observation_range_m
+        len_hw = self.vehicle_types.highway_length_m
+        ego_pending = not on_ramp  # the ego is a leader on the highway until placed
+        lead_x = lead_v = lead_len = math.nan
+        has_lead = False
+        speeds = [ev_new]
+        for k in range(len(ids)):
+            x = xs[k]
+            v = vs[k]
+            if ego_pending and ex >= x:
+                lead_x, lead_v, lead_len, has_lead = ex, ev, self.vehicle_types.ego_length_m, True
+                ego_pending = False
+            if has_lead and lead_x - lead_len - x < d_max:
+                gap, rel = lead_x - lead_len - x, lead_v - v
+            else:
+                gap, rel = d_max, v
+            a = acceleration_from_uniform(algorithm1(v, gap, rel, p), uniform(), p)
+            speeds.append(min(max(v + a * dt, v_min), v_max))
+            lead_x, lead_v, lead_len, has_lead = x, v, len_hw, True
+
+        # Dense inflow: a car enters at 0 m once the rearmost one is a fresh gap away.
+        entering = None
+        if cfg.traffic == "dense" and (not xs or xs[-1] >= self._entry_gap_m):
+            entering = f"{HIGHWAY_PREFIX}{self._next_car}"
+            self._next_car += 1
+            v_entry = traffic.dense_speed(self.np_random, v_min, v_max)
+            backend.add(
+                entering, self.vehicle_types.highway_type, "highway", 0.0, v_entry, self._episode
+            )
+            self._entry_gap_m = traffic.dense_gap(self.np_random)
+
+        # One SUMO step.
+        if merge:
+            backend.merge(EGO_ID, ex)
+            self._ego_on_ramp = on_ramp = False
+        arrived = backend.step([EGO_ID, *ids], speeds)
+        finished_by_sumo = False
+        if arrived:
+            finished_by_sumo = EGO_ID in arrived
+            gone = set(arrived)
+            ids = self._hw_ids = [vid for vid in ids if vid not in gone]
+        if entering is not None:
+            ids.append(entering)
+        self._hw_x, self._hw_v = xs, vs = backend.read(ids)
+        if any(xs[k] > xs[k - 1] for k in range(1, len(xs))):  # only after a highway collision
+            order = sorted(range(len(xs)), key=xs.__getitem__, reverse=True)
+            self._hw_ids = ids = [ids[k] for k in order]
+            self._hw_x, self._hw_v = xs, vs = [xs[k] for k in order], [vs[k] for k in order]
+        if finished_by_sumo:
+            self._ego_x, self._ego_v = ex + 0.5 * (ev + ev_new) * dt, ev_new
+        else:
+            (self._ego_x,), (self._ego_v,) = backend.read((EGO_ID,))
+        self._steps += 1
+
+        # Episode end and reward, from the state at t + dt.
+        obs, front_gap, overlap = self._observe()
+        ego_x = self._ego_x
+        ramp_end_hit = on_ramp and ego_x >= self.geometry.ramp_end_m - RAMP_END_TOLERANCE_M
+        collision = overlap or ramp_end_hit
+        finished = not collision and (finished_by_sumo or ego_x >= self.geometry.road_length_m)
+        terminated = collision or finished
+        truncated = not terminated and self._steps >= cfg.max_episode_steps
+        terms = reward_terms(collision, front_gap, self._ego_v, on_ramp, p, cfg.reward)
+        reward = total_reward(terms, cfg.reward)
+        if terminated or truncated:
+            self._live = False
+        return obs, reward, terminated, truncated, self._info(collision, finished, terms)
+
+    def close(self) -> None:
+        """End the SUMO simulation (writes the FCD file). Safe to call twice."""
+        self._live = False
+        self._backend.close()
+
+    # ------------------------------------------------------------------ helpers
+    def _action_values(self, action: Any) -> tuple[float, float]:
+        if type(action) is not np.ndarray or action.shape != (2,):
+            try:
+                action = np.asarray(action, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"action must be 2 numbers [a, l_p], got {action!r}") from exc
+            if action.shape != (2,):
+                raise ValueError(
+                    f"action must have shape (2,) = [a, l_p], got shape {action.shape}"
+                )
+        accel, lane_p = action.tolist()
+        if not (math.isfinite(accel) and math.isfinite(lane_p)):
+            raise ValueError(f"action must be finite, got {action!r}")
+        a_max = self.config.driver.max_accel_mps2
+        lo, hi = LANE_CHANGE_PROB_RANGE
+        return min(max(accel, -a_max), a_max), min(max(lane_p, lo), hi)
+
+    def _observe(self) -> tuple[np.ndarray, float, bool]:
+        """The ego's observation, its raw front gap (capped at d_max) and whether it overlaps."""
+        types = self.vehicle_types
+        d_max = self.scale.range_m
+        x, v, on_ramp = self._ego_x, self._ego_v, self._ego_on_ramp
+        xs, vs = self._hw_x, self._hw_v
+        len_hw, len_ego = types.highway_length_m, types.ego_length_m
+        ahead, behind, overlap_hw = neighbours(x, xs, len_hw, len_ego)
+        ahead_slot = slot(
+            None if ahead < 0 else xs[ahead] - len_hw - x,
+            vs[ahead] if ahead >= 0 else 0.0,
+            v,
+            d_max,
+        )
+        behind_slot = slot(
+            None if behind < 0 else x - len_ego - xs[behind],
+            vs[behind] if behind >= 0 else 0.0,
+            v,
+            d_max,
+        )
+        empty = (v, d_max)
+        if on_ramp:
+            # The ramp end is a zero-speed vehicle ahead; nobody else drives on the ramp.
+            front = slot(self.geometry.ramp_end_m - x, 0.0, v, d_max)
+            slots = (front, empty, ahead_slot, behind_slot)
+            overlap = False
+        else:
+            front = ahead_slot
+            slots = (front, behind_slot, empty, empty)
+            overlap = overlap_hw
+        merge_legal = on_ramp and x >= self.geometry.merge_start_m
+        values = normalise(v, on_ramp, merge_legal, slots, self.scale)
+        return np.array(values, dtype=np.float32), front[1], overlap
+
+    def _info(self, collision: bool, finished: bool, terms: dict[str, float]) -> dict[str, Any]:
+        return {
+            "ego_x_m": self._ego_x,
+            "ego_speed_mps": self._ego_v,
+            "ego_lane": "ramp" if self._ego_on_ramp else "highway",
+            "merged": not self._ego_on_ramp,
+            "collision": collision,
+            "finished": finished,
+            "sim_time_s": self._steps * self.config.dt_s,
+            "reward_terms": terms,
+            "episode": self._episode,
+        }

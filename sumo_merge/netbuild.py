@@ -1,0 +1,51 @@
+"""Building the network from its XML sources with SUMO's netconvert (found by sumolib)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import sumolib
+
+from sumo_net import NET_DIR
+
+NETCONVERT_CONFIG = "merge.netccfg"
+"""netconvert configuration inside the source folder; it names the sources and options."""
+NET_FILE_NAME = "merge.net.xml"
+
+
+def build_network(src_dir: str | Path | None = None, out_dir: str | Path | None = None) -> Path:
+    """Run ``netconvert -c merge.netccfg`` in ``src_dir`` and write ``out_dir/merge.net.xml``.
+
+    The build goes to a temporary file first and replaces the target atomically.
+    """
+    src = Path(src_dir) if src_dir is not None else NET_DIR
+    out = Path(out_dir) if out_dir is not None else src
+    cfg = src / NETCONVERT_CONFIG
+    if not cfg.is_file():
+        raise FileNotFoundError(f"netconvert configuration not found: {cfg}")
+    out.mkdir(parents=True, exist_ok=True)
+    target = out / NET_FILE_NAME
+    netconvert = sumolib.checkBinary("netconvert")
+    fd, tmp = tempfile.mkstemp(prefix=".merge.", suffix=".net.xml", dir=out)
+    os.close(fd)
+    try:
+        proc = subprocess.run(
+            [netconvert, "-c", NETCONVERT_CONFIG, "--output-file", str(Path(tmp).resolve())],
+            cwd=src,
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        if proc.returncode != 0:
+            raise RuntimeError(
+                f"netconvert failed on {cfg} (exit {proc.returncode}):\n{proc.stderr.strip()}"
+            )
+        shutil.move(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return target

@@ -1,0 +1,136 @@
+"""The 12-entry observation of a vehicle (paper III-D, SPEC section 5), ego and highway cars alike.
+
+Order (index: name):
+
+====  ======================  ==========================================================
+ 0    ``speed``               (v - v_min) / (v_max - v_min)
+ 1    ``on_highway``          1 on the highway lane (paper l = 0), else 0
+ 2    ``on_ramp``             1 on the on-ramp lane (paper l = 1), else 0
+ 3    ``merge_legal``         1 on the ramp at or past the merge start (a merge request is
+                              honoured), else 0
+ 4    ``front_rel_speed``     (v_front - v) / (v_max - v_min)
+ 5    ``front_gap``           bumper-to-bumper gap / d_max, clipped to [0, 1]
+ 6    ``rear_rel_speed``      (v_rear - v) / (v_max - v_min)
+ 7    ``rear_gap``            gap / d_max, clipped to [0, 1]
+ 8    ``front_left_rel_speed`` as 4, for the nearest highway car ahead (ramp vehicles only)
+ 9    ``front_left_gap``       as 5
+10    ``rear_left_rel_speed``  as 6, for the nearest highway car behind (ramp vehicles only)
+11    ``rear_left_gap``        as 7
+====  ======================  ==========================================================
+
+A slot with no vehicle within d_max has relative speed v (the observer's own speed) and gap d_max
+(paper text). For a ramp vehicle the end of the ramp is a vehicle with zero speed ahead of it. A
+vehicle beside the observer on the other lane has a negative gap, shown as 0 (a same-lane overlap
+ends the episode). "Ahead" means a front bumper at or past the observer's front bumper.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+OBSERVATION_NAMES: tuple[str, ...] = (
+    "speed",
+    "on_highway",
+    "on_ramp",
+    "merge_legal",
+    "front_rel_speed",
+    "front_gap",
+    "rear_rel_speed",
+    "rear_gap",
+    "front_left_rel_speed",
+    "front_left_gap",
+    "rear_left_rel_speed",
+    "rear_left_gap",
+)
+OBSERVATION_SIZE = len(OBSERVATION_NAMES)
+BINARY_ENTRIES: tuple[int, ...] = (1, 2, 3)
+"""Indices of the 0/1 entries (not binned)."""
+REAL_ENTRIES: tuple[int, ...] = tuple(i for i in range(OBSERVATION_SIZE) if i not in BINARY_ENTRIES)
+"""Indices of the real-valued entries (binned by :class:`sumo_merge.BinnedObservation`)."""
+REL_SPEED_ENTRIES: tuple[int, ...] = (4, 6, 8, 10)
+GAP_ENTRIES: tuple[int, ...] = (5, 7, 9, 11)
+
+
+@dataclass(frozen=True)
+class ObservationScale:
+    """Normalisation constants of the observation."""
+
+    min_speed_mps: float
+    max_speed_mps: float
+    range_m: float
+
+    @property
+    def speed_span_mps(self) -> float:
+        return self.max_speed_mps - self.min_speed_mps
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) of every entry. Relative speeds lie in [-v_max, v_max] (the ramp end is a
+        zero-speed vehicle), i.e. beyond +-1 after normalisation when v_min > 0."""
+        low = np.zeros(OBSERVATION_SIZE, dtype=np.float32)
+        high = np.ones(OBSERVATION_SIZE, dtype=np.float32)
+        rel = self.max_speed_mps / self.speed_span_mps
+        for i in REL_SPEED_ENTRIES:
+            low[i], high[i] = -rel, rel
+        return low, high
+
+
+def slot(
+    gap_m: float | None, other_speed_mps: float, own_speed_mps: float, range_m: float
+) -> tuple[float, float]:
+    """(relative speed, gap) of a neighbour slot; an empty or out-of-range slot is (v, d_max)."""
+    if gap_m is None or gap_m >= range_m:
+        return own_speed_mps, range_m
+    return other_speed_mps - own_speed_mps, gap_m
+
+
+def normalise(
+    speed_mps: float,
+    on_ramp: bool,
+    merge_legal: bool,
+    slots: tuple[
+        tuple[float, float], tuple[float, float], tuple[float, float], tuple[float, float]
+    ],
+    scale: ObservationScale,
+) -> list[float]:
+    """The 12 entries from the raw values; ``slots`` = front, rear, front-left, rear-left."""
+    span = scale.speed_span_mps
+    d_max = scale.range_m
+    out = [
+        (speed_mps - scale.min_speed_mps) / span,
+        0.0 if on_ramp else 1.0,
+        1.0 if on_ramp else 0.0,
+        1.0 if merge_legal else 0.0,
+    ]
+    for rel_speed, gap in slots:
+        out.append(rel_speed / span)
+        out.append(0.0 if gap <= 0.0 else gap / d_max)
+    return out
+
+
+def neighbours(
+    x_m: float, xs: list[float], lengths_m: float, own_length_m: float
+) -> tuple[int, int, bool]:
+    """Nearest vehicle ahead and behind ``x_m`` among ``xs`` (one lane), and whether any overlaps.
+
+    Returns (index ahead or -1, index behind or -1, overlap). Ahead: x >= x_m. All vehicles of
+    the lane have length ``lengths_m``; the observer has ``own_length_m``. Overlap: a positive
+    shared stretch of road (a gap below 0).
+    """
+    ahead = behind = -1
+    best_ahead = best_behind = float("inf")
+    overlap = False
+    for i, x in enumerate(xs):
+        d = x - x_m
+        if d >= 0.0:
+            if d < best_ahead:
+                best_ahead, ahead = d, i
+            if d < lengths_m:
+                overlap = True
+        else:
+            if -d < best_behind:
+                best_behind, behind = -d, i
+            if -d < own_length_m:
+                overlap = True
+    return ahead, behind, overlap

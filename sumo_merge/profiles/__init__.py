@@ -1,0 +1,1 @@
+"""Driver profiles: TOML files with a ``[reward]`` table of :class:`sumo_merge.RewardWeights`."""

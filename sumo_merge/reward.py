@@ -1,0 +1,54 @@
+"""The reward as named terms (paper III-G, SPEC section 8): r = c w_c + h w_h + m w_m + nm w_nm."""
+
+from __future__ import annotations
+
+from .config import DriverParams, RewardWeights
+
+REWARD_TERMS: tuple[str, ...] = ("collision", "headway", "speed", "not_merged")
+"""Keys of :func:`reward_terms` (c, h, m, nm), in the paper's order."""
+
+
+def headway_term(front_gap_m: float, params: DriverParams, shape: str = "paper") -> float:
+    """h: -1 below d_close; (d - d_nom) / (d_nom - d_close) up to d_nom ("paper"; 0 for
+    "authors"); 0 from d_nom on."""
+    d_close, d_nom = params.close_gap_m, params.nominal_gap_m
+    if front_gap_m < d_close:
+        return -1.0
+    if front_gap_m < d_nom:
+        return (front_gap_m - d_nom) / (d_nom - d_close) if shape == "paper" else 0.0
+    return 0.0
+
+
+def speed_term(speed_mps: float, params: DriverParams) -> float:
+    """m: (v - v_nom) / v_nom up to v_nom, (v_nom - v) / (v_max - v_nom) above."""
+    v_nom = params.nominal_speed_mps
+    if speed_mps <= v_nom:
+        return (speed_mps - v_nom) / v_nom
+    return (v_nom - speed_mps) / (params.max_speed_mps - v_nom)
+
+
+def reward_terms(
+    collided: bool,
+    front_gap_m: float,
+    speed_mps: float,
+    on_ramp: bool,
+    params: DriverParams,
+    weights: RewardWeights,
+) -> dict[str, float]:
+    """The four unweighted terms of one step, keyed as :data:`REWARD_TERMS`."""
+    return {
+        "collision": -1.0 if collided else 0.0,
+        "headway": headway_term(front_gap_m, params, weights.headway_shape),
+        "speed": speed_term(speed_mps, params),
+        "not_merged": -1.0 if on_ramp else 0.0,
+    }
+
+
+def total_reward(terms: dict[str, float], weights: RewardWeights) -> float:
+    """The weighted sum of the terms."""
+    return (
+        terms["collision"] * weights.collision
+        + terms["headway"] * weights.headway
+        + terms["speed"] * weights.speed
+        + terms["not_merged"] * weights.not_merged
+    )

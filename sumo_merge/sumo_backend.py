@@ -1,0 +1,252 @@
+"""The only module that talks to SUMO: an in-process libsumo simulation of the merge road.
+
+libsumo runs one simulation per process and a second ``libsumo.start`` silently replaces the
+first, so :class:`SumoBackend` refuses to start while another backend of this process is live.
+
+Vehicles are commanded, never left to SUMO's own driver model: speed mode 0 (no safety checks)
+with ``setSpeed(v + a dt)`` under the ballistic update gives x += v dt + a dt^2 / 2 exactly; lane
+change mode 0 with lane changes applied by ``moveTo`` before the step, so that the lane and the
+position after a step follow the paper's transition (``changeLane`` would only act after SUMO's
+move, which mishandles a merge in the last metre of the ramp). An episode is reset by removing and
+re-adding vehicles in the running simulation (``load()`` is 14x slower).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import libsumo
+
+from .network import LaneRole, RoadGeometry
+
+EPISODE_PARAM = "episode"
+"""Generic vehicle parameter holding the 0-based episode counter (written to the FCD file)."""
+
+_live: SumoBackend | None = None
+
+
+def sumo_options(
+    dt_s: float,
+    seed: int,
+    fcd_path: str | Path | None = None,
+    fcd_precision: int = 4,
+) -> list[str]:
+    """SUMO command-line options of the scenario (``sumo_net/merge.sumocfg`` mirrors them)."""
+    opts = [
+        "--step-length",
+        repr(float(dt_s)),
+        "--step-method.ballistic",
+        "true",
+        "--seed",
+        str(int(seed)),
+        "--time-to-teleport",
+        "-1",
+        # Collisions are same-lane overlaps, detected by the environment itself; SUMO must not
+        # remove or teleport anybody, and must not count a small gap as a collision.
+        "--collision.action",
+        "none",
+        "--collision.mingap-factor",
+        "0",
+        "--insertion-checks",
+        "none",
+        "--no-step-log",
+        "true",
+        "--no-warnings",
+        "true",
+        "--duration-log.disable",
+        "true",
+    ]
+    if fcd_path is not None:
+        opts += [
+            "--fcd-output",
+            str(fcd_path),
+            "--fcd-output.acceleration",
+            "true",
+            "--fcd-output.params",
+            EPISODE_PARAM,
+            "--precision",
+            str(int(fcd_precision)),
+        ]
+    return opts
+
+
+def _blank_header_timestamp(path: Path) -> None:
+    """Overwrite the wall-clock time SUMO writes into an output's header comment, in place.
+
+    SUMO's header reads ``<!-- generated on 2026-12-13T01:33:09.479584+00:00 by ...``; blanking the
+    time with same-length filler (no ``--``: illegal in an XML comment) keeps seeded runs byte-identical without copying the file.
+    """
+    marker = b"generated on "
+    try:
+        with open(path, "r+b") as fh:
+            head = fh.read(4096)
+            start = head.find(marker)
+            if start < 0:
+                return
+            start += len(marker)
+            end = head.find(b" by ", start)
+            if end < 0:
+                return
+            width = end - start
+            filler = b"(time blanked)"
+            fh.seek(start)
+            fh.write(filler.ljust(width) if len(filler) <= width else b" " * width)
+    except FileNotFoundError:
+        return
+
+
+class SumoBackend:
+    """A libsumo simulation of one road, with the vehicles the environment commands.
+
+    Nothing is started in ``__init__``; :meth:`start` starts SUMO, :meth:`close` ends it and is
+    safe to call twice.
+    """
+
+    def __init__(
+        self,
+        geometry: RoadGeometry,
+        vtype_file: str | Path,
+        dt_s: float,
+        fcd_path: str | Path | None = None,
+        fcd_precision: int = 4,
+    ) -> None:
+        self.geometry = geometry
+        self.vtype_file = Path(vtype_file)
+        self.dt_s = float(dt_s)
+        self.fcd_path = None if fcd_path is None else Path(fcd_path)
+        self.fcd_precision = fcd_precision
+        self.seed: int | None = None
+        self._running = False
+        self._present: set[str] = set()
+        self._routes: dict[str, str] = {}
+        # Bound libsumo calls, looked up once (the step loop calls them per car).
+        v = libsumo.vehicle
+        self._set_speed = v.setSpeed
+        self._get_position = v.getPosition
+        self._get_speed = v.getSpeed
+        self._sim_step = libsumo.simulationStep
+        self._arrived_number = libsumo.simulation.getArrivedNumber
+        self._arrived_ids = libsumo.simulation.getArrivedIDList
+
+    @property
+    def running(self) -> bool:
+        return self._running
+
+    def start(self, seed: int) -> None:
+        """Start SUMO with ``--seed seed``. Refuses if another backend of this process is live."""
+        global _live
+        if self._running:
+            raise RuntimeError("this SumoBackend is already running")
+        if _live is not None and _live is not self:
+            raise RuntimeError(
+                "another SumoMerge simulation is live in this process: libsumo runs one simulation "
+                "per process and a second start would silently replace the first. Close the other "
+                "environment first, or run environments in separate processes (SubprocVecEnv)."
+            )
+        if self.fcd_path is not None:
+            self.fcd_path.parent.mkdir(parents=True, exist_ok=True)
+        cmd = ["sumo", "-n", str(self.geometry.net_file), "-a", str(self.vtype_file)]
+        cmd += sumo_options(self.dt_s, seed, self.fcd_path, self.fcd_precision)
+        try:
+            libsumo.start(cmd)
+        except libsumo.TraCIException as exc:
+            raise RuntimeError(f"SUMO failed to start with {cmd}: {exc}") from exc
+        _live = self
+        self._running = True
+        self.seed = seed
+        self._present = set()
+        self._routes = {}
+        for seg in self.geometry.highway + self.geometry.ramp:
+            if seg.edge_id not in self._routes:
+                route_id = f"route_from_{seg.edge_id}"
+                libsumo.route.add(route_id, list(self.geometry.route_from(seg.edge_id)))
+                self._routes[seg.edge_id] = route_id
+
+    def close(self) -> None:
+        """End the simulation (flushes the FCD file). Safe to call twice."""
+        global _live
+        if not self._running:
+            return
+        try:
+            libsumo.close()
+        finally:
+            self._running = False
+            self._present = set()
+            if _live is self:
+                _live = None
+        if self.fcd_path is not None:
+            _blank_header_timestamp(self.fcd_path)
+
+    @property
+    def time_s(self) -> float:
+        return libsumo.simulation.getTime()
+
+    def clear(self) -> None:
+        """Remove every vehicle and advance one step (an empty FCD time step between episodes)."""
+        remove = libsumo.vehicle.remove
+        for vid in self._present:
+            remove(vid)
+        self._present = set()
+        self._sim_step()
+
+    def add(
+        self,
+        vehicle_id: str,
+        type_id: str,
+        role: LaneRole,
+        x_m: float,
+        speed_mps: float,
+        episode: int,
+    ) -> None:
+        """Queue a vehicle with its front bumper at road position ``x_m`` on the ramp or highway.
+
+        It enters SUMO at exactly that position and speed in the next :meth:`step`, and is
+        commanded from then on (speed mode 0, lane change mode 0).
+        """
+        seg = self.geometry.segment(role, x_m)
+        v = libsumo.vehicle
+        v.add(
+            vehicle_id,
+            self._routes[seg.edge_id],
+            typeID=type_id,
+            depart="now",
+            departLane=str(seg.lane_index),
+            departPos=repr(x_m - seg.start_m),
+            departSpeed=repr(speed_mps),
+        )
+        v.setSpeedMode(vehicle_id, 0)
+        v.setLaneChangeMode(vehicle_id, 0)
+        if self.fcd_path is not None:
+            v.setParameter(vehicle_id, EPISODE_PARAM, str(episode))
+        self._present.add(vehicle_id)
+
+    def merge(self, vehicle_id: str, x_m: float) -> None:
+        """Move a ramp vehicle to the highway lane beside it, now (before the next step)."""
+        seg = self.geometry.segment("highway", x_m)
+        libsumo.vehicle.moveTo(vehicle_id, seg.lane_id, x_m - seg.start_m)
+
+    def step(self, vehicle_ids: Sequence[str], speeds_mps: Sequence[float]) -> tuple[str, ...]:
+        """Command the speeds, advance one step; return the ids that left the road in it."""
+        set_speed = self._set_speed
+        for vid, speed in zip(vehicle_ids, speeds_mps, strict=True):
+            set_speed(vid, speed)
+        self._sim_step()
+        if self._arrived_number():
+            arrived = self._arrived_ids()
+            self._present.difference_update(arrived)
+            return arrived
+        return ()
+
+    def read(self, vehicle_ids: Sequence[str]) -> tuple[list[float], list[float]]:
+        """Road positions (front bumper, m) and speeds (m/s) of the vehicles, as SUMO has them."""
+        get_position = self._get_position
+        get_speed = self._get_speed
+        return [get_position(v)[0] for v in vehicle_ids], [get_speed(v) for v in vehicle_ids]
+
+
+def sumo_binary(gui: bool = False) -> str:
+    """Path of the ``sumo`` (or ``sumo-gui``) binary, found by sumolib."""
+    import sumolib
+
+    return sumolib.checkBinary("sumo-gui" if gui else "sumo")
