@@ -7,7 +7,7 @@ from gymnasium.envs.registration import register, registry
 
 from .config import DriverParams, RewardWeights, ScenarioConfig, load_profile, profile_names
 from .driver_model import DriverAction
-from .env import SumoMergeEnv
+from .env import InitialState, SumoMergeEnv
 from .fcd import export_trajectories, merge_events, plot_time_space, read_fcd
 from .network import RoadEdges, RoadGeometry, ScenarioError, load_geometry
 from .observation import OBSERVATION_NAMES
@@ -27,6 +27,7 @@ __all__ = [
     "DiscreteActions",
     "DriverAction",
     "DriverParams",
+    "InitialState",
     "RewardWeights",
     "RoadEdges",
     "RoadGeometry",

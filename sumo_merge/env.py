@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -10,9 +11,9 @@ import gymnasium as gym
 import numpy as np
 
 from . import traffic
-from .config import ScenarioConfig
+from .config import NGSIM_MEAN_SPEED_MPS, ScenarioConfig
 from .driver_model import UniformStream, acceleration_from_uniform, algorithm1
-from .network import load_geometry, load_vehicle_types
+from .network import LaneRole, RoadGeometry, load_geometry, load_vehicle_types
 from .observation import OBSERVATION_SIZE, ObservationScale, neighbours, normalise, slot
 from .reward import reward_terms, total_reward
 from .sumo_backend import SumoBackend
@@ -25,6 +26,47 @@ LANE_CHANGE_PROB_RANGE = (-0.1, 1.1)
 """Range of the ego's lane-change probability action l_p."""
 RAMP_END_TOLERANCE_M = 1e-9
 """SUMO stops a car at the dead end of the ramp exactly at the ramp end; this absorbs rounding."""
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """A hand-built start: ``env.reset(options={"initial_state": InitialState(...)})``.
+
+    Replaces the preset's random draws for one episode (the dense inflow still runs). Positions
+    are front bumpers in metres from the road start; values off the road or speeds outside
+    [v_min, v_max] raise ``ValueError`` (nothing is clipped).
+    """
+
+    ego_x_m: float = 0.0
+    ego_speed_mps: float = NGSIM_MEAN_SPEED_MPS
+    ego_lane: LaneRole = "ramp"
+    highway: tuple[tuple[float, float], ...] = ()
+    """(x_m, speed_mps) of each highway car."""
+
+    def check(self, geometry: RoadGeometry, v_min: float, v_max: float) -> None:
+        """Raise ``ValueError`` naming the field if the state does not fit the road."""
+        if self.ego_lane not in ("ramp", "highway"):
+            raise ValueError(
+                f"InitialState.ego_lane = {self.ego_lane!r}: expected 'ramp' or 'highway'"
+            )
+        end = geometry.ramp_end_m if self.ego_lane == "ramp" else geometry.road_length_m
+        values = [("ego_x_m", self.ego_x_m, end), ("ego_speed_mps", self.ego_speed_mps, None)]
+        for i, car in enumerate(self.highway):
+            if len(car) != 2:
+                raise ValueError(f"InitialState.highway[{i}] = {car!r}: expected (x_m, speed_mps)")
+            values += [
+                (f"highway[{i}] x_m", car[0], geometry.road_length_m),
+                (f"highway[{i}] speed_mps", car[1], None),
+            ]
+        for name, value, x_end in values:
+            if not math.isfinite(value):
+                raise ValueError(f"InitialState.{name} = {value!r}: expected a finite number")
+            if x_end is not None and not 0.0 <= value < x_end:
+                raise ValueError(f"InitialState.{name} = {value}: expected in [0, {x_end}) m")
+            if x_end is None and not v_min <= value <= v_max:
+                raise ValueError(
+                    f"InitialState.{name} = {value}: expected in [{v_min}, {v_max}] m/s"
+                )
 
 
 class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -140,8 +182,7 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        if options:
-            raise ValueError(f"SumoMergeEnv.reset takes no options, got {sorted(options)}")
+        initial = self._initial_state_option(options)
         cfg = self.config
         rng = self.np_random
         backend = self._backend
@@ -155,16 +196,20 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._episode += 1
         self._uniform = UniformStream(rng)
         v_min, v_max = cfg.min_speed_mps, cfg.driver.max_speed_mps
-        ego_v = traffic.ego_speed(rng, v_min, v_max)
-        if cfg.traffic == "paper":
-            cars = traffic.paper_cars(rng, cfg.n_highway_cars, self.road_length_m, v_min, v_max)
-            self._entry_gap_m = math.inf
+        if initial is not None:
+            initial.check(self.geometry, v_min, v_max)
+            ego_v, ego_x, ego_role = initial.ego_speed_mps, initial.ego_x_m, initial.ego_lane
+            cars = [(float(x), float(v)) for x, v in initial.highway]
         else:
-            cars = traffic.dense_cars(rng, self.road_length_m, v_min, v_max)
-            self._entry_gap_m = traffic.dense_gap(rng)
+            ego_v, ego_x, ego_role = traffic.ego_speed(rng, v_min, v_max), 0.0, "ramp"
+            if cfg.traffic == "paper":
+                cars = traffic.paper_cars(rng, cfg.n_highway_cars, self.road_length_m, v_min, v_max)
+            else:
+                cars = traffic.dense_cars(rng, self.road_length_m, v_min, v_max)
+        self._entry_gap_m = traffic.dense_gap(rng) if cfg.traffic == "dense" else math.inf
         cars.sort(key=lambda c: -c[0])  # front-first
         types = self.vehicle_types
-        backend.add(EGO_ID, types.ego_type, "ramp", 0.0, ego_v, self._episode)
+        backend.add(EGO_ID, types.ego_type, ego_role, ego_x, ego_v, self._episode)
         self._hw_ids = [f"{HIGHWAY_PREFIX}{i}" for i in range(len(cars))]
         self._next_car = len(cars)
         for vid, (x, v) in zip(self._hw_ids, cars, strict=True):
@@ -172,12 +217,14 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         backend.step((), ())  # inserts everybody at their exact position and speed
         (self._ego_x,), (self._ego_v,) = backend.read((EGO_ID,))
         self._hw_x, self._hw_v = backend.read(self._hw_ids)
-        self._ego_on_ramp = True
+        self._ego_on_ramp = ego_role == "ramp"
         self._steps = 0
         self._t0 = backend.time_s
         self._live = True
         obs, front_gap, _ = self._observe()
-        terms = reward_terms(False, front_gap, self._ego_v, True, cfg.driver, cfg.reward)
+        terms = reward_terms(
+            False, front_gap, self._ego_v, self._ego_on_ramp, cfg.driver, cfg.reward
+        )
         return obs, self._info(False, False, terms)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -278,6 +325,22 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._backend.close()
 
     # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _initial_state_option(options: dict[str, Any] | None) -> InitialState | None:
+        if not options:
+            return None
+        unknown = sorted(set(options) - {"initial_state"})
+        if unknown:
+            raise ValueError(
+                f"unknown reset option(s) {unknown}: the only option is 'initial_state'"
+            )
+        initial = options["initial_state"]
+        if not isinstance(initial, InitialState):
+            raise ValueError(
+                f"reset option 'initial_state' must be a sumo_merge.InitialState, got {type(initial).__name__}"
+            )
+        return initial
+
     def _action_values(self, action: Any) -> tuple[float, float]:
         if type(action) is not np.ndarray or action.shape != (2,):
             try:
