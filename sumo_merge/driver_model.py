@@ -9,6 +9,7 @@ randomness comes from an injected ``numpy.random.Generator`` (:func:`sample_acti
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from enum import IntEnum
 from typing import Literal
 
@@ -50,47 +51,48 @@ def truncated_laplace_from_uniform(u: float, scale: float, limit: float) -> floa
     return math.copysign(min(magnitude, limit), s)
 
 
-def acceleration_from_uniform(
-    action: int, u: float, params: DriverParams, variant: ActionVariant = "paper"
-) -> float:
-    """Acceleration (m/s^2) of ``action`` for the uniform draw ``u`` in [0, 1).
+def make_acceleration_sampler(
+    params: DriverParams, variant: ActionVariant = "paper"
+) -> Callable[[int, float], float]:
+    """``f(action, u)``: the acceleration (m/s^2) of ``action`` for the uniform draw ``u``.
 
+    The constants are bound once, for the environment's per-car loop.
     ``variant="authors"`` reproduces the two defects of the authors' discrete environment
     (SPEC section 9): Hard-Accelerate is max(2 + Exp, 4.5) and the result is multiplied by a_max.
     """
-    p = params
-    if action == DriverAction.MAINTAIN:
-        a = truncated_laplace_from_uniform(u, p.maintain_laplace_scale_mps2, p.maintain_limit_mps2)
-    elif action == DriverAction.ACCELERATE:
-        a = min(
-            p.maintain_limit_mps2 + exponential_from_uniform(u, p.exp_rate_per_mps2),
-            p.moderate_limit_mps2,
-        )
-    elif action == DriverAction.DECELERATE:
-        a = max(
-            -p.maintain_limit_mps2 - exponential_from_uniform(u, p.exp_rate_per_mps2),
-            -p.moderate_limit_mps2,
-        )
-    elif action == DriverAction.HARD_ACCELERATE:
-        exp = exponential_from_uniform(u, p.exp_rate_per_mps2)
-        if variant == "authors":
-            a = max(p.moderate_limit_mps2 + exp, p.max_accel_mps2)
-        else:
-            a = min(p.moderate_limit_mps2 + exp, p.hard_accel_limit_mps2)
-    elif action == DriverAction.HARD_DECELERATE:
-        a = max(
-            -p.moderate_limit_mps2 - exponential_from_uniform(u, p.exp_rate_per_mps2),
-            -p.max_accel_mps2,
-        )
-    elif action == DriverAction.MERGE:
-        a = 0.0
-    else:
-        raise ValueError(f"unknown driver action {action!r}: expected 0..5 ({list(DriverAction)})")
-    if variant == "authors":
-        return a * p.max_accel_mps2
-    if variant != "paper":
+    if variant not in ("paper", "authors"):
         raise ValueError(f"unknown action variant {variant!r}: expected 'paper' or 'authors'")
-    return a
+    b, c = params.maintain_laplace_scale_mps2, params.maintain_limit_mps2
+    rate, moderate = params.exp_rate_per_mps2, params.moderate_limit_mps2
+    hard, a_max = params.hard_accel_limit_mps2, params.max_accel_mps2
+    authors = variant == "authors"
+    scale = a_max if authors else 1.0
+
+    def acceleration(action: int, u: float) -> float:
+        if action == 0:  # Maintain
+            return truncated_laplace_from_uniform(u, b, c) * scale
+        if action == 5:  # Merge
+            return 0.0
+        e = exponential_from_uniform(u, rate)
+        if action == 1:  # Accelerate
+            return min(c + e, moderate) * scale
+        if action == 2:  # Decelerate
+            return max(-c - e, -moderate) * scale
+        if action == 3:  # Hard-Accelerate
+            return (max(moderate + e, a_max) if authors else min(moderate + e, hard)) * scale
+        if action == 4:  # Hard-Decelerate
+            return max(-moderate - e, -a_max) * scale
+        raise ValueError(f"unknown driver action {action!r}: expected 0..5 ({list(DriverAction)})")
+
+    return acceleration
+
+
+def acceleration_from_uniform(
+    action: int, u: float, params: DriverParams, variant: ActionVariant = "paper"
+) -> float:
+    """Acceleration (m/s^2) of ``action`` for the uniform draw ``u`` in [0, 1)
+    (see :func:`make_acceleration_sampler`)."""
+    return make_acceleration_sampler(params, variant)(action, u)
 
 
 def lane_change_probability(action: int) -> float:
@@ -113,27 +115,40 @@ def sample_action(
 
 def time_to_collision_s(gap_m: float, rel_speed_mps: float, params: DriverParams) -> float:
     """TTC to the front vehicle: gap / closing speed when closing (v_rel < 0), else TTC_d + 1."""
-    if rel_speed_mps < 0.0:
-        return gap_m / -rel_speed_mps
-    return params.ttc_decelerate_s + 1.0
+    return gap_m / -rel_speed_mps if rel_speed_mps < 0.0 else params.ttc_decelerate_s + 1.0
+
+
+def make_algorithm1(params: DriverParams) -> Callable[[float, float, float], DriverAction]:
+    """``f(speed, front_gap, front_rel_speed)``: the paper's Algorithm 1 with its constants bound.
+
+    ``front_gap`` (m) and ``front_rel_speed`` (v_front - v_self, m/s) are the observed front slot;
+    with no vehicle within d_max they are d_max and the car's own speed (paper III-D).
+    """
+    ttc_d, ttc_hd = params.ttc_decelerate_s, params.ttc_hard_decelerate_s
+    d_close, v_nom = params.close_gap_m, params.nominal_speed_mps
+    no_ttc = ttc_d + 1.0
+    hard_dec, dec = DriverAction.HARD_DECELERATE, DriverAction.DECELERATE
+    acc, maintain = DriverAction.ACCELERATE, DriverAction.MAINTAIN
+
+    def decide(speed_mps: float, front_gap_m: float, front_rel_speed_mps: float) -> DriverAction:
+        ttc = front_gap_m / -front_rel_speed_mps if front_rel_speed_mps < 0.0 else no_ttc
+        if ttc <= ttc_hd or front_gap_m <= d_close:
+            return hard_dec
+        if ttc <= ttc_d:
+            return dec
+        if speed_mps <= v_nom:
+            return acc
+        return maintain
+
+    return decide
 
 
 def algorithm1(
     speed_mps: float, front_gap_m: float, front_rel_speed_mps: float, params: DriverParams
 ) -> DriverAction:
-    """The paper's Algorithm 1: the action of an environment car from its front observation.
-
-    ``front_gap_m`` and ``front_rel_speed_mps`` are the observed front slot (v_front - v_self);
-    with no vehicle within d_max they are d_max and the car's own speed (paper III-D).
-    """
-    ttc = time_to_collision_s(front_gap_m, front_rel_speed_mps, params)
-    if ttc <= params.ttc_hard_decelerate_s or front_gap_m <= params.close_gap_m:
-        return DriverAction.HARD_DECELERATE
-    if ttc <= params.ttc_decelerate_s:
-        return DriverAction.DECELERATE
-    if speed_mps <= params.nominal_speed_mps:
-        return DriverAction.ACCELERATE
-    return DriverAction.MAINTAIN
+    """The paper's Algorithm 1: the action of an environment car from its front observation
+    (see :func:`make_algorithm1`)."""
+    return make_algorithm1(params)(speed_mps, front_gap_m, front_rel_speed_mps)
 
 
 class UniformStream:
@@ -141,22 +156,21 @@ class UniformStream:
 
     One ``rng.random()`` call per draw costs more than the rest of a car's update; a block of
     ``block_size`` draws at a time keeps the sequence a deterministic function of the generator.
+    ``stream()`` or the faster bound ``stream.draw()`` give the next number.
     """
 
-    __slots__ = ("_block", "_i", "_rng", "block_size")
+    __slots__ = ("block_size", "draw")
 
     def __init__(self, rng: np.random.Generator, block_size: int = 1024) -> None:
         if block_size < 1:
             raise ValueError(f"block_size must be >= 1, got {block_size}")
-        self._rng = rng
         self.block_size = block_size
-        self._block: list[float] = []
-        self._i = 0
+
+        def blocks():
+            while True:
+                yield from rng.random(block_size).tolist()
+
+        self.draw: Callable[[], float] = blocks().__next__
 
     def __call__(self) -> float:
-        i = self._i
-        if i == len(self._block):
-            self._block = self._rng.random(self.block_size).tolist()
-            i = 0
-        self._i = i + 1
-        return self._block[i]
+        return self.draw()

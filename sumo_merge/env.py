@@ -12,7 +12,7 @@ import numpy as np
 
 from . import traffic
 from .config import NGSIM_MEAN_SPEED_MPS, ScenarioConfig
-from .driver_model import UniformStream, acceleration_from_uniform, algorithm1
+from .driver_model import UniformStream, make_acceleration_sampler, make_algorithm1
 from .network import LaneRole, RoadGeometry, load_geometry, load_vehicle_types
 from .observation import OBSERVATION_SIZE, ObservationScale, neighbours, normalise, slot
 from .reward import reward_terms, total_reward
@@ -145,6 +145,22 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._backend = SumoBackend(
             self.geometry, config.vtype_file, config.dt_s, config.fcd_path, config.fcd_precision
         )
+        # Constants of the hot loop, looked up once.
+        self._driver = p
+        self._decide = make_algorithm1(p)
+        self._accelerate = make_acceleration_sampler(p)
+        self._weights = config.reward
+        self._dt = config.dt_s
+        self._v_min, self._v_max = config.min_speed_mps, p.max_speed_mps
+        self._d_max = p.observation_range_m
+        self._a_max = p.max_accel_mps2
+        self._len_hw = self.vehicle_types.highway_length_m
+        self._len_ego = self.vehicle_types.ego_length_m
+        self._merge_start = self.geometry.merge_start_m
+        self._ramp_end = self.geometry.ramp_end_m
+        self._road_end = self.geometry.road_length_m
+        self._max_steps = config.max_episode_steps
+        self._dense = config.traffic == "dense"
         self._episode = -1
         self._live = False
         self._uniform: UniformStream | None = None
@@ -231,93 +247,99 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         if not self._live:
             raise RuntimeError("SumoMergeEnv.step called before reset() or after the episode ended")
         accel, lane_p = self._action_values(action)
-        cfg = self.config
-        p = cfg.driver
-        dt = cfg.dt_s
-        v_min, v_max = cfg.min_speed_mps, p.max_speed_mps
-        uniform = self._uniform
+        p = self._driver
+        dt, v_min, v_max = self._dt, self._v_min, self._v_max
+        uniform = self._uniform.draw
         backend = self._backend
 
         # The ego's decision, from its state at t.
         ex, ev = self._ego_x, self._ego_v
         on_ramp = self._ego_on_ramp
         merge = False
-        if on_ramp and ex >= self.geometry.merge_start_m:
+        if on_ramp and ex >= self._merge_start:
             if lane_p >= 1.0:
                 merge = True
             elif lane_p > 0.0:
                 merge = uniform() < lane_p
         ev_new = min(max(ev + accel * dt, v_min), v_max)
 
-        # Algorithm 1 for every highway car, front-first, from the state at t.
+        # Algorithm 1 for every highway car, front-first, from the state at t. A car's leader is
+        # the car before it, or the ego if the ego is on the highway between the two.
         ids, xs, vs = self._hw_ids, self._hw_x, self._hw_v
-        d_max = p.observation_range_m
-        len_hw = self.vehicle_types.highway_length_m
-        ego_pending = not on_ramp  # the ego is a leader on the highway until placed
+        d_max, len_hw = self._d_max, self._len_hw
+        ego_pending = not on_ramp
         lead_x = lead_v = lead_len = math.nan
         has_lead = False
+        decide, accelerate = self._decide, self._accelerate
         speeds = [ev_new]
         for k in range(len(ids)):
             x = xs[k]
             v = vs[k]
             if ego_pending and ex >= x:
-                lead_x, lead_v, lead_len, has_lead = ex, ev, self.vehicle_types.ego_length_m, True
+                lead_x, lead_v, lead_len, has_lead = ex, ev, self._len_ego, True
                 ego_pending = False
-            if has_lead and lead_x - lead_len - x < d_max:
-                gap, rel = lead_x - lead_len - x, lead_v - v
+            gap = lead_x - lead_len - x
+            if has_lead and gap < d_max:
+                rel = lead_v - v
             else:
                 gap, rel = d_max, v
-            a = acceleration_from_uniform(algorithm1(v, gap, rel, p), uniform(), p)
+            a = accelerate(decide(v, gap, rel), uniform())
             speeds.append(min(max(v + a * dt, v_min), v_max))
             lead_x, lead_v, lead_len, has_lead = x, v, len_hw, True
 
         # Dense inflow: a car enters at 0 m once the rearmost one is a fresh gap away.
         entering = None
-        if cfg.traffic == "dense" and (not xs or xs[-1] >= self._entry_gap_m):
-            entering = f"{HIGHWAY_PREFIX}{self._next_car}"
-            self._next_car += 1
-            v_entry = traffic.dense_speed(self.np_random, v_min, v_max)
-            backend.add(
-                entering, self.vehicle_types.highway_type, "highway", 0.0, v_entry, self._episode
-            )
-            self._entry_gap_m = traffic.dense_gap(self.np_random)
+        if self._dense and (not xs or xs[-1] >= self._entry_gap_m):
+            entering = self._add_entering_car()
 
         # One SUMO step.
         if merge:
             backend.merge(EGO_ID, ex)
             self._ego_on_ramp = on_ramp = False
-        arrived = backend.step([EGO_ID, *ids], speeds)
+        ids = [EGO_ID, *ids]
+        arrived = backend.step(ids, speeds)
         finished_by_sumo = False
         if arrived:
             finished_by_sumo = EGO_ID in arrived
-            gone = set(arrived)
-            ids = self._hw_ids = [vid for vid in ids if vid not in gone]
+            ids = [vid for vid in ids if vid not in arrived]
         if entering is not None:
             ids.append(entering)
-        self._hw_x, self._hw_v = xs, vs = backend.read(ids)
-        if any(xs[k] > xs[k - 1] for k in range(1, len(xs))):  # only after a highway collision
-            order = sorted(range(len(xs)), key=xs.__getitem__, reverse=True)
-            self._hw_ids = ids = [ids[k] for k in order]
-            self._hw_x, self._hw_v = xs, vs = [xs[k] for k in order], [vs[k] for k in order]
-        if finished_by_sumo:
-            self._ego_x, self._ego_v = ex + 0.5 * (ev + ev_new) * dt, ev_new
+        xs, vs = backend.read(ids)
+        if finished_by_sumo:  # SUMO removed the ego past the road end: its state is the command's
+            ego_x, ego_v = ex + 0.5 * (ev + ev_new) * dt, ev_new
         else:
-            (self._ego_x,), (self._ego_v,) = backend.read((EGO_ID,))
+            ego_x, ego_v = xs[0], vs[0]
+            del ids[0], xs[0], vs[0]
+        if xs != sorted(xs, reverse=True):  # only after cars overlapped on the highway
+            order = sorted(range(len(xs)), key=xs.__getitem__, reverse=True)
+            ids, xs, vs = [ids[k] for k in order], [xs[k] for k in order], [vs[k] for k in order]
+        self._hw_ids, self._hw_x, self._hw_v = ids, xs, vs
+        self._ego_x, self._ego_v = ego_x, ego_v
         self._steps += 1
 
         # Episode end and reward, from the state at t + dt.
         obs, front_gap, overlap = self._observe()
-        ego_x = self._ego_x
-        ramp_end_hit = on_ramp and ego_x >= self.geometry.ramp_end_m - RAMP_END_TOLERANCE_M
-        collision = overlap or ramp_end_hit
-        finished = not collision and (finished_by_sumo or ego_x >= self.geometry.road_length_m)
+        collision = overlap or (on_ramp and ego_x >= self._ramp_end - RAMP_END_TOLERANCE_M)
+        finished = not collision and (finished_by_sumo or ego_x >= self._road_end)
         terminated = collision or finished
-        truncated = not terminated and self._steps >= cfg.max_episode_steps
-        terms = reward_terms(collision, front_gap, self._ego_v, on_ramp, p, cfg.reward)
-        reward = total_reward(terms, cfg.reward)
+        truncated = not terminated and self._steps >= self._max_steps
+        weights = self._weights
+        terms = reward_terms(collision, front_gap, ego_v, on_ramp, p, weights)
+        reward = total_reward(terms, weights)
         if terminated or truncated:
             self._live = False
         return obs, reward, terminated, truncated, self._info(collision, finished, terms)
+
+    def _add_entering_car(self) -> str:
+        """Queue the dense preset's next car at 0 m; it enters in the coming SUMO step."""
+        vid = f"{HIGHWAY_PREFIX}{self._next_car}"
+        self._next_car += 1
+        speed = traffic.dense_speed(self.np_random, self._v_min, self._v_max)
+        self._backend.add(
+            vid, self.vehicle_types.highway_type, "highway", 0.0, speed, self._episode
+        )
+        self._entry_gap_m = traffic.dense_gap(self.np_random)
+        return vid
 
     def close(self) -> None:
         """End the SUMO simulation (writes the FCD file). Safe to call twice."""
@@ -354,42 +376,31 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         accel, lane_p = action.tolist()
         if not (math.isfinite(accel) and math.isfinite(lane_p)):
             raise ValueError(f"action must be finite, got {action!r}")
-        a_max = self.config.driver.max_accel_mps2
+        a_max = self._a_max
         lo, hi = LANE_CHANGE_PROB_RANGE
         return min(max(accel, -a_max), a_max), min(max(lane_p, lo), hi)
 
     def _observe(self) -> tuple[np.ndarray, float, bool]:
         """The ego's observation, its raw front gap (capped at d_max) and whether it overlaps."""
-        types = self.vehicle_types
-        d_max = self.scale.range_m
+        d_max = self._d_max
         x, v, on_ramp = self._ego_x, self._ego_v, self._ego_on_ramp
         xs, vs = self._hw_x, self._hw_v
-        len_hw, len_ego = types.highway_length_m, types.ego_length_m
-        ahead, behind, overlap_hw = neighbours(x, xs, len_hw, len_ego)
-        ahead_slot = slot(
-            None if ahead < 0 else xs[ahead] - len_hw - x,
-            vs[ahead] if ahead >= 0 else 0.0,
-            v,
-            d_max,
+        len_hw, len_ego = self._len_hw, self._len_ego
+        ahead, behind, overlap = neighbours(x, xs, len_hw, len_ego)
+        ahead_slot = (v, d_max) if ahead < 0 else slot(xs[ahead] - len_hw - x, vs[ahead], v, d_max)
+        behind_slot = (
+            (v, d_max) if behind < 0 else slot(x - len_ego - xs[behind], vs[behind], v, d_max)
         )
-        behind_slot = slot(
-            None if behind < 0 else x - len_ego - xs[behind],
-            vs[behind] if behind >= 0 else 0.0,
-            v,
-            d_max,
-        )
-        empty = (v, d_max)
         if on_ramp:
-            # The ramp end is a zero-speed vehicle ahead; nobody else drives on the ramp.
-            front = slot(self.geometry.ramp_end_m - x, 0.0, v, d_max)
-            slots = (front, empty, ahead_slot, behind_slot)
+            # The ramp end is a zero-speed vehicle ahead; nobody else drives on the ramp, and a
+            # highway car beside the ego is no collision.
+            front = slot(self._ramp_end - x, 0.0, v, d_max)
+            slots = (front, (v, d_max), ahead_slot, behind_slot)
             overlap = False
         else:
             front = ahead_slot
-            slots = (front, behind_slot, empty, empty)
-            overlap = overlap_hw
-        merge_legal = on_ramp and x >= self.geometry.merge_start_m
-        values = normalise(v, on_ramp, merge_legal, slots, self.scale)
+            slots = (front, behind_slot, (v, d_max), (v, d_max))
+        values = normalise(v, on_ramp, on_ramp and x >= self._merge_start, slots, self.scale)
         return np.array(values, dtype=np.float32), front[1], overlap
 
     def _info(self, collision: bool, finished: bool, terms: dict[str, float]) -> dict[str, Any]:
@@ -400,7 +411,7 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             "merged": not self._ego_on_ramp,
             "collision": collision,
             "finished": finished,
-            "sim_time_s": self._steps * self.config.dt_s,
+            "sim_time_s": self._steps * self._dt,
             "reward_terms": terms,
             "episode": self._episode,
         }

@@ -1,0 +1,194 @@
+"""Speed of SumoMerge-v0 against a bare libsumo loop on the same network, in one process.
+
+    python scripts/bench_env.py [--steps 20000] [--rounds 3] [--resets 20000]
+
+Prints JSON: env steps/s with random actions (paper and dense presets, the env itself and through
+``gymnasium.make``), steps/s of a bare libsumo loop (per-car getPosition/getSpeed + setSpeed, no
+Python logic, the same vehicles, re-inserted as often as the env resets), their ratio, reset time
+and RSS growth over ``--resets`` resets. Rounds alternate bare loop and env; the median is kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+
+import gymnasium as gym
+import libsumo
+import numpy as np
+import psutil
+
+import sumo_merge
+from sumo_merge import ScenarioConfig, SumoMergeEnv
+from sumo_merge.network import load_geometry
+from sumo_merge.sumo_backend import sumo_options
+
+TARGETS = {
+    "env_paper_steps_per_s_min": 30_000,
+    "ratio_env_paper_to_bare_min": 0.6,
+    "reset_ms_max": 0.5,
+    "rss_growth_mb_max": 1.0,
+}
+
+
+def bare_loop(steps: int, episode_steps: int, seed: int) -> float:
+    """Steps/s of libsumo alone: the ego and 5 highway cars, per-car getters + setSpeed."""
+    cfg = ScenarioConfig()
+    geometry = load_geometry(cfg.net_file)
+    cmd = ["sumo", "-n", str(cfg.net_file), "-a", str(cfg.vtype_file)]
+    libsumo.start(cmd + sumo_options(cfg.dt_s, seed))
+    v = libsumo.vehicle
+    routes = {}
+    for edge in (geometry.edges.approach, geometry.edges.merge, geometry.edges.exit):
+        routes[edge] = f"route_from_{edge}"
+        libsumo.route.add(routes[edge], list(geometry.route_from(edge)))
+    # The ego at 0 m on the ramp and 5 cars at the mean positions of the paper preset.
+    ids = ["ego"] + [f"hw.{i}" for i in range(5)]
+    places = [("ramp", 0.0)] + [("highway", 23.28 + 50.0 * i) for i in range(5)]
+    starts = []
+    for role, x in places:
+        seg = geometry.segment(role, x)
+        starts.append((routes[seg.edge_id], str(seg.lane_index), x - seg.start_m))
+
+    present: list[str] = []
+
+    def insert() -> None:
+        for vid in present:
+            v.remove(vid)
+        for vid, (route, lane, pos) in zip(ids, starts, strict=True):
+            v.add(
+                vid,
+                route,
+                typeID="ego" if vid == "ego" else "highway",
+                depart="now",
+                departLane=lane,
+                departPos=str(pos),
+                departSpeed="9.0",
+            )
+            v.setSpeedMode(vid, 0)
+            v.setLaneChangeMode(vid, 0)
+        present[:] = ids
+        libsumo.simulationStep()
+
+    get_position, get_speed, set_speed = v.getPosition, v.getSpeed, v.setSpeed
+    step = libsumo.simulationStep
+    arrived_number, arrived_ids = (
+        libsumo.simulation.getArrivedNumber,
+        libsumo.simulation.getArrivedIDList,
+    )
+    insert()
+    t0 = time.perf_counter()
+    for k in range(steps):
+        if k % episode_steps == episode_steps - 1:
+            insert()
+        for vid in present:
+            get_position(vid)
+            set_speed(vid, get_speed(vid))
+        step()
+        if arrived_number():  # cars that left the road (as the env must track them too)
+            gone = arrived_ids()
+            present[:] = [vid for vid in present if vid not in gone]
+    elapsed = time.perf_counter() - t0
+    libsumo.close()
+    return steps / elapsed
+
+
+def env_loop(env: gym.Env, steps: int, seed: int) -> tuple[float, float]:
+    """(steps/s, mean steps per episode) with uniform random actions, resets included."""
+    rng = np.random.default_rng(seed)
+    space = env.action_space
+    actions = rng.uniform(space.low, space.high, size=(steps, 2)).astype(np.float32)
+    env.reset(seed=seed)
+    episodes = 1
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+            episodes += 1
+    elapsed = time.perf_counter() - t0
+    return steps / elapsed, steps / episodes
+
+
+def reset_soak(resets: int, seed: int) -> dict[str, float]:
+    """Reset time and RSS growth over ``resets`` resets (after 1000 warm-up resets)."""
+    env = SumoMergeEnv()
+    env.reset(seed=seed)
+    for _ in range(1000):
+        env.reset()
+    proc = psutil.Process()
+    rss0 = proc.memory_info().rss
+    times = np.empty(resets)
+    for i in range(resets):
+        t = time.perf_counter()
+        env.reset()
+        times[i] = time.perf_counter() - t
+    rss1 = proc.memory_info().rss
+    env.close()
+    return {
+        "reset_ms_mean": float(times.mean() * 1e3),
+        "reset_ms_p95": float(np.percentile(times, 95) * 1e3),
+        "rss_growth_mb": (rss1 - rss0) / 2**20,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20_000, help="steps per measurement")
+    parser.add_argument("--rounds", type=int, default=3, help="alternating rounds (median kept)")
+    parser.add_argument("--resets", type=int, default=20_000, help="resets of the soak")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+
+    bare, paper, paper_make, dense, ep_len = [], [], [], [], []
+    for r in range(args.rounds):
+        env = SumoMergeEnv(ScenarioConfig(traffic="paper"))
+        sps, mean_len = env_loop(env, args.steps, args.seed + r)
+        env.close()
+        paper.append(sps)
+        ep_len.append(mean_len)
+        # The bare loop re-inserts its cars as often as the env reset in this round.
+        bare.append(bare_loop(args.steps, max(2, round(mean_len)), args.seed + r))
+        env = gym.make(sumo_merge.ENV_ID)
+        paper_make.append(env_loop(env, args.steps, args.seed + r)[0])
+        env.close()
+        env = SumoMergeEnv(ScenarioConfig(traffic="dense"))
+        dense.append(env_loop(env, args.steps, args.seed + r)[0])
+        env.close()
+    soak = reset_soak(args.resets, args.seed)
+    med = statistics.median
+    result = {
+        "python": platform.python_version(),
+        "libsumo": libsumo.__version__ if hasattr(libsumo, "__version__") else "unknown",
+        "steps_per_measurement": args.steps,
+        "rounds": args.rounds,
+        "env_paper_steps_per_s": med(paper),
+        "env_paper_gym_make_steps_per_s": med(paper_make),
+        "env_dense_steps_per_s": med(dense),
+        "bare_libsumo_steps_per_s": med(bare),
+        "ratio_env_paper_to_bare": med(p / b for p, b in zip(paper, bare, strict=True)),
+        "paper_mean_episode_steps": med(ep_len),
+        "reset_ms_mean": soak["reset_ms_mean"],
+        "reset_ms_p95": soak["reset_ms_p95"],
+        "rss_growth_mb_over_resets": soak["rss_growth_mb"],
+        "resets": args.resets,
+        "targets": TARGETS,
+    }
+    result["targets_met"] = {
+        "env_paper_steps_per_s": result["env_paper_steps_per_s"]
+        >= TARGETS["env_paper_steps_per_s_min"],
+        "ratio_env_paper_to_bare": result["ratio_env_paper_to_bare"]
+        >= TARGETS["ratio_env_paper_to_bare_min"],
+        "reset_ms": result["reset_ms_mean"] <= TARGETS["reset_ms_max"],
+        "rss_growth_mb": result["rss_growth_mb_over_resets"] <= TARGETS["rss_growth_mb_max"],
+    }
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

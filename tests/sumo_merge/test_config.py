@@ -1,0 +1,226 @@
+"""ScenarioConfig, DriverParams and RewardWeights: paper defaults, immutability, validation, and
+the driver profiles shipped as TOML files."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import pytest
+
+from sumo_merge import DriverParams, RewardWeights, ScenarioConfig, load_profile, profile_names
+from sumo_merge.config import NGSIM_MEAN_HEADWAY_M, NGSIM_MEAN_SPEED_MPS
+
+NAN = float("nan")
+INF = float("inf")
+WEIGHT_FIELDS = ("collision", "headway", "speed", "not_merged")
+DRIVER_FIELDS = tuple(f.name for f in dataclasses.fields(DriverParams))
+SHIPPED_PROFILES = {"default", "cautious", "hasty", "authors"}
+
+
+# ---------------------------------------------------------------------------- defaults
+def test_driver_defaults_are_the_paper_values() -> None:
+    p = DriverParams()
+    assert p.max_speed_mps == 29.16
+    assert p.nominal_speed_mps == 9.01
+    assert p.nominal_gap_m == 23.3
+    assert p.close_gap_m == 3.9
+    assert p.observation_range_m == 30.0
+    assert p.ttc_decelerate_s == 5.0
+    assert p.ttc_hard_decelerate_s == 3.0
+    assert p.max_accel_mps2 == 4.5
+    assert p.exp_rate_per_mps2 == 0.75
+    assert p.maintain_laplace_scale_mps2 == 0.1
+    assert p.maintain_limit_mps2 == 0.25
+    assert p.moderate_limit_mps2 == 2.0
+    assert p.hard_accel_limit_mps2 == 3.0
+
+
+def test_ngsim_constants() -> None:
+    assert NGSIM_MEAN_SPEED_MPS == 9.01
+    assert NGSIM_MEAN_HEADWAY_M == 23.28
+
+
+def test_reward_defaults_are_the_authors_weights() -> None:
+    w = RewardWeights()
+    assert (w.collision, w.headway, w.speed, w.not_merged) == (1000.0, 1.0, 1.0, 1.0)
+    assert w.headway_shape == "paper"
+
+
+def test_scenario_defaults() -> None:
+    c = ScenarioConfig()
+    assert c.dt_s == 0.1
+    assert c.max_episode_s == 100.0
+    assert c.max_episode_steps == 1000
+    assert c.traffic == "paper"
+    assert c.driver == DriverParams()
+    assert c.reward == RewardWeights()
+    assert c.sumo_seed is None
+
+
+def test_max_episode_steps_rounds_to_nearest_step() -> None:
+    assert ScenarioConfig(dt_s=0.2, max_episode_s=10.0).max_episode_steps == 50
+    assert ScenarioConfig(dt_s=0.3, max_episode_s=1.0).max_episode_steps == 3
+
+
+# ---------------------------------------------------------------------------- frozen
+@pytest.mark.parametrize(
+    ("obj", "name", "value"),
+    [
+        (ScenarioConfig(), "dt_s", 0.2),
+        (DriverParams(), "max_speed_mps", 30.0),
+        (RewardWeights(), "collision", 1.0),
+    ],
+)
+def test_dataclasses_are_frozen(obj: object, name: str, value: float) -> None:
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(obj, name, value)
+
+
+# ---------------------------------------------------------------------------- validation
+@pytest.mark.parametrize("dt_s", [0, 0.0, -1.0, NAN, INF])
+def test_bad_dt(dt_s: float) -> None:
+    with pytest.raises(ValueError, match="dt_s"):
+        ScenarioConfig(dt_s=dt_s)
+
+
+@pytest.mark.parametrize("n", [-1, 2.5, True])
+def test_bad_n_highway_cars(n: object) -> None:
+    with pytest.raises(ValueError, match="n_highway_cars"):
+        ScenarioConfig(n_highway_cars=n)
+
+
+def test_unknown_traffic() -> None:
+    with pytest.raises(ValueError, match="traffic"):
+        ScenarioConfig(traffic="unknown")
+
+
+@pytest.mark.parametrize("v_min", [-1.0, NAN, 29.16, 30.0])
+def test_bad_min_speed(v_min: float) -> None:
+    with pytest.raises(ValueError, match="min_speed_mps"):
+        ScenarioConfig(min_speed_mps=v_min)
+
+
+def test_min_speed_zero_is_allowed() -> None:
+    assert ScenarioConfig(min_speed_mps=0.0).min_speed_mps == 0.0
+
+
+@pytest.mark.parametrize("name", WEIGHT_FIELDS)
+def test_nan_reward_weight(name: str) -> None:
+    with pytest.raises(ValueError, match=name):
+        RewardWeights(**{name: NAN})
+
+
+def test_bad_headway_shape() -> None:
+    with pytest.raises(ValueError, match="headway_shape"):
+        RewardWeights(headway_shape="x")
+
+
+@pytest.mark.parametrize("name", DRIVER_FIELDS)
+def test_negative_driver_param(name: str) -> None:
+    with pytest.raises(ValueError, match=name):
+        DriverParams(**{name: -1.0})
+
+
+@pytest.mark.parametrize("name", DRIVER_FIELDS)
+def test_nan_driver_param(name: str) -> None:
+    with pytest.raises(ValueError, match=name):
+        DriverParams(**{name: NAN})
+
+
+def test_ttc_hard_above_ttc_decelerate() -> None:
+    with pytest.raises(ValueError, match="ttc_hard_decelerate_s"):
+        DriverParams(ttc_decelerate_s=3.0, ttc_hard_decelerate_s=4.0)
+
+
+@pytest.mark.parametrize("close_gap_m", [23.3, 30.0])
+def test_close_gap_not_below_nominal_gap(close_gap_m: float) -> None:
+    with pytest.raises(ValueError, match="close_gap_m"):
+        DriverParams(close_gap_m=close_gap_m)
+
+
+@pytest.mark.parametrize("seed", [-1, 2**31, 1.5, True])
+def test_bad_sumo_seed(seed: object) -> None:
+    with pytest.raises(ValueError, match="sumo_seed"):
+        ScenarioConfig(sumo_seed=seed)
+
+
+def test_good_sumo_seed() -> None:
+    assert ScenarioConfig(sumo_seed=0).sumo_seed == 0
+
+
+# ---------------------------------------------------------------------------- profiles
+def test_profile_names() -> None:
+    assert set(profile_names()) >= SHIPPED_PROFILES
+
+
+def test_default_profile_is_the_default_weights() -> None:
+    assert load_profile("default") == RewardWeights()
+
+
+def test_shipped_profiles_load() -> None:
+    for name in profile_names():
+        weights = load_profile(name)
+        assert isinstance(weights, RewardWeights)
+        assert all(math.isfinite(getattr(weights, f)) for f in WEIGHT_FIELDS)
+    assert load_profile("authors").headway_shape == "authors"
+
+
+def write_profile(path: Path, body: str) -> Path:
+    path.write_text(f'description = "test"\n\n[reward]\n{body}\n', encoding="utf-8")
+    return path
+
+
+def test_load_profile_by_path(tmp_path: Path) -> None:
+    path = write_profile(tmp_path / "mine.toml", "collision = 10.0\nheadway = 2.0")
+    assert load_profile(path) == RewardWeights(collision=10.0, headway=2.0)
+    assert load_profile(str(path)) == RewardWeights(collision=10.0, headway=2.0)
+
+
+def test_unknown_profile_name_lists_names() -> None:
+    with pytest.raises(ValueError, match="no_such_profile") as info:
+        load_profile("no_such_profile")
+    for name in SHIPPED_PROFILES:
+        assert repr(name) in str(info.value)
+
+
+def test_profile_with_unknown_key(tmp_path: Path) -> None:
+    path = write_profile(tmp_path / "typo.toml", "collision = 10.0\ncolision = 5.0")
+    with pytest.raises(ValueError) as info:
+        load_profile(path)
+    assert str(path) in str(info.value)
+    assert "'colision'" in str(info.value)
+
+
+def test_invalid_toml(tmp_path: Path) -> None:
+    path = tmp_path / "broken.toml"
+    path.write_text("[reward\ncollision = = 1\n", encoding="utf-8")
+    with pytest.raises(ValueError) as info:
+        load_profile(path)
+    assert str(path) in str(info.value)
+    assert "TOML" in str(info.value)
+
+
+def test_profile_without_reward_table(tmp_path: Path) -> None:
+    path = tmp_path / "empty.toml"
+    path.write_text('description = "no table"\n', encoding="utf-8")
+    with pytest.raises(ValueError) as info:
+        load_profile(path)
+    assert str(path) in str(info.value)
+
+
+@pytest.mark.parametrize("name", WEIGHT_FIELDS)
+def test_nan_weight_in_toml(tmp_path: Path, name: str) -> None:
+    path = write_profile(tmp_path / "nan.toml", f"{name} = nan")
+    with pytest.raises(ValueError) as info:
+        load_profile(path)
+    assert str(path) in str(info.value)
+    assert name in str(info.value)
+
+
+def test_missing_profile_file(tmp_path: Path) -> None:
+    missing = tmp_path / "gone.toml"
+    with pytest.raises(FileNotFoundError) as info:
+        load_profile(missing)
+    assert str(missing) in str(info.value)
