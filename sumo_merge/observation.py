@@ -105,7 +105,7 @@ def normalise(
     ]
     for rel_speed, gap in slots:
         out.append(rel_speed / span)
-        out.append(0.0 if gap <= 0.0 else gap / d_max)
+        out.append(0.0 if gap <= 0.0 else 1.0 if gap >= d_max else gap / d_max)
     return out
 
 
