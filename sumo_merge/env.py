@@ -122,7 +122,8 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Info
     ``ego_x_m``, ``ego_speed_mps``, ``ego_lane`` ("ramp" | "highway"), ``merged``, ``collision``,
-    ``finished``, ``sim_time_s`` (since the episode start), ``reward_terms``, ``episode``.
+    ``finished``, ``sim_time_s`` (since the episode start), ``reward_terms``. The running episode
+    number (also in the FCD file) is :attr:`episode`.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
@@ -188,6 +189,11 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     @property
     def merge_start_m(self) -> float:
         return self.geometry.merge_start_m
+
+    @property
+    def episode(self) -> int:
+        """0-based number of the current episode since the env was built (-1 before reset)."""
+        return self._episode
 
     @property
     def fcd_path(self) -> Path | None:
@@ -413,5 +419,4 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             "finished": finished,
             "sim_time_s": self._steps * self._dt,
             "reward_terms": terms,
-            "episode": self._episode,
         }
