@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from sumo_net import DEFAULT_NET_FILE, DEFAULT_VTYPE_FILE
 
@@ -257,15 +257,56 @@ class ScenarioConfig:
             raise ValueError(
                 f"ScenarioConfig.sumo_seed = {self.sumo_seed!r}: expected None or an int in [0, 2**31)"
             )
-        for name in ("net_file", "vtype_file"):
-            if not isinstance(getattr(self, name), str | Path):
-                raise ValueError(
-                    f"ScenarioConfig.{name} must be a path, got {getattr(self, name)!r}"
-                )
-        if self.fcd_path is not None and not isinstance(self.fcd_path, str | Path):
-            raise ValueError(
-                f"ScenarioConfig.fcd_path must be None or a path, got {self.fcd_path!r}"
-            )
+        for name in ("net_file", "vtype_file", "fcd_path"):
+            value = getattr(self, name)
+            if value is None and name == "fcd_path":
+                continue
+            if not isinstance(value, str | Path) or not str(value):
+                raise ValueError(f"ScenarioConfig.{name} must be a path, got {value!r}")
+            object.__setattr__(self, name, Path(value))  # normalised: equal configs compare equal
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON/TOML-able values of every field (paths as strings, nested tables)."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if is_dataclass(value):
+                value = asdict(value)
+            elif isinstance(value, Path):
+                value = str(value)
+            out[f.name] = value
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "scenario") -> ScenarioConfig:
+        """Build from :meth:`to_dict` output or a TOML ``[scenario]`` table.
+
+        ``reward`` may be a table of :class:`RewardWeights` fields or a profile name / path;
+        ``driver`` and ``edges`` are tables. Unknown keys raise ``ValueError`` naming ``source``.
+        """
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"{source}: unknown key(s) {unknown}; known: {sorted(known)}")
+        kwargs = dict(data)
+        nested = {"reward": RewardWeights, "driver": DriverParams, "edges": RoadEdges}
+        for name, kind in nested.items():
+            if name not in kwargs:
+                continue
+            value = kwargs[name]
+            if name == "reward" and isinstance(value, str):
+                kwargs[name] = load_profile(value)
+            elif isinstance(value, dict):
+                sub_known = {f.name for f in fields(kind)}
+                sub_unknown = sorted(set(value) - sub_known)
+                if sub_unknown:
+                    raise ValueError(
+                        f"{source}.{name}: unknown key(s) {sub_unknown}; known: {sorted(sub_known)}"
+                    )
+                kwargs[name] = kind(**value)
+            elif not isinstance(value, kind):
+                raise ValueError(f"{source}.{name}: expected a table, got {value!r}")
+        return cls(**kwargs)
 
     @property
     def max_episode_steps(self) -> int:

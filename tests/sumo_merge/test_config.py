@@ -4,6 +4,7 @@ the driver profiles shipped as TOML files."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 
@@ -224,3 +225,17 @@ def test_missing_profile_file(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError) as info:
         load_profile(missing)
     assert str(missing) in str(info.value)
+
+
+def test_scenario_dict_round_trip_through_json():
+    cfg = ScenarioConfig(traffic="dense", fcd_path="runs/x.fcd.xml", min_speed_mps=0.0)
+    assert ScenarioConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+    assert ScenarioConfig(net_file=str(cfg.net_file)) == ScenarioConfig()  # str paths normalised
+
+
+def test_scenario_from_dict_profile_name_and_unknown_keys():
+    assert ScenarioConfig.from_dict({"reward": "cautious"}).reward == load_profile("cautious")
+    with pytest.raises(ValueError, match=r"run\.toml.*'speed_limit'"):
+        ScenarioConfig.from_dict({"speed_limit": 3}, source="run.toml [scenario]")
+    with pytest.raises(ValueError, match=r"scenario\.driver.*'vmax'"):
+        ScenarioConfig.from_dict({"driver": {"vmax": 3}})
