@@ -26,6 +26,7 @@ NGSIM_MEAN_HEADWAY_M = 23.28
 TrafficPreset = Literal["paper", "dense"]
 TRAFFIC_PRESETS: tuple[str, ...] = ("paper", "dense")
 HeadwayShape = Literal["paper", "authors"]
+SumoInterface = Literal["libsumo", "traci"]
 
 
 def _finite(
@@ -219,6 +220,10 @@ class ScenarioConfig:
     """Edge ids of the road sections in ``net_file``."""
     sumo_seed: int | None = None
     """SUMO's ``--seed``; None derives it from the seed of the first ``reset``."""
+    sumo_interface: SumoInterface = "libsumo"
+    """"libsumo" (in-process, fast) or "traci" (a SUMO process over a socket, ~170x slower)."""
+    gui: bool = False
+    """Show the run in ``sumo-gui`` (needs ``sumo_interface="traci"`` and a display)."""
 
     def __post_init__(self) -> None:
         _finite(self, "dt_s", low=0.0, low_open=True, high=10.0)
@@ -256,6 +261,14 @@ class ScenarioConfig:
         ):
             raise ValueError(
                 f"ScenarioConfig.sumo_seed = {self.sumo_seed!r}: expected None or an int in [0, 2**31)"
+            )
+        if self.sumo_interface not in ("libsumo", "traci"):
+            raise ValueError(
+                f"ScenarioConfig.sumo_interface = {self.sumo_interface!r}: expected 'libsumo' or 'traci'"
+            )
+        if not isinstance(self.gui, bool) or (self.gui and self.sumo_interface != "traci"):
+            raise ValueError(
+                f"ScenarioConfig.gui = {self.gui!r}: expected a bool; True needs sumo_interface='traci'"
             )
         for name in ("net_file", "vtype_file", "fcd_path"):
             value = getattr(self, name)

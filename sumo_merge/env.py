@@ -118,7 +118,8 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Arguments
     ``gymnasium.make("SumoMerge-v0", config=ScenarioConfig(...))`` or ``SumoMergeEnv(config)``.
     The network and vehicle types are read and checked in ``__init__``; SUMO starts at the first
-    ``reset``. One live env per process (libsumo's limit); ``close()`` is safe to call twice.
+    ``reset``. One live libsumo env per process (libsumo's limit; ``sumo_interface="traci"`` runs
+    SUMO over a socket instead, e.g. with ``gui=True``); ``close()`` is safe to call twice.
 
     ## Info
     ``ego_x_m``, ``ego_speed_mps``, ``ego_lane`` ("ramp" | "highway"), ``merged``, ``collision``,
@@ -144,7 +145,13 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             dtype=np.float32,
         )
         self._backend = SumoBackend(
-            self.geometry, config.vtype_file, config.dt_s, config.fcd_path, config.fcd_precision
+            self.geometry,
+            config.vtype_file,
+            config.dt_s,
+            config.fcd_path,
+            config.fcd_precision,
+            interface=config.sumo_interface,
+            gui=config.gui,
         )
         # Constants of the hot loop, looked up once.
         self._driver = p

@@ -1,7 +1,9 @@
 """The only module that talks to SUMO: an in-process libsumo simulation of the merge road.
 
 libsumo runs one simulation per process and a second ``libsumo.start`` silently replaces the
-first, so :class:`SumoBackend` refuses to start while another backend of this process is live.
+first, so :class:`SumoBackend` refuses to start while another libsumo backend of this process is
+live. The same adapter also drives SUMO over a TraCI socket (``interface="traci"``), which is ~170x
+slower but can show ``sumo-gui``; libsumo and TraCI share one API, so the code paths are the same.
 
 Vehicles are commanded, never left to SUMO's own driver model: speed mode 0 (no safety checks)
 with ``setSpeed(v + a dt)`` under the ballistic update gives x += v dt + a dt^2 / 2 exactly; lane
@@ -13,17 +15,24 @@ re-adding vehicles in the running simulation (``load()`` is 14x slower).
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any, Literal
 
 import libsumo
+import sumolib
 
 from .network import LaneRole, RoadGeometry
 
 EPISODE_PARAM = "episode"
 """Generic vehicle parameter holding the 0-based episode counter (written to the FCD file)."""
 
+SumoInterface = Literal["libsumo", "traci"]
+SUMO_INTERFACES: tuple[str, ...] = ("libsumo", "traci")
+
 _live: SumoBackend | None = None
+_traci_labels = itertools.count()
 
 
 def sumo_options(
@@ -110,7 +119,15 @@ class SumoBackend:
         dt_s: float,
         fcd_path: str | Path | None = None,
         fcd_precision: int = 4,
+        interface: SumoInterface = "libsumo",
+        gui: bool = False,
     ) -> None:
+        if interface not in SUMO_INTERFACES:
+            raise ValueError(f"interface = {interface!r}: expected one of {list(SUMO_INTERFACES)}")
+        if gui and interface != "traci":
+            raise ValueError("gui=True needs interface='traci' (libsumo has no GUI)")
+        self.interface = interface
+        self.gui = gui
         self.geometry = geometry
         self.vtype_file = Path(vtype_file)
         self.dt_s = float(dt_s)
@@ -120,25 +137,30 @@ class SumoBackend:
         self._running = False
         self._present: set[str] = set()
         self._routes: dict[str, str] = {}
-        # Bound libsumo calls, looked up once (the step loop calls them per car).
-        v = libsumo.vehicle
+        self._sim: Any = None
+
+    def _bind(self, sim: Any) -> None:
+        """Look the per-step calls up once (the step loop calls them per car)."""
+        self._sim = sim
+        v = sim.vehicle
         self._set_speed = v.setSpeed
         self._get_position = v.getPosition
         self._get_speed = v.getSpeed
-        self._sim_step = libsumo.simulationStep
-        self._arrived_number = libsumo.simulation.getArrivedNumber
-        self._arrived_ids = libsumo.simulation.getArrivedIDList
+        self._sim_step = sim.simulationStep
+        self._arrived_number = sim.simulation.getArrivedNumber
+        self._arrived_ids = sim.simulation.getArrivedIDList
 
     @property
     def running(self) -> bool:
         return self._running
 
     def start(self, seed: int) -> None:
-        """Start SUMO with ``--seed seed``. Refuses if another backend of this process is live."""
+        """Start SUMO with ``--seed seed``. With libsumo, refuses if another libsumo backend of
+        this process is live."""
         global _live
         if self._running:
             raise RuntimeError("this SumoBackend is already running")
-        if _live is not None and _live is not self:
+        if self.interface == "libsumo" and _live is not None and _live is not self:
             raise RuntimeError(
                 "another SumoMerge simulation is live in this process: libsumo runs one simulation "
                 "per process and a second start would silently replace the first. Close the other "
@@ -146,13 +168,28 @@ class SumoBackend:
             )
         if self.fcd_path is not None:
             self.fcd_path.parent.mkdir(parents=True, exist_ok=True)
-        cmd = ["sumo", "-n", str(self.geometry.net_file), "-a", str(self.vtype_file)]
-        cmd += sumo_options(self.dt_s, seed, self.fcd_path, self.fcd_precision)
-        try:
-            libsumo.start(cmd)
-        except libsumo.TraCIException as exc:
-            raise RuntimeError(f"SUMO failed to start with {cmd}: {exc}") from exc
-        _live = self
+        args = ["-n", str(self.geometry.net_file), "-a", str(self.vtype_file)]
+        args += sumo_options(self.dt_s, seed, self.fcd_path, self.fcd_precision)
+        if self.interface == "libsumo":
+            cmd = ["sumo", *args]
+            try:
+                libsumo.start(cmd)
+            except libsumo.TraCIException as exc:
+                raise RuntimeError(f"SUMO failed to start with {cmd}: {exc}") from exc
+            _live = self
+            self._bind(libsumo)
+        else:
+            import traci
+
+            cmd = [sumo_binary(self.gui), *args]
+            if self.gui:
+                cmd += ["--start", "true", "--quit-on-end", "true"]
+            label = f"sumo_merge_{next(_traci_labels)}"
+            try:
+                traci.start(cmd, label=label, doSwitch=False)
+            except (traci.exceptions.TraCIException, traci.exceptions.FatalTraCIError) as exc:
+                raise RuntimeError(f"SUMO failed to start with {cmd}: {exc}") from exc
+            self._bind(traci.getConnection(label))
         self._running = True
         self.seed = seed
         self._present = set()
@@ -160,7 +197,7 @@ class SumoBackend:
         for seg in self.geometry.highway + self.geometry.ramp:
             if seg.edge_id not in self._routes:
                 route_id = f"route_from_{seg.edge_id}"
-                libsumo.route.add(route_id, list(self.geometry.route_from(seg.edge_id)))
+                self._sim.route.add(route_id, list(self.geometry.route_from(seg.edge_id)))
                 self._routes[seg.edge_id] = route_id
 
     def close(self) -> None:
@@ -169,7 +206,7 @@ class SumoBackend:
         if not self._running:
             return
         try:
-            libsumo.close()
+            self._sim.close()
         finally:
             self._running = False
             self._present = set()
@@ -180,11 +217,11 @@ class SumoBackend:
 
     @property
     def time_s(self) -> float:
-        return libsumo.simulation.getTime()
+        return self._sim.simulation.getTime()
 
     def clear(self) -> None:
         """Remove every vehicle and advance one step (an empty FCD time step between episodes)."""
-        remove = libsumo.vehicle.remove
+        remove = self._sim.vehicle.remove
         for vid in self._present:
             remove(vid)
         self._present = set()
@@ -205,7 +242,7 @@ class SumoBackend:
         commanded from then on (speed mode 0, lane change mode 0).
         """
         seg = self.geometry.segment(role, x_m)
-        v = libsumo.vehicle
+        v = self._sim.vehicle
         v.add(
             vehicle_id,
             self._routes[seg.edge_id],
@@ -224,7 +261,7 @@ class SumoBackend:
     def merge(self, vehicle_id: str, x_m: float) -> None:
         """Move a ramp vehicle to the highway lane beside it, now (before the next step)."""
         seg = self.geometry.segment("highway", x_m)
-        libsumo.vehicle.moveTo(vehicle_id, seg.lane_id, x_m - seg.start_m)
+        self._sim.vehicle.moveTo(vehicle_id, seg.lane_id, x_m - seg.start_m)
 
     def step(self, vehicle_ids: Sequence[str], speeds_mps: Sequence[float]) -> tuple[str, ...]:
         """Command the speeds, advance one step; return the ids that left the road in it."""
@@ -247,6 +284,4 @@ class SumoBackend:
 
 def sumo_binary(gui: bool = False) -> str:
     """Path of the ``sumo`` (or ``sumo-gui``) binary, found by sumolib."""
-    import sumolib
-
     return sumolib.checkBinary("sumo-gui" if gui else "sumo")

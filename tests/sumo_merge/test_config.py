@@ -239,3 +239,11 @@ def test_scenario_from_dict_profile_name_and_unknown_keys():
         ScenarioConfig.from_dict({"speed_limit": 3}, source="run.toml [scenario]")
     with pytest.raises(ValueError, match=r"scenario\.driver.*'vmax'"):
         ScenarioConfig.from_dict({"driver": {"vmax": 3}})
+
+
+def test_gui_needs_the_traci_interface():
+    with pytest.raises(ValueError, match="gui"):
+        ScenarioConfig(gui=True)
+    with pytest.raises(ValueError, match="sumo_interface"):
+        ScenarioConfig(sumo_interface="socket")
+    assert ScenarioConfig(sumo_interface="traci", gui=True).gui

@@ -592,3 +592,28 @@ def test_soak_20000_resets(make_env):
         if i % 997 == 0:
             env.step(act(1.0, 1.0))
     assert env.episode == 20_000
+
+
+def test_traci_interface_gives_the_libsumo_trajectory(tmp_path):
+    """The socket backend (the one sumo-gui needs) runs the same code path: same trajectory."""
+    traces = []
+    for interface in ("libsumo", "traci"):
+        env = SumoMergeEnv(ScenarioConfig(sumo_interface=interface))
+        try:
+            traces.append(run_episode(env, seed=21, n_steps=80))
+        finally:
+            env.close()
+    assert_same_trace(traces[0], traces[1])
+
+
+def test_traci_env_may_run_beside_a_libsumo_env():
+    lib = SumoMergeEnv()
+    sock = SumoMergeEnv(ScenarioConfig(sumo_interface="traci"))
+    try:
+        lib.reset(seed=0)
+        sock.reset(seed=0)
+        lib.step(act())
+        sock.step(act())
+    finally:
+        sock.close()
+        lib.close()
