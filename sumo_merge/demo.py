@@ -16,11 +16,19 @@ from .fcd import export_trajectories, plot_time_space, read_fcd
 from .policies import GapAcceptancePolicy
 
 
-def run_demo(out_dir: Path, episodes: int, seed: int, traffic: str) -> list[dict]:
-    """Run ``episodes`` seeded episodes; return their summaries and write FCD, CSV and PNG."""
+def run_demo(
+    out_dir: Path, episodes: int, seed: int, traffic: str, gui: bool = False
+) -> list[dict]:
+    """Run ``episodes`` seeded episodes; return their summaries and write FCD, CSV and PNG.
+
+    ``gui=True`` shows the run in sumo-gui (SUMO over a TraCI socket; needs a display).
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     fcd_path = out_dir / "demo.fcd.xml"
-    env = SumoMergeEnv(ScenarioConfig(traffic=traffic, fcd_path=fcd_path))
+    interface = "traci" if gui else "libsumo"
+    env = SumoMergeEnv(
+        ScenarioConfig(traffic=traffic, fcd_path=fcd_path, sumo_interface=interface, gui=gui)
+    )
     policy = GapAcceptancePolicy()
     rows = []
     try:
@@ -79,10 +87,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--traffic", choices=("paper", "dense"), default="paper", help="traffic preset"
     )
+    parser.add_argument("--gui", action="store_true", help="show the run in sumo-gui (TraCI)")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
-    rows = run_demo(args.out_dir, args.episodes, args.seed, args.traffic)
+    rows = run_demo(args.out_dir, args.episodes, args.seed, args.traffic, gui=args.gui)
     print(
         f"{'episode':>7} {'seed':>5} {'steps':>5} {'reward':>10} {'outcome':>10} {'merge_x_m':>9}"
     )
