@@ -1,0 +1,323 @@
+"""The paper's DQN (IV-A) on stable-baselines3, with budgets of training time or of steps.
+
+SB3's :class:`~stable_baselines3.DQN` does the learning (loss, target network, epsilon-greedy
+acting); this module only configures it and adds two hooks for budgets measured in seconds of
+training time:
+
+* epsilon: SB3's DQN sets ``exploration_rate = exploration_schedule(progress_remaining)`` in
+  ``_on_step`` after every env step, with ``progress_remaining`` updated just before by
+  ``_update_current_progress_remaining``. :class:`BudgetDQN` overrides only that progress
+  update: with a time budget, progress is ``1 - training_time / budget_s`` (read from a
+  :class:`agents.budget.TrainingClock`) instead of ``1 - steps / total_timesteps``. SB3's own
+  linear schedule then decays epsilon 1 -> 0.05 over the first 35 % of the training *time*;
+  the learning-rate schedule (constant here) sees the same progress.
+* learning start: SB3 compares ``num_timesteps`` with the integer ``learning_starts``. With a
+  time budget :func:`make_dqn` sets it to :data:`LEARNING_NOT_STARTED`, and
+  :meth:`BudgetDQN._on_step` replaces it by the current step count at the first step at which
+  ``learning_starts_fraction`` of the time budget is used (so a saved model records the step at
+  which learning started). SB3 checks it once per rollout of ``train_freq`` steps, so the first
+  gradient step comes at most 16 steps later.
+
+With a step budget :class:`BudgetDQN` is SB3's DQN unchanged: ``learning_starts =
+int(0.1 * budget_steps)`` and ``exploration_fraction`` over ``total_timesteps = budget_steps``.
+
+Functions and classes
+---------------------
+make_flat_env
+    The flat baseline's env: ``DiscreteActions(SumoMergeEnv(scenario), variant)``.
+make_dqn
+    A :class:`BudgetDQN` with the paper's settings (3 x 64 leaky-ReLU Q network, Xavier init).
+BudgetDQN
+    SB3's DQN with the time-budget hooks above.
+CompactReplayBuffer
+    SB3's replay buffer, pickled without its unused tail (smaller checkpoints).
+GreedyQPolicy
+    A numpy copy of a DQN's greedy (epsilon 0) policy: cheap to send to an evaluation process.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3 import DQN
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.type_aliases import GymEnv
+
+from sumo_merge import DiscreteActions, ScenarioConfig, SumoMergeEnv
+
+from .config import ActionVariant, DqnConfig
+from .networks import apply_xavier_init, dqn_policy_kwargs
+
+if TYPE_CHECKING:
+    from .budget import TrainingClock
+
+__all__ = [
+    "LEARNING_NOT_STARTED",
+    "BudgetDQN",
+    "CompactReplayBuffer",
+    "GreedyQPolicy",
+    "make_dqn",
+    "make_flat_env",
+]
+
+LEARNING_NOT_STARTED = 2**62
+"""``learning_starts`` of a time-budget model before the learning-start time is reached."""
+
+
+def make_flat_env(
+    scenario: ScenarioConfig | None = None, variant: ActionVariant = "paper"
+) -> gym.Env:
+    """The flat DQN baseline's env: the paper's six discrete actions on SumoMergeEnv.
+
+    Parameters
+    ----------
+    scenario
+        The scenario; None is ``ScenarioConfig()``.
+    variant
+        ``"paper"`` or ``"authors"`` (:class:`sumo_merge.DiscreteActions`).
+
+    Returns
+    -------
+    gymnasium.Env
+        ``DiscreteActions(SumoMergeEnv(scenario), variant)``; SUMO starts at its first reset.
+    """
+    return DiscreteActions(SumoMergeEnv(scenario), variant)
+
+
+class CompactReplayBuffer(ReplayBuffer):
+    """SB3's :class:`~stable_baselines3.common.buffers.ReplayBuffer`, pickled without its empty tail.
+
+    A buffer of 10^6 transitions that holds 3 x 10^5 of them pickles (``save_replay_buffer``) only
+    the filled rows; unpickling re-allocates the full capacity (zeros), so sampling and adding
+    behave exactly as before. Only the pickled form differs.
+    """
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        filled = self.buffer_size if self.full else self.pos
+        trimmed = []
+        if filled < self.buffer_size:
+            for name, value in self.__dict__.items():
+                if (
+                    isinstance(value, np.ndarray)
+                    and value.ndim >= 1
+                    and value.shape[0] == self.buffer_size
+                ):
+                    state[name] = value[:filled]
+                    trimmed.append((name, value.shape, value.dtype.str))
+        state["_compact_trimmed"] = trimmed
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        state = dict(state)
+        for name, shape, dtype in state.pop("_compact_trimmed", []):
+            full = np.zeros(shape, dtype=np.dtype(dtype))
+            part = state[name]
+            full[: len(part)] = part
+            state[name] = full
+        self.__dict__.update(state)
+
+
+class BudgetDQN(DQN):
+    """SB3's DQN whose epsilon and learning start follow a budget of training time.
+
+    Parameters
+    ----------
+    *args, **kwargs
+        Those of :class:`stable_baselines3.DQN`.
+    time_budget_s
+        Seconds of training time of the whole run; None: a step budget, plain SB3 behaviour.
+    learning_starts_fraction
+        With a time budget: learning starts once this fraction of ``time_budget_s`` is used
+        (``learning_starts`` must then be :data:`LEARNING_NOT_STARTED`).
+    training_clock
+        The :class:`agents.budget.TrainingClock` measuring training time; required with a time
+        budget, not saved with the model (attach a restored clock after ``load``).
+    """
+
+    def __init__(
+        self,
+        *args: Any,
+        time_budget_s: float | None = None,
+        learning_starts_fraction: float = 0.1,
+        training_clock: TrainingClock | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(*args, **kwargs)
+        self.time_budget_s = time_budget_s
+        self.learning_starts_fraction = learning_starts_fraction
+        self.training_clock = training_clock
+
+    def _training_time_s(self) -> float:
+        if self.training_clock is None:
+            raise RuntimeError(
+                "BudgetDQN has a time budget but no training_clock: set model.training_clock"
+            )
+        return self.training_clock.elapsed_s
+
+    def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
+        if self.time_budget_s is not None:
+            self._training_time_s()  # fail before training, not inside it
+        return super()._setup_learn(*args, **kwargs)
+
+    def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
+        if self.time_budget_s is None:
+            super()._update_current_progress_remaining(num_timesteps, total_timesteps)
+            return
+        used = self._training_time_s() / self.time_budget_s
+        self._current_progress_remaining = max(0.0, 1.0 - used)
+
+    def _on_step(self) -> None:
+        if (
+            self.time_budget_s is not None
+            and self.learning_starts == LEARNING_NOT_STARTED
+            and self._training_time_s() >= self.learning_starts_fraction * self.time_budget_s
+        ):
+            self.learning_starts = self.num_timesteps
+        super()._on_step()
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "training_clock"]
+
+
+def make_dqn(
+    env: GymEnv,
+    config: DqnConfig,
+    tensorboard_log: str | None = None,
+    *,
+    clock: TrainingClock | None = None,
+    verbose: int = 0,
+) -> BudgetDQN:
+    """An SB3 DQN with the paper's settings, ready to ``learn``.
+
+    Q network 3 x 64 with leaky ReLU 0.01 (:func:`agents.networks.dqn_policy_kwargs`), Xavier
+    normal weights and zero biases (:func:`agents.networks.apply_xavier_init`), the
+    hyper-parameters of ``config``, seeded with ``config.seed``, on the CPU.
+
+    Parameters
+    ----------
+    env
+        A gymnasium env with a ``Discrete`` action space (SB3 wraps it in ``Monitor`` and a
+        ``DummyVecEnv``), or a VecEnv.
+    config
+        The settings; its budget decides how epsilon and the learning start are scheduled (see
+        the module docstring). With a step budget, call ``learn(config.budget_steps)``.
+    tensorboard_log
+        Folder of SB3's TensorBoard logs, or None.
+    clock
+        The training clock of a time budget (a new :class:`agents.budget.TrainingClock` if
+        None); ignored, but attached, with a step budget.
+    verbose
+        SB3 verbosity.
+
+    Returns
+    -------
+    BudgetDQN
+        The model (a ``stable_baselines3.DQN``).
+    """
+    if not isinstance(config, DqnConfig):
+        raise TypeError(f"config must be a DqnConfig, got {type(config).__name__}")
+    if config.budget_s is not None:
+        learning_starts = LEARNING_NOT_STARTED
+        if clock is None:
+            from .budget import TrainingClock  # agents.budget imports this module
+
+            clock = TrainingClock()
+    else:
+        learning_starts = int(config.learning_starts_fraction * config.budget_steps)
+    model = BudgetDQN(
+        "MlpPolicy",
+        env,
+        learning_rate=config.learning_rate,
+        buffer_size=config.buffer_size,
+        learning_starts=learning_starts,
+        batch_size=config.batch_size,
+        gamma=config.gamma,
+        train_freq=config.train_freq,
+        gradient_steps=config.gradient_steps,
+        target_update_interval=config.target_update_interval,
+        exploration_fraction=config.exploration_fraction,
+        exploration_initial_eps=config.exploration_initial_eps,
+        exploration_final_eps=config.exploration_final_eps,
+        replay_buffer_class=CompactReplayBuffer,
+        policy_kwargs=dqn_policy_kwargs(),
+        tensorboard_log=tensorboard_log,
+        seed=config.seed,
+        device="cpu",
+        verbose=verbose,
+        time_budget_s=config.budget_s,
+        learning_starts_fraction=config.learning_starts_fraction,
+        training_clock=clock,
+    )
+    apply_xavier_init(model)
+    return model
+
+
+class GreedyQPolicy:
+    """The greedy (epsilon 0) action of a DQN, computed with numpy from a copy of its Q network.
+
+    Equals ``model.predict(obs, deterministic=True)`` for one observation, at a quarter of the
+    cost, and pickles to a few kB: the periodic evaluation sends one to its worker process and
+    runs whole episodes there. Supports the MLP Q networks SB3 builds (Flatten, Linear, LeakyReLU,
+    ReLU, Tanh, Identity); other layers raise ``TypeError``.
+
+    Parameters
+    ----------
+    layers
+        ``(kind, parameters)`` in forward order, as :meth:`from_model` builds them.
+    """
+
+    def __init__(self, layers: list[tuple[str, tuple[Any, ...]]]) -> None:
+        self.layers = layers
+
+    @classmethod
+    @torch.no_grad()
+    def from_model(cls, model: DQN) -> GreedyQPolicy:
+        """Snapshot of ``model.q_net`` (SB3 ``QNetwork``: features extractor, then the MLP)."""
+        ops: list[tuple[str, tuple[Any, ...]]] = []
+        for module in model.q_net.modules():
+            if list(module.children()):
+                continue  # a container: its leaves follow in forward order
+            if isinstance(module, torch.nn.Linear):
+                weight = module.weight.detach().cpu().numpy().T.astype(np.float32)
+                bias = (
+                    module.bias.detach().cpu().numpy().astype(np.float32)
+                    if module.bias is not None
+                    else np.zeros(weight.shape[1], dtype=np.float32)
+                )
+                ops.append(("linear", (weight.copy(), bias.copy())))
+            elif isinstance(module, torch.nn.LeakyReLU):
+                ops.append(("leaky_relu", (np.float32(module.negative_slope),)))
+            elif isinstance(module, torch.nn.ReLU):
+                ops.append(("leaky_relu", (np.float32(0.0),)))
+            elif isinstance(module, torch.nn.Tanh):
+                ops.append(("tanh", ()))
+            elif isinstance(module, torch.nn.Flatten | torch.nn.Identity):
+                ops.append(("flatten", ()))
+            else:
+                raise TypeError(f"GreedyQPolicy cannot copy a {type(module).__name__} layer")
+        return cls(ops)
+
+    def q_values(self, observation: np.ndarray) -> np.ndarray:
+        """Q values of the actions at one observation."""
+        x = np.asarray(observation, dtype=np.float32).reshape(-1)
+        for kind, params in self.layers:
+            if kind == "linear":
+                x = x @ params[0] + params[1]
+            elif kind == "leaky_relu":
+                x = np.where(x > 0, x, params[0] * x)
+            elif kind == "tanh":
+                x = np.tanh(x)
+        return x
+
+    def __call__(self, observation: np.ndarray) -> int:
+        """The greedy action (first maximum, as ``torch.argmax``)."""
+        return int(np.argmax(self.q_values(observation)))
+
+
+PolicyFactory = Callable[[DQN], Callable[[np.ndarray], Any]]
+"""Builds the evaluation policy (observation -> action) from a model, e.g. ``GreedyQPolicy.from_model``."""

@@ -1,0 +1,672 @@
+"""Skill plumbing: the skill-conditioned observation, controlled randomisation and frozen skills.
+
+Classes
+-------
+SkillObservation
+    Draws a skill z ~ U{0..n_skills-1} at every reset and appends one-hot(z) to the observation.
+ActionNoise
+    The paper's controlled randomisation (IV-B): a + N(0, 1), l_p + U(-0.1, 0.1), clipped.
+SkillSet
+    Frozen skill policies for the high level: the DIAYN actor, saved and loaded without pickle.
+
+File format of a saved :class:`SkillSet` (a directory)
+------------------------------------------------------
+``skill_set.json``
+    Metadata (UTF-8 JSON, written last, so its presence marks a complete save): ``format``,
+    ``format_version``, ``n_skills``, ``n_bins``, ``obs_dim`` (env observation entries, without
+    the one-hot), ``action_low`` / ``action_high``, ``actor`` (``class``, ``net_arch``,
+    ``activation``, ``leaky_relu_slope``, ``weights_file``), ``discriminator`` (the same keys, or
+    ``null``), ``diayn_config``, ``scenario`` (the :class:`sumo_merge.ScenarioConfig` fields as
+    JSON values, paths as strings), ``training`` (episodes, env steps, wall time),
+    ``versions`` (sumo-merge, stable-baselines3, torch).
+``actor.pt``
+    ``torch.save`` of the actor's ``state_dict`` (tensors only: loads with
+    ``torch.load(path, weights_only=True)``).
+``discriminator.pt``
+    The discriminator's ``state_dict``, when the skill set has one.
+
+Every file is written to a temporary file in the same directory and moved into place with
+:func:`os.replace`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Mapping
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import stable_baselines3
+import torch
+from stable_baselines3.common.torch_layers import FlattenExtractor
+from stable_baselines3.sac.policies import Actor
+
+import sumo_merge
+
+from .networks import LEAKY_RELU_SLOPE, LeakyReLU001
+
+__all__ = [
+    "DEFAULT_ACCEL_STD_MPS2",
+    "DEFAULT_LP_HALF_WIDTH",
+    "DEFAULT_N_SKILLS",
+    "SKILL_SET_FORMAT",
+    "SKILL_SET_FORMAT_VERSION",
+    "ActionNoise",
+    "SkillObservation",
+    "SkillSet",
+    "atomic_write",
+    "build_actor",
+    "jsonable",
+]
+
+DEFAULT_N_SKILLS = 10
+"""Number of skills n_skills (paper IV-A)."""
+DEFAULT_ACCEL_STD_MPS2 = 1.0
+"""Standard deviation of the acceleration noise of the controlled randomisation (paper IV-B)."""
+DEFAULT_LP_HALF_WIDTH = 0.1
+"""Half-width of the uniform lane-change-probability noise (paper IV-B)."""
+
+SKILL_STREAM_TAG = 0x5C111
+"""Mixed into the reset seed so the skill draws are independent of the env's own random stream."""
+NOISE_STREAM_TAG = 0x401CE
+"""Same for the action noise stream."""
+
+SKILL_SET_FORMAT = "sumo-merge-skill-set"
+"""Value of the ``format`` key of ``skill_set.json``."""
+SKILL_SET_FORMAT_VERSION = 1
+"""Version of the skill-set format; :meth:`SkillSet.load` refuses other versions."""
+METADATA_FILE = "skill_set.json"
+ACTOR_FILE = "actor.pt"
+DISCRIMINATOR_FILE = "discriminator.pt"
+ACTOR_CLASS = f"{Actor.__module__}.{Actor.__qualname__}"
+"""The actor is SB3's SAC actor; recorded in the metadata, never imported from it."""
+PACKAGE_NAME = "sumo-merge"
+UNKNOWN_VERSION = "unknown"
+ACTIVATIONS: dict[str, type[torch.nn.Module]] = {LeakyReLU001.__name__: LeakyReLU001}
+"""Activations a saved skill set may name: the loader maps names to classes through this table,
+so nothing is imported or unpickled from the files."""
+OUTPUT_FILE_MODE = 0o644
+"""Permissions of written files (``mkstemp`` would leave them owner-only)."""
+
+
+def _seeded_rng(seed: int | None, tag: int) -> np.random.Generator:
+    """A generator from ``(seed, tag)``; OS entropy when ``seed`` is None."""
+    if seed is None:
+        return np.random.default_rng()
+    return np.random.default_rng([int(seed), tag])
+
+
+def _check_int(name: str, value: object, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+# ---------------------------------------------------------------------------------- wrappers
+class SkillObservation(gym.ObservationWrapper):
+    """Appends one-hot(z) of the episode's skill z to the observation (DIAYN's pi(a | s, z)).
+
+    At every ``reset`` a skill z is drawn uniformly from ``0 .. n_skills - 1`` (p(z) uniform,
+    paper II-B) unless ``fixed_skill`` is set. The draws come from the wrapper's own generator,
+    reseeded from ``(seed, SKILL_STREAM_TAG)`` by ``reset(seed=seed)`` (OS entropy if the first
+    reset has no seed), so the env's traffic stream is untouched and the same seed gives the same
+    skill. ``info["skill"]`` is z on reset and on every step.
+
+    Parameters
+    ----------
+    env
+        Environment with a 1-D ``Box`` observation space.
+    n_skills
+        Number of skills, >= 1.
+    fixed_skill
+        Run this skill in every episode instead of drawing one; ``None`` draws.
+
+    Notes
+    -----
+    The observation space is the env's Box extended by ``n_skills`` entries with low 0 and
+    high 1, ``float32``.
+    """
+
+    def __init__(
+        self, env: gym.Env, n_skills: int = DEFAULT_N_SKILLS, fixed_skill: int | None = None
+    ) -> None:
+        super().__init__(env)
+        self.n_skills = _check_int("n_skills", n_skills, 1)
+        space = env.observation_space
+        if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
+            raise ValueError(f"SkillObservation needs a 1-D Box observation space, got {space}")
+        self.obs_dim = int(space.shape[0])
+        self.observation_space = gym.spaces.Box(
+            np.concatenate([space.low, np.zeros(self.n_skills)]).astype(np.float32),
+            np.concatenate([space.high, np.ones(self.n_skills)]).astype(np.float32),
+            dtype=np.float32,
+        )
+        self._fixed_skill: int | None = None
+        self.fixed_skill = fixed_skill
+        self.skill_rng: np.random.Generator | None = None
+        """Generator of the skill draws (created at the first reset)."""
+        self._skill = self._fixed_skill if self._fixed_skill is not None else 0
+        self._one_hot = self._encode(self._skill)
+
+    @property
+    def fixed_skill(self) -> int | None:
+        """The skill run in every episode, or ``None`` to draw one per episode."""
+        return self._fixed_skill
+
+    @fixed_skill.setter
+    def fixed_skill(self, value: int | None) -> None:
+        if value is not None:
+            value = _check_int("fixed_skill", value, 0)
+            if value >= self.n_skills:
+                raise ValueError(f"fixed_skill must be in 0..{self.n_skills - 1}, got {value}")
+        self._fixed_skill = value
+
+    @property
+    def skill(self) -> int:
+        """The skill of the current episode."""
+        return self._skill
+
+    def _encode(self, skill: int) -> np.ndarray:
+        one_hot = np.zeros(self.n_skills, dtype=np.float32)
+        one_hot[skill] = 1.0
+        return one_hot
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        if seed is not None or self.skill_rng is None:
+            self.skill_rng = _seeded_rng(seed, SKILL_STREAM_TAG)
+        if self._fixed_skill is not None:
+            self._skill = self._fixed_skill
+        else:
+            self._skill = int(self.skill_rng.integers(self.n_skills))
+        self._one_hot = self._encode(self._skill)
+        obs, info = self.env.reset(seed=seed, options=options)
+        info["skill"] = self._skill
+        return self.observation(obs), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["skill"] = self._skill
+        return self.observation(obs), reward, terminated, truncated, info
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.asarray(observation, dtype=np.float32), self._one_hot])
+
+
+class ActionNoise(gym.ActionWrapper):
+    """Controlled randomisation of the executed action (paper IV-B), for skill training only.
+
+    The executed action is ``[a + N(0, accel_std_mps2), l_p + U(-lp_half_width, lp_half_width)]``
+    clipped to the env's action box. The draws come from the wrapper's own generator, reseeded
+    from ``(seed, NOISE_STREAM_TAG)`` by ``reset(seed=seed)`` (OS entropy if the first reset has
+    no seed). With ``enabled=False`` the action passes through unchanged.
+
+    Parameters
+    ----------
+    env
+        Environment with a ``Box((2,))`` action space [a, l_p].
+    accel_std_mps2
+        Standard deviation of the acceleration noise (m/s^2), >= 0.
+    lp_half_width
+        Half-width of the uniform lane-change-probability noise, >= 0.
+    enabled
+        Switch; may be changed later through the attribute of the same name.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        accel_std_mps2: float = DEFAULT_ACCEL_STD_MPS2,
+        lp_half_width: float = DEFAULT_LP_HALF_WIDTH,
+        enabled: bool = True,
+    ) -> None:
+        super().__init__(env)
+        space = env.action_space
+        if not isinstance(space, gym.spaces.Box) or space.shape != (2,):
+            raise ValueError(f"ActionNoise needs a Box((2,)) action space [a, l_p], got {space}")
+        for name, value in (("accel_std_mps2", accel_std_mps2), ("lp_half_width", lp_half_width)):
+            if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not isinstance(enabled, bool):
+            raise ValueError(f"enabled must be a bool, got {enabled!r}")
+        self.accel_std_mps2 = float(accel_std_mps2)
+        self.lp_half_width = float(lp_half_width)
+        self.enabled = enabled
+        self._low = space.low.astype(np.float64)
+        self._high = space.high.astype(np.float64)
+        self.noise_rng: np.random.Generator | None = None
+        """Generator of the noise draws (created at the first reset, or the first action)."""
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        if seed is not None or self.noise_rng is None:
+            self.noise_rng = _seeded_rng(seed, NOISE_STREAM_TAG)
+        return self.env.reset(seed=seed, options=options)
+
+    def action(self, action: Any) -> Any:
+        if not self.enabled:
+            return action
+        if self.noise_rng is None:
+            self.noise_rng = _seeded_rng(None, NOISE_STREAM_TAG)
+        rng = self.noise_rng
+        values = np.asarray(action, dtype=np.float64)
+        if values.shape != (2,):
+            raise ValueError(f"action must have shape (2,) = [a, l_p], got shape {values.shape}")
+        noise = np.array(
+            [
+                rng.normal(0.0, self.accel_std_mps2),
+                rng.uniform(-self.lp_half_width, self.lp_half_width),
+            ]
+        )
+        return np.clip(values + noise, self._low, self._high).astype(np.float32)
+
+
+# ---------------------------------------------------------------------------------- skill set
+def jsonable(value: Any) -> Any:
+    """A JSON-compatible copy of ``value``: dataclasses become dicts, paths strings, tuples lists.
+
+    Non-finite floats become the strings ``"inf"``, ``"-inf"``, ``"nan"`` (strict JSON has none).
+    Raises ``TypeError`` for anything else that JSON cannot hold.
+    """
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [jsonable(v) for v in value.tolist()]
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    if isinstance(value, bool | str) or value is None:
+        return value
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, int):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else str(value)
+    raise TypeError(f"cannot store {type(value).__name__} {value!r} as JSON")
+
+
+def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
+    """Call ``write(tmp)`` on a temporary file next to ``path``, then move it onto ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        write(tmp)
+        tmp.chmod(OUTPUT_FILE_MODE)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _versions() -> dict[str, str]:
+    try:
+        own = importlib_metadata.version(PACKAGE_NAME)
+    except importlib_metadata.PackageNotFoundError:
+        own = UNKNOWN_VERSION
+    return {
+        PACKAGE_NAME: own,
+        "stable-baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+    }
+
+
+def _activation(name: str) -> type[torch.nn.Module]:
+    if name not in ACTIVATIONS:
+        raise ValueError(f"unknown activation {name!r}: expected one of {sorted(ACTIVATIONS)}")
+    return ACTIVATIONS[name]
+
+
+def build_actor(
+    obs_dim: int,
+    n_skills: int,
+    action_low: np.ndarray,
+    action_high: np.ndarray,
+    net_arch: list[int],
+    activation: str = LeakyReLU001.__name__,
+) -> Actor:
+    """An untrained SB3 SAC :class:`~stable_baselines3.sac.policies.Actor` of the skills agent.
+
+    Its input is ``obs_dim`` observation entries followed by one-hot(z) of ``n_skills`` entries
+    (a ``FlattenExtractor``, no gSDE, as SB3's ``SAC("MlpPolicy")`` builds it); its output, as in
+    SB3, is squashed to [-1, 1] and rescaled to [action_low, action_high] by the caller.
+    """
+    low = np.concatenate([np.full(obs_dim, -np.inf), np.zeros(n_skills)]).astype(np.float32)
+    high = np.concatenate([np.full(obs_dim, np.inf), np.ones(n_skills)]).astype(np.float32)
+    obs_space = gym.spaces.Box(low, high, dtype=np.float32)
+    action_space = gym.spaces.Box(
+        np.asarray(action_low, dtype=np.float32),
+        np.asarray(action_high, dtype=np.float32),
+        dtype=np.float32,
+    )
+    extractor = FlattenExtractor(obs_space)
+    return Actor(
+        obs_space,
+        action_space,
+        net_arch=list(net_arch),
+        features_extractor=extractor,
+        features_dim=extractor.features_dim,
+        activation_fn=_activation(activation),
+    )
+
+
+class SkillSet:
+    """Frozen skill policies pi_z(a | s) = pi_theta(a | s, z) for the high-level agent.
+
+    Holds a copy of the DIAYN actor (an SB3 SAC ``Actor`` rebuilt by :func:`build_actor`, in eval
+    mode), optionally the discriminator q_phi(z | s), and the settings the skills need: they run
+    on :class:`sumo_merge.BinnedObservation` observations with ``n_bins`` bins (use
+    :meth:`wrap_env`) and act in the env's action box ``[action_low, action_high]``.
+
+    Parameters
+    ----------
+    actor
+        SB3 SAC actor with input ``obs_dim + n_skills``.
+    n_skills, n_bins, obs_dim
+        Number of skills, observation bins, env observation entries (without the one-hot).
+    action_low, action_high
+        The env's action box.
+    discriminator
+        The DIAYN discriminator (maps ``obs_dim`` entries to ``n_skills`` logits), or ``None``.
+    metadata
+        Extra JSON-able information saved with the set: ``diayn_config``, ``scenario``,
+        ``training``.
+    seed
+        Seed of the generator :meth:`act` uses when no ``rng`` is passed (None: OS entropy).
+    """
+
+    def __init__(
+        self,
+        actor: Actor,
+        *,
+        n_skills: int,
+        n_bins: int,
+        obs_dim: int,
+        action_low: np.ndarray,
+        action_high: np.ndarray,
+        discriminator: torch.nn.Module | None = None,
+        metadata: Mapping[str, Any] | None = None,
+        seed: int | None = None,
+    ) -> None:
+        self.n_skills = _check_int("n_skills", n_skills, 1)
+        self.n_bins = _check_int("n_bins", n_bins, 2)
+        self.obs_dim = _check_int("obs_dim", obs_dim, 1)
+        self.action_low = np.asarray(action_low, dtype=np.float32).copy()
+        self.action_high = np.asarray(action_high, dtype=np.float32).copy()
+        if self.action_low.shape != self.action_high.shape or self.action_low.ndim != 1:
+            raise ValueError("action_low and action_high must be 1-D arrays of one shape")
+        if not isinstance(actor, Actor):
+            raise TypeError(f"actor must be an SB3 SAC Actor, got {type(actor).__name__}")
+        in_dim = actor.observation_space.shape[0]
+        if in_dim != self.obs_dim + self.n_skills:
+            raise ValueError(
+                f"actor input has {in_dim} entries, expected obs_dim + n_skills = "
+                f"{self.obs_dim + self.n_skills}"
+            )
+        self.actor = actor.eval()
+        self.discriminator = discriminator.eval() if discriminator is not None else None
+        self.metadata: dict[str, Any] = jsonable(dict(metadata or {}))
+        self.path: Path | None = None
+        """Directory this set was saved to or loaded from, if any."""
+        self.rng = np.random.default_rng(seed)
+        """Generator of :meth:`act` when none is passed."""
+
+    # ------------------------------------------------------------------ acting
+    @property
+    def action_dim(self) -> int:
+        return int(self.action_low.shape[0])
+
+    def _inputs(self, obs_binned: np.ndarray, skills: np.ndarray) -> torch.Tensor:
+        obs = np.asarray(obs_binned, dtype=np.float32)
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(f"observations must have shape (n, {self.obs_dim}), got {obs.shape}")
+        skills = np.asarray(skills)
+        if skills.shape != (obs.shape[0],) or not np.issubdtype(skills.dtype, np.integer):
+            raise ValueError(
+                f"skills must be {obs.shape[0]} integers, got {skills!r} (shape {skills.shape})"
+            )
+        if skills.size and (skills.min() < 0 or skills.max() >= self.n_skills):
+            raise ValueError(f"skills must be in 0..{self.n_skills - 1}, got {skills!r}")
+        one_hot = np.zeros((obs.shape[0], self.n_skills), dtype=np.float32)
+        one_hot[np.arange(obs.shape[0]), skills] = 1.0
+        return torch.from_numpy(np.concatenate([obs, one_hot], axis=1))
+
+    @torch.no_grad()
+    def act_batch(
+        self,
+        obs_binned: np.ndarray,
+        skills: np.ndarray,
+        deterministic: bool = False,
+        rng: np.random.Generator | None = None,
+    ) -> np.ndarray:
+        """Actions of ``skills[i]`` at ``obs_binned[i]``.
+
+        Parameters
+        ----------
+        obs_binned
+            ``(n, obs_dim)`` binned observations (from :meth:`wrap_env`'s env).
+        skills
+            ``(n,)`` skill indices in ``0 .. n_skills - 1``.
+        deterministic
+            ``True``: the squashed mean tanh(mu), as SB3's ``predict(deterministic=True)``;
+            ``False``: a sample tanh(mu + sigma eps), eps ~ N(0, I) drawn from ``rng``.
+        rng
+            Generator of eps; ``None`` uses :attr:`rng`.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(n, action_dim)`` float32 actions in ``[action_low, action_high]``.
+        """
+        inputs = self._inputs(obs_binned, skills)
+        mean, log_std, _ = self.actor.get_action_dist_params(inputs)
+        if deterministic:
+            squashed = torch.tanh(mean)
+        else:
+            generator = rng if rng is not None else self.rng
+            eps = torch.from_numpy(generator.standard_normal(mean.shape).astype(np.float32))
+            squashed = torch.tanh(mean + log_std.exp() * eps)
+        scaled = squashed.numpy()
+        # SB3's BasePolicy.unscale_action, so deterministic actions equal model.predict's.
+        low, high = self.action_low, self.action_high
+        return np.clip(low + (0.5 * (scaled + 1.0) * (high - low)), low, high)
+
+    def act(
+        self,
+        obs_binned: np.ndarray,
+        skill: int,
+        deterministic: bool = False,
+        rng: np.random.Generator | None = None,
+    ) -> np.ndarray:
+        """Action ``(action_dim,)`` of skill ``skill`` at one binned observation ``(obs_dim,)``.
+
+        Sampled by default (the paper samples while a skill runs); see :meth:`act_batch`.
+        """
+        obs = np.asarray(obs_binned, dtype=np.float32)
+        if obs.shape != (self.obs_dim,):
+            raise ValueError(f"observation must have shape ({self.obs_dim},), got {obs.shape}")
+        return self.act_batch(obs[None], np.array([skill]), deterministic, rng)[0]
+
+    @torch.no_grad()
+    def skill_probabilities(self, obs_binned: np.ndarray) -> np.ndarray:
+        """q_phi(z | s) of the saved discriminator: ``(n, n_skills)`` for ``(n, obs_dim)`` states."""
+        if self.discriminator is None:
+            raise ValueError("this skill set has no discriminator")
+        obs = np.asarray(obs_binned, dtype=np.float32)
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(f"observations must have shape (n, {self.obs_dim}), got {obs.shape}")
+        return torch.softmax(self.discriminator(torch.from_numpy(obs)), dim=1).numpy()
+
+    def wrap_env(self, env: gym.Env) -> sumo_merge.BinnedObservation:
+        """``BinnedObservation(env, n_bins)`` after checking the env's spaces fit the skills.
+
+        ``env`` is an unbinned SumoMergeEnv (or a wrapper of one that keeps its spaces).
+        """
+        obs_space, action_space = env.observation_space, env.action_space
+        if obs_space.shape != (self.obs_dim,):
+            raise ValueError(
+                f"env observations have shape {obs_space.shape}, the skills expect ({self.obs_dim},)"
+            )
+        if not (
+            isinstance(action_space, gym.spaces.Box)
+            and np.allclose(action_space.low, self.action_low)
+            and np.allclose(action_space.high, self.action_high)
+        ):
+            raise ValueError(
+                f"env action space {action_space} differs from the skills' box "
+                f"[{self.action_low}, {self.action_high}]"
+            )
+        return sumo_merge.BinnedObservation(env, self.n_bins)
+
+    # ------------------------------------------------------------------ persistence
+    @staticmethod
+    def _network_metadata(net_arch: list[int], file: str) -> dict[str, Any]:
+        return {
+            "net_arch": list(net_arch),
+            "activation": LeakyReLU001.__name__,
+            "leaky_relu_slope": LEAKY_RELU_SLOPE,
+            "weights_file": file,
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the set into directory ``path`` (created if needed); see the module docstring.
+
+        Returns
+        -------
+        pathlib.Path
+            ``path``.
+        """
+        folder = Path(path)
+        folder.mkdir(parents=True, exist_ok=True)
+        actor_meta = self._network_metadata(self.actor.net_arch, ACTOR_FILE)
+        actor_meta["class"] = ACTOR_CLASS
+        atomic_write(folder / ACTOR_FILE, lambda tmp: torch.save(self.actor.state_dict(), tmp))
+        disc_meta = None
+        if self.discriminator is not None:
+            disc = self.discriminator
+            disc_meta = self._network_metadata(list(disc.net_arch), DISCRIMINATOR_FILE)
+            disc_meta["class"] = f"{type(disc).__module__}.{type(disc).__qualname__}"
+            atomic_write(
+                folder / DISCRIMINATOR_FILE, lambda tmp: torch.save(disc.state_dict(), tmp)
+            )
+        else:
+            (folder / DISCRIMINATOR_FILE).unlink(missing_ok=True)
+        doc = {
+            "format": SKILL_SET_FORMAT,
+            "format_version": SKILL_SET_FORMAT_VERSION,
+            "n_skills": self.n_skills,
+            "n_bins": self.n_bins,
+            "obs_dim": self.obs_dim,
+            "action_low": self.action_low.tolist(),
+            "action_high": self.action_high.tolist(),
+            "actor": actor_meta,
+            "discriminator": disc_meta,
+            **{k: v for k, v in self.metadata.items() if k not in ("versions",)},
+            "versions": _versions(),
+        }
+        text = json.dumps(jsonable(doc), indent=2, allow_nan=False) + "\n"
+        atomic_write(folder / METADATA_FILE, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+        self.path = folder
+        return folder
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], seed: int | None = None) -> SkillSet:
+        """Rebuild a saved set: the actor from the metadata, weights with ``weights_only=True``.
+
+        Nothing is unpickled: the network classes are fixed (SB3's SAC ``Actor``, this project's
+        :class:`agents.diayn.Discriminator`) and the activation is looked up by name.
+
+        Raises
+        ------
+        FileNotFoundError
+            If ``path`` has no ``skill_set.json`` or a weights file is missing.
+        ValueError
+            If the metadata is not a skill set of this format version or the weights do not fit.
+        """
+        folder = Path(path)
+        meta_path = folder / METADATA_FILE
+        if not meta_path.is_file():
+            raise FileNotFoundError(f"no skill set in {folder}: {METADATA_FILE} is missing")
+        try:
+            doc = json.loads(meta_path.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{meta_path}: not valid JSON ({exc})") from exc
+        if doc.get("format") != SKILL_SET_FORMAT:
+            raise ValueError(f"{meta_path}: not a {SKILL_SET_FORMAT} file")
+        if doc.get("format_version") != SKILL_SET_FORMAT_VERSION:
+            raise ValueError(
+                f"{meta_path}: format_version {doc.get('format_version')!r}, this code reads "
+                f"{SKILL_SET_FORMAT_VERSION}"
+            )
+        try:
+            n_skills, n_bins, obs_dim = doc["n_skills"], doc["n_bins"], doc["obs_dim"]
+            low, high = np.array(doc["action_low"]), np.array(doc["action_high"])
+            actor_meta = doc["actor"]
+            actor = build_actor(
+                obs_dim, n_skills, low, high, actor_meta["net_arch"], actor_meta["activation"]
+            )
+            actor_file = folder / actor_meta["weights_file"]
+            disc_meta = doc.get("discriminator")
+        except KeyError as exc:
+            raise ValueError(f"{meta_path}: missing key {exc}") from exc
+        actor.load_state_dict(_load_weights(actor_file))
+        discriminator = None
+        if disc_meta is not None:
+            from .diayn import Discriminator  # agents.diayn imports this module
+
+            _activation(disc_meta["activation"])
+            discriminator = Discriminator(obs_dim, n_skills, tuple(disc_meta["net_arch"]))
+            discriminator.load_state_dict(_load_weights(folder / disc_meta["weights_file"]))
+        extra = {
+            k: v
+            for k, v in doc.items()
+            if k
+            not in {
+                "format",
+                "format_version",
+                "n_skills",
+                "n_bins",
+                "obs_dim",
+                "action_low",
+                "action_high",
+                "actor",
+                "discriminator",
+            }
+        }
+        skill_set = cls(
+            actor,
+            n_skills=n_skills,
+            n_bins=n_bins,
+            obs_dim=obs_dim,
+            action_low=low,
+            action_high=high,
+            discriminator=discriminator,
+            metadata=extra,
+            seed=seed,
+        )
+        skill_set.path = folder
+        return skill_set
+
+
+def _load_weights(path: Path) -> dict[str, torch.Tensor]:
+    if not path.is_file():
+        raise FileNotFoundError(f"skill-set weights file missing: {path}")
+    return torch.load(path, map_location="cpu", weights_only=True)

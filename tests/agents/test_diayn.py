@@ -1,0 +1,301 @@
+"""DIAYN on SB3's SAC: pseudo-reward hook, discriminator, training run and diagnostics."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from stable_baselines3.common.logger import configure
+
+from agents.diayn import (
+    DIAYN,
+    SKILL_SET_DIR,
+    SKILLS_SUMMARY_CSV,
+    SUMMARY_COLUMNS,
+    TRAINING_LOG_COLUMNS,
+    TRAINING_LOG_CSV,
+    DiaynConfig,
+    DiaynReplayBuffer,
+    Discriminator,
+    build_diayn,
+    make_skill_env,
+    skill_diagnostics,
+    skill_set_from_model,
+    train_skills,
+)
+from agents.networks import LEAKY_RELU_SLOPE
+from agents.skills import SkillSet
+from sumo_merge import ScenarioConfig
+
+N_SKILLS = 10
+OBS_DIM = 12
+BATCH = 64
+N_TRANSITIONS = 300
+HUGE_ENV_REWARD = 1e6
+"""Stored env reward that would blow SAC's critic loss up to ~1e12 if it were used."""
+SANE_CRITIC_LOSS = 1e4
+TINY = DiaynConfig(learning_starts_steps=100, batch_size=BATCH)
+"""Small enough for tests: training starts after 100 env steps."""
+
+
+@pytest.fixture
+def model():
+    env = make_skill_env(TINY, ScenarioConfig())
+    try:
+        diayn = build_diayn(TINY, env)
+        diayn.set_logger(configure(None, []))
+        yield diayn
+    finally:
+        env.close()
+
+
+def _batch(n: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Observations [state, one-hot(z)] of n random states and skills, plus states and skills."""
+    gen = torch.Generator().manual_seed(seed)
+    states = torch.rand(n, OBS_DIM, generator=gen)
+    skills = torch.randint(0, N_SKILLS, (n,), generator=gen)
+    one_hot = torch.nn.functional.one_hot(skills, N_SKILLS).float()
+    return torch.cat([states, one_hot], dim=1), states, skills
+
+
+def _by_hand(discriminator: torch.nn.Module, states, skills) -> torch.Tensor:
+    with torch.no_grad():
+        log_q = torch.log_softmax(discriminator(states), dim=1)
+    return log_q[torch.arange(len(skills)), skills] - math.log(1.0 / N_SKILLS)
+
+
+def _fill(model: DIAYN, n: int, reward: float) -> None:
+    obs, _, _ = _batch(n + 1, seed=1)
+    obs = obs.numpy()
+    action = np.zeros((1, 2), np.float32)
+    for i in range(n):
+        done = np.array([i % 50 == 49])
+        model.replay_buffer.add(
+            obs[i : i + 1], obs[i + 1 : i + 2], action, np.array([reward]), done, [{}]
+        )
+
+
+# ----------------------------------------------------------------------------------- config
+def test_config_defaults_follow_the_paper_and_the_authors_code():
+    c = DiaynConfig()
+    assert (c.n_skills, c.n_bins, c.episodes, c.buffer_size) == (10, 10, 10_000, 10_000)
+    assert (c.learning_rate, c.batch_size, c.gamma, c.ent_coef, c.tau) == (
+        5e-4,
+        256,
+        0.98,
+        0.1,
+        0.005,
+    )
+    assert (c.train_freq_steps, c.gradient_steps, c.randomise) == (16, 4, True)
+    assert c.discriminator_learning_rate == c.learning_rate
+    assert DiaynConfig(discriminator_lr=1e-3).discriminator_learning_rate == 1e-3
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("n_skills", 1),
+        ("episodes", 0),
+        ("gamma", 1.5),
+        ("tau", 0.0),
+        ("learning_rate", float("nan")),
+        ("discriminator_lr", -1.0),
+        ("batch_size", 2.5),
+        ("randomise", 1),
+        ("accel_noise_std_mps2", -0.1),
+        ("torch_threads", 0),
+    ],
+)
+def test_config_rejects_bad_values_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=f"DiaynConfig.{field} "):
+        DiaynConfig(**{field: value})
+
+
+# ---------------------------------------------------------------------------- discriminator
+def test_discriminator_architecture_and_init():
+    disc = Discriminator(OBS_DIM, N_SKILLS)
+    linears = [m for m in disc.modules() if isinstance(m, torch.nn.Linear)]
+    assert [(m.in_features, m.out_features) for m in linears] == [(12, 64), (64, 64), (64, 10)]
+    slopes = [m.negative_slope for m in disc.modules() if isinstance(m, torch.nn.LeakyReLU)]
+    assert slopes == [LEAKY_RELU_SLOPE] * 2
+    assert all(torch.count_nonzero(m.bias) == 0 for m in linears)
+    assert disc(torch.zeros(3, OBS_DIM)).shape == (3, N_SKILLS)
+
+
+def test_model_uses_the_diayn_buffer_and_sac_settings(model):
+    assert isinstance(model.replay_buffer, DiaynReplayBuffer)
+    assert model.replay_buffer.relabel == model.relabel
+    assert model.obs_dim == OBS_DIM and model.n_skills == N_SKILLS
+    assert float(model.ent_coef_tensor) == pytest.approx(TINY.ent_coef)
+    assert model.ent_coef_optimizer is None
+    assert (model.train_freq.frequency, model.gradient_steps) == (16, 4)
+
+
+# ----------------------------------------------------------------------------- pseudo-reward
+def test_pseudo_reward_is_log_q_minus_log_p_from_the_current_discriminator(model):
+    obs, states, skills = _batch(BATCH)
+    reward = model.pseudo_reward(obs)
+    assert reward.shape == (BATCH,)
+    assert torch.allclose(reward, _by_hand(model.discriminator, states, skills), atol=1e-6)
+
+    model.discriminator_step(obs)  # one cross-entropy update moves q_phi
+    updated = model.pseudo_reward(obs)
+    assert not torch.allclose(updated, reward)
+    assert torch.allclose(updated, _by_hand(model.discriminator, states, skills), atol=1e-6)
+
+    with torch.no_grad():  # a manual edit: the last layer now favours skill 0 everywhere
+        last = model.discriminator.net[-1]
+        last.weight.zero_()
+        last.bias.copy_(torch.arange(N_SKILLS, 0, -1, dtype=torch.float32))
+    edited = model.pseudo_reward(obs)
+    expected = torch.log_softmax(last.bias, 0)[skills] + math.log(N_SKILLS)
+    assert torch.allclose(edited, expected, atol=1e-6)
+
+
+def test_discriminator_learns_to_recognise_skills(model):
+    obs, _, _ = _batch(BATCH)
+    before = model.discriminator_accuracy(obs)
+    losses = [model.discriminator_step(obs)[0] for _ in range(200)]
+    assert losses[-1] < losses[0]
+    assert model.discriminator_accuracy(obs) > max(before, 0.5)
+
+
+def test_sac_trains_on_pseudo_rewards_not_on_stored_env_rewards(model):
+    _fill(model, N_TRANSITIONS, HUGE_ENV_REWARD)
+    assert np.all(model.replay_buffer.rewards[:N_TRANSITIONS] == HUGE_ENV_REWARD)
+    seen: list[tuple[dict, object]] = []
+    original = model.replay_buffer.relabel
+
+    def spy(samples):
+        before = copy.deepcopy(model.discriminator.state_dict())
+        out = original(samples)
+        seen.append((before, out))
+        return out
+
+    model.replay_buffer.relabel = spy
+    gradient_steps = 3
+    model.train(gradient_steps=gradient_steps, batch_size=BATCH)
+
+    assert len(seen) == gradient_steps  # one relabelled batch per SAC gradient step
+    disc = Discriminator(OBS_DIM, N_SKILLS)
+    for before, samples in seen:
+        disc.load_state_dict(before)
+        states = samples.next_observations[:, :OBS_DIM]
+        skills = samples.next_observations[:, OBS_DIM:].argmax(dim=1)
+        expected = _by_hand(disc, states, skills).reshape(-1, 1)
+        assert torch.allclose(samples.rewards, expected, atol=1e-6)
+        assert samples.rewards.abs().max() < math.log(N_SKILLS) + 50
+    # The discriminator was updated between the gradient steps ...
+    first, second = seen[0][0], seen[1][0]
+    assert any(not torch.equal(first[k], second[k]) for k in first)
+    # ... and SAC's critic loss is that of rewards of order 1, not 1e6.
+    assert model.logger.name_to_value["train/critic_loss"] < SANE_CRITIC_LOSS
+    assert 0 <= model.logger.name_to_value["train/discriminator_accuracy"] <= 1
+
+    # Control: with the hook removed the same update sees the env rewards.
+    model.replay_buffer.relabel = None
+    model.train(gradient_steps=1, batch_size=BATCH)
+    assert model.logger.name_to_value["train/critic_loss"] > HUGE_ENV_REWARD
+
+
+def test_sampling_outside_train_relabels_without_training_the_discriminator(model):
+    _fill(model, N_TRANSITIONS, HUGE_ENV_REWARD)
+    state = copy.deepcopy(model.discriminator.state_dict())
+    samples = model.replay_buffer.sample(BATCH)
+    assert torch.allclose(samples.rewards[:, 0], model.pseudo_reward(samples.next_observations))
+    for name, value in model.discriminator.state_dict().items():
+        assert torch.equal(value, state[name])
+
+
+def test_skill_set_acts_like_the_model_and_sb3_save_keeps_the_discriminator(model, tmp_path):
+    skills = skill_set_from_model(model, TINY, ScenarioConfig())
+    obs, states, z = _batch(BATCH)
+    expected, _ = model.predict(obs.numpy(), deterministic=True)
+    got = skills.act_batch(states.numpy(), z.numpy(), deterministic=True)
+    assert np.array_equal(got, expected)
+
+    model.save(tmp_path / "diayn.zip")
+    restored = DIAYN.load(tmp_path / "diayn.zip", device="cpu")
+    assert restored.n_skills == N_SKILLS
+    for name, value in model.discriminator.state_dict().items():
+        assert torch.equal(value, restored.discriminator.state_dict()[name])
+    assert restored.replay_buffer.relabel == restored.relabel
+
+
+# ------------------------------------------------------------------------- end-to-end (SUMO)
+def test_tiny_training_run_writes_a_loadable_skill_set_and_diagnostics(tmp_path):
+    scenario = ScenarioConfig()
+    steps = 600
+    skills = train_skills(TINY, scenario, tmp_path, total_steps=steps)
+
+    log = pd.read_csv(tmp_path / TRAINING_LOG_CSV)
+    assert list(log.columns) == list(TRAINING_LOG_COLUMNS)
+    assert len(log) >= 1 and log["steps"].sum() <= steps
+    assert log["skill"].between(0, N_SKILLS - 1).all()
+    assert log["discriminator_loss"].notna().any()  # training started after 100 steps
+    assert skills.metadata["training"]["env_steps"] >= steps
+    assert skills.metadata["training"]["gradient_steps"] > 0
+
+    loaded = SkillSet.load(tmp_path / SKILL_SET_DIR)
+    assert loaded.metadata["diayn_config"]["learning_starts_steps"] == TINY.learning_starts_steps
+    assert loaded.metadata["scenario"]["traffic"] == scenario.traffic
+    _, states, z = _batch(BATCH)
+    assert np.array_equal(
+        skills.act_batch(states.numpy(), z.numpy(), deterministic=True),
+        loaded.act_batch(states.numpy(), z.numpy(), deterministic=True),
+    )
+    assert np.array_equal(
+        skills.skill_probabilities(states.numpy()), loaded.skill_probabilities(states.numpy())
+    )
+
+    diag_dir = tmp_path / "diagnostics"
+    summary = skill_diagnostics(loaded, scenario, diag_dir, episodes_per_skill=1, skills=[0, 1])
+    assert list(summary.columns) == list(SUMMARY_COLUMNS)
+    assert summary["skill"].tolist() == [0, 1]
+    on_disk = pd.read_csv(diag_dir / SKILLS_SUMMARY_CSV)
+    assert on_disk["skill"].tolist() == [0, 1]
+    for column in ("merge_rate", "collision_rate", "finish_rate", "discriminator_accuracy"):
+        assert summary[column].between(0, 1).all(), column
+    assert (summary["mean_speed_mps"] > 0).all()
+    for z_ in (0, 1):
+        png = diag_dir / f"skill_{z_:02d}_time_space.png"
+        assert png.stat().st_size > 0
+    assert (diag_dir / "skills.fcd.xml").stat().st_size > 0
+
+
+def test_episode_budget_stops_after_that_many_episodes(tmp_path):
+    skills = train_skills(TINY, ScenarioConfig(), tmp_path, episodes=2)
+    log = pd.read_csv(tmp_path / TRAINING_LOG_CSV)
+    assert log["episode"].tolist() == [0, 1]
+    assert skills.metadata["training"]["episodes"] == 2
+    assert skills.metadata["training"]["env_steps"] == log["steps"].sum()
+
+
+def test_training_is_reproducible_from_the_seed(tmp_path):
+    logs, actions = [], []
+    _, states, z = _batch(BATCH)
+    for run in ("a", "b"):
+        skills = train_skills(TINY, ScenarioConfig(), tmp_path / run, episodes=2)
+        logs.append(pd.read_csv(tmp_path / run / TRAINING_LOG_CSV).drop(columns="wall_time_s"))
+        actions.append(skills.act_batch(states.numpy(), z.numpy(), deterministic=True))
+    pd.testing.assert_frame_equal(logs[0], logs[1])
+    assert np.array_equal(actions[0], actions[1])
+
+
+def test_train_skills_with_two_sumo_workers(tmp_path):
+    """n_envs > 1 collects in SubprocVecEnv workers; the log has episodes of both."""
+    cfg = dataclasses.replace(TINY, n_envs=2, train_freq_steps=16)
+    skill_set = train_skills(cfg, ScenarioConfig(), tmp_path, total_steps=2000)
+    log = pd.read_csv(tmp_path / "training_log.csv")
+    assert len(log) >= 2 and log["total_steps"].max() <= 2000
+    assert skill_set.metadata["diayn_config"]["n_envs"] == 2
+
+
+def test_train_freq_must_be_a_multiple_of_the_workers():
+    with pytest.raises(ValueError, match="train_freq_steps"):
+        DiaynConfig(n_envs=3, train_freq_steps=16)

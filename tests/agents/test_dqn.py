@@ -1,0 +1,285 @@
+"""The flat DQN: the paper's network and settings, epsilon and learning start by steps and by
+training time, save/load, and a killed run resumed (real SB3, real libsumo)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from stable_baselines3 import DQN
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.logger import configure
+
+from agents.budget import (
+    EPISODE_COLUMNS,
+    TimeBudgetCallback,
+    TrainingClock,
+    TrainingCounters,
+    TrainingTracker,
+    evaluate,
+    train_dqn,
+)
+from agents.config import DqnConfig, HrlConfig
+from agents.dqn import LEARNING_NOT_STARTED, BudgetDQN, GreedyQPolicy, make_dqn, make_flat_env
+from sumo_merge import ScenarioConfig
+
+
+class FakeTime:
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+class Record(BaseCallback):
+    """At each step: (num_timesteps, clock seconds, epsilon, gradient updates so far).
+
+    SB3 updates epsilon after the callbacks of a step, so the epsilon seen at step n is the one
+    computed after step n - 1, from the clock reading of that moment, which is what ``seconds``
+    holds when this callback runs before the one advancing the fake time.
+    """
+
+    def __init__(self, clock: TrainingClock | None = None) -> None:
+        super().__init__()
+        self.clock = clock
+        self.rows: list[tuple[int, float, float, int]] = []
+
+    def _on_step(self) -> bool:
+        seconds = self.clock.elapsed_s if self.clock is not None else math.nan
+        m = self.model
+        self.rows.append((m.num_timesteps, seconds, m.exploration_rate, m._n_updates))
+        return True
+
+
+class Advance(BaseCallback):
+    def __init__(self, fake: FakeTime, seconds: float) -> None:
+        super().__init__()
+        self.fake, self.seconds = fake, seconds
+
+    def _on_step(self) -> bool:
+        self.fake.now += self.seconds
+        return True
+
+
+def linear_eps(fraction_used: float) -> float:
+    """The paper's schedule: 1 -> 0.05 linearly over the first 35 % of the budget."""
+    return 0.05 if fraction_used > 0.35 else 1.0 + fraction_used * (0.05 - 1.0) / 0.35
+
+
+@pytest.fixture
+def flat_env():
+    env = make_flat_env(ScenarioConfig())
+    yield env
+    env.close()
+
+
+def test_config_validation_names_the_field():
+    with pytest.raises(ValueError, match="budget_s"):
+        DqnConfig(budget_s=10.0, budget_steps=100)
+    with pytest.raises(ValueError, match="learning_rate"):
+        DqnConfig(learning_rate=-1e-3)
+    with pytest.raises(ValueError, match="exploration_fraction"):
+        DqnConfig(exploration_fraction=0.0)
+    with pytest.raises(ValueError, match="learning_starts_fraction"):
+        DqnConfig(learning_starts_fraction=1.0)
+    with pytest.raises(ValueError, match="action_variant"):
+        DqnConfig(action_variant="other")
+    with pytest.raises(ValueError, match="unknown field"):
+        DqnConfig.from_dict({"gama": 0.9})
+    config = HrlConfig(skill_set="skills", budget_s=None, budget_steps=1000)
+    assert HrlConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
+    with pytest.raises(ValueError, match="steps_per_skill"):
+        HrlConfig(skill_set="skills", steps_per_skill=0)
+
+
+def test_q_network_is_the_papers(flat_env):
+    model = make_dqn(flat_env, DqnConfig(seed=3))
+    layers = list(model.q_net.q_net)
+    linears = [m for m in layers if isinstance(m, torch.nn.Linear)]
+    assert [(m.in_features, m.out_features) for m in linears] == [
+        (12, 64),
+        (64, 64),
+        (64, 64),
+        (64, 6),
+    ]
+    activations = [m for m in layers if not isinstance(m, torch.nn.Linear)]
+    assert len(activations) == 3
+    assert all(isinstance(m, torch.nn.LeakyReLU) and m.negative_slope == 0.01 for m in activations)
+    for m in linears:  # Xavier normal, gain 1: std = sqrt(2 / (fan_in + fan_out)); zero biases
+        w = m.weight.detach().numpy()
+        expected = math.sqrt(2.0 / (m.in_features + m.out_features))
+        assert abs(w.std() / expected - 1.0) < 0.12
+        assert abs(w.mean()) < 0.1 * expected
+        assert not m.bias.detach().numpy().any()
+    for online, target in zip(
+        model.q_net.state_dict().values(), model.q_net_target.state_dict().values(), strict=True
+    ):
+        assert torch.equal(online, target)
+
+
+def test_hyperparameters_are_the_papers(flat_env):
+    model = make_dqn(flat_env, DqnConfig(budget_s=None, budget_steps=20_000))
+    assert isinstance(model, DQN)
+    assert model.learning_rate == 0.9e-3
+    assert model.policy.optimizer.param_groups[0]["lr"] == 0.9e-3
+    assert model.batch_size == 512
+    assert model.buffer_size == 1_000_000 and model.replay_buffer.buffer_size == 1_000_000
+    assert model.gamma == 0.98
+    assert model.tau == 1.0
+    assert model.target_update_interval == 256
+    assert (model.train_freq.frequency, model.train_freq.unit.value) == (16, "step")
+    assert model.gradient_steps == 8
+    assert model.exploration_initial_eps == 1.0 and model.exploration_final_eps == 0.05
+    assert model.exploration_fraction == 0.35
+    assert model.learning_starts == 2_000
+    assert model.seed == 0 and model.device.type == "cpu"
+    timed = make_dqn(flat_env, DqnConfig())
+    assert timed.time_budget_s == 200.0 and timed.learning_starts == LEARNING_NOT_STARTED
+
+
+def test_epsilon_and_learning_start_over_a_step_budget(flat_env):
+    model = make_dqn(flat_env, DqnConfig(budget_s=None, budget_steps=400, buffer_size=10_000))
+    model.set_logger(configure(None, []))  # SB3's _on_step logs epsilon
+    for steps_done, expected in ((0, 1.0), (70, 0.525), (140, 0.05), (300, 0.05)):
+        model._update_current_progress_remaining(steps_done, 400)
+        model._on_step()
+        assert model.exploration_rate == pytest.approx(expected)
+    model = make_dqn(flat_env, DqnConfig(budget_s=None, budget_steps=400, buffer_size=10_000))
+    record = Record()
+    model.learn(400, callback=record)
+    eps = {n - 1: e for n, _, e, _ in record.rows}  # epsilon after n - 1 steps
+    assert eps[70] == pytest.approx(0.525)  # 17.5 % of the budget
+    for k in range(1, 400):
+        assert eps[k] == pytest.approx(linear_eps(k / 400))
+    assert all(eps[k] == pytest.approx(0.05) for k in range(140, 400))
+    assert model.learning_starts == 40
+    first_update = min(n for n, _, _, updates in record.rows if updates > 0)
+    assert 40 < first_update <= 40 + 16 + 1  # SB3 trains after the first rollout past the start
+
+
+def test_epsilon_and_learning_start_follow_training_time(flat_env):
+    fake = FakeTime()
+    clock = TrainingClock(time_fn=fake)
+    model = make_dqn(flat_env, DqnConfig(budget_s=10.0, buffer_size=10_000), clock=clock)
+    model.set_logger(configure(None, []))
+    model._update_current_progress_remaining(0, 1)  # before any training time: epsilon 1
+    model._on_step()
+    assert model.exploration_rate == 1.0
+    record = Record(clock)
+    callbacks = [
+        TrainingTracker(clock, TrainingCounters()),
+        record,
+        Advance(fake, 0.125),
+        TimeBudgetCallback(clock, 10.0),
+    ]
+    model.learn(10**9, callback=CallbackList(callbacks))
+    assert model.num_timesteps == 80  # 10 s of training time at 0.125 s per step
+    by_time = {seconds: e for n, seconds, e, _ in record.rows if n > 1}
+    assert by_time[1.75] == pytest.approx(0.525)  # 17.5 % of the budget's seconds
+    for seconds, e in by_time.items():
+        assert e == pytest.approx(linear_eps(seconds / 10.0))
+    assert by_time[3.5] == pytest.approx(0.05) and by_time[9.875] == pytest.approx(0.05)
+    # Learning starts at the first step with 1 s (10 %) of training time: step 8.
+    assert model.learning_starts == 8
+    assert all(updates == 0 for n, _, _, updates in record.rows if n <= 8)
+    assert model._n_updates > 0
+
+
+def test_save_load_gives_the_same_greedy_actions(flat_env, tmp_path):
+    model = make_dqn(flat_env, DqnConfig(budget_s=None, budget_steps=256, buffer_size=10_000))
+    model.learn(256)
+    model.save(tmp_path / "model.zip")
+    loaded = BudgetDQN.load(tmp_path / "model.zip", device="cpu")
+    space = flat_env.observation_space
+    space.seed(7)
+    observations = np.stack([space.sample() for _ in range(50)])
+    before, _ = model.predict(observations, deterministic=True)
+    after, _ = loaded.predict(observations, deterministic=True)
+    assert np.array_equal(before, after)
+    greedy = GreedyQPolicy.from_model(loaded)
+    assert [greedy(o) for o in observations] == before.tolist()
+    assert len(set(before.tolist())) >= 1
+
+
+CHILD = textwrap.dedent(
+    """
+    import sys
+    from agents.budget import train_dqn
+    from agents.config import DqnConfig
+    from sumo_merge import ScenarioConfig
+
+    config = DqnConfig(budget_s=None, budget_steps=3000, buffer_size=20_000,
+                       checkpoint_every_s=0.3, eval_every_s=0.1, eval_episodes=1)
+    train_dqn(config, ScenarioConfig(), sys.argv[1])
+    """
+)
+
+
+def test_killed_run_resumes_its_step_count_and_rows(tmp_path):
+    out = tmp_path / "run"
+    config = DqnConfig(
+        budget_s=None,
+        budget_steps=3000,
+        buffer_size=20_000,
+        checkpoint_every_s=0.3,
+        eval_every_s=0.1,
+        eval_episodes=1,
+    )
+    child = subprocess.Popen([sys.executable, "-c", CHILD, str(out)], stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 40
+        while not (out / "checkpoint.json").is_file():
+            assert child.poll() is None, "the training process ended before its first checkpoint"
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        child.send_signal(signal.SIGKILL)
+    finally:
+        child.kill()
+        child.wait()
+    state = json.loads((out / "checkpoint.json").read_text())
+    assert not state["run"]["complete"]
+    at_checkpoint = state["num_timesteps"]
+    assert 0 < at_checkpoint < 3000
+    old_rows = pd.read_csv(out / "eval.csv")
+    assert len(old_rows) >= state["run"]["eval_rows"] >= 1
+    with pytest.raises(FileExistsError, match="resume=True"):
+        train_dqn(config, ScenarioConfig(), out)
+    with pytest.raises(ValueError, match="gamma"):
+        train_dqn(DqnConfig(**{**config.to_dict(), "gamma": 0.9}), ScenarioConfig(), out, True)
+
+    model_path = train_dqn(config, ScenarioConfig(), out, resume=True)
+
+    final = json.loads((out / "checkpoint.json").read_text())
+    assert final["run"]["complete"] and final["run"]["session"] == 1
+    assert final["num_timesteps"] == 3000  # continued from the checkpoint, not restarted
+    assert BudgetDQN.load(model_path, device="cpu").num_timesteps == 3000
+    rows = pd.read_csv(out / "eval.csv")
+    kept = state["run"]["eval_rows"]
+    pd.testing.assert_frame_equal(rows.iloc[:kept], old_rows.iloc[:kept])
+    new = rows.iloc[kept:]
+    assert len(new) > 0
+    assert (new["agent_steps"] >= at_checkpoint).all()
+    assert new["training_time_s"].min() >= state["clock"]["training_time_s"]
+    assert rows["agent_steps"].is_monotonic_increasing
+    assert rows["training_time_s"].is_monotonic_increasing
+    discarded = len(old_rows) - kept
+    if discarded:
+        assert len(pd.read_csv(out / "eval.discarded.csv")) == discarded
+    assert sorted(p.name for p in out.glob("checkpoint_replay_buffer_*.pkl")) == [
+        "checkpoint_replay_buffer_3000.pkl"
+    ]
+    assert (out / "config.json").is_file() and (out / "tb").is_dir()
+    df = evaluate(model_path, ScenarioConfig(), episodes=2, seed=40, kind="dqn")
+    assert list(df.columns) == list(EPISODE_COLUMNS) and df["seed"].tolist() == [40, 41]
+    assert os.path.getsize(model_path) > 0

@@ -1,0 +1,165 @@
+"""Network shapes, activation and Xavier initialisation of the agents (agents/networks.py)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from stable_baselines3 import DQN, SAC
+
+import sumo_merge
+from agents.networks import (
+    LEAKY_RELU_SLOPE,
+    LeakyReLU001,
+    apply_xavier_init,
+    dqn_policy_kwargs,
+    sac_policy_kwargs,
+    xavier_init_,
+)
+from agents.skills import SkillObservation
+
+N_SKILLS = 10
+OBS_DIM = 12
+ACTION_DIM = 2
+N_DISCRETE_ACTIONS = 6
+STD_REL_TOL = 0.03
+"""Relative tolerance of a sample std over >= 100,000 weights (its sampling error is ~0.2%)."""
+POOLED_STD_REL_TOL = 0.1
+"""Relative tolerance of the pooled normalised std over the ~15,000 weights of small networks."""
+
+
+@pytest.fixture
+def skill_env():
+    env = SkillObservation(sumo_merge.BinnedObservation(sumo_merge.SumoMergeEnv()), N_SKILLS)
+    try:
+        yield env
+    finally:
+        env.close()
+
+
+@pytest.fixture
+def discrete_env():
+    env = sumo_merge.DiscreteActions(sumo_merge.SumoMergeEnv())
+    try:
+        yield env
+    finally:
+        env.close()
+
+
+def _mlp_shape(module: torch.nn.Module) -> list[tuple[int, int] | float]:
+    """(in, out) of each Linear and the slope of each LeakyReLU001, in order."""
+    shape: list[tuple[int, int] | float] = []
+    for layer in module.modules():
+        if isinstance(layer, torch.nn.Linear):
+            shape.append((layer.in_features, layer.out_features))
+        elif isinstance(layer, torch.nn.LeakyReLU):
+            assert isinstance(layer, LeakyReLU001)
+            shape.append(layer.negative_slope)
+        else:
+            assert not isinstance(layer, torch.nn.ReLU | torch.nn.Tanh), layer
+    return shape
+
+
+def _normalised_weights(module: torch.nn.Module) -> torch.Tensor:
+    """Every Linear weight divided by its Xavier normal std sqrt(2 / (fan_in + fan_out))."""
+    parts = [
+        layer.weight.detach().flatten() / math.sqrt(2.0 / (layer.in_features + layer.out_features))
+        for layer in module.modules()
+        if isinstance(layer, torch.nn.Linear)
+    ]
+    return torch.cat(parts)
+
+
+def test_leaky_relu_has_the_papers_slope():
+    assert LEAKY_RELU_SLOPE == 0.01
+    act = LeakyReLU001()
+    assert act.negative_slope == LEAKY_RELU_SLOPE
+    assert torch.allclose(act(torch.tensor([-2.0, 3.0])), torch.tensor([-0.02, 3.0]))
+
+
+def test_policy_kwargs_are_fresh_dicts():
+    assert sac_policy_kwargs() == {
+        "net_arch": {"pi": [64, 64], "qf": [64, 64]},
+        "activation_fn": LeakyReLU001,
+    }
+    assert dqn_policy_kwargs() == {"net_arch": [64, 64, 64], "activation_fn": LeakyReLU001}
+    first = sac_policy_kwargs()
+    first["net_arch"]["pi"].append(1)
+    assert sac_policy_kwargs()["net_arch"]["pi"] == [64, 64]
+
+
+def test_sac_actor_and_critics_have_two_hidden_layers_of_64(skill_env):
+    model = SAC("MlpPolicy", skill_env, policy_kwargs=sac_policy_kwargs(), device="cpu")
+    in_dim = OBS_DIM + N_SKILLS
+    s = LEAKY_RELU_SLOPE
+    assert _mlp_shape(model.actor.latent_pi) == [(in_dim, 64), s, (64, 64), s]
+    assert _mlp_shape(model.actor.mu) == [(64, ACTION_DIM)]
+    assert _mlp_shape(model.actor.log_std) == [(64, ACTION_DIM)]
+    assert len(model.critic.q_networks) == 2
+    for q_net in (*model.critic.q_networks, *model.critic_target.q_networks):
+        assert _mlp_shape(q_net) == [(in_dim + ACTION_DIM, 64), s, (64, 64), s, (64, 1)]
+
+
+def test_dqn_q_net_has_three_hidden_layers_of_64(discrete_env):
+    model = DQN("MlpPolicy", discrete_env, policy_kwargs=dqn_policy_kwargs(), device="cpu")
+    s = LEAKY_RELU_SLOPE
+    expected = [(OBS_DIM, 64), s, (64, 64), s, (64, 64), s, (64, N_DISCRETE_ACTIONS)]
+    assert _mlp_shape(model.q_net) == expected
+    assert _mlp_shape(model.q_net_target) == expected
+
+
+@pytest.mark.parametrize("gain", [1.0, 2.0])
+def test_xavier_init_has_the_xavier_normal_std_and_zero_biases(gain):
+    torch.manual_seed(0)
+    fan_in, fan_out = 1000, 400
+    net = torch.nn.Sequential(torch.nn.Linear(fan_in, fan_out), torch.nn.LeakyReLU())
+    assert xavier_init_(net, gain=gain) is net
+    weight, bias = net[0].weight.detach(), net[0].bias.detach()
+    expected_std = gain * math.sqrt(2.0 / (fan_in + fan_out))
+    assert weight.std().item() == pytest.approx(expected_std, rel=STD_REL_TOL)
+    assert abs(weight.mean().item()) < STD_REL_TOL * expected_std
+    assert torch.count_nonzero(bias).item() == 0
+
+
+def test_xavier_init_rejects_a_bad_gain():
+    with pytest.raises(ValueError, match="gain"):
+        xavier_init_(torch.nn.Linear(2, 2), gain=0.0)
+
+
+def test_apply_xavier_init_on_sac_reinitialises_everything_and_syncs_targets(skill_env):
+    torch.manual_seed(0)
+    model = SAC("MlpPolicy", skill_env, policy_kwargs=sac_policy_kwargs(), device="cpu")
+    params_before = [p.data_ptr() for p in model.actor.parameters()]
+    # SB3's own init (torch's kaiming-uniform default) is far from Xavier normal.
+    assert _normalised_weights(model.actor).std().item() < 1 - POOLED_STD_REL_TOL
+    assert apply_xavier_init(model) is model
+    for net in (model.actor, model.critic):
+        assert _normalised_weights(net).std().item() == pytest.approx(1.0, rel=POOLED_STD_REL_TOL)
+        for layer in net.modules():
+            if isinstance(layer, torch.nn.Linear):
+                assert torch.count_nonzero(layer.bias).item() == 0
+    target = model.critic_target.state_dict()
+    for name, value in model.critic.state_dict().items():
+        assert torch.equal(value, target[name]), name
+    # In place: the optimisers still hold the re-initialised tensors.
+    assert [p.data_ptr() for p in model.actor.parameters()] == params_before
+    held = model.actor.optimizer.param_groups[0]["params"]
+    assert all(a is b for a, b in zip(held, model.actor.parameters(), strict=True))
+
+
+def test_apply_xavier_init_on_dqn_syncs_the_target(discrete_env):
+    torch.manual_seed(0)
+    model = DQN("MlpPolicy", discrete_env, policy_kwargs=dqn_policy_kwargs(), device="cpu")
+    apply_xavier_init(model)
+    assert _normalised_weights(model.q_net).std().item() == pytest.approx(
+        1.0, rel=POOLED_STD_REL_TOL
+    )
+    target = model.q_net_target.state_dict()
+    for name, value in model.q_net.state_dict().items():
+        assert torch.equal(value, target[name]), name
+
+
+def test_apply_xavier_init_rejects_a_non_model():
+    with pytest.raises(TypeError):
+        apply_xavier_init(object())

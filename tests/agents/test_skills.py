@@ -1,0 +1,309 @@
+"""SkillObservation, ActionNoise and SkillSet persistence (agents/skills.py)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import sumo_merge
+from agents.diayn import Discriminator
+from agents.networks import xavier_init_
+from agents.skills import (
+    ActionNoise,
+    SkillObservation,
+    SkillSet,
+    build_actor,
+)
+
+N_SKILLS = 10
+OBS_DIM = 12
+N_BINS = 10
+N_RESETS = 30
+MIN_DISTINCT_SKILLS = 5
+"""Over 30 uniform draws of 10 skills, fewer than 5 distinct values has probability < 1e-9."""
+N_NOISE_DRAWS = 20_000
+ACCEL_STD_MPS2 = 1.0
+LP_HALF_WIDTH = 0.1
+MOMENT_TOL = 0.03
+"""Tolerance of a mean or std over 20,000 draws (sampling errors ~0.007 and ~0.005)."""
+EDGE_TOL = 0.002
+"""How close the extreme of 20,000 uniform draws comes to the interval's edge (p ~ e^-200)."""
+N_ACTIONS = 64
+
+
+class RecordingEnv(gym.Env):
+    """A stand-in with SumoMergeEnv's spaces that records the actions it executes."""
+
+    def __init__(self) -> None:
+        real = sumo_merge.SumoMergeEnv()  # reads the network only; SUMO never starts
+        self.observation_space, self.action_space = real.observation_space, real.action_space
+        real.close()
+        self.executed: list[np.ndarray] = []
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(self.observation_space.shape, np.float32), {}
+
+    def step(self, action):
+        self.executed.append(np.array(action, dtype=np.float64))
+        return np.zeros(self.observation_space.shape, np.float32), 0.0, False, False, {}
+
+
+@pytest.fixture
+def skill_env():
+    env = SkillObservation(sumo_merge.SumoMergeEnv(), N_SKILLS)
+    try:
+        yield env
+    finally:
+        env.close()
+
+
+# ---------------------------------------------------------------------- SkillObservation
+def test_skill_observation_space_appends_a_one_hot(skill_env):
+    base = skill_env.env.observation_space
+    space = skill_env.observation_space
+    assert space.shape == (OBS_DIM + N_SKILLS,)
+    assert space.dtype == np.float32
+    assert np.array_equal(space.low[:OBS_DIM], base.low)
+    assert np.array_equal(space.high[:OBS_DIM], base.high)
+    assert np.all(space.low[OBS_DIM:] == 0) and np.all(space.high[OBS_DIM:] == 1)
+
+
+def test_skill_observation_appends_the_episodes_one_hot_on_reset_and_step(skill_env):
+    obs, info = skill_env.reset(seed=4)
+    z = info["skill"]
+    assert z == skill_env.skill and 0 <= z < N_SKILLS
+    expected = np.zeros(N_SKILLS, np.float32)
+    expected[z] = 1.0
+    assert obs.dtype == np.float32
+    assert np.array_equal(obs[OBS_DIM:], expected)
+    assert obs in skill_env.observation_space
+    for _ in range(5):
+        obs, _, terminated, truncated, info = skill_env.step(np.array([0.0, 0.0], np.float32))
+        assert info["skill"] == z
+        assert np.array_equal(obs[OBS_DIM:], expected)
+        assert not (terminated or truncated)
+    assert obs[:OBS_DIM] in skill_env.env.observation_space
+
+
+def test_skill_is_redrawn_every_episode_and_fixed_by_the_seed(skill_env):
+    seeded = [skill_env.reset(seed=s)[1]["skill"] for s in range(N_RESETS)]
+    assert len(set(seeded)) >= MIN_DISTINCT_SKILLS
+    again = [skill_env.reset(seed=s)[1]["skill"] for s in range(N_RESETS)]
+    assert again == seeded
+    # Unseeded resets continue the stream of the last seed and still vary.
+    skill_env.reset(seed=0)
+    unseeded = [skill_env.reset()[1]["skill"] for _ in range(N_RESETS)]
+    assert len(set(unseeded)) >= MIN_DISTINCT_SKILLS
+    skill_env.reset(seed=0)
+    assert [skill_env.reset()[1]["skill"] for _ in range(N_RESETS)] == unseeded
+
+
+def test_skill_draws_do_not_disturb_the_traffic(skill_env):
+    obs, _ = skill_env.reset(seed=7)
+    plain = skill_env.env
+    assert np.array_equal(obs[:OBS_DIM], plain.reset(seed=7)[0])
+
+
+def test_fixed_skill_runs_one_skill(skill_env):
+    skill_env.fixed_skill = 7
+    skills = {skill_env.reset(seed=s)[1]["skill"] for s in range(10)}
+    assert skills == {7}
+    assert skill_env.skill == 7
+    with pytest.raises(ValueError, match="fixed_skill"):
+        skill_env.fixed_skill = N_SKILLS
+    skill_env.fixed_skill = None
+    assert len({skill_env.reset(seed=s)[1]["skill"] for s in range(N_RESETS)}) > 1
+
+
+def test_skill_observation_rejects_bad_arguments():
+    with pytest.raises(ValueError, match="n_skills"):
+        SkillObservation(RecordingEnv(), 0)
+    with pytest.raises(ValueError, match="fixed_skill"):
+        SkillObservation(RecordingEnv(), 3, fixed_skill=3)
+
+
+# ---------------------------------------------------------------------------- ActionNoise
+def _executed(noise: ActionNoise, action: np.ndarray, n: int) -> np.ndarray:
+    for _ in range(n):
+        noise.step(action)
+    return np.array(noise.unwrapped.executed)
+
+
+def test_action_noise_statistics():
+    noise = ActionNoise(RecordingEnv(), ACCEL_STD_MPS2, LP_HALF_WIDTH)
+    noise.reset(seed=0)
+    action = np.array([0.5, 0.5], np.float32)
+    delta = _executed(noise, action, N_NOISE_DRAWS) - action.astype(np.float64)
+    accel, lane_p = delta[:, 0], delta[:, 1]
+    assert abs(accel.mean()) < MOMENT_TOL
+    assert accel.std() == pytest.approx(ACCEL_STD_MPS2, abs=MOMENT_TOL)
+    float32_tol = 1e-6
+    assert lane_p.min() >= -LP_HALF_WIDTH - float32_tol
+    assert lane_p.max() <= LP_HALF_WIDTH + float32_tol
+    assert lane_p.min() < -LP_HALF_WIDTH + EDGE_TOL and lane_p.max() > LP_HALF_WIDTH - EDGE_TOL
+    assert lane_p.std() == pytest.approx(LP_HALF_WIDTH / math.sqrt(3), rel=MOMENT_TOL)
+    assert abs(lane_p.mean()) < MOMENT_TOL * LP_HALF_WIDTH
+
+
+def test_action_noise_clips_to_the_box():
+    env = RecordingEnv()
+    noise = ActionNoise(env)
+    noise.reset(seed=1)
+    high = env.action_space.high
+    executed = _executed(noise, high.copy(), N_ACTIONS)
+    assert np.all(executed <= high) and np.all(executed >= env.action_space.low)
+    # About half of the draws push past the upper bound and are clipped onto it.
+    assert 0 < np.mean(executed[:, 0] == high[0]) < 1
+    assert 0 < np.mean(executed[:, 1] == high[1]) < 1
+
+
+def test_disabled_action_noise_is_the_identity():
+    noise = ActionNoise(RecordingEnv(), enabled=False)
+    noise.reset(seed=0)
+    action = np.array([1.25, 0.3], np.float32)
+    assert noise.action(action) is action
+    assert np.array_equal(_executed(noise, action, 3), np.tile(action, (3, 1)))
+
+
+def test_action_noise_is_reproducible_from_the_reset_seed():
+    def draws(seed: int) -> np.ndarray:
+        noise = ActionNoise(RecordingEnv())
+        noise.reset(seed=seed)
+        return _executed(noise, np.zeros(2, np.float32), N_ACTIONS)
+
+    assert np.array_equal(draws(3), draws(3))
+    assert not np.array_equal(draws(3), draws(4))
+
+
+def test_action_noise_on_sumo_changes_the_trajectory_reproducibly():
+    def ego_positions(enabled: bool) -> list[float]:
+        env = ActionNoise(sumo_merge.SumoMergeEnv(), enabled=enabled)
+        try:
+            env.reset(seed=5)
+            return [env.step(np.zeros(2, np.float32))[4]["ego_x_m"] for _ in range(20)]
+        finally:
+            env.close()
+
+    noisy = ego_positions(True)
+    assert ego_positions(True) == noisy
+    assert ego_positions(False) != noisy
+
+
+def test_action_noise_rejects_bad_arguments():
+    with pytest.raises(ValueError, match="accel_std_mps2"):
+        ActionNoise(RecordingEnv(), accel_std_mps2=-1.0)
+    with pytest.raises(ValueError, match="lp_half_width"):
+        ActionNoise(RecordingEnv(), lp_half_width=math.inf)
+
+
+# ------------------------------------------------------------------------------- SkillSet
+def _random_skill_set(seed: int = 0) -> SkillSet:
+    torch.manual_seed(seed)
+    space = RecordingEnv().action_space
+    actor = xavier_init_(build_actor(OBS_DIM, N_SKILLS, space.low, space.high, [64, 64]))
+    return SkillSet(
+        actor,
+        n_skills=N_SKILLS,
+        n_bins=N_BINS,
+        obs_dim=OBS_DIM,
+        action_low=space.low,
+        action_high=space.high,
+        discriminator=Discriminator(OBS_DIM, N_SKILLS),
+        metadata={"diayn_config": {"n_skills": N_SKILLS}, "training": {"episodes": 3}},
+    )
+
+
+def _inputs(seed: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return rng.random((N_ACTIONS, OBS_DIM), dtype=np.float32), rng.integers(
+        N_SKILLS, size=N_ACTIONS
+    )
+
+
+def test_skill_set_save_load_round_trip(tmp_path):
+    skills = _random_skill_set()
+    folder = skills.save(tmp_path / "skills")
+    assert sorted(p.name for p in folder.iterdir()) == [
+        "actor.pt",
+        "discriminator.pt",
+        "skill_set.json",
+    ]
+    loaded = SkillSet.load(folder)
+    obs, z = _inputs()
+    assert np.array_equal(skills.act_batch(obs, z, True), loaded.act_batch(obs, z, True))
+    sampled = skills.act_batch(obs, z, rng=np.random.default_rng(9))
+    assert np.array_equal(sampled, loaded.act_batch(obs, z, rng=np.random.default_rng(9)))
+    assert not np.array_equal(sampled, skills.act_batch(obs, z, True))
+    assert np.array_equal(skills.skill_probabilities(obs), loaded.skill_probabilities(obs))
+    for name in ("n_skills", "n_bins", "obs_dim"):
+        assert getattr(loaded, name) == getattr(skills, name)
+    assert np.array_equal(loaded.action_low, skills.action_low)
+    assert np.array_equal(loaded.action_high, skills.action_high)
+    assert loaded.metadata["diayn_config"] == skills.metadata["diayn_config"]
+    assert loaded.metadata["training"] == {"episodes": 3}
+    assert loaded.metadata["versions"]["sumo-merge"]
+    assert loaded.path == folder
+
+
+def test_skill_set_files_are_plain_weights_and_json(tmp_path):
+    folder = _random_skill_set().save(tmp_path / "skills")
+    for name in ("actor.pt", "discriminator.pt"):
+        state = torch.load(folder / name, weights_only=True)
+        assert state and all(isinstance(v, torch.Tensor) for v in state.values())
+    doc = json.loads((folder / "skill_set.json").read_text(encoding="utf-8"))
+    assert doc["format"] == "sumo-merge-skill-set"
+    assert (doc["n_skills"], doc["n_bins"], doc["obs_dim"]) == (N_SKILLS, N_BINS, OBS_DIM)
+    assert doc["actor"]["net_arch"] == [64, 64]
+    assert doc["actor"]["activation"] == "LeakyReLU001"
+    assert not [p for p in folder.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_skill_set_actions_are_in_the_box_and_act_matches_act_batch():
+    skills = _random_skill_set()
+    obs, z = _inputs()
+    actions = skills.act_batch(obs, z, rng=np.random.default_rng(0))
+    assert actions.shape == (N_ACTIONS, 2) and actions.dtype == np.float32
+    assert np.all(actions >= skills.action_low) and np.all(actions <= skills.action_high)
+    single = skills.act(obs[3], int(z[3]), deterministic=True)
+    assert np.array_equal(single, skills.act_batch(obs[3:4], z[3:4], True)[0])
+    with pytest.raises(ValueError, match="skills"):
+        skills.act(obs[0], N_SKILLS)
+    with pytest.raises(ValueError, match="shape"):
+        skills.act(obs[0, :5], 0)
+
+
+def test_skill_set_load_refuses_other_formats(tmp_path):
+    folder = _random_skill_set().save(tmp_path / "skills")
+    meta = folder / "skill_set.json"
+    doc = json.loads(meta.read_text(encoding="utf-8"))
+    doc["format_version"] = 99
+    meta.write_text(json.dumps(doc), encoding="utf-8")
+    with pytest.raises(ValueError, match="format_version"):
+        SkillSet.load(folder)
+    with pytest.raises(FileNotFoundError):
+        SkillSet.load(tmp_path / "nowhere")
+
+
+def test_skill_set_wraps_a_sumo_env_with_its_binning():
+    skills = _random_skill_set()
+    env = skills.wrap_env(sumo_merge.SumoMergeEnv())
+    try:
+        assert isinstance(env, sumo_merge.BinnedObservation) and env.n_bins == N_BINS
+        obs, _ = env.reset(seed=0)
+        action = skills.act(obs, 2)
+        assert action in env.action_space
+        env.step(action)
+    finally:
+        env.close()
+    discrete = sumo_merge.DiscreteActions(sumo_merge.SumoMergeEnv())
+    try:
+        with pytest.raises(ValueError, match="action space"):
+            skills.wrap_env(discrete)
+    finally:
+        discrete.close()
