@@ -1,0 +1,241 @@
+"""The sumo-merge command end to end: every subcommand at a tiny budget, options and errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from agents.cli import build_parser, main
+
+SUBCOMMANDS = (
+    "quickstart",
+    "demo",
+    "train-skills",
+    "train-dqn",
+    "train-hrl",
+    "evaluate",
+    "rollout",
+)
+
+
+@pytest.mark.parametrize("command", SUBCOMMANDS)
+def test_help_of_every_subcommand(command, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main([command, "--help"])
+    assert exit_info.value.code == 0
+    assert "usage: sumo-merge" in capsys.readouterr().out
+
+
+def test_option_help_comes_from_the_field_docstrings(capsys):
+    with pytest.raises(SystemExit):
+        main(["train-dqn", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "--budget-steps" in out and "--traffic {paper,dense}" in out
+    assert "Simulation step length" in out  # ScenarioConfig.dt_s's docstring
+
+
+@pytest.fixture(scope="module")
+def skills_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("skills")
+    code = main(
+        [
+            "train-skills",
+            "--out-dir",
+            str(out),
+            "--total-steps",
+            "300",
+            "--learning-starts-steps",
+            "100",
+            "--n-skills",
+            "3",
+            "--diagnostic-episodes",
+            "1",
+            "--no-progress",
+        ]
+    )
+    assert code == 0
+    return out
+
+
+def test_train_skills_writes_skills_log_and_diagnostics(skills_dir):
+    assert (skills_dir / "skill_set" / "skill_set.json").is_file()
+    assert len(pd.read_csv(skills_dir / "training_log.csv")) >= 1
+    summary = pd.read_csv(skills_dir / "diagnostics" / "skills_summary.csv")
+    assert summary["skill"].tolist() == [0, 1, 2]
+    assert len(list((skills_dir / "diagnostics").glob("*.png"))) == 3
+
+
+@pytest.fixture(scope="module")
+def dqn_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("dqn")
+    code = main(
+        ["train-dqn", "--out-dir", str(out), "--budget-steps", "400", "--eval-episodes", "2"]
+        + ["--eval-every-s", "1000", "--no-progress"]
+    )
+    assert code == 0
+    return out
+
+
+def test_train_dqn_step_budget_writes_model_eval_and_config(dqn_dir):
+    assert (dqn_dir / "model.zip").is_file()
+    rows = pd.read_csv(dqn_dir / "eval.csv")
+    assert len(rows) >= 2 and rows["env_steps"].iloc[-1] == 400  # at 0 s and at the end
+    config = json.loads((dqn_dir / "config.json").read_text())
+    text = json.dumps(config)
+    assert '"budget_steps": 400' in text and '"budget_s": null' in text
+
+
+def test_train_hrl_on_the_skill_set_then_evaluate_and_rollout(skills_dir, tmp_path, capsys):
+    hrl = tmp_path / "hrl"
+    skill_set = skills_dir / "skill_set"
+    assert (
+        main(
+            ["train-hrl", "--out-dir", str(hrl), "--skill-set", str(skill_set)]
+            + ["--budget-steps", "60", "--eval-episodes", "1", "--no-progress"]
+        )
+        == 0
+    )
+    assert (hrl / "model.zip").is_file()
+    capsys.readouterr()
+    assert (
+        main(
+            ["evaluate", str(hrl / "model.zip"), "--kind", "hrl", "--episodes", "2"]
+            + ["--out-dir", str(tmp_path / "ev")]
+        )
+        == 0
+    )
+    assert "finish rate" in capsys.readouterr().out
+    assert len(pd.read_csv(tmp_path / "ev" / "evaluation.csv")) == 2
+    assert (
+        main(
+            ["rollout", "--model", str(hrl / "model.zip"), "--kind", "hrl"]
+            + ["--out-dir", str(tmp_path / "ro")]
+        )
+        == 0
+    )
+    assert (tmp_path / "ro" / "rollout.fcd.xml").is_file()
+    assert (tmp_path / "ro" / "rollout_episode_000.png").is_file()
+
+
+def test_evaluate_and_rollout_of_the_flat_dqn(dqn_dir, tmp_path):
+    assert (
+        main(
+            ["evaluate", str(dqn_dir / "model.zip"), "--kind", "dqn", "--episodes", "2"]
+            + ["--out-dir", str(tmp_path / "ev")]
+        )
+        == 0
+    )
+    df = pd.read_csv(tmp_path / "ev" / "evaluation.csv")
+    assert df["seed"].tolist() == [100_000, 100_001]
+    assert (
+        main(
+            ["rollout", "--model", str(dqn_dir / "model.zip"), "--kind", "dqn"]
+            + ["--out-dir", str(tmp_path / "ro"), "--episodes", "2"]
+        )
+        == 0
+    )
+    assert len(list((tmp_path / "ro").glob("rollout_episode_*.png"))) == 2
+
+
+def test_rollout_of_one_skill(skills_dir, tmp_path):
+    assert (
+        main(
+            ["rollout", "--skill-set", str(skills_dir / "skill_set"), "--skill", "1"]
+            + ["--out-dir", str(tmp_path)]
+        )
+        == 0
+    )
+    assert len(list(tmp_path.glob("*.png"))) == 1
+    assert pd.read_csv(tmp_path / "skills_summary.csv")["skill"].tolist() == [1]
+
+
+def test_quickstart_runs_the_main_job(tmp_path, capsys):
+    assert (
+        main(
+            ["quickstart", "--out-dir", str(tmp_path), "--skill-steps", "300"]
+            + ["--hrl-budget-s", "2", "--episodes", "2", "--no-progress"]
+        )
+        == 0
+    )
+    assert "finish rate" in capsys.readouterr().out
+    assert len(pd.read_csv(tmp_path / "quickstart_evaluation.csv")) == 2
+
+
+def test_demo_subcommand(tmp_path):
+    assert main(["demo", "--out-dir", str(tmp_path), "--episodes", "1"]) == 0
+    assert (tmp_path / "demo_time_space.png").is_file()
+
+
+# --------------------------------------------------------------------------- options
+
+
+def parse_config(argv: list[str]):
+    """The learner and scenario configs the CLI would build, without training."""
+    from agents.cli import _learner, _scenario
+    from agents.config import DqnConfig
+    from agents.options import read_toml
+
+    args = build_parser().parse_args(argv)
+    tables = read_toml(args.config)
+    return _learner(args, tables, DqnConfig, "dqn"), _scenario(args, tables)
+
+
+def test_toml_config_with_command_line_overrides(tmp_path):
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(
+        '[scenario]\ntraffic = "dense"\nreward = "cautious"\n'
+        "[dqn]\nbudget_steps = 300\nseed = 4\nlearning_rate = 0.001\n"
+    )
+    dqn, scenario = parse_config(["train-dqn", "--config", str(cfg), "--seed", "9"])
+    assert (dqn.budget_steps, dqn.budget_s, dqn.seed, dqn.learning_rate) == (300, None, 9, 0.001)
+    assert scenario.traffic == "dense" and scenario.reward.headway == 5.0
+    # a flag for the other budget replaces the file's one
+    dqn, _ = parse_config(["train-dqn", "--config", str(cfg), "--budget-s", "20"])
+    assert (dqn.budget_s, dqn.budget_steps) == (20.0, None)
+    # the profile flag wins over the file's reward
+    _, scenario = parse_config(["train-dqn", "--config", str(cfg), "--profile", "hasty"])
+    assert scenario.reward.not_merged == 3.0
+
+
+@pytest.mark.parametrize(
+    ("toml", "argv", "message"),
+    [
+        ("[dqn]\nlearnin_rate = 0.1\n", [], r"run\.toml \[dqn\].*'learnin_rate'"),
+        ("[scenario]\ntrafic = 'x'\n", [], r"run\.toml \[scenario\].*'trafic'"),
+        ("[dqm]\nseed = 1\n", [], r"unknown table.*'dqm'"),
+        ("[dqn]\nbatch_size = -3\n", [], r"DqnConfig\.batch_size"),
+        ("[scenario]\ndt_s = 0\n", [], r"ScenarioConfig\.dt_s"),
+        ("[dqn]\nbudget_s = 5\nbudget_steps = 10\n", [], r"budget"),
+        ("[scenario]\nreward = 'nobody'\n", [], r"unknown driver profile 'nobody'"),
+        ("not toml = = 1", [], r"run\.toml: not valid TOML"),
+        ("", ["--n-highway-cars", "-1"], r"ScenarioConfig\.n_highway_cars"),
+    ],
+)
+def test_bad_options_are_named(tmp_path, capsys, toml, argv, message):
+    import re
+
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(toml)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train-dqn", "--config", str(cfg), "--out-dir", str(tmp_path / "o"), *argv])
+    assert exit_info.value.code == 2
+    assert re.search(message, capsys.readouterr().err)
+
+
+def test_bad_flag_values_are_named(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train-dqn", "--batch-size", "abc"])
+    assert exit_info.value.code == 2
+    assert "--batch-size: expected int, got 'abc'" in capsys.readouterr().err
+
+
+def test_missing_config_file_and_model_are_named(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["train-dqn", "--config", str(tmp_path / "none.toml")])
+    assert "none.toml" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["evaluate", str(tmp_path / "nope.zip"), "--kind", "dqn"])
+    assert "nope.zip" in capsys.readouterr().err
