@@ -69,6 +69,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv
 
 from sumo_merge import ScenarioConfig
+from sumo_merge.files import atomic_write_stream
 
 from .config import DqnConfig, HrlConfig
 from .dqn import BudgetDQN, GreedyQPolicy, PolicyFactory, make_dqn, make_flat_env
@@ -449,7 +450,7 @@ class EvalLog:
                 lines += [",".join(r[c] for c in self.columns) for r in kept]
                 f.write(("\n".join(lines) + "\n").encode("utf-8"))
 
-            _atomic_write(self.path, write)
+            atomic_write_stream(self.path, write)
         self.n_rows = min(len(rows), n_rows)
         return len(extra)
 
@@ -721,21 +722,6 @@ def make_eval_worker(
 
 
 # -------------------------------------------------------------------------------- checkpoints
-def _atomic_write(target: Path, write: Callable[[BinaryIO], Any]) -> None:
-    """``write(file)`` into ``target.tmp``, fsync, then ``os.replace`` it onto ``target``."""
-    target = Path(target)
-    tmp = target.with_name(target.name + ".tmp")
-    try:
-        with open(tmp, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
 def _buffer_files(path: Path) -> list[Path]:
     return sorted(path.parent.glob(f"{path.stem}_replay_buffer_*.pkl"))
 
@@ -780,13 +766,13 @@ def save_checkpoint(
     buffer_name = None
     if getattr(model, "replay_buffer", None) is not None:
         buffer_name = f"{path.stem}_replay_buffer_{steps}.pkl"
-        _atomic_write(path.parent / buffer_name, model.save_replay_buffer)
+        atomic_write_stream(path.parent / buffer_name, model.save_replay_buffer)
     out["replay_buffer"] = buffer_name
     out["saved_at"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     text = json.dumps(out, indent=2, allow_nan=False)  # fails early if state is not JSON-able
     model.checkpoint_state = out
-    _atomic_write(path, model.save)
-    _atomic_write(path.with_suffix(".json"), lambda f: f.write((text + "\n").encode("utf-8")))
+    atomic_write_stream(path, model.save)
+    atomic_write_stream(path.with_suffix(".json"), lambda f: f.write((text + "\n").encode("utf-8")))
     for old in _buffer_files(path):
         if old.name != buffer_name:
             old.unlink(missing_ok=True)
@@ -992,7 +978,7 @@ def run_training(
             model.set_random_seed(_session_seed(config.seed, session))
             if run.get("complete"):
                 if not model_file.is_file():
-                    _atomic_write(model_file, model.save)
+                    atomic_write_stream(model_file, model.save)
                 return model_file
         else:
             log.truncate(0, out / EVAL_DISCARDED_FILE)  # rows of a run killed before a checkpoint
@@ -1011,7 +997,7 @@ def run_training(
                 **dict(extra_record or {}),
             }
             text = json.dumps(_jsonable(record), indent=2) + "\n"
-            _atomic_write(out / CONFIG_FILE, lambda f: f.write(text.encode("utf-8")))
+            atomic_write_stream(out / CONFIG_FILE, lambda f: f.write(text.encode("utf-8")))
 
         evaluation = PeriodicEvaluation(
             eval_env,
@@ -1070,7 +1056,7 @@ def run_training(
             complete = model.num_timesteps >= config.budget_steps
         with clock.paused():
             save(complete)
-            _atomic_write(model_file, model.save)
+            atomic_write_stream(model_file, model.save)
         return model_file
     finally:
         with contextlib.suppress(Exception):

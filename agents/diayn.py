@@ -60,6 +60,7 @@ from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv, VecNormalize
 
 import sumo_merge
 from sumo_merge import BinnedObservation, ScenarioConfig, SumoMergeEnv
+from sumo_merge.files import atomic_write
 from sumo_merge.wrappers import DEFAULT_BINS
 
 from .networks import (
@@ -77,7 +78,6 @@ from .skills import (
     ActionNoise,
     SkillObservation,
     SkillSet,
-    atomic_write,
     build_actor,
     jsonable,
 )

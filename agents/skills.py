@@ -35,8 +35,7 @@ import dataclasses
 import json
 import math
 import os
-import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
@@ -49,6 +48,7 @@ from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.sac.policies import Actor
 
 import sumo_merge
+from sumo_merge.files import atomic_write
 
 from .networks import LEAKY_RELU_SLOPE, LeakyReLU001
 
@@ -61,7 +61,6 @@ __all__ = [
     "ActionNoise",
     "SkillObservation",
     "SkillSet",
-    "atomic_write",
     "build_actor",
     "jsonable",
 ]
@@ -92,8 +91,6 @@ UNKNOWN_VERSION = "unknown"
 ACTIVATIONS: dict[str, type[torch.nn.Module]] = {LeakyReLU001.__name__: LeakyReLU001}
 """Activations a saved skill set may name: the loader maps names to classes through this table,
 so nothing is imported or unpickled from the files."""
-OUTPUT_FILE_MODE = 0o644
-"""Permissions of written files (``mkstemp`` would leave them owner-only)."""
 
 
 def _seeded_rng(seed: int | None, tag: int) -> np.random.Generator:
@@ -298,23 +295,6 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, float):
         return value if math.isfinite(value) else str(value)
     raise TypeError(f"cannot store {type(value).__name__} {value!r} as JSON")
-
-
-def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
-    """Call ``write(tmp)`` on a temporary file next to ``path``, then move it onto ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        write(tmp)
-        tmp.chmod(OUTPUT_FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
 
 
 def _versions() -> dict[str, str]:

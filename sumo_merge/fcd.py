@@ -22,9 +22,8 @@ plot_time_space
 from __future__ import annotations
 
 import os
-import tempfile
 import xml.etree.ElementTree as ET
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +33,8 @@ import sumolib.xml
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+from .files import atomic_write
 
 __all__ = [
     "COLUMN_DTYPES",
@@ -97,7 +98,6 @@ PARQUET_SUFFIX = ".parquet"
 EXPORT_SUFFIXES = (CSV_SUFFIX, PARQUET_SUFFIX)
 PARQUET_ENGINE = "pyarrow"
 #: Permissions of written files (``mkstemp`` would leave them owner-only).
-OUTPUT_FILE_MODE = 0o644
 
 # --- plot style ---------------------------------------------------------------------------
 PNG_SUFFIX = ".png"
@@ -255,22 +255,6 @@ def read_fcd(
     )
 
 
-def _atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
-    """Call ``write(tmp)`` on a temp file next to ``path``, then move it onto ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        write(tmp)
-        os.chmod(tmp, OUTPUT_FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
-
-
 def export_trajectories(df: pd.DataFrame, path: str | os.PathLike[str]) -> Path:
     """Write a trajectory frame to CSV or Parquet, atomically.
 
@@ -296,9 +280,9 @@ def export_trajectories(df: pd.DataFrame, path: str | os.PathLike[str]) -> Path:
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix == CSV_SUFFIX:
-        return _atomic_write(path, lambda tmp: df.to_csv(tmp, index=False))
+        return atomic_write(path, lambda tmp: df.to_csv(tmp, index=False))
     if suffix == PARQUET_SUFFIX:
-        return _atomic_write(
+        return atomic_write(
             path, lambda tmp: df.to_parquet(tmp, engine=PARQUET_ENGINE, index=False)
         )
     raise ValueError(
@@ -515,4 +499,4 @@ def plot_time_space(
     ax.grid(True, alpha=GRID_ALPHA)
     ax.legend(loc="best", fontsize=LEGEND_FONT_SIZE)
     fig.tight_layout()
-    return _atomic_write(path, lambda tmp: fig.savefig(tmp, format=PNG_SUFFIX.lstrip(".")))
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, format=PNG_SUFFIX.lstrip(".")))

@@ -1,0 +1,474 @@
+"""Training throughput of the agents on SumoMerge-v0, measured in one process and one run.
+
+    python scripts/bench_train.py [--dqn-steps 20000] [--rounds 3] [--diayn-steps 4000]
+                                  [--hrl-decisions 3000] [--quick]
+
+Prints JSON with
+
+* ``dqn``: env steps/s of ``model.learn`` of the paper's flat DQN (``make_dqn`` with the
+  ``DqnConfig`` defaults and a step budget, learning start at 10 % of it) on
+  ``make_flat_env(ScenarioConfig())`` and of the same DQN on gymnasium's ``CartPole-v1``, measured
+  alternately (SUMO, CartPole, SUMO, ...) for ``--rounds`` rounds; the medians and the median of
+  the per-round ratios SUMO / CartPole (how much of the training time SUMO costs);
+* ``diayn``: env steps/s of :func:`agents.diayn.train_skills` for several settings of workers and
+  gradient steps, timed from its training log between the first episode end after a warm-up past
+  ``learning_starts`` and the last episode end, the measured gradient steps per transition and
+  replay samples per transition, and the projected wall time of 10,000 episodes (10,000 x the
+  mean episode length measured in this run / steps per s);
+* ``hrl``: high-level decisions/s and low-level env steps/s of the paper's DQN on
+  ``make_hrl_env(ScenarioConfig(), skill_set, 16)`` with a quickly trained (barely trained) skill
+  set;
+
+machine information, the arguments, ``targets`` and ``targets_met``. Absolute speeds depend on
+the machine's load; the ratios are measured within one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import libsumo
+import numpy as np
+import pandas as pd
+import stable_baselines3
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+
+import sumo_merge
+from agents.config import DqnConfig
+from agents.diayn import TRAINING_LOG_CSV, DiaynConfig, train_skills
+from agents.dqn import make_dqn, make_flat_env
+from agents.hierarchical import make_hrl_env
+from sumo_merge import ScenarioConfig
+
+TARGETS = {
+    "dqn_sumo_to_cartpole_ratio_min": 0.9,
+    "diayn_10k_episodes_minutes_max": 30.0,
+}
+PROJECTED_EPISODES = 10_000
+"""Episodes of the paper's skills training (IV-B), for the projected wall time."""
+AUTHORS_SAMPLES_PER_TRANSITION = 4 * 256 / 16
+"""Replay samples drawn per collected transition in the authors' code: 4 gradient steps of 256
+every 16 transitions."""
+CARTPOLE_ID = "CartPole-v1"
+
+
+@dataclass(frozen=True)
+class DiaynVariant:
+    """One DIAYN setting of the benchmark (fields of :class:`DiaynConfig`)."""
+
+    name: str
+    n_envs: int
+    train_freq_steps: int
+    gradient_steps: int
+    batch_size: int
+    note: str
+
+    @property
+    def samples_per_transition(self) -> float:
+        """Replay samples per transition by the config's semantics (train_freq counts all workers)."""
+        return self.gradient_steps * self.batch_size / self.train_freq_steps
+
+
+DIAYN_VARIANTS: tuple[DiaynVariant, ...] = (
+    DiaynVariant("authors_1env", 1, 16, 4, 256, "authors' code: 4 x 256 every 16 transitions"),
+    DiaynVariant("authors_2env", 2, 16, 4, 256, "authors' ratio, 2 workers (8 steps each)"),
+    DiaynVariant("authors_4env", 4, 16, 4, 256, "authors' ratio, 4 workers (4 steps each)"),
+    DiaynVariant("g1_b1024_1env", 1, 16, 1, 1024, "same samples/transition, 1 big gradient step"),
+    DiaynVariant("g1_b1024_4env", 4, 16, 1, 1024, "same samples/transition, 4 workers"),
+    DiaynVariant("g2_b256_4env", 4, 16, 2, 256, "half the samples/transition, 4 workers"),
+)
+
+
+# ------------------------------------------------------------------------------------ helpers
+def machine_info() -> dict[str, Any]:
+    """Versions and the CPU count."""
+    return {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "torch": torch.__version__,
+        "torch_threads": torch.get_num_threads(),
+        "stable_baselines3": stable_baselines3.__version__,
+        "gymnasium": gym.__version__,
+        "numpy": np.__version__,
+        "libsumo": getattr(libsumo, "__version__", "unknown"),
+        "sumo_merge": getattr(sumo_merge, "__version__", "unknown"),
+    }
+
+
+def paper_dqn_config(steps: int, seed: int) -> DqnConfig:
+    """The paper's DQN settings (``DqnConfig`` defaults) with a budget of ``steps`` agent steps."""
+    return DqnConfig(budget_s=None, budget_steps=steps, seed=seed)
+
+
+class _LowLevelSteps(BaseCallback):
+    """Counts low-level env steps (``info["low_level_steps"]``, 1 if absent) and episodes."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.env_steps = 0
+        self.episodes = 0
+
+    def _on_step(self) -> bool:
+        self.env_steps += sum(int(i.get("low_level_steps", 1)) for i in self.locals["infos"])
+        self.episodes += int(np.count_nonzero(self.locals["dones"]))
+        return True
+
+
+def time_dqn_learn(env: gym.Env, steps: int, seed: int) -> dict[str, float]:
+    """Steps/s of ``make_dqn(env, paper settings).learn(steps)``; closes ``env``.
+
+    The env is reset once before the model is built, so a SUMO start is not timed (``learn``
+    resets it again, as in training).
+    """
+    try:
+        env.reset(seed=seed)
+        model = make_dqn(env, paper_dqn_config(steps, seed))
+        counter = _LowLevelSteps()
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=steps, callback=counter)
+        elapsed = time.perf_counter() - t0
+        agent_steps = int(model.num_timesteps)
+    finally:
+        env.close()
+    return {
+        "agent_steps": agent_steps,
+        "env_steps": counter.env_steps,
+        "episodes": counter.episodes,
+        "elapsed_s": elapsed,
+        "agent_steps_per_s": agent_steps / elapsed,
+        "env_steps_per_s": counter.env_steps / elapsed,
+        "gradient_steps": int(model._n_updates),
+    }
+
+
+# ------------------------------------------------------------------------------------ 1. DQN
+def bench_dqn(steps: int, rounds: int, seed: int) -> dict[str, Any]:
+    """Flat DQN on SumoMerge vs the same DQN on CartPole-v1, alternating, medians over rounds."""
+    sumo, cartpole = [], []
+    for r in range(rounds):
+        sumo.append(time_dqn_learn(make_flat_env(ScenarioConfig()), steps, seed + r))
+        cartpole.append(time_dqn_learn(gym.make(CARTPOLE_ID), steps, seed + r))
+    med = statistics.median
+    ratios = [
+        s["env_steps_per_s"] / c["env_steps_per_s"] for s, c in zip(sumo, cartpole, strict=True)
+    ]
+    cfg = paper_dqn_config(steps, seed)
+    return {
+        "steps_per_measurement": steps,
+        "rounds": rounds,
+        "learning_starts": int(cfg.learning_starts_fraction * steps),
+        "builder": "agents.dqn.make_dqn (accepts CartPole-v1: Box obs, Discrete(2) actions)",
+        "sumo_env_steps_per_s": med(s["env_steps_per_s"] for s in sumo),
+        "cartpole_env_steps_per_s": med(c["env_steps_per_s"] for c in cartpole),
+        "ratio_sumo_to_cartpole": med(ratios),
+        "ratio_per_round": ratios,
+        "sumo_per_round_steps_per_s": [s["env_steps_per_s"] for s in sumo],
+        "cartpole_per_round_steps_per_s": [c["env_steps_per_s"] for c in cartpole],
+        "gradient_steps_per_run": sumo[0]["gradient_steps"],
+        "sumo_mean_episode_steps": med(s["env_steps"] / max(1, s["episodes"]) for s in sumo),
+    }
+
+
+# ---------------------------------------------------------------------------------- 2. DIAYN
+def diayn_config(variant: DiaynVariant, learning_starts: int, seed: int) -> DiaynConfig:
+    """The DIAYN defaults with the variant's workers, training frequency and gradient steps."""
+    return DiaynConfig(
+        n_envs=variant.n_envs,
+        train_freq_steps=variant.train_freq_steps,
+        gradient_steps=variant.gradient_steps,
+        batch_size=variant.batch_size,
+        learning_starts_steps=learning_starts,
+        seed=seed,
+    )
+
+
+def measure_log(log: pd.DataFrame, start_steps: int, fallback_steps: int = 0) -> dict[str, Any]:
+    """Steps/s between the first episode end at or after ``start_steps`` and the last one.
+
+    Uses ``training_log.csv``'s ``total_steps`` (env steps of all workers so far) and
+    ``wall_time_s``; both ends are episode ends, so the count and the time are exact. With fewer
+    than two episode ends after ``start_steps`` (tiny budgets), the window starts at the first
+    episode end at or after ``fallback_steps`` instead, then at the first one.
+    """
+    for start in (start_steps, fallback_steps, 0):
+        after = log[log["total_steps"] >= start]
+        if len(after) >= 2:
+            break
+    else:
+        raise RuntimeError(
+            f"fewer than 2 episode ends in the log ({len(log)}): raise --diayn-steps"
+        )
+    first, last = after.iloc[0], after.iloc[-1]
+    steps = int(last["total_steps"] - first["total_steps"])
+    elapsed = float(last["wall_time_s"] - first["wall_time_s"])
+    timed = after.iloc[1:]  # the episodes that ended inside the timed window
+    return {
+        "window_start_steps": int(first["total_steps"]),
+        "window_end_steps": int(last["total_steps"]),
+        "window_complete": start == start_steps,
+        "timed_env_steps": steps,
+        "timed_s": elapsed,
+        "env_steps_per_s": steps / elapsed,
+        "timed_episodes": len(timed),
+        "mean_episode_steps_timed": float(timed["steps"].mean()),
+    }
+
+
+def bench_diayn_variant(
+    variant: DiaynVariant,
+    scenario: ScenarioConfig,
+    steps: int,
+    warmup: int,
+    learning_starts: int,
+    seed: int,
+    out_dir: Path,
+) -> dict[str, Any]:
+    """One variant: ``train_skills`` for learning_starts + warmup + steps env steps, timed."""
+    cfg = diayn_config(variant, learning_starts, seed)
+    t0 = time.perf_counter()
+    skill_set = train_skills(cfg, scenario, out_dir, total_steps=learning_starts + warmup + steps)
+    total_s = time.perf_counter() - t0
+    log = pd.read_csv(out_dir / TRAINING_LOG_CSV)
+    training = skill_set.metadata["training"]
+    measured = measure_log(log, learning_starts + warmup, learning_starts)
+    grad_steps = int(training["gradient_steps"])
+    trained_steps = int(training["env_steps"]) - learning_starts
+    grad_per_transition = grad_steps / trained_steps if trained_steps > 0 else float("nan")
+    return {
+        "name": variant.name,
+        "note": variant.note,
+        "n_envs": variant.n_envs,
+        "train_freq_steps": variant.train_freq_steps,
+        "train_freq_per_worker": variant.train_freq_steps // variant.n_envs,
+        "gradient_steps": variant.gradient_steps,
+        "batch_size": variant.batch_size,
+        "samples_per_transition": variant.samples_per_transition,
+        "measured_gradient_steps_per_transition": grad_per_transition,
+        "measured_samples_per_transition": grad_per_transition * variant.batch_size,
+        "keeps_authors_samples_per_transition": variant.samples_per_transition
+        == AUTHORS_SAMPLES_PER_TRANSITION,
+        **measured,
+        "env_steps_total": int(training["env_steps"]),
+        "episodes_total": int(training["episodes"]),
+        "gradient_steps_total": grad_steps,
+        "train_skills_wall_s": total_s,
+    }
+
+
+def bench_diayn(
+    steps: int, warmup: int, learning_starts: int, rounds: int, seed: int, work_dir: Path
+) -> dict[str, Any]:
+    """All variants, ``rounds`` interleaved passes (median steps/s), projected 10k-episode time.
+
+    The projection uses one episode length for all variants: the mean length of every episode
+    that ended in a timed window of this run (pooled), so the variants are ranked by speed alone.
+    """
+    scenario = ScenarioConfig()
+    runs: dict[str, list[dict[str, Any]]] = {v.name: [] for v in DIAYN_VARIANTS}
+    for r in range(rounds):
+        for v in DIAYN_VARIANTS:
+            out = work_dir / f"diayn_{v.name}_r{r}"
+            runs[v.name].append(
+                bench_diayn_variant(v, scenario, steps, warmup, learning_starts, seed + r, out)
+            )
+    timed_steps = sum(run["timed_env_steps"] for rs in runs.values() for run in rs)
+    timed_eps = sum(
+        run["timed_episodes"] * run["mean_episode_steps_timed"]
+        for rs in runs.values()
+        for run in rs
+    )
+    n_eps = sum(run["timed_episodes"] for rs in runs.values() for run in rs)
+    mean_len = timed_eps / n_eps
+    limit = TARGETS["diayn_10k_episodes_minutes_max"]
+    variants = []
+    for v in DIAYN_VARIANTS:
+        rs = runs[v.name]
+        row = dict(rs[0])
+        for key in (
+            "window_start_steps",
+            "window_end_steps",
+            "timed_env_steps",
+            "timed_s",
+            "timed_episodes",
+            "train_skills_wall_s",
+        ):
+            row.pop(key)
+        row["timed_env_steps_per_round"] = [run["timed_env_steps"] for run in rs]
+        row["window_complete"] = all(run["window_complete"] for run in rs)
+        sps = statistics.median(run["env_steps_per_s"] for run in rs)
+        row["env_steps_per_s"] = sps
+        row["env_steps_per_s_per_round"] = [run["env_steps_per_s"] for run in rs]
+        row["mean_episode_steps_timed"] = float(
+            np.mean([run["mean_episode_steps_timed"] for run in rs])
+        )
+        row["projected_10k_episodes_min"] = PROJECTED_EPISODES * mean_len / sps / 60.0
+        row["projected_10k_episodes_min_at_max_episode_steps"] = (
+            PROJECTED_EPISODES * scenario.max_episode_steps / sps / 60.0
+        )
+        row["meets_30_min"] = row["projected_10k_episodes_min"] <= limit
+        variants.append(row)
+    authors = variants[0]
+    for row in variants:
+        row["speedup_vs_authors_1env"] = row["env_steps_per_s"] / authors["env_steps_per_s"]
+    keep = [row for row in variants if row["keeps_authors_samples_per_transition"]]
+    fastest_keep = max(keep, key=lambda row: row["env_steps_per_s"])
+    fastest = max(variants, key=lambda row: row["env_steps_per_s"])
+    meeting = [row["name"] for row in variants if row["meets_30_min"]]
+    return {
+        "steps_per_measurement": steps,
+        "warmup_steps_after_learning_starts": warmup,
+        "learning_starts_steps": learning_starts,
+        "rounds": rounds,
+        "mean_episode_steps_pooled": mean_len,
+        "max_episode_steps": scenario.max_episode_steps,
+        "timed_env_steps_all_runs": timed_steps,
+        "projected_episodes": PROJECTED_EPISODES,
+        "authors_samples_per_transition": AUTHORS_SAMPLES_PER_TRANSITION,
+        "variants": variants,
+        "meeting_30_min": meeting,
+        "fastest": fastest["name"],
+        "fastest_keeping_authors_samples_per_transition": fastest_keep["name"],
+        "fastest_keeping_authors_samples_per_transition_min": fastest_keep[
+            "projected_10k_episodes_min"
+        ],
+    }
+
+
+# ------------------------------------------------------------------------------------ 3. HRL
+def bench_hrl(decisions: int, skill_steps: int, seed: int, work_dir: Path) -> dict[str, Any]:
+    """Paper DQN on the skill options env (16 steps per skill) with a barely trained skill set."""
+    scenario = ScenarioConfig()
+    t0 = time.perf_counter()
+    skill_set = train_skills(
+        DiaynConfig(learning_starts_steps=min(200, skill_steps // 2), seed=seed),
+        scenario,
+        work_dir / "hrl_skills",
+        total_steps=skill_steps,
+    )
+    skills_s = time.perf_counter() - t0
+    steps_per_skill = 16
+    result = time_dqn_learn(make_hrl_env(scenario, skill_set, steps_per_skill), decisions, seed)
+    return {
+        "decisions": result["agent_steps"],
+        "steps_per_skill": steps_per_skill,
+        "learning_starts": int(
+            paper_dqn_config(decisions, seed).learning_starts_fraction * decisions
+        ),
+        "skill_training_steps": skill_steps,
+        "skill_training_wall_s": skills_s,
+        "decisions_per_s": result["agent_steps_per_s"],
+        "low_level_steps_per_s": result["env_steps_per_s"],
+        "mean_low_level_steps_per_decision": result["env_steps"] / max(1, result["agent_steps"]),
+        "episodes": result["episodes"],
+        "elapsed_s": result["elapsed_s"],
+    }
+
+
+# ------------------------------------------------------------------------------------- main
+QUICK = {
+    "dqn_steps": 2_000,
+    "rounds": 1,
+    "diayn_steps": 1_200,
+    "diayn_warmup": 0,
+    "diayn_learning_starts": 200,
+    "diayn_rounds": 1,
+    "hrl_decisions": 200,
+    "hrl_skill_steps": 400,
+}
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dqn-steps", type=int, default=20_000, help="DQN steps per measurement")
+    parser.add_argument("--rounds", type=int, default=3, help="alternating DQN rounds (median)")
+    parser.add_argument("--diayn-steps", type=int, default=4_000, help="timed DIAYN env steps")
+    parser.add_argument(
+        "--diayn-warmup", type=int, default=500, help="DIAYN steps after learning_starts, untimed"
+    )
+    parser.add_argument(
+        "--diayn-learning-starts",
+        type=int,
+        default=DiaynConfig().learning_starts_steps,
+        help="DiaynConfig.learning_starts_steps",
+    )
+    parser.add_argument(
+        "--diayn-rounds", type=int, default=1, help="interleaved passes over the variants"
+    )
+    parser.add_argument("--hrl-decisions", type=int, default=3_000, help="HRL decisions")
+    parser.add_argument(
+        "--hrl-skill-steps", type=int, default=1_000, help="env steps of the quick skill set"
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--quick", action="store_true", help="tiny budgets (about a minute)")
+    parser.add_argument("--skip", choices=("dqn", "diayn", "hrl"), action="append", default=[])
+    args = parser.parse_args(argv)
+    if args.quick:
+        for key, value in QUICK.items():
+            setattr(args, key, value)
+    return args
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """All benchmarks of ``args`` in this process; the JSON-able result."""
+    torch.set_num_threads(1)
+    wall0 = time.perf_counter()
+    result: dict[str, Any] = {
+        "machine": machine_info(),
+        "args": {k: v for k, v in vars(args).items()},
+        "targets": TARGETS,
+    }
+    with tempfile.TemporaryDirectory(prefix="bench_train_") as tmp:
+        work_dir = Path(tmp)
+        if "dqn" not in args.skip:
+            result["dqn"] = bench_dqn(args.dqn_steps, args.rounds, args.seed)
+        if "diayn" not in args.skip:
+            result["diayn"] = bench_diayn(
+                args.diayn_steps,
+                args.diayn_warmup,
+                args.diayn_learning_starts,
+                args.diayn_rounds,
+                args.seed,
+                work_dir,
+            )
+        if "hrl" not in args.skip:
+            result["hrl"] = bench_hrl(args.hrl_decisions, args.hrl_skill_steps, args.seed, work_dir)
+    met: dict[str, bool] = {}
+    if "dqn" in result:
+        met["dqn_sumo_to_cartpole_ratio"] = (
+            result["dqn"]["ratio_sumo_to_cartpole"] >= TARGETS["dqn_sumo_to_cartpole_ratio_min"]
+        )
+    if "diayn" in result:
+        by_name = {row["name"]: row for row in result["diayn"]["variants"]}
+        met["diayn_authors_1env_10k_episodes_30_min"] = by_name["authors_1env"]["meets_30_min"]
+        met["diayn_some_variant_10k_episodes_30_min"] = bool(result["diayn"]["meeting_30_min"])
+        met["diayn_authors_samples_ratio_10k_episodes_30_min"] = any(
+            row["meets_30_min"] and row["keeps_authors_samples_per_transition"]
+            for row in result["diayn"]["variants"]
+        )
+    result["targets_met"] = met
+    result["bench_wall_s"] = time.perf_counter() - wall0
+    return result
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    print(json.dumps(run(args), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
