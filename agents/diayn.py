@@ -67,6 +67,7 @@ from .networks import (
     HIDDEN_UNITS,
     SAC_HIDDEN_LAYERS,
     LeakyReLU001,
+    SkillPolicy,
     apply_xavier_init,
     sac_policy_kwargs,
     xavier_init_,
@@ -102,7 +103,7 @@ __all__ = [
     "train_skills",
 ]
 
-DIAYN_POLICY = "MlpPolicy"
+DIAYN_POLICY = SkillPolicy
 """SB3 policy of the skills agent (SAC's MLP actor and twin critics)."""
 DISCRIMINATOR_NET_ARCH = (HIDDEN_UNITS,) * SAC_HIDDEN_LAYERS
 """Hidden layers of q_phi (paper IV-A: 2 x 64)."""

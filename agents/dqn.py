@@ -50,7 +50,7 @@ from stable_baselines3.common.type_aliases import GymEnv
 from sumo_merge import DiscreteActions, ScenarioConfig, SumoMergeEnv
 
 from .config import ActionVariant, DqnConfig
-from .networks import apply_xavier_init, dqn_policy_kwargs
+from .networks import QPolicy, apply_xavier_init, dqn_policy_kwargs
 
 if TYPE_CHECKING:
     from .budget import TrainingClock
@@ -230,7 +230,7 @@ def make_dqn(
     else:
         learning_starts = int(config.learning_starts_fraction * config.budget_steps)
     model = BudgetDQN(
-        "MlpPolicy",
+        QPolicy,
         env,
         learning_rate=config.learning_rate,
         buffer_size=config.buffer_size,

@@ -23,6 +23,8 @@ from __future__ import annotations
 from typing import Any
 
 import torch
+from stable_baselines3.dqn.policies import DQNPolicy
+from stable_baselines3.sac.policies import SACPolicy
 
 __all__ = [
     "DQN_HIDDEN_LAYERS",
@@ -157,3 +159,25 @@ def apply_xavier_init(model: Any, gain: float = XAVIER_GAIN) -> Any:
         if hasattr(policy, online) and hasattr(policy, target):
             getattr(policy, target).load_state_dict(getattr(policy, online).state_dict())
     return model
+
+
+class _ModeCachingPolicy:
+    """Mixin: ``set_training_mode`` returns at once when the mode is already set.
+
+    SB3 calls ``policy.set_training_mode(False)`` before every action it predicts, and torch walks
+    every sub-module to set the flag (about 0.2 ms for these small nets, a third of the cost of an
+    action); the flag only flips between the collection and the training phases.
+    """
+
+    def set_training_mode(self, mode: bool) -> None:
+        if self.training == mode:  # set together with every sub-module by the last switch
+            return
+        super().set_training_mode(mode)  # type: ignore[misc]
+
+
+class SkillPolicy(_ModeCachingPolicy, SACPolicy):
+    """SB3's SAC ``MlpPolicy`` with the cached training-mode switch."""
+
+
+class QPolicy(_ModeCachingPolicy, DQNPolicy):
+    """SB3's DQN ``MlpPolicy`` with the cached training-mode switch."""

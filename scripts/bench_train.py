@@ -34,9 +34,8 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import libsumo
@@ -65,9 +64,12 @@ every 16 transitions."""
 CARTPOLE_ID = "CartPole-v1"
 
 
-@dataclass(frozen=True)
-class DiaynVariant:
-    """One DIAYN setting of the benchmark (fields of :class:`DiaynConfig`)."""
+class DiaynVariant(NamedTuple):
+    """One DIAYN setting of the benchmark (fields of :class:`DiaynConfig`).
+
+    A ``NamedTuple``, not a dataclass: the script may be loaded by path without a
+    ``sys.modules`` entry (dataclasses need one under ``from __future__ import annotations``).
+    """
 
     name: str
     n_envs: int
@@ -75,6 +77,8 @@ class DiaynVariant:
     gradient_steps: int
     batch_size: int
     note: str
+    diagnostic: bool = False
+    """Not a candidate setting: an upper bound on the speed (almost no gradient steps)."""
 
     @property
     def samples_per_transition(self) -> float:
@@ -89,6 +93,15 @@ DIAYN_VARIANTS: tuple[DiaynVariant, ...] = (
     DiaynVariant("g1_b1024_1env", 1, 16, 1, 1024, "same samples/transition, 1 big gradient step"),
     DiaynVariant("g1_b1024_4env", 4, 16, 1, 1024, "same samples/transition, 4 workers"),
     DiaynVariant("g2_b256_4env", 4, 16, 2, 256, "half the samples/transition, 4 workers"),
+    # Not asked for by the authors' ratio, but cheap to measure: the same samples/transition with
+    # as many workers as this machine has cores, and the speed limit without training.
+    DiaynVariant("g1_b1024_2env", 2, 16, 1, 1024, "same samples/transition, 2 workers"),
+    DiaynVariant(
+        "bound_1env", 1, 256, 1, 256, "speed limit: 1 gradient step per 256 transitions", True
+    ),
+    DiaynVariant(
+        "bound_2env", 2, 256, 1, 256, "speed limit: 1 gradient step per 256 transitions", True
+    ),
 )
 
 
@@ -261,6 +274,7 @@ def bench_diayn_variant(
         "measured_samples_per_transition": grad_per_transition * variant.batch_size,
         "keeps_authors_samples_per_transition": variant.samples_per_transition
         == AUTHORS_SAMPLES_PER_TRANSITION,
+        "diagnostic": variant.diagnostic,
         **measured,
         "env_steps_total": int(training["env_steps"]),
         "episodes_total": int(training["episodes"]),
@@ -324,10 +338,16 @@ def bench_diayn(
     authors = variants[0]
     for row in variants:
         row["speedup_vs_authors_1env"] = row["env_steps_per_s"] / authors["env_steps_per_s"]
-    keep = [row for row in variants if row["keeps_authors_samples_per_transition"]]
+    candidates = [row for row in variants if not row["diagnostic"]]
+    keep = [row for row in candidates if row["keeps_authors_samples_per_transition"]]
     fastest_keep = max(keep, key=lambda row: row["env_steps_per_s"])
-    fastest = max(variants, key=lambda row: row["env_steps_per_s"])
-    meeting = [row["name"] for row in variants if row["meets_30_min"]]
+    fastest = max(candidates, key=lambda row: row["env_steps_per_s"])
+    meeting = [row["name"] for row in candidates if row["meets_30_min"]]
+    bound = max(
+        (row for row in variants if row["diagnostic"]),
+        key=lambda row: row["env_steps_per_s"],
+        default=None,
+    )
     return {
         "steps_per_measurement": steps,
         "warmup_steps_after_learning_starts": warmup,
@@ -345,6 +365,11 @@ def bench_diayn(
         "fastest_keeping_authors_samples_per_transition_min": fastest_keep[
             "projected_10k_episodes_min"
         ],
+        "steps_per_s_needed_for_30_min": PROJECTED_EPISODES * mean_len / (60.0 * limit),
+        "speed_limit_variant": bound["name"] if bound else None,
+        "speed_limit_projected_10k_episodes_min": bound["projected_10k_episodes_min"]
+        if bound
+        else None,
     }
 
 
@@ -382,7 +407,7 @@ def bench_hrl(decisions: int, skill_steps: int, seed: int, work_dir: Path) -> di
 QUICK = {
     "dqn_steps": 2_000,
     "rounds": 1,
-    "diayn_steps": 1_200,
+    "diayn_steps": 1_000,
     "diayn_warmup": 0,
     "diayn_learning_starts": 200,
     "diayn_rounds": 1,
@@ -406,7 +431,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="DiaynConfig.learning_starts_steps",
     )
     parser.add_argument(
-        "--diayn-rounds", type=int, default=1, help="interleaved passes over the variants"
+        "--diayn-rounds", type=int, default=2, help="interleaved passes over the variants"
     )
     parser.add_argument("--hrl-decisions", type=int, default=3_000, help="HRL decisions")
     parser.add_argument(

@@ -163,3 +163,21 @@ def test_apply_xavier_init_on_dqn_syncs_the_target(discrete_env):
 def test_apply_xavier_init_rejects_a_non_model():
     with pytest.raises(TypeError):
         apply_xavier_init(object())
+
+
+def test_training_mode_switch_is_cached_but_still_switches():
+    """The cached switch skips the module walk only when the mode is already set."""
+    import gymnasium as gym
+    from stable_baselines3 import DQN, SAC
+
+    from agents.networks import QPolicy, SkillPolicy
+
+    box = gym.make("Pendulum-v1")
+    sac = SAC(SkillPolicy, box, policy_kwargs=sac_policy_kwargs(), device="cpu")
+    dqn = DQN(QPolicy, gym.make("CartPole-v1"), policy_kwargs=dqn_policy_kwargs(), device="cpu")
+    # the target networks stay in eval mode by SB3's design; the online nets follow the switch
+    for policy, online in ((sac.policy, ("actor", "critic")), (dqn.policy, ("q_net",))):
+        for mode in (False, True, True, False, False, True):
+            policy.set_training_mode(mode)
+            for name in online:
+                assert all(m.training == mode for m in getattr(policy, name).modules())
