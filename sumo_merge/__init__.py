@@ -3,6 +3,8 @@
 ``import sumo_merge`` registers ``"SumoMerge-v0"``. This package never imports torch or agents.
 """
 
+from importlib.metadata import PackageNotFoundError, version
+
 from gymnasium.envs.registration import register, registry
 
 from .config import DriverParams, RewardWeights, ScenarioConfig, load_profile, profile_names
@@ -14,6 +16,11 @@ from .observation import OBSERVATION_NAMES
 from .wrappers import BinnedObservation, DiscreteActions
 
 ENV_ID = "SumoMerge-v0"
+
+try:
+    __version__ = version("sumo-merge")
+except PackageNotFoundError:  # run from a source tree that was not installed
+    __version__ = "0+unknown"
 
 if ENV_ID not in registry:
     # Truncation comes from ScenarioConfig.max_episode_s inside the env, so a directly built
