@@ -65,6 +65,7 @@ from typing import Any, BinaryIO, Literal
 import gymnasium as gym
 import numpy as np
 import pandas as pd
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv
 
@@ -727,7 +728,7 @@ def _buffer_files(path: Path) -> list[Path]:
 
 
 def save_checkpoint(
-    model: BudgetDQN, path: str | os.PathLike[str], state: Mapping[str, Any]
+    model: BaseAlgorithm, path: str | os.PathLike[str], state: Mapping[str, Any]
 ) -> dict[str, Any]:
     """Write a checkpoint atomically: replay buffer, model (with ``state``), then a JSON copy.
 
@@ -785,6 +786,7 @@ def load_checkpoint(
     *,
     time_fn: Callable[[], float] = time.perf_counter,
     device: str = "cpu",
+    model_class: type[BaseAlgorithm] | None = None,
 ) -> tuple[BudgetDQN, dict[str, Any]]:
     """Load a :func:`save_checkpoint` checkpoint to continue training.
 
@@ -798,6 +800,9 @@ def load_checkpoint(
         Time source of the restored clock.
     device
         Torch device.
+    model_class
+        The SB3 class saved (default :class:`agents.dqn.BudgetDQN`; DIAYN checkpoints use
+        :class:`agents.diayn.DIAYN`).
 
     Returns
     -------
@@ -809,7 +814,7 @@ def load_checkpoint(
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no checkpoint at {path}")
-    model = BudgetDQN.load(path, env=env, device=device)
+    model = (model_class or BudgetDQN).load(path, env=env, device=device)
     state = getattr(model, "checkpoint_state", None)
     if not isinstance(state, dict):
         raise ValueError(f"{path}: a model without checkpoint state (not a save_checkpoint file)")

@@ -9,25 +9,31 @@ command line. ``sumo-merge SUBCOMMAND --help`` lists every option with its meani
 from __future__ import annotations
 
 import argparse
+import datetime
 import sys
 from pathlib import Path
 from typing import Any
 
-from sumo_merge import ScenarioConfig, ScenarioError
+from sumo_merge import ScenarioConfig
 
 from .options import OptionError, add_dataclass_options, build, overrides, read_toml
 
 SCENARIO_TABLE = "scenario"
 
 
-def _add_common(parser: argparse.ArgumentParser, out_default: str) -> None:
+def _add_common(parser: argparse.ArgumentParser, out_default: str | None) -> None:
     parser.add_argument(
         "--config",
         type=Path,
         default=None,
         help="TOML file with [scenario] and learner tables (overridden by flags)",
     )
-    parser.add_argument("--out-dir", type=Path, default=Path(out_default), help="output folder")
+    parser.add_argument(
+        "--out-dir",
+        type=Path,
+        default=None if out_default is None else Path(out_default),
+        help=f"output folder (default: {out_default or 'runs/quickstart/<UTC time>'})",
+    )
     parser.add_argument(
         "--profile",
         default=None,
@@ -104,7 +110,12 @@ def cmd_train_skills(args: argparse.Namespace) -> int:
     scenario = _scenario(args, tables)
     config = _learner(args, tables, DiaynConfig, "diayn")
     skill_set = train_skills(
-        config, scenario, args.out_dir, total_steps=args.total_steps, progress_bar=args.progress
+        config,
+        scenario,
+        args.out_dir,
+        total_steps=args.total_steps,
+        progress_bar=args.progress,
+        resume=args.resume,
     )
     print(f"skill set written to {args.out_dir}")
     if args.diagnostics:
@@ -156,6 +167,9 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     _check_tables(args, tables, (SCENARIO_TABLE,))
     scenario = _scenario(args, tables)
     out = args.out_dir
+    if out is None:  # a fresh folder per run, so that the README's command can be run again
+        stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d-%H%M%S")
+        out = Path("runs/quickstart") / stamp
     print(f"[1/3] DIAYN skills: {args.skill_steps} env steps (the paper trains 10,000 episodes)")
     skills_dir = out / "skills"
     skill_set = train_skills(
@@ -260,6 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="roll out every skill afterwards: summary CSV and time-space PNGs",
     )
     p.add_argument("--diagnostic-episodes", type=int, default=3, help="roll-outs per skill")
+    p.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
     p.set_defaults(func=cmd_train_skills)
 
@@ -278,7 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train_hrl)
 
     p = sub.add_parser("quickstart", help="the main job: small skill set, then the HRL agent")
-    _add_common(p, "runs/quickstart")
+    _add_common(p, None)
     p.add_argument("--skill-steps", type=int, default=10_000, help="DIAYN env steps")
     p.add_argument("--hrl-budget-s", type=float, default=30.0, help="HRL training seconds")
     p.add_argument("--episodes", type=int, default=20, help="greedy test episodes at the end")
@@ -311,7 +326,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (OptionError, FileNotFoundError, ScenarioError) as exc:
+    except (OptionError, FileNotFoundError, FileExistsError, ValueError) as exc:
+        # Bad input (options, files, settings): every such error names what it is about.
         parser.exit(2, f"{parser.prog} {args.command}: error: {exc}\n")
     except KeyboardInterrupt:
         print("interrupted: the last checkpoint and the evaluation CSV are kept", file=sys.stderr)

@@ -39,9 +39,10 @@ coefficient is fixed (0.1, the authors' code), not learned.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from functools import partial
 from pathlib import Path
@@ -54,7 +55,7 @@ import torch
 import torch.nn.functional as F
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv, VecNormalize
 
@@ -63,6 +64,7 @@ from sumo_merge import BinnedObservation, ScenarioConfig, SumoMergeEnv
 from sumo_merge.files import atomic_write
 from sumo_merge.wrappers import DEFAULT_BINS
 
+from .budget import EvalLog, StepBudgetCallback, load_checkpoint, save_checkpoint
 from .networks import (
     HIDDEN_UNITS,
     SAC_HIDDEN_LAYERS,
@@ -113,6 +115,8 @@ DEVICE = "cpu"
 SKILL_SET_DIR = "skill_set"
 """Sub-directory of ``out_dir`` that :func:`train_skills` saves the :class:`SkillSet` into."""
 TRAINING_LOG_CSV = "training_log.csv"
+CHECKPOINT_FILE = "checkpoint.zip"
+"""Checkpoint of a skill-training run (with ``checkpoint.json`` and the replay buffer beside it)."""
 """Per-episode training log written by :func:`train_skills`."""
 TRAINING_LOG_COLUMNS = (
     "episode",
@@ -205,6 +209,8 @@ class DiaynConfig:
     """Std of the acceleration noise of the controlled randomisation (paper IV-B: 1 m/s^2)."""
     lp_noise_half_width: float = DEFAULT_LP_HALF_WIDTH
     """Half-width of the uniform l_p noise of the controlled randomisation (paper IV-B: 0.1)."""
+    checkpoint_every_episodes: int = 200
+    """Finished episodes between two checkpoints (model, discriminator, replay buffer) [ours]."""
     n_envs: int = 1
     """SUMO workers collecting experience in parallel (``SubprocVecEnv`` processes when > 1)
     [ours]. ``train_freq_steps`` counts transitions over all workers, so it must be a multiple."""
@@ -226,6 +232,7 @@ class DiaynConfig:
             ("seed", 0),
             ("torch_threads", 1),
             ("n_envs", 1),
+            ("checkpoint_every_episodes", 1),
         ):
             value = getattr(self, name)
             _check(self, name, _is_int(value) and value >= minimum, f"an integer >= {minimum}")
@@ -597,17 +604,29 @@ def skill_set_from_model(
 
 
 class _EpisodeLog(BaseCallback):
-    """Per-episode log of a DIAYN run (any number of workers); stops training after
-    ``max_episodes`` finished episodes.
+    """Per-episode log of a DIAYN run (any number of workers), written row by row to
+    ``training_log.csv``; a checkpoint every ``checkpoint_every`` episodes; stops training after
+    ``max_episodes`` finished episodes (counting those before a resume).
 
     The episode's pseudo-reward sum is evaluated in one batch at the episode's end with the
     discriminator of that moment (one forward pass per episode instead of one per step).
     """
 
-    def __init__(self, max_episodes: int | None) -> None:
+    def __init__(
+        self,
+        max_episodes: int | None,
+        log: EvalLog,
+        checkpoint: Callable[[int], None] | None = None,
+        checkpoint_every: int = 1,
+    ) -> None:
         super().__init__()
         self.max_episodes = max_episodes
-        self.rows: list[dict[str, Any]] = []
+        self.log = log
+        self.checkpoint = checkpoint
+        self.checkpoint_every = checkpoint_every
+        self.episodes = log.n_rows
+        """Finished episodes of the run, resumed sessions included."""
+        self.session_episodes = 0
         self._next_obs: list[list[np.ndarray]] = []
         self._env_reward: list[float] = []
         self._t0 = time.perf_counter()
@@ -630,9 +649,9 @@ class _EpisodeLog(BaseCallback):
                 continue
             batch = torch.as_tensor(np.asarray(self._next_obs[i], dtype=np.float32))
             loss, accuracy, _ = model.pop_discriminator_stats()
-            self.rows.append(
+            self.log.append(
                 {
-                    "episode": len(self.rows),
+                    "episode": self.episodes,
                     "total_steps": self.num_timesteps,
                     "steps": len(self._next_obs[i]),
                     "skill": int(info["skill"]),
@@ -647,11 +666,12 @@ class _EpisodeLog(BaseCallback):
                     "wall_time_s": time.perf_counter() - self._t0,
                 }
             )
+            self.episodes += 1
+            self.session_episodes += 1
             self._next_obs[i], self._env_reward[i] = [], 0.0
-        return self.max_episodes is None or len(self.rows) < self.max_episodes
-
-    def frame(self) -> pd.DataFrame:
-        return pd.DataFrame(self.rows, columns=list(TRAINING_LOG_COLUMNS))
+            if self.checkpoint is not None and self.episodes % self.checkpoint_every == 0:
+                self.checkpoint(self.episodes)
+        return self.max_episodes is None or self.episodes < self.max_episodes
 
 
 def _write_csv(df: pd.DataFrame, path: Path) -> Path:
@@ -665,6 +685,7 @@ def train_skills(
     episodes: int | None = None,
     total_steps: int | None = None,
     progress_bar: bool = False,
+    resume: bool = False,
 ) -> SkillSet:
     """Train DIAYN skills on the scenario and save them.
 
@@ -705,29 +726,65 @@ def train_skills(
     budget_steps = total_steps if total_steps is not None else episodes * scenario.max_episode_steps
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    checkpoint_path = out_dir / CHECKPOINT_FILE
+    log_file = EvalLog(out_dir / TRAINING_LOG_CSV, TRAINING_LOG_COLUMNS)
+    run_doc = {
+        "kind": "diayn",
+        "config": dataclasses.asdict(config),
+        "scenario": json.loads(json.dumps(scenario.to_dict())),
+    }
+    if not resume and (checkpoint_path.exists() or log_file.n_rows):
+        raise FileExistsError(
+            f"{out_dir} already holds a skill-training run ({CHECKPOINT_FILE}, {TRAINING_LOG_CSV}):"
+            " pass resume=True (--resume) to continue it, or choose another output folder"
+        )
     threads = torch.get_num_threads()
     torch.set_num_threads(config.torch_threads)
     env = make_skill_vec_env(config, scenario)
-    log = _EpisodeLog(episodes)
     start = time.perf_counter()
     try:
-        model = build_diayn(config, env)
-        model.learn(total_timesteps=budget_steps, callback=log, progress_bar=progress_bar)
+        if resume:
+            model, state = load_checkpoint(checkpoint_path, env, model_class=DIAYN)
+            saved = {k: state.get(k) for k in run_doc}
+            if saved != run_doc:
+                raise ValueError(
+                    f"cannot resume {checkpoint_path}: it was started with other settings "
+                    "(kind, DiaynConfig or scenario differ)"
+                )
+            # Rows logged after the checkpoint belong to a discarded model.
+            log_file.truncate(int(state["episodes"]), out_dir / "training_log.discarded.csv")
+            model.set_random_seed(config.seed + int(state["episodes"]))
+        else:
+            model = build_diayn(config, env)
+
+        def checkpoint(done: int) -> None:
+            save_checkpoint(model, checkpoint_path, {**run_doc, "episodes": done})
+
+        log = _EpisodeLog(episodes, log_file, checkpoint, config.checkpoint_every_episodes)
+        remaining = budget_steps - int(model.num_timesteps)
+        if remaining > 0 and (episodes is None or log.episodes < episodes):
+            model.learn(
+                total_timesteps=remaining,
+                callback=CallbackList([log, StepBudgetCallback(budget_steps)]),
+                progress_bar=progress_bar,
+                reset_num_timesteps=False,
+            )
+        checkpoint(log.episodes)  # the final checkpoint
         wall_time_s = time.perf_counter() - start
     finally:
         env.close()
         torch.set_num_threads(threads)
     training = {
-        "episodes": len(log.rows),
+        "episodes": log.episodes,
         "env_steps": int(model.num_timesteps),
         "gradient_steps": int(model._n_updates),
         "wall_time_s": wall_time_s,
         "budget_episodes": episodes,
         "budget_steps": total_steps,
+        "resumed": bool(resume),
     }
     skill_set = skill_set_from_model(model, config, scenario, training)
     skill_set.save(out_dir / SKILL_SET_DIR)
-    _write_csv(log.frame(), out_dir / TRAINING_LOG_CSV)
     return skill_set
 
 

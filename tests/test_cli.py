@@ -239,3 +239,14 @@ def test_missing_config_file_and_model_are_named(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["evaluate", str(tmp_path / "nope.zip"), "--kind", "dqn"])
     assert "nope.zip" in capsys.readouterr().err
+
+
+def test_train_skills_refuses_to_overwrite_and_resumes(skills_dir, capsys):
+    argv = ["train-skills", "--out-dir", str(skills_dir), "--total-steps", "600"]
+    argv += ["--learning-starts-steps", "100", "--n-skills", "3", "--no-diagnostics"]
+    with pytest.raises(SystemExit) as exit_info:
+        main([*argv, "--no-progress"])
+    assert exit_info.value.code == 2 and "--resume" in capsys.readouterr().err
+    assert main([*argv, "--no-progress", "--resume"]) == 0
+    meta = json.loads((skills_dir / "skill_set" / "skill_set.json").read_text())
+    assert meta["training"]["env_steps"] == 600 and meta["training"]["resumed"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -299,3 +300,35 @@ def test_train_skills_with_two_sumo_workers(tmp_path):
 def test_train_freq_must_be_a_multiple_of_the_workers():
     with pytest.raises(ValueError, match="train_freq_steps"):
         DiaynConfig(n_envs=3, train_freq_steps=16)
+
+
+def test_killed_skill_training_resumes_from_its_checkpoint(tmp_path):
+    """Rows and checkpoints are written as training goes; a resumed run continues both."""
+    cfg = dataclasses.replace(TINY, checkpoint_every_episodes=1)
+    train_skills(cfg, ScenarioConfig(), tmp_path, total_steps=700)
+    log = pd.read_csv(tmp_path / "training_log.csv")
+    state = json.loads((tmp_path / "checkpoint.json").read_text())
+    assert state["episodes"] == len(log) >= 1 and state["num_timesteps"] == 700
+    # As if the run had logged one more episode and then been killed before the next checkpoint.
+    with open(tmp_path / "training_log.csv", "a", encoding="utf-8") as f:
+        f.write(",".join(["999"] * len(log.columns)) + "\n")
+    with pytest.raises(FileExistsError, match="resume"):
+        train_skills(cfg, ScenarioConfig(), tmp_path, total_steps=1400)
+    with pytest.raises(ValueError, match="other settings"):
+        train_skills(
+            dataclasses.replace(cfg, gamma=0.5),
+            ScenarioConfig(),
+            tmp_path,
+            total_steps=1400,
+            resume=True,
+        )
+    skills = train_skills(cfg, ScenarioConfig(), tmp_path, total_steps=1400, resume=True)
+    resumed = pd.read_csv(tmp_path / "training_log.csv")
+    assert resumed["episode"].tolist() == list(range(len(resumed)))
+    assert len(resumed) > len(log)
+    pd.testing.assert_frame_equal(resumed.iloc[: len(log)], log)  # the old rows are kept
+    assert resumed["total_steps"].iloc[len(log)] > 700  # the step count continued
+    discarded = pd.read_csv(tmp_path / "training_log.discarded.csv")
+    assert discarded["episode"].tolist() == [999]
+    assert skills.metadata["training"]["env_steps"] == 1400
+    assert skills.metadata["training"]["resumed"] is True
