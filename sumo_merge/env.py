@@ -180,7 +180,6 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._ego_v = 0.0
         self._ego_on_ramp = True
         self._steps = 0
-        self._t0 = 0.0
         self._next_car = 0
         self._entry_gap_m = math.inf
 
@@ -213,6 +212,9 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         super().reset(seed=seed)
         initial = self._initial_state_option(options)
         cfg = self.config
+        v_min, v_max = cfg.min_speed_mps, cfg.driver.max_speed_mps
+        if initial is not None:
+            initial.check(self.geometry, v_min, v_max)  # before SUMO is touched
         rng = self.np_random
         backend = self._backend
         if not backend.running:
@@ -224,9 +226,7 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             backend.clear()
         self._episode += 1
         self._uniform = UniformStream(rng)
-        v_min, v_max = cfg.min_speed_mps, cfg.driver.max_speed_mps
         if initial is not None:
-            initial.check(self.geometry, v_min, v_max)
             ego_v, ego_x, ego_role = initial.ego_speed_mps, initial.ego_x_m, initial.ego_lane
             cars = [(float(x), float(v)) for x, v in initial.highway]
         else:
@@ -248,7 +248,6 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._hw_x, self._hw_v = backend.read(self._hw_ids)
         self._ego_on_ramp = ego_role == "ramp"
         self._steps = 0
-        self._t0 = backend.time_s
         self._live = True
         obs, front_gap, _ = self._observe()
         terms = reward_terms(

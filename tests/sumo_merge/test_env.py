@@ -617,3 +617,25 @@ def test_traci_env_may_run_beside_a_libsumo_env():
     finally:
         sock.close()
         lib.close()
+
+
+@pytest.mark.parametrize(
+    ("state", "field"),
+    [
+        (InitialState(ego_x_m=213.0), "ego_x_m"),
+        (InitialState(ego_x_m=-1.0), "ego_x_m"),
+        (InitialState(ego_speed_mps=40.0), "ego_speed_mps"),
+        (InitialState(ego_lane="shoulder"), "ego_lane"),
+        (InitialState(highway=((300.0, 9.0),)), r"highway\[0\] x_m"),
+        (InitialState(highway=((30.0, math.nan),)), r"highway\[0\] speed_mps"),
+    ],
+)
+def test_bad_initial_state_is_refused_and_the_env_stays_usable(make_env, state, field):
+    env = make_env(n_highway_cars=0)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=field):
+        env.reset(options={"initial_state": state})
+    with pytest.raises(ValueError, match="initial_state"):
+        env.reset(options={"initial": state})
+    _, info = start(env, ego_lane="highway", ego_x_m=10.0, ego_speed_mps=10.0)
+    assert info["ego_x_m"] == 10.0
