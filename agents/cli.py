@@ -1,7 +1,7 @@
 """The ``sumo-merge`` command: parses options, then calls the importable training functions.
 
 Subcommands: ``quickstart`` (the main job), ``demo``, ``train-skills``, ``train-dqn``,
-``train-hrl``, ``evaluate``, ``rollout``. Options come from the dataclass defaults, then a TOML file
+``train-hrl``, ``fig5``, ``evaluate``, ``rollout``. Options come from the dataclass defaults, then a TOML file
 (``--config run.toml`` with tables ``[scenario]``, ``[diayn]``, ``[dqn]``, ``[hrl]``), then the
 command line. ``sumo-merge SUBCOMMAND --help`` lists every option with its meaning.
 """
@@ -199,6 +199,29 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_fig5(args: argparse.Namespace) -> int:
+    """The paper's Fig. 5: flat DQN vs skill-based HRL over seeds, mean +- SEM curves."""
+    from .experiment import Fig5Config, run_fig5
+
+    tables = read_toml(args.config)
+    _check_tables(args, tables, (SCENARIO_TABLE, "fig5"))
+    scenario = _scenario(args, tables)
+    forced: dict[str, Any] = {}
+    if args.seeds is not None:
+        forced["seeds"] = tuple(range(args.seeds))
+    if args.agents is not None:
+        forced["agents"] = tuple(args.agents)
+    table = dict(tables.get("fig5", {}))
+    for name in ("seeds", "agents"):
+        if isinstance(table.get(name), list):
+            table[name] = tuple(table[name])
+    source = f"{args.config} [fig5]" if args.config else "fig5 options"
+    config = build(Fig5Config, table, {**overrides(args, Fig5Config), **forced}, source)
+    png = run_fig5(config, scenario, args.out_dir, resume=args.resume, progress_bar=args.progress)
+    print(f"Fig. 5 written to {png} (curves in {png.parent / 'fig5_summary.csv'})")
+    return 0
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from .budget import evaluate
 
@@ -300,6 +323,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
     p.set_defaults(func=cmd_quickstart)
+
+    from .experiment import Fig5Config
+
+    p = sub.add_parser("fig5", help="the paper's Fig. 5: flat DQN vs HRL over seeds")
+    _add_common(p, "runs/fig5")
+    add_dataclass_options(p, Fig5Config)
+    p.add_argument("--seeds", type=int, default=None, help="run seeds 0..N-1 (default: 10)")
+    p.add_argument(
+        "--agents",
+        nargs="+",
+        choices=("dqn", "hrl"),
+        default=None,
+        help="agents to train (default: both)",
+    )
+    p.add_argument("--resume", action="store_true", help="continue unfinished runs")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=False)
+    p.set_defaults(func=cmd_fig5)
 
     p = sub.add_parser("evaluate", help="N greedy episodes of a saved agent: table + CSV")
     p.add_argument("model", type=Path, help="a saved model (model.zip) of train-dqn or train-hrl")

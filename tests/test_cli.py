@@ -16,6 +16,7 @@ SUBCOMMANDS = (
     "train-skills",
     "train-dqn",
     "train-hrl",
+    "fig5",
     "evaluate",
     "rollout",
 )
@@ -250,3 +251,14 @@ def test_train_skills_refuses_to_overwrite_and_resumes(skills_dir, capsys):
     assert main([*argv, "--no-progress", "--resume"]) == 0
     meta = json.loads((skills_dir / "skill_set" / "skill_set.json").read_text())
     assert meta["training"]["env_steps"] == 600 and meta["training"]["resumed"]
+
+
+def test_fig5_subcommand_at_a_tiny_budget(skills_dir, tmp_path, capsys):
+    argv = ["fig5", "--skill-set", str(skills_dir / "skill_set"), "--out-dir", str(tmp_path)]
+    argv += ["--seeds", "2", "--budget-s", "1", "--eval-every-s", "0.5", "--eval-episodes", "1"]
+    assert main(argv) == 0
+    assert "Fig. 5 written" in capsys.readouterr().out
+    summary = pd.read_csv(tmp_path / "fig5_summary.csv")
+    assert set(summary["agent"]) == {"dqn", "hrl"}
+    assert summary["n_runs"].max() == 2
+    assert (tmp_path / "fig5.png").read_bytes()[:4] == b"\x89PNG"

@@ -1,0 +1,301 @@
+"""The Fig. 5 experiment: running average, aggregation, plot (hand-made data) and one real run."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from agents.budget import EVAL_COLUMNS
+from agents.config import DqnConfig, HrlConfig
+from agents.diayn import DiaynConfig, train_skills
+from agents.experiment import (
+    MILESTONE_COLUMNS,
+    SUMMARY_COLUMNS,
+    Fig5Config,
+    agent_config,
+    plot_fig5,
+    run_fig5,
+    running_average,
+    summarise_fig5,
+)
+from sumo_merge import ScenarioConfig
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+REPO = Path(__file__).resolve().parents[2]
+
+
+# ------------------------------------------------------------------------------------- config
+def test_config_defaults_follow_the_paper():
+    c = Fig5Config(skill_set=Path("skills"))
+    assert c.seeds == tuple(range(10))
+    assert (c.budget_s, c.eval_every_s, c.eval_episodes, c.running_average_s) == (200, 0.2, 10, 15)
+    assert c.agents == ("dqn", "hrl") and c.steps_per_skill == 16 and c.torch_threads == 1
+    assert c.skill_set == "skills" and c.resolved_grid_step_s == 0.2
+    assert Fig5Config(skill_set="s", grid_step_s=1.0).resolved_grid_step_s == 1.0
+    assert Fig5Config(skill_set="s", seeds=[3, 1]).seeds == (3, 1)
+    assert Fig5Config.from_dict(json.loads(json.dumps(c.to_dict()))) == c
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("seeds", ()),
+        ("seeds", (0, 0)),
+        ("seeds", (-1,)),
+        ("seeds", (True,)),
+        ("seeds", (0.5,)),
+        ("budget_s", 0.0),
+        ("budget_s", math.inf),
+        ("eval_every_s", -0.2),
+        ("eval_episodes", 0),
+        ("running_average_s", 0),
+        ("skill_set", ""),
+        ("agents", ()),
+        ("agents", ("ppo",)),
+        ("agents", ("dqn", "dqn")),
+        ("steps_per_skill", 0),
+        ("action_variant", "mine"),
+        ("grid_step_s", 0.0),
+        ("grid_step_s", 500.0),
+        ("torch_threads", 0),
+    ],
+)
+def test_config_errors_name_the_field(field, value):
+    kwargs = {"skill_set": "skills", field: value}
+    with pytest.raises(ValueError, match=rf"Fig5Config\.{field} = "):
+        Fig5Config(**kwargs)
+
+
+def test_run_configs_are_the_paper_dqn_with_the_experiment_schedule():
+    c = Fig5Config(skill_set="sk", budget_s=50.0, eval_every_s=0.5, eval_episodes=3)
+    dqn, hrl = agent_config(c, "dqn", 4), agent_config(c, "hrl", 4)
+    assert type(dqn) is DqnConfig and isinstance(hrl, HrlConfig)
+    paper = DqnConfig()
+    for cfg in (dqn, hrl):
+        assert (cfg.budget_s, cfg.eval_every_s, cfg.eval_episodes, cfg.seed) == (50, 0.5, 3, 4)
+        assert (cfg.learning_rate, cfg.batch_size, cfg.buffer_size) == (
+            paper.learning_rate,
+            paper.batch_size,
+            paper.buffer_size,
+        )
+    assert hrl.skill_set == "sk" and hrl.steps_per_skill == 16
+
+
+# ---------------------------------------------------------------------------- running average
+def test_running_average_window_is_open_below_closed_above():
+    t = [0.0, 1.0, 2.0, 3.0, 3.0, 5.5]
+    v = [1.0, 2.0, 3.0, 4.0, 6.0, 10.0]
+    # window 2: (t - 2, t]
+    # t=0: {0} -> 1; t=1: {0, 1} -> 1.5; t=2: (0, 2] -> {1, 2} -> 2.5;
+    # t=3 (both points): (1, 3] -> {2, 3, 3} -> 13/3; t=5.5: (3.5, 5.5] -> {5.5} -> 10
+    expected = [1.0, 1.5, 2.5, 13 / 3, 13 / 3, 10.0]
+    np.testing.assert_allclose(running_average(t, v, 2.0), expected, rtol=0, atol=1e-12)
+    # a window shorter than the spacing leaves each point alone (ties stay together)
+    np.testing.assert_allclose(running_average(t, v, 0.5), [1, 2, 3, 5, 5, 10])
+    # a long window is the mean of everything so far, both tied points included at t=3
+    np.testing.assert_allclose(running_average(t, v, 100.0), [1, 1.5, 2, 3.2, 3.2, 26 / 6])
+    assert running_average([], [], 1.0).shape == (0,)
+
+
+def test_running_average_rejects_bad_input():
+    with pytest.raises(ValueError, match="non-decreasing"):
+        running_average([1.0, 0.0], [1.0, 2.0], 1.0)
+    with pytest.raises(ValueError, match="same length"):
+        running_average([0.0, 1.0], [1.0], 1.0)
+    with pytest.raises(ValueError, match="window_s"):
+        running_average([0.0], [1.0], 0.0)
+
+
+# --------------------------------------------------------------------------------- summarise
+def _write_eval(folder: Path, times, rewards, finish) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    n = len(times)
+    df = pd.DataFrame(
+        {
+            "training_time_s": times,
+            "env_steps": range(n),
+            "agent_steps": range(n),
+            "episodes": range(n),
+            "mean_episode_reward": rewards,
+            "finish_rate": finish,
+            "collision_rate": [1.0 - f for f in finish],
+            "wall_time_s": times,
+            "eval_duration_s": [0.01] * n,
+        }
+    )[list(EVAL_COLUMNS)]
+    df.to_csv(folder / "eval.csv", index=False)
+
+
+@pytest.fixture
+def hand_runs(tmp_path):
+    """2 agents x 2 seeds; window 1 s, grid 0, 0.5, ..., 2 s."""
+    _write_eval(tmp_path / "dqn/seed_0", [0, 0.5, 1, 1.5, 2], [-10, -6, -2, -4, 0], [0, 1, 1, 0, 1])
+    _write_eval(tmp_path / "dqn/seed_1", [0.25, 0.75, 1.25, 2.25], [-8, -4, -6, -2], [1, 0, 1, 1])
+    _write_eval(tmp_path / "hrl/seed_0", [0, 0.5, 1, 1.5, 2], [-1] * 5, [1] * 5)
+    _write_eval(tmp_path / "hrl/seed_1", [0, 0.5, 1], [-3, -1, -2], [0, 1, 0])  # unfinished
+    config = Fig5Config(
+        skill_set="unused", seeds=(0, 1), budget_s=2.0, eval_every_s=0.5, running_average_s=1.0
+    )
+    return tmp_path, config
+
+
+def test_summary_by_hand(hand_runs):
+    out, config = hand_runs
+    summary = summarise_fig5(out, config)
+    assert list(summary.columns) == list(SUMMARY_COLUMNS)
+    on_disk = pd.read_csv(out / "fig5_summary.csv")
+    pd.testing.assert_frame_equal(on_disk, summary, check_dtype=False)
+    nan = math.nan
+    # Running averages over (t - 1, t], then the last value at or before each grid time:
+    # dqn 0: reward -10, -8, -4, -3, -2; finish 0, .5, 1, .5, .5
+    # dqn 1 (times .25 .75 1.25 2.25): RA reward -8, -6, -5, -2; finish 1, .5, .5, 1
+    #        on the grid (0 back-filled; 0.5 <- .25; 1 <- .75; 1.5, 2 <- 1.25):
+    #        reward -8, -8, -6, -5, -5; finish 1, 1, .5, .5, .5
+    # hrl 0: reward -1, finish 1 everywhere
+    # hrl 1 (ends at 1 s): reward -3, -2, -1.5, NaN, NaN; finish 0, .5, .5, NaN, NaN
+    # mean of two runs a, b: (a + b) / 2; SEM = std(ddof=1) / sqrt(2) = |a - b| / 2
+    expected = {
+        "dqn": {
+            "n_runs": [2, 2, 2, 2, 2],
+            "reward_mean": [-9, -8, -5, -4, -3.5],
+            "reward_sem": [1, 0, 1, 1, 1.5],
+            "finish_rate_mean": [0.5, 0.75, 0.75, 0.5, 0.5],
+            "finish_rate_sem": [0.5, 0.25, 0.25, 0, 0],
+        },
+        "hrl": {
+            "n_runs": [2, 2, 2, 1, 1],
+            "reward_mean": [-2, -1.5, -1.25, -1, -1],
+            "reward_sem": [1, 0.5, 0.25, nan, nan],
+            "finish_rate_mean": [0.5, 0.75, 0.75, 1, 1],
+            "finish_rate_sem": [0.5, 0.25, 0.25, nan, nan],
+        },
+    }
+    assert summary["agent"].tolist() == ["dqn"] * 5 + ["hrl"] * 5
+    for agent, columns in expected.items():
+        rows = summary[summary["agent"] == agent]
+        assert rows["training_time_s"].tolist() == [0.0, 0.5, 1.0, 1.5, 2.0]
+        for column, values in columns.items():
+            np.testing.assert_allclose(rows[column].to_numpy(float), values, atol=1e-12)
+    milestones = pd.read_csv(out / "fig5_milestones.csv")
+    assert list(milestones.columns) == list(MILESTONE_COLUMNS)
+    assert milestones["finish_rate_mean"].isna().all()  # 40 s is beyond these 2 s runs
+    assert milestones["n_runs"].tolist() == [0] * 6
+
+
+def test_summary_grid_step_and_missing_runs(hand_runs):
+    out, config = hand_runs
+    coarse = Fig5Config(**{**config.to_dict(), "grid_step_s": 1.0, "seeds": [0, 1, 7]})
+    summary = summarise_fig5(out, coarse)  # seed 7 has no run: left out
+    dqn = summary[summary["agent"] == "dqn"]
+    assert dqn["training_time_s"].tolist() == [0.0, 1.0, 2.0]
+    np.testing.assert_allclose(dqn["reward_mean"], [-9, -5, -3.5])
+    with pytest.raises(FileNotFoundError, match="no evaluation rows"):
+        summarise_fig5(out / "nothing", config)
+
+
+def test_milestones_against_the_authors(tmp_path):
+    times = [0, 20, 40, 60, 100, 150, 200.5]
+    _write_eval(tmp_path / "dqn/seed_0", times, [0] * 7, [0, 0, 0.2, 0.3, 0.4, 0.5, 0.7])
+    _write_eval(tmp_path / "dqn/seed_1", times, [0] * 7, [0, 0, 0.4, 0.5, 0.6, 0.7, 0.9])
+    _write_eval(tmp_path / "hrl/seed_0", times, [0] * 7, [0, 0, 0.9, 1, 1, 1, 1])
+    config = Fig5Config(skill_set="x", seeds=(0, 1), running_average_s=15.0, grid_step_s=10.0)
+    summarise_fig5(tmp_path, config)
+    m = pd.read_csv(tmp_path / "fig5_milestones.csv")
+    assert m["agent"].tolist() == ["dqn"] * 3 + ["hrl"] * 3
+    assert m["training_time_s"].tolist() == [40, 100, 200] * 2
+    # 15 s windows hold one evaluation each here; 200 s takes the evaluation at 150 s
+    np.testing.assert_allclose(m["finish_rate_mean"], [0.3, 0.5, 0.6, 0.9, 1.0, 1.0])
+    np.testing.assert_allclose(m["finish_rate_sem"][:3], [0.1, 0.1, 0.1])
+    assert m["finish_rate_sem"][3:].isna().all() and m["n_runs"].tolist() == [2, 2, 2, 1, 1, 1]
+    assert m["authors_finish_rate"].tolist() == [0.21, 0.41, 0.72, 0.80, 0.93, 0.99]
+
+
+def test_plot_writes_a_png(hand_runs, tmp_path):
+    out, config = hand_runs
+    summary = summarise_fig5(out, config)
+    png = plot_fig5(summary, tmp_path / "plots" / "fig5.png", running_average_s=1.0)
+    assert png == tmp_path / "plots" / "fig5.png"
+    assert png.read_bytes()[:8] == PNG_SIGNATURE
+    assert not list(png.parent.glob("*.tmp"))
+    with pytest.raises(ValueError, match="empty"):
+        plot_fig5(summary.iloc[:0], tmp_path / "empty.png")
+
+
+# ------------------------------------------------------------------------------------- script
+def test_script_parses_its_options(tmp_path):
+    spec = importlib.util.spec_from_file_location(
+        "reproduce_fig5", REPO / "scripts/reproduce_fig5.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    args = module.build_parser().parse_args(
+        ["--skill-set", "sk", "--out-dir", str(tmp_path), "--seeds", "3", "--resume"]
+    )
+    assert (args.seeds, args.budget_s, args.eval_every_s, args.resume) == (3, 200.0, 0.2, True)
+    with pytest.raises(SystemExit, match="eval_every_s"):
+        module.main(["--skill-set", "sk", "--out-dir", str(tmp_path), "--eval-every-s", "0"])
+
+
+# --------------------------------------------------------------------------------- end to end
+def test_run_fig5_end_to_end(tmp_path):
+    skills = train_skills(
+        DiaynConfig(learning_starts_steps=100, n_skills=3),
+        ScenarioConfig(),
+        tmp_path / "skills",
+        total_steps=300,
+    )
+    config = Fig5Config(
+        skill_set=str(skills.path), seeds=(0, 1), budget_s=1.5, eval_every_s=0.5, eval_episodes=1
+    )
+    out = tmp_path / "fig5"
+    figure = run_fig5(config, ScenarioConfig(), out)
+
+    assert figure == out / "fig5.png" and figure.read_bytes()[:8] == PNG_SIGNATURE
+    record = json.loads((out / "fig5_config.json").read_text())
+    assert Fig5Config.from_dict(record["config"]) == config
+    assert ScenarioConfig.from_dict(record["scenario"]) == ScenarioConfig()
+    evals = {}
+    for agent in ("dqn", "hrl"):
+        for seed in (0, 1):
+            run = out / agent / f"seed_{seed}"
+            for name in ("config.json", "eval.csv", "model.zip"):
+                assert (run / name).is_file(), run / name
+            saved = json.loads((run / "config.json").read_text())
+            assert saved["kind"] == agent and saved["config"]["seed"] == seed
+            rows = pd.read_csv(run / "eval.csv")
+            assert len(rows) >= 2 and rows["training_time_s"].iloc[-1] >= 1.5
+            evals[run] = (run / "eval.csv").read_bytes()
+    summary = pd.read_csv(out / "fig5_summary.csv")
+    assert set(summary["agent"]) == {"dqn", "hrl"}
+    assert summary["training_time_s"].drop_duplicates().tolist() == [0.0, 0.5, 1.0, 1.5]
+    assert (summary["n_runs"] == 2).all() and summary["finish_rate_sem"].notna().all()
+    assert len(pd.read_csv(out / "fig5_milestones.csv")) == 6
+
+    # a second call skips the finished runs
+    start = time.perf_counter()
+    run_fig5(config, ScenarioConfig(), out)
+    assert time.perf_counter() - start < 5.0
+    assert all(run.joinpath("eval.csv").read_bytes() == data for run, data in evals.items())
+
+    # an unfinished run needs resume=True, which completes it from its checkpoint
+    unfinished = out / "dqn" / "seed_1"
+    (unfinished / "model.zip").unlink()
+    with pytest.raises(FileExistsError, match="resume=True"):
+        run_fig5(config, ScenarioConfig(), out)
+    run_fig5(config, ScenarioConfig(), out, resume=True)
+    assert (unfinished / "model.zip").is_file()
+    assert (unfinished / "eval.csv").read_bytes() == evals[unfinished]
+
+    # finished runs of other settings are never mixed in
+    other = Fig5Config(**{**config.to_dict(), "budget_s": 2.0})
+    with pytest.raises(ValueError, match=r"config\.budget_s: run 1\.5, now 2\.0"):
+        run_fig5(other, ScenarioConfig(), out)
+    with pytest.raises(ValueError, match="scenario differs"):
+        run_fig5(config, ScenarioConfig(n_highway_cars=3), out)
