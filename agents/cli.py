@@ -201,8 +201,11 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
 
 def cmd_fig5(args: argparse.Namespace) -> int:
     """The paper's Fig. 5: flat DQN vs skill-based HRL over seeds, mean +- SEM curves."""
+    import logging
+
     from .experiment import Fig5Config, run_fig5
 
+    logging.basicConfig(level=logging.INFO, format="%(message)s")  # one line per run
     tables = read_toml(args.config)
     _check_tables(args, tables, (SCENARIO_TABLE, "fig5"))
     scenario = _scenario(args, tables)
