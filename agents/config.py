@@ -22,7 +22,9 @@ import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, Literal, Self
+from typing import Any, Literal, Self, TypeVar
+
+T = TypeVar("T")
 
 __all__ = ["ACTION_VARIANTS", "ActionVariant", "BudgetKind", "DqnConfig", "HrlConfig"]
 
@@ -65,6 +67,19 @@ def _check_int(obj: object, name: str, low: int, *, allow_none: bool = False) ->
         return
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
         _fail(obj, name, f"an integer >= {low}" + (" or None" if allow_none else ""))
+
+
+def config_from_dict(cls: type[T], data: Mapping[str, Any], source: str | None = None) -> T:
+    """``cls(**data)`` for a config dataclass; unknown keys raise ``ValueError`` naming
+    ``source`` (default: the class name) and the known fields."""
+    where = source or cls.__name__
+    if not isinstance(data, Mapping):
+        raise ValueError(f"{where}: expected a mapping of fields, got {type(data).__name__}")
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"{where}: unknown field(s) {unknown}; known: {sorted(known)}")
+    return cls(**dict(data))
 
 
 @dataclass(frozen=True)
@@ -170,27 +185,8 @@ class DqnConfig:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Self:
-        """Rebuild a config from :meth:`to_dict`'s output; unknown keys raise ``ValueError``.
-
-        Parameters
-        ----------
-        data
-            Field name -> value; missing fields take their defaults.
-
-        Returns
-        -------
-        DqnConfig or HrlConfig
-            A validated config of this class.
-        """
-        if not isinstance(data, Mapping):
-            raise ValueError(
-                f"{cls.__name__}.from_dict expects a mapping, got {type(data).__name__}"
-            )
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"{cls.__name__}: unknown field(s) {unknown}; known: {sorted(known)}")
-        return cls(**dict(data))
+        """Rebuild a config from :meth:`to_dict`'s output; unknown keys raise ``ValueError``."""
+        return config_from_dict(cls, data)
 
 
 @dataclass(frozen=True)

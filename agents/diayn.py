@@ -43,7 +43,7 @@ import json
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -65,6 +65,7 @@ from sumo_merge.files import atomic_write
 from sumo_merge.wrappers import DEFAULT_BINS
 
 from .budget import EvalLog, StepBudgetCallback, load_checkpoint, save_checkpoint
+from .config import config_from_dict
 from .networks import (
     HIDDEN_UNITS,
     SAC_HIDDEN_LAYERS,
@@ -266,11 +267,7 @@ class DiaynConfig:
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> DiaynConfig:
         """A config from a dict of its fields (as saved in a skill set's metadata)."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f"unknown DiaynConfig field(s) {unknown}; known: {sorted(known)}")
-        return cls(**values)
+        return config_from_dict(cls, values)
 
 
 # ------------------------------------------------------------------------------ discriminator

@@ -71,7 +71,7 @@ from sumo_merge import ScenarioConfig
 from sumo_merge.files import atomic_write
 
 from .budget import CONFIG_FILE, EVAL_COLUMNS, EVAL_FILE, MODEL_FILE, OPERATIONAL_FIELDS
-from .config import ACTION_VARIANTS, DqnConfig, HrlConfig
+from .config import ACTION_VARIANTS, DqnConfig, HrlConfig, config_from_dict
 
 __all__ = [
     "AGENTS",
@@ -263,15 +263,7 @@ class Fig5Config:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Self:
         """Rebuild a config from :meth:`to_dict`'s output; unknown keys raise ``ValueError``."""
-        if not isinstance(data, Mapping):
-            raise ValueError(
-                f"{cls.__name__}.from_dict expects a mapping, got {type(data).__name__}"
-            )
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"{cls.__name__}: unknown field(s) {unknown}; known: {sorted(known)}")
-        return cls(**dict(data))
+        return config_from_dict(cls, data)
 
 
 def agent_config(config: Fig5Config, agent: str, seed: int) -> DqnConfig:

@@ -157,12 +157,13 @@ def read_toml(path: Path | None) -> dict[str, Any]:
 
 def build(cls: type, table: dict[str, Any], cli: dict[str, Any], source: str) -> Any:
     """``cls(**defaults | table | cli)`` with errors naming ``source`` and the field."""
-    known = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(table) - known)
-    if unknown:
-        raise OptionError(f"{source}: unknown key(s) {unknown}; known: {sorted(known)}")
+    from .config import config_from_dict
+
     values = {**_none_strings(cls, table), **cli}
     try:
-        return cls(**values)
+        return config_from_dict(cls, values, source)
     except (TypeError, ValueError) as exc:
-        raise OptionError(f"{source}: {exc}") from exc
+        message = str(exc)
+        raise OptionError(
+            message if message.startswith(source) else f"{source}: {message}"
+        ) from exc
