@@ -130,30 +130,31 @@ def cmd_train_skills(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_train_dqn(args: argparse.Namespace) -> int:
+def _train_dqn_agent(args: argparse.Namespace, table: str) -> int:
+    """train-dqn (table "dqn") and train-hrl (table "hrl"): the same DQN machinery."""
     from .budget import train_dqn
-    from .config import DqnConfig
+    from .config import DqnConfig, HrlConfig
+    from .hierarchical import train_hrl
 
+    cls, train, what = {
+        "dqn": (DqnConfig, train_dqn, "flat DQN"),
+        "hrl": (HrlConfig, train_hrl, "high-level DQN"),
+    }[table]
     tables = read_toml(args.config)
-    _check_tables(args, tables, (SCENARIO_TABLE, "dqn"))
+    _check_tables(args, tables, (SCENARIO_TABLE, table))
     scenario = _scenario(args, tables)
-    config = _learner(args, tables, DqnConfig, "dqn")
-    out = train_dqn(config, scenario, args.out_dir, resume=args.resume, progress_bar=args.progress)
-    print(f"flat DQN written to {out}")
+    config = _learner(args, tables, cls, table)
+    out = train(config, scenario, args.out_dir, resume=args.resume, progress_bar=args.progress)
+    print(f"{what} written to {out}")
     return 0
+
+
+def cmd_train_dqn(args: argparse.Namespace) -> int:
+    return _train_dqn_agent(args, "dqn")
 
 
 def cmd_train_hrl(args: argparse.Namespace) -> int:
-    from .config import HrlConfig
-    from .hierarchical import train_hrl
-
-    tables = read_toml(args.config)
-    _check_tables(args, tables, (SCENARIO_TABLE, "hrl"))
-    scenario = _scenario(args, tables)
-    config = _learner(args, tables, HrlConfig, "hrl")
-    out = train_hrl(config, scenario, args.out_dir, resume=args.resume, progress_bar=args.progress)
-    print(f"high-level DQN written to {out}")
-    return 0
+    return _train_dqn_agent(args, "hrl")
 
 
 def cmd_quickstart(args: argparse.Namespace) -> int:
