@@ -1,14 +1,16 @@
 """The ``sumo-merge`` command: parses options, then calls the importable training functions.
 
 Subcommands: ``quickstart`` (the main job), ``demo``, ``train-skills``, ``train-dqn``,
-``train-hrl``, ``fig5``, ``evaluate``, ``rollout``. Options come from the dataclass defaults, then a TOML file
-(``--config run.toml`` with tables ``[scenario]``, ``[diayn]``, ``[dqn]``, ``[hrl]``), then the
-command line. ``sumo-merge SUBCOMMAND --help`` lists every option with its meaning.
+``train-hrl``, ``fig5``, ``evaluate``, ``rollout``. Options come from the dataclass defaults, then
+a TOML file (``--config run.toml`` with tables ``[scenario]``, ``[diayn]``, ``[dqn]``, ``[hrl]``,
+``[fig5]``), then the command line. ``sumo-merge SUBCOMMAND --help`` lists every option with its
+meaning. Parsing imports neither torch nor stable-baselines3: each handler imports what it runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import sys
 from pathlib import Path
@@ -16,9 +18,16 @@ from typing import Any
 
 from sumo_merge import ScenarioConfig
 
-from .options import OptionError, add_dataclass_options, build, overrides, read_toml
+from .cli_options import OptionError, add_dataclass_options, build, overrides, read_toml
+from .config import AGENTS, DiaynConfig, DqnConfig, DqnSettings, Fig5Config, HrlConfig
 
 SCENARIO_TABLE = "scenario"
+BUDGETS = ("budget_s", "budget_steps")
+"""The two exclusive training budgets of the DQN learners: naming one switches the other off."""
+
+
+def _fields(cls: type) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(cls))
 
 
 def _add_common(parser: argparse.ArgumentParser, out_default: str | None) -> None:
@@ -42,36 +51,70 @@ def _add_common(parser: argparse.ArgumentParser, out_default: str | None) -> Non
     add_dataclass_options(parser, ScenarioConfig, skip=("fcd_path",))
 
 
-def _scenario(args: argparse.Namespace, tables: dict[str, Any]) -> ScenarioConfig:
-    table = dict(tables.get(SCENARIO_TABLE, {}))
-    cli = overrides(args, ScenarioConfig)
+def _scenario_overrides(args: argparse.Namespace, tables: dict[str, Any]) -> dict[str, Any]:
+    """The scenario values the TOML file and the flags set (over the defaults or a record)."""
+    values = {**dict(tables.get(SCENARIO_TABLE, {})), **overrides(args, ScenarioConfig)}
     if args.profile is not None:
-        cli["reward"] = args.profile
+        values["reward"] = args.profile
+    return values
+
+
+def _scenario(
+    args: argparse.Namespace, tables: dict[str, Any], base: dict[str, Any] | None = None
+) -> ScenarioConfig:
+    """The scenario: ``base`` (defaults if None), then the TOML table, then the flags."""
     source = f"{args.config} [{SCENARIO_TABLE}]" if args.config else "scenario options"
     try:
-        return ScenarioConfig.from_dict({**table, **cli}, source=source)
+        return ScenarioConfig.from_dict(
+            {**(base or {}), **_scenario_overrides(args, tables)}, source=source
+        )
     except (TypeError, ValueError) as exc:
         raise OptionError(str(exc) if source in str(exc) else f"{source}: {exc}") from exc
 
 
-BUDGETS = ("budget_s", "budget_steps")
-"""The two exclusive training budgets of the DQN learners: naming one switches the other off."""
+def _recorded_scenario(
+    args: argparse.Namespace, tables: dict[str, Any], recorded: ScenarioConfig, what: str
+) -> ScenarioConfig:
+    """The scenario a model or skill set was trained on, with the user's overrides reported."""
+    changed = _scenario_overrides(args, tables)
+    if changed:
+        print(f"scenario: {what}'s, with {sorted(changed)} overridden")
+    else:
+        print(f"scenario: {what}'s")
+    return _scenario(args, tables, recorded.to_dict())
 
 
-def _learner(args: argparse.Namespace, tables: dict[str, Any], cls: type, table_name: str) -> Any:
-    raw = tables.get(table_name, {})
+def _budget_table(cls: type, table: dict[str, Any], cli: dict[str, Any]) -> None:
+    """Naming one budget (flag or TOML) switches the other off, in place."""
+    if not all(b in _fields(cls) for b in BUDGETS):
+        return
+    for given, other in (BUDGETS, BUDGETS[::-1]):
+        if given in cli and other not in cli:
+            table.pop(other, None)
+            cli[other] = None
+        elif given in table and other not in table and other not in cli:
+            table[other] = None
+
+
+def _table(args: argparse.Namespace, tables: dict[str, Any], name: str) -> dict[str, Any]:
+    raw = tables.get(name, {})
     if not isinstance(raw, dict):
-        raise OptionError(f"{args.config}: [{table_name}] must be a table")
-    table = dict(raw)
+        raise OptionError(f"{args.config}: [{name}] must be a table")
+    return dict(raw)
+
+
+def _learner(
+    args: argparse.Namespace,
+    tables: dict[str, Any],
+    cls: type,
+    table_name: str,
+    cli: dict[str, Any] | None = None,
+) -> Any:
+    """``cls`` from the TOML table ``table_name`` and the flags (``cli``: those of ``cls``)."""
+    table = _table(args, tables, table_name)
     source = f"{args.config} [{table_name}]" if args.config else f"{table_name} options"
-    cli = overrides(args, cls)
-    if all(b in cls.__dataclass_fields__ for b in BUDGETS):
-        for given, other in (BUDGETS, BUDGETS[::-1]):
-            if given in cli and other not in cli:
-                table.pop(other, None)
-                cli[other] = None
-            elif given in table and other not in table and other not in cli:
-                table[other] = None
+    cli = dict(overrides(args, cls) if cli is None else cli)
+    _budget_table(cls, table, cli)
     return build(cls, table, cli, source)
 
 
@@ -83,28 +126,34 @@ def _check_tables(
         raise OptionError(f"{args.config}: unknown table(s) {unknown}; expected {list(allowed)}")
 
 
+def _check_count(name: str, value: int, minimum: int = 1) -> None:
+    if value < minimum:
+        raise OptionError(f"{name} = {value}: expected an integer >= {minimum}")
+
+
 # --------------------------------------------------------------------------- subcommands
-
-
 def cmd_demo(args: argparse.Namespace) -> int:
-    from sumo_merge.demo import main as demo_main
+    from sumo_merge.demo import print_summary, run_demo
 
-    argv = [
-        "--out-dir",
-        str(args.out_dir),
-        "--episodes",
-        str(args.episodes),
-        "--seed",
-        str(args.seed),
-        "--traffic",
-        args.traffic,
-    ]
-    return demo_main(argv + (["--gui"] if args.gui else []))
+    _check_count("--episodes", args.episodes)
+    tables = read_toml(args.config)
+    _check_tables(args, tables, (SCENARIO_TABLE,))
+    flags = overrides(args, ScenarioConfig)
+    if flags.get("gui") and "sumo_interface" not in flags:
+        setattr(args, "ScenarioConfig.sumo_interface", "traci")  # sumo-gui runs over TraCI
+    scenario = _scenario(args, tables)
+    rows = run_demo(args.out_dir, args.episodes, args.seed, scenario)
+    print_summary(rows, args.out_dir)
+    return 0
 
 
 def cmd_train_skills(args: argparse.Namespace) -> int:
-    from .diayn import DiaynConfig, skill_diagnostics, train_skills
+    from .diagnostics import skill_diagnostics
+    from .train import train_skills
 
+    _check_count("--diagnostic-episodes", args.diagnostic_episodes)
+    if args.total_steps is not None:
+        _check_count("--total-steps", args.total_steps)
     tables = read_toml(args.config)
     _check_tables(args, tables, (SCENARIO_TABLE, "diayn"))
     scenario = _scenario(args, tables)
@@ -132,9 +181,7 @@ def cmd_train_skills(args: argparse.Namespace) -> int:
 
 def _train_dqn_agent(args: argparse.Namespace, table: str) -> int:
     """train-dqn (table "dqn") and train-hrl (table "hrl"): the same DQN machinery."""
-    from .budget import train_dqn
-    from .config import DqnConfig, HrlConfig
-    from .hierarchical import train_hrl
+    from .train import train_dqn, train_hrl
 
     cls, train, what = {
         "dqn": (DqnConfig, train_dqn, "flat DQN"),
@@ -159,37 +206,33 @@ def cmd_train_hrl(args: argparse.Namespace) -> int:
 
 def cmd_quickstart(args: argparse.Namespace) -> int:
     """The main job on the default scenario: a small skill set, then the high-level DQN on it."""
-    from .budget import evaluate
-    from .config import HrlConfig
-    from .diayn import DiaynConfig, train_skills
-    from .hierarchical import train_hrl
-
+    _check_count("--episodes", args.episodes)
+    _check_count("--skill-steps", args.skill_steps)
     tables = read_toml(args.config)
     _check_tables(args, tables, (SCENARIO_TABLE,))
     scenario = _scenario(args, tables)
+    skill_config = DiaynConfig(seed=args.seed)
+    try:
+        hrl = HrlConfig(skill_set="-", budget_s=args.hrl_budget_s, seed=args.seed)
+    except ValueError as exc:
+        raise OptionError(f"--hrl-budget-s: {exc}") from exc
+    from .train import evaluate, train_hrl, train_skills
+
     out = args.out_dir
     if out is None:  # a fresh folder per run, so that the README's command can be run again
         stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d-%H%M%S")
         out = Path("runs/quickstart") / stamp
     print(f"[1/3] DIAYN skills: {args.skill_steps} env steps (the paper trains 10,000 episodes)")
-    skills_dir = out / "skills"
     skill_set = train_skills(
-        DiaynConfig(seed=args.seed),
-        scenario,
-        skills_dir,
-        total_steps=args.skill_steps,
+        skill_config, scenario, out / "skills", total_steps=args.skill_steps,
         progress_bar=args.progress,
     )
     print(f"[2/3] high-level DQN on {skill_set.n_skills} skills: {args.hrl_budget_s} s of training")
-    hrl = HrlConfig(skill_set=str(skill_set.path), budget_s=args.hrl_budget_s, seed=args.seed)
+    hrl = dataclasses.replace(hrl, skill_set=str(skill_set.path))
     model_path = train_hrl(hrl, scenario, out / "hrl", progress_bar=args.progress)
     print(f"[3/3] {args.episodes} greedy test episodes")
     df = evaluate(
-        model_path,
-        scenario,
-        episodes=args.episodes,
-        seed=hrl.eval_seed + 10_000,
-        kind="hrl",
+        model_path, scenario, episodes=args.episodes, seed=hrl.eval_seed + 10_000, kind="hrl"
     )
     df.to_csv(out / "quickstart_evaluation.csv", index=False)
     print(
@@ -200,43 +243,74 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fig5_config(args: argparse.Namespace, tables: dict[str, Any]) -> Fig5Config:
+    """Fig5Config from ``[fig5]``, the ``[dqn]`` / ``[hrl]`` templates and the flags.
+
+    The shared DQN flags (``--budget-s``, ``--eval-every-s``, ...) apply to both templates;
+    ``--action-variant`` to the flat one, ``--skill-set`` and ``--steps-per-skill`` to the HRL one.
+    """
+    shared = overrides(args, DqnSettings)
+    fig5 = _table(args, tables, "fig5")
+    for name in ("seeds", "agents"):
+        if isinstance(fig5.get(name), list):
+            fig5[name] = tuple(fig5[name])
+    flags = overrides(args, Fig5Config)
+    if args.seeds is not None:
+        _check_count("--seeds", args.seeds)
+        flags["seeds"] = tuple(range(args.seeds))
+    if args.agents is not None:
+        flags["agents"] = tuple(args.agents)
+    agents = flags.get("agents", fig5.get("agents", AGENTS))
+    flags["dqn"] = _learner(
+        args, tables, DqnConfig, "dqn", {**shared, **overrides(args, DqnConfig)}
+    )
+    if "hrl" in agents:
+        flags["hrl"] = _learner(
+            args, tables, HrlConfig, "hrl", {**shared, **overrides(args, HrlConfig)}
+        )
+    source = f"{args.config} [fig5]" if args.config else "fig5 options"
+    return build(Fig5Config, fig5, flags, source)
+
+
 def cmd_fig5(args: argparse.Namespace) -> int:
     """The paper's Fig. 5: flat DQN vs skill-based HRL over seeds, mean +- SEM curves."""
     import logging
 
-    from .experiment import Fig5Config, run_fig5
+    tables = read_toml(args.config)
+    _check_tables(args, tables, (SCENARIO_TABLE, "fig5", "dqn", "hrl"))
+    scenario = _scenario(args, tables)
+    config = _fig5_config(args, tables)
+    from .experiment import run_fig5
 
     logging.basicConfig(level=logging.INFO, format="%(message)s")  # one line per run
-    tables = read_toml(args.config)
-    _check_tables(args, tables, (SCENARIO_TABLE, "fig5"))
-    scenario = _scenario(args, tables)
-    forced: dict[str, Any] = {}
-    if args.seeds is not None:
-        forced["seeds"] = tuple(range(args.seeds))
-    if args.agents is not None:
-        forced["agents"] = tuple(args.agents)
-    table = dict(tables.get("fig5", {}))
-    for name in ("seeds", "agents"):
-        if isinstance(table.get(name), list):
-            table[name] = tuple(table[name])
-    source = f"{args.config} [fig5]" if args.config else "fig5 options"
-    config = build(Fig5Config, table, {**overrides(args, Fig5Config), **forced}, source)
     png = run_fig5(config, scenario, args.out_dir, resume=args.resume, progress_bar=args.progress)
     print(f"Fig. 5 written to {png} (curves in {png.parent / 'fig5_summary.csv'})")
     return 0
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from .budget import evaluate
-
+    _check_count("--episodes", args.episodes)
     tables = read_toml(args.config)
     _check_tables(args, tables, (SCENARIO_TABLE,))
-    scenario = _scenario(args, tables)
-    df = evaluate(args.model, scenario, episodes=args.episodes, seed=args.seed, kind=args.kind)
-    args.out_dir.mkdir(parents=True, exist_ok=True)
-    out = args.out_dir / "evaluation.csv"
     from sumo_merge import export_trajectories
 
+    from .train import evaluate, run_scenario
+
+    if not args.model.is_file():
+        raise FileNotFoundError(f"no model at {args.model}")
+    scenario = _recorded_scenario(args, tables, run_scenario(args.model.parent), "the run")
+    out = args.out_dir / "evaluation.csv"
+    args.out_dir.mkdir(parents=True, exist_ok=True)
+    df = evaluate(
+        args.model,
+        scenario,
+        episodes=args.episodes,
+        seed=args.seed,
+        kind=args.kind,
+        action_variant=args.action_variant,
+        skill_set=args.skill_set,
+        steps_per_skill=args.steps_per_skill,
+    )
     export_trajectories(df, out)  # atomic CSV write
     print(df.to_string(index=False))
     print(
@@ -247,13 +321,23 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_rollout(args: argparse.Namespace) -> int:
-    from .rollout import rollout
-
+    _check_count("--episodes", args.episodes)
     tables = read_toml(args.config)
     _check_tables(args, tables, (SCENARIO_TABLE,))
-    scenario = _scenario(args, tables)
+    from .diagnostics import rollout
+    from .skills import SkillSet
+    from .train import run_scenario
+
+    if (args.model is None) == (args.skill_set is None):
+        raise OptionError("rollout: give either --model (with --kind) or --skill-set (with --skill)")
+    if args.model is not None:
+        if not args.model.is_file():
+            raise FileNotFoundError(f"no model at {args.model}")
+        recorded, what = run_scenario(args.model.parent), "the run"
+    else:
+        recorded, what = SkillSet.load(args.skill_set).scenario(), "the skill set"
     summary = rollout(
-        scenario,
+        _recorded_scenario(args, tables, recorded, what),
         args.out_dir,
         model=args.model,
         kind=args.kind,
@@ -268,21 +352,19 @@ def cmd_rollout(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------- parser
+def _add_training_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out-dir")
+    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .config import DqnConfig, HrlConfig
-    from .diayn import DiaynConfig
-
     parser = argparse.ArgumentParser(prog="sumo-merge", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND")
 
     p = sub.add_parser("demo", help="a scripted driver on the default scenario (FCD + PNG)")
-    p.add_argument("--out-dir", type=Path, default=Path("outputs/demo"))
-    p.add_argument("--episodes", type=int, default=5)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--traffic", choices=("paper", "dense"), default="paper")
-    p.add_argument("--gui", action="store_true", help="show the run in sumo-gui (TraCI)")
+    _add_common(p, "outputs/demo")
+    p.add_argument("--episodes", type=int, default=5, help="number of episodes")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("train-skills", help="DIAYN skills (SAC) with diagnostics")
@@ -301,22 +383,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="roll out every skill afterwards: summary CSV and time-space PNGs",
     )
     p.add_argument("--diagnostic-episodes", type=int, default=3, help="roll-outs per skill")
-    p.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
+    _add_training_flags(p)
     p.set_defaults(func=cmd_train_skills)
 
     p = sub.add_parser("train-dqn", help="the flat low-level DQN baseline")
     _add_common(p, "runs/dqn")
     add_dataclass_options(p, DqnConfig)
-    p.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
+    _add_training_flags(p)
     p.set_defaults(func=cmd_train_dqn)
 
     p = sub.add_parser("train-hrl", help="the skill-based high-level DQN (needs a skill set)")
     _add_common(p, "runs/hrl")
     add_dataclass_options(p, HrlConfig)
-    p.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
+    _add_training_flags(p)
     p.set_defaults(func=cmd_train_hrl)
 
     p = sub.add_parser("quickstart", help="the main job: small skill set, then the HRL agent")
@@ -328,18 +407,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
     p.set_defaults(func=cmd_quickstart)
 
-    from .experiment import Fig5Config
-
     p = sub.add_parser("fig5", help="the paper's Fig. 5: flat DQN vs HRL over seeds")
     _add_common(p, "runs/fig5")
     add_dataclass_options(p, Fig5Config)
+    add_dataclass_options(p, DqnSettings)
+    add_dataclass_options(p, DqnConfig, skip=_fields(DqnSettings))
+    add_dataclass_options(p, HrlConfig, skip=_fields(DqnSettings))
     p.add_argument("--seeds", type=int, default=None, help="run seeds 0..N-1 (default: 10)")
     p.add_argument(
-        "--agents",
-        nargs="+",
-        choices=("dqn", "hrl"),
-        default=None,
-        help="agents to train (default: both)",
+        "--agents", nargs="+", choices=AGENTS, default=None, help="agents to train (default: both)"
     )
     p.add_argument("--resume", action="store_true", help="continue unfinished runs")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=False)
@@ -347,15 +423,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="N greedy episodes of a saved agent: table + CSV")
     p.add_argument("model", type=Path, help="a saved model (model.zip) of train-dqn or train-hrl")
-    p.add_argument("--kind", choices=("dqn", "hrl"), required=True)
+    p.add_argument(
+        "--kind", choices=AGENTS, default=None, help="checked against the run (default: its kind)"
+    )
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--seed", type=int, default=100_000, help="seed of the first episode")
+    p.add_argument("--action-variant", default=None, help="override the flat DQN's actions")
+    p.add_argument("--skill-set", type=Path, default=None, help="override the HRL skill set")
+    p.add_argument("--steps-per-skill", type=int, default=None, help="override (HRL)")
     _add_common(p, "runs/evaluation")
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("rollout", help="roll out a saved agent or one skill: FCD + time-space PNG")
     p.add_argument("--model", type=Path, default=None, help="a saved model (model.zip)")
-    p.add_argument("--kind", choices=("dqn", "hrl"), default=None, help="with --model")
+    p.add_argument("--kind", choices=AGENTS, default=None, help="with --model (default: its kind)")
     p.add_argument("--skill-set", type=Path, default=None, help="a skill set (train-skills output)")
     p.add_argument("--skill", type=int, default=None, help="with --skill-set: the skill to run")
     p.add_argument("--episodes", type=int, default=1)

@@ -1,95 +1,101 @@
-"""Settings of the DQN learners: the flat low-level baseline and the skill-based high level.
+"""Settings of every learner and of the Fig. 5 experiment: frozen, validated, torch-free.
 
-Both follow the paper (IV-A; SPEC section 9) where it speaks and the authors' released code where
-it is silent. Every value is a configurable default; nothing is a hidden constant.
+The paper (IV-A, IV-B) gives most values; where it is silent the authors' released code does.
+Every value is a configurable default here, once; nothing is a hidden constant. A bad value
+raises ``ValueError`` naming the class, the field and what was expected (through
+:mod:`sumo_merge.validation`, shared with the scenario's configs). ``to_dict()`` gives a JSON-able
+dict and ``from_dict()`` rebuilds the config from it (unknown keys are refused), so a run's
+``config.json`` reloads into the config that made it.
 
-Classes
--------
-DqnConfig
-    DQN hyper-parameters, the training budget (seconds of training time or agent steps), the
-    evaluation and checkpoint schedule, the seed and the discrete-action variant.
-HrlConfig
-    :class:`DqnConfig` plus the skill set and the number of low-level steps per skill.
-
-Both are frozen and validated at construction: a bad value raises ``ValueError`` naming the field.
-``to_dict()`` gives a JSON-able dict and ``from_dict()`` rebuilds the config from it (unknown keys
-are refused), so a run's ``config.json`` reloads into the config that made it.
+This module imports neither torch nor stable-baselines3: the command line builds its parser from
+these classes before it knows whether it will train anything.
 """
 
 from __future__ import annotations
 
-import math
+import dataclasses
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
-from typing import Any, Literal, Self, TypeVar
+from dataclasses import dataclass, field
+from typing import Any, Literal, Self
 
-T = TypeVar("T")
+from sumo_merge import ACTION_VARIANTS, ActionVariant
+from sumo_merge.validation import (
+    check_bool,
+    check_choice,
+    check_int,
+    check_real,
+    config_from_dict,
+    config_to_dict,
+    fail,
+)
+from sumo_merge.wrappers import DEFAULT_BINS
 
-__all__ = ["ACTION_VARIANTS", "ActionVariant", "BudgetKind", "DqnConfig", "HrlConfig"]
+__all__ = [
+    "AGENTS",
+    "DEFAULT_ACCEL_NOISE_STD_MPS2",
+    "DEFAULT_LP_NOISE_HALF_WIDTH",
+    "DEFAULT_N_SKILLS",
+    "OPERATIONAL_FIELDS",
+    "Agent",
+    "BudgetKind",
+    "DiaynConfig",
+    "DqnConfig",
+    "DqnSettings",
+    "Fig5Config",
+    "HrlConfig",
+]
 
-ActionVariant = Literal["paper", "authors"]
-ACTION_VARIANTS: tuple[str, ...] = ("paper", "authors")
+Agent = Literal["dqn", "hrl"]
+AGENTS: tuple[str, ...] = ("dqn", "hrl")
+"""The DQN learners: the flat low-level baseline and the skill-based high level (paper IV-A)."""
 BudgetKind = Literal["time", "steps"]
 
+DEFAULT_N_SKILLS = 10
+"""Number of skills (paper IV-A)."""
+DEFAULT_ACCEL_NOISE_STD_MPS2 = 1.0
+"""Standard deviation of the acceleration noise of the controlled randomisation (paper IV-B)."""
+DEFAULT_LP_NOISE_HALF_WIDTH = 0.1
+"""Half-width of the uniform lane-change-probability noise of the controlled randomisation
+(paper IV-B)."""
 
-def _fail(obj: object, name: str, expected: str) -> None:
-    raise ValueError(f"{type(obj).__name__}.{name} = {getattr(obj, name)!r}: expected {expected}")
+OPERATIONAL_FIELDS = frozenset(
+    {"checkpoint_every_s", "checkpoint_every_episodes", "torch_threads"}
+)
+"""Config fields that may change when a run is resumed or compared: they do not change what is
+learnt or measured."""
 
 
-def _check_real(
-    obj: object,
-    name: str,
-    low: float,
-    high: float = math.inf,
-    *,
-    low_open: bool = False,
-    high_open: bool = False,
-    allow_none: bool = False,
-) -> None:
+class _Serialisable:
+    """``to_dict`` / ``from_dict`` of a config dataclass (one implementation for all)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a JSON-able dict (paths as strings, tuples as lists, nested dicts)."""
+        return config_to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str | None = None) -> Self:
+        """Rebuild a config from :meth:`to_dict`'s output; unknown keys raise ``ValueError``."""
+        return config_from_dict(cls, data, source)
+
+
+def _store_path(obj: object, name: str) -> None:
+    """A path-like field is stored as ``str``; anything but a non-empty string is refused."""
     value = getattr(obj, name)
-    if value is None and allow_none:
-        return
-    lo, hi = ("(" if low_open else "["), (")" if high_open else "]")
-    expected = f"a finite number in {lo}{low:g}, {high:g}{hi}" + (" or None" if allow_none else "")
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    if ok:
-        ok = (value > low if low_open else value >= low) and (
-            value < high if high_open else value <= high
-        )
-    if not ok:
-        _fail(obj, name, expected)
-
-
-def _check_int(obj: object, name: str, low: int, *, allow_none: bool = False) -> None:
-    value = getattr(obj, name)
-    if value is None and allow_none:
-        return
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        _fail(obj, name, f"an integer >= {low}" + (" or None" if allow_none else ""))
-
-
-def config_from_dict(cls: type[T], data: Mapping[str, Any], source: str | None = None) -> T:
-    """``cls(**data)`` for a config dataclass; unknown keys raise ``ValueError`` naming
-    ``source`` (default: the class name) and the known fields."""
-    where = source or cls.__name__
-    if not isinstance(data, Mapping):
-        raise ValueError(f"{where}: expected a mapping of fields, got {type(data).__name__}")
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ValueError(f"{where}: unknown field(s) {unknown}; known: {sorted(known)}")
-    return cls(**dict(data))
+    if isinstance(value, os.PathLike):
+        object.__setattr__(obj, name, os.fspath(value))
+    if not isinstance(getattr(obj, name), str) or not getattr(obj, name):
+        fail(obj, name, "a non-empty path")
 
 
 @dataclass(frozen=True)
-class DqnConfig:
-    """DQN settings of the flat low-level baseline (and, through :class:`HrlConfig`, the high level).
+class DqnSettings(_Serialisable):
+    """The DQN settings both DQN learners share (paper IV-A; the authors' code where it is silent).
 
     Exactly one of ``budget_s`` (seconds of training time, the paper's budget) and
     ``budget_steps`` (agent steps) is set. Fractions of "the budget" (learning start, exploration
     decay) are fractions of whichever is set: with a time budget they follow training time, not
-    steps (see :mod:`agents.budget`).
+    steps.
     """
 
     learning_rate: float = 0.9e-3
@@ -122,10 +128,10 @@ class DqnConfig:
     """Training budget in agent steps (SB3 ``total_timesteps``; for the high level, skill
     decisions). None when ``budget_s`` is set."""
     eval_every_s: float = 2.0
-    """Seconds of training time between evaluations; 0.2 reproduces the paper's Fig. 5 [ours: 2.0
-    by default, evaluation then costs a fraction of the training wall time]."""
+    """Seconds of training time between evaluations; 0.2 reproduces the paper's Fig. 5 (IV-C)
+    [ours: 2.0 by default, evaluation then costs a fraction of the training wall time]."""
     eval_episodes: int = 10
-    """Greedy (epsilon 0) episodes per evaluation (paper IV-B)."""
+    """Greedy (epsilon 0) episodes per evaluation (paper IV-C)."""
     eval_seed: int = 10_000
     """Episode k of every evaluation is reset with seed ``eval_seed + k``: the same episodes at
     every evaluation, disjoint from the training seeds."""
@@ -136,78 +142,247 @@ class DqnConfig:
     """Seed of the training env, SB3 (numpy, torch, action space) and the network initialisation."""
     torch_threads: int = 1
     """``torch.set_num_threads`` of the training process."""
-    action_variant: ActionVariant = "paper"
-    """Discrete actions of the flat DQN (``sumo_merge.DiscreteActions``): "paper", or "authors" to
-    reproduce the defects of the authors' env. The high level ignores it (skills act)."""
 
     def __post_init__(self) -> None:
-        _check_real(self, "learning_rate", 0.0, low_open=True)
-        _check_int(self, "batch_size", 1)
-        _check_int(self, "buffer_size", 1)
-        _check_real(self, "gamma", 0.0, 1.0)
+        check_real(self, "learning_rate", 0.0, low_open=True)
+        check_int(self, "batch_size", 1)
+        check_int(self, "buffer_size", 1)
+        check_real(self, "gamma", 0.0, 1.0)
         for name in ("target_update_interval", "train_freq", "gradient_steps"):
-            _check_int(self, name, 1)
-        _check_real(self, "exploration_initial_eps", 0.0, 1.0)
-        _check_real(self, "exploration_final_eps", 0.0, 1.0)
+            check_int(self, name, 1)
+        check_real(self, "exploration_initial_eps", 0.0, 1.0)
+        check_real(self, "exploration_final_eps", 0.0, 1.0)
         if self.exploration_final_eps > self.exploration_initial_eps:
-            _fail(
+            fail(
                 self,
                 "exploration_final_eps",
                 f"at most exploration_initial_eps = {self.exploration_initial_eps}",
             )
-        _check_real(self, "exploration_fraction", 0.0, 1.0, low_open=True)
-        _check_real(self, "learning_starts_fraction", 0.0, 1.0, high_open=True)
-        _check_real(self, "budget_s", 0.0, low_open=True, allow_none=True)
-        _check_int(self, "budget_steps", 1, allow_none=True)
+        check_real(self, "exploration_fraction", 0.0, 1.0, low_open=True)
+        check_real(self, "learning_starts_fraction", 0.0, 1.0, high_open=True)
+        check_real(self, "budget_s", 0.0, low_open=True, allow_none=True)
+        check_int(self, "budget_steps", 1, allow_none=True)
         if (self.budget_s is None) == (self.budget_steps is None):
             raise ValueError(
                 f"{type(self).__name__}.budget_s = {self.budget_s!r}, budget_steps = "
                 f"{self.budget_steps!r}: expected exactly one of the two to be set (a step budget "
                 "needs budget_s=None)"
             )
-        _check_real(self, "eval_every_s", 0.0, low_open=True)
-        _check_int(self, "eval_episodes", 1)
-        _check_int(self, "eval_seed", 0)
-        _check_real(self, "checkpoint_every_s", 0.0, low_open=True, allow_none=True)
-        _check_int(self, "seed", 0)
-        _check_int(self, "torch_threads", 1)
-        if self.action_variant not in ACTION_VARIANTS:
-            _fail(self, "action_variant", f"one of {list(ACTION_VARIANTS)}")
+        check_real(self, "eval_every_s", 0.0, low_open=True)
+        check_int(self, "eval_episodes", 1)
+        check_int(self, "eval_seed", 0)
+        check_real(self, "checkpoint_every_s", 0.0, low_open=True, allow_none=True)
+        check_int(self, "seed", 0)
+        check_int(self, "torch_threads", 1)
 
     @property
     def budget_kind(self) -> BudgetKind:
         """``"time"`` if ``budget_s`` is set, else ``"steps"``."""
         return "time" if self.budget_s is not None else "steps"
 
-    def to_dict(self) -> dict[str, Any]:
-        """The fields as a JSON-able dict (field name -> value)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
 
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> Self:
-        """Rebuild a config from :meth:`to_dict`'s output; unknown keys raise ``ValueError``."""
-        return config_from_dict(cls, data)
+@dataclass(frozen=True)
+class DqnConfig(DqnSettings):
+    """The flat low-level DQN baseline: :class:`DqnSettings` plus its discrete actions."""
+
+    action_variant: ActionVariant = "paper"
+    """Discrete actions (``sumo_merge.DiscreteActions``): "paper", or "authors" to reproduce the
+    defects of the authors' env."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_choice(self, "action_variant", ACTION_VARIANTS)
 
 
 @dataclass(frozen=True)
-class HrlConfig(DqnConfig):
-    """The skill-based high-level DQN: the DQN settings of :class:`DqnConfig` plus the skills.
+class HrlConfig(DqnSettings):
+    """The skill-based high-level DQN: :class:`DqnSettings` plus the skills it chooses from.
 
     The high-level agent picks one of the skill set's skills; the skill then drives for
     ``steps_per_skill`` low-level steps. All DQN settings (budget, steps, intervals) count
     high-level decisions, as SB3 sees them. ``skill_set`` has no default:
-    ``HrlConfig(skill_set="runs/skills/skill_set.zip")``.
+    ``HrlConfig(skill_set="runs/skills/skill_set")``.
     """
 
     steps_per_skill: int = 16
     """Low-level steps a chosen skill drives before the high level decides again (paper IV-A)."""
     skill_set: str = field(kw_only=True)
-    """Path of the frozen skill set (``agents.skills.SkillSet.save``); a path-like is stored as str."""
+    """Folder of the frozen skill set (``agents.skills.SkillSet.save``); a path-like is stored as
+    str."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _check_int(self, "steps_per_skill", 1)
-        if isinstance(self.skill_set, os.PathLike):
-            object.__setattr__(self, "skill_set", os.fspath(self.skill_set))
-        if not isinstance(self.skill_set, str) or not self.skill_set:
-            _fail(self, "skill_set", "a non-empty path")
+        check_int(self, "steps_per_skill", 1)
+        _store_path(self, "skill_set")
+
+
+@dataclass(frozen=True)
+class DiaynConfig(_Serialisable):
+    """Hyper-parameters and budget of the skills agent: DIAYN on SAC (paper II-B, IV-A, IV-B)."""
+
+    n_skills: int = DEFAULT_N_SKILLS
+    """Number of skills; p(z) is uniform over them (paper IV-A: 10)."""
+    n_bins: int = DEFAULT_BINS
+    """Bins per real-valued observation entry (paper III-D: 10)."""
+    episodes: int = 10_000
+    """Training budget in finished episodes (paper IV-B: 10,000)."""
+    learning_rate: float = 5e-4
+    """Adam learning rate of the actor and critics (authors' code)."""
+    batch_size: int = 256
+    """Transitions per gradient step (authors' code)."""
+    gamma: float = 0.98
+    """Discount factor (authors' code)."""
+    ent_coef: float = 0.1
+    """Fixed entropy coefficient alpha (authors' code; not learned)."""
+    tau: float = 0.005
+    """Polyak coefficient of the target critics (authors' code)."""
+    buffer_size: int = 10_000
+    """Replay buffer capacity in transitions (paper IV-A)."""
+    train_freq_steps: int = 16
+    """Env steps (over all workers) between two training phases (authors' code)."""
+    gradient_steps: int = 4
+    """Gradient steps per training phase (authors' code)."""
+    learning_starts_steps: int = 1_000
+    """Env steps of uniformly random actions before training starts [ours]."""
+    discriminator_lr: float | None = None
+    """Adam learning rate of the discriminator; ``None``: the same as ``learning_rate`` [ours]."""
+    randomise: bool = True
+    """Controlled randomisation of the executed action during training (paper IV-B)."""
+    accel_noise_std_mps2: float = DEFAULT_ACCEL_NOISE_STD_MPS2
+    """Std of the acceleration noise of the controlled randomisation (paper IV-B: 1 m/s^2)."""
+    lp_noise_half_width: float = DEFAULT_LP_NOISE_HALF_WIDTH
+    """Half-width of the uniform l_p noise of the controlled randomisation (paper IV-B: 0.1)."""
+    checkpoint_every_episodes: int = 200
+    """Finished episodes between two checkpoints (model, discriminator, replay buffer) [ours]."""
+    n_envs: int = 1
+    """SUMO workers collecting experience in parallel (``SubprocVecEnv`` processes when > 1)
+    [ours]. ``train_freq_steps`` counts transitions over all workers, so it must be a multiple."""
+    seed: int = 0
+    """Seed of torch, numpy, the env and the wrappers (worker i gets seed + i)."""
+    torch_threads: int = 1
+    """Threads torch may use during training (``torch.set_num_threads``)."""
+
+    def __post_init__(self) -> None:
+        for name, minimum in (
+            ("n_skills", 2),
+            ("n_bins", 2),
+            ("episodes", 1),
+            ("batch_size", 1),
+            ("buffer_size", 1),
+            ("train_freq_steps", 1),
+            ("gradient_steps", 1),
+            ("learning_starts_steps", 0),
+            ("seed", 0),
+            ("torch_threads", 1),
+            ("n_envs", 1),
+            ("checkpoint_every_episodes", 1),
+        ):
+            check_int(self, name, minimum)
+        for name in ("learning_rate", "tau"):
+            check_real(self, name, 0.0, 1.0, low_open=True)
+        check_real(self, "discriminator_lr", 0.0, 1.0, low_open=True, allow_none=True)
+        check_real(self, "gamma", 0.0, 1.0)
+        for name in ("ent_coef", "accel_noise_std_mps2", "lp_noise_half_width"):
+            check_real(self, name, 0.0)
+        check_bool(self, "randomise")
+        if self.train_freq_steps % self.n_envs:
+            fail(
+                self,
+                "train_freq_steps",
+                f"a multiple of n_envs = {self.n_envs} (it counts transitions of all workers)",
+            )
+
+    @property
+    def discriminator_learning_rate(self) -> float:
+        """``discriminator_lr``, or ``learning_rate`` when it is ``None``."""
+        return self.learning_rate if self.discriminator_lr is None else self.discriminator_lr
+
+
+@dataclass(frozen=True)
+class Fig5Config(_Serialisable):
+    """The Fig. 5 experiment (paper IV-C): both agents over seeds, from one template each.
+
+    Each run is its agent's template with the run's seed (:meth:`run_config`, through
+    :func:`dataclasses.replace`); every training and evaluation setting (budget, evaluation
+    schedule, DQN hyper-parameters, skill set) lives in the templates, with the templates' own
+    defaults. ``hrl`` has no default: it names the skill set, and is required when ``"hrl"`` is
+    one of the ``agents``.
+    """
+
+    dqn: DqnConfig = field(default_factory=DqnConfig)
+    """Template of the flat DQN runs (its ``seed`` is replaced by each run's)."""
+    hrl: HrlConfig | None = None
+    """Template of the high-level runs (its ``seed`` is replaced by each run's); required when
+    ``"hrl"`` is one of the ``agents``."""
+    seeds: tuple[int, ...] = tuple(range(10))
+    """Seeds of the repeated runs, one run per seed and agent (paper IV-C: 10 runs); distinct
+    integers >= 0. A list is stored as a tuple."""
+    agents: tuple[str, ...] = AGENTS
+    """Agents to train: a non-empty subset of ``("dqn", "hrl")``, in this order of training within
+    a seed. A list is stored as a tuple."""
+    running_average_s: float = 15.0
+    """Window (s of training time) of the trailing running average (paper IV-C: 15 s)."""
+    grid_step_s: float | None = None
+    """Step (s) of the common time grid of the summary; None uses the templates' evaluation
+    period (:attr:`resolved_grid_step_s`)."""
+
+    def __post_init__(self) -> None:
+        for name, cls in (("dqn", DqnConfig), ("hrl", HrlConfig)):
+            value = getattr(self, name)
+            if isinstance(value, Mapping):  # from JSON / TOML
+                object.__setattr__(self, name, config_from_dict(cls, value, f"Fig5Config.{name}"))
+            elif value is not None and type(value) is not cls:
+                fail(self, name, f"a {cls.__name__}" + (" or None" if name == "hrl" else ""))
+        if self.dqn is None:
+            fail(self, "dqn", "a DqnConfig")
+        for name in ("seeds", "agents"):
+            if isinstance(getattr(self, name), list):
+                object.__setattr__(self, name, tuple(getattr(self, name)))
+        seeds = self.seeds
+        if (
+            not isinstance(seeds, tuple)
+            or not seeds
+            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
+            or len(set(seeds)) != len(seeds)
+        ):
+            fail(self, "seeds", "a non-empty tuple of distinct integers >= 0")
+        agents = self.agents
+        if (
+            not isinstance(agents, tuple)
+            or not agents
+            or not all(a in AGENTS for a in agents)
+            or len(set(agents)) != len(agents)
+        ):
+            fail(self, "agents", f"a non-empty tuple of distinct agents from {list(AGENTS)}")
+        if "hrl" in agents and self.hrl is None:
+            fail(self, "hrl", "an HrlConfig naming the skill set (the agents include 'hrl')")
+        for agent in agents:
+            if self.template(agent).budget_s is None:
+                fail(self, agent, "a template with a time budget (budget_s; Fig. 5's x axis)")
+        check_real(self, "running_average_s", 0.0, low_open=True)
+        budget = max(self.template(a).budget_s for a in agents)
+        check_real(self, "grid_step_s", 0.0, budget, low_open=True, allow_none=True)
+
+    def template(self, agent: str) -> DqnSettings:
+        """The template of ``agent`` (``"dqn"`` or ``"hrl"``)."""
+        if agent == "dqn":
+            return self.dqn
+        if agent == "hrl" and self.hrl is not None:
+            return self.hrl
+        raise ValueError(f"Fig5Config has no template for agent {agent!r}")
+
+    def run_config(self, agent: str, seed: int) -> DqnSettings:
+        """The training config of one run: the agent's template with ``seed``."""
+        return dataclasses.replace(self.template(agent), seed=int(seed))
+
+    @property
+    def budget_s(self) -> float:
+        """The longest training budget of the agents (s): the figure's time axis."""
+        return float(max(self.template(a).budget_s for a in self.agents))
+
+    @property
+    def resolved_grid_step_s(self) -> float:
+        """The grid step in use: ``grid_step_s``, or the smallest evaluation period of the agents."""
+        if self.grid_step_s is not None:
+            return float(self.grid_step_s)
+        return float(min(self.template(a).eval_every_s for a in self.agents))

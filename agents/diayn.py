@@ -1,31 +1,25 @@
-"""DIAYN skill discovery on stable-baselines3's SAC (paper II-B, IV-A, IV-B; SPEC section 9).
+"""DIAYN skill discovery on stable-baselines3's SAC (paper II-B, IV-A, IV-B).
 
 The skills agent learns pi_theta(a | s, z) for z ~ U{0..n_skills-1} with the pseudo-reward
-r_z = log q_phi(z | s') - log p(z), q_phi a discriminator trained concurrently to recognise the
-skill from the state. The environment stack is
+r_z = log q_phi(z | s') - log p(z) (paper II-B), q_phi a discriminator
+trained concurrently to recognise the skill from the state. The environment stack is
 ``SkillObservation(BinnedObservation(ActionNoise(SumoMergeEnv)))``: the policy sees the binned
 observation (12 entries) followed by one-hot(z); the env's own reward is ignored for training
 (it is still logged).
 
 Classes
 -------
-DiaynConfig
-    Hyper-parameters and budget (defaults: paper and the authors' code).
-Discriminator
-    q_phi(z | s): MLP obs_dim -> 64 -> 64 -> n_skills, returning logits.
 DiaynReplayBuffer
     SB3 replay buffer whose ``sample()`` hands out pseudo-rewards instead of the stored rewards.
 DIAYN
     ``SAC`` subclass that owns the discriminator and trains it on every sampled batch.
+DiaynEpisodeLog
+    The per-episode training log (and checkpoints, and the episode budget) as an SB3 callback.
 
 Functions
 ---------
-make_skill_env, build_diayn, skill_set_from_model
-    The building blocks of :func:`train_skills`.
-train_skills
-    Train the skills for an episode or step budget; write the skill set and a training log.
-skill_diagnostics
-    Seeded roll-outs of every skill with FCD output; a summary CSV and time-space PNGs.
+make_skill_env, make_skill_vec_env, build_diayn, skill_set_from_model
+    The building blocks of :func:`agents.train.train_skills`.
 
 Departure from the paper
 ------------------------
@@ -38,272 +32,52 @@ coefficient is fixed (0.1, the authors' code), not learned.
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from functools import partial
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import pandas as pd
 import torch
 import torch.nn.functional as F
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv, VecNormalize
 
-import sumo_merge
 from sumo_merge import BinnedObservation, ScenarioConfig, SumoMergeEnv
-from sumo_merge.files import atomic_write
-from sumo_merge.wrappers import DEFAULT_BINS
+from sumo_merge.validation import is_int
 
-from .budget import EvalLog, StepBudgetCallback, load_checkpoint, save_checkpoint
-from .config import config_from_dict
+from .config import DiaynConfig
 from .networks import (
-    HIDDEN_UNITS,
-    SAC_HIDDEN_LAYERS,
-    LeakyReLU001,
+    DISCRIMINATOR_NET_ARCH,
+    Discriminator,
     SkillPolicy,
     apply_xavier_init,
-    sac_policy_kwargs,
-    xavier_init_,
-)
-from .skills import (
-    DEFAULT_ACCEL_STD_MPS2,
-    DEFAULT_LP_HALF_WIDTH,
-    DEFAULT_N_SKILLS,
-    ActionNoise,
-    SkillObservation,
-    SkillSet,
     build_actor,
-    jsonable,
+    sac_policy_kwargs,
 )
+from .records import CsvLog, jsonable
+from .skills import ActionNoise, SkillObservation, SkillSet
 
 __all__ = [
     "DIAYN",
     "DIAYN_POLICY",
-    "SKILLS_EPISODES_CSV",
-    "SKILLS_FCD_FILE",
-    "SKILLS_SUMMARY_CSV",
-    "SKILL_SET_DIR",
-    "TRAINING_LOG_COLUMNS",
-    "TRAINING_LOG_CSV",
-    "DiaynConfig",
+    "DiaynEpisodeLog",
     "DiaynReplayBuffer",
-    "Discriminator",
     "build_diayn",
     "make_skill_env",
     "make_skill_vec_env",
-    "skill_diagnostics",
     "skill_set_from_model",
-    "train_skills",
 ]
 
 DIAYN_POLICY = SkillPolicy
 """SB3 policy of the skills agent (SAC's MLP actor and twin critics)."""
-DISCRIMINATOR_NET_ARCH = (HIDDEN_UNITS,) * SAC_HIDDEN_LAYERS
-"""Hidden layers of q_phi (paper IV-A: 2 x 64)."""
 DEVICE = "cpu"
 """Networks this small run fastest on the CPU."""
-
-SKILL_SET_DIR = "skill_set"
-"""Sub-directory of ``out_dir`` that :func:`train_skills` saves the :class:`SkillSet` into."""
-TRAINING_LOG_CSV = "training_log.csv"
-CHECKPOINT_FILE = "checkpoint.zip"
-"""Checkpoint of a skill-training run (with ``checkpoint.json`` and the replay buffer beside it)."""
-"""Per-episode training log written by :func:`train_skills`."""
-TRAINING_LOG_COLUMNS = (
-    "episode",
-    "total_steps",
-    "steps",
-    "skill",
-    "pseudo_reward_sum",
-    "env_reward_sum",
-    "merged",
-    "collision",
-    "finished",
-    "truncated",
-    "discriminator_loss",
-    "discriminator_accuracy",
-    "wall_time_s",
-)
-"""Columns of ``training_log.csv``, in order."""
-SKILLS_SUMMARY_CSV = "skills_summary.csv"
-SKILLS_EPISODES_CSV = "skills_episodes.csv"
-SKILLS_FCD_FILE = "skills.fcd.xml"
-TIME_SPACE_PNG = "skill_{skill:02d}_time_space.png"
-"""File name pattern of :func:`skill_diagnostics`' per-skill time-space pictures."""
-DIAGNOSTICS_SEED = 12345
-"""Default seed of :func:`skill_diagnostics` (roll-out e of every skill uses seed + e)."""
-SUMMARY_COLUMNS = (
-    "skill",
-    "episodes",
-    "merge_rate",
-    "mean_merge_x_m",
-    "collision_rate",
-    "finish_rate",
-    "truncation_rate",
-    "mean_speed_mps",
-    "mean_steps",
-    "mean_env_return",
-    "discriminator_accuracy",
-)
-"""Columns of ``skills_summary.csv``, in order."""
-
-
-# ------------------------------------------------------------------------------------ config
-def _check(cfg: object, name: str, ok: bool, expected: str) -> None:
-    if not ok:
-        raise ValueError(
-            f"{type(cfg).__name__}.{name} = {getattr(cfg, name)!r}: expected {expected}"
-        )
-
-
-def _is_int(value: object) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_real(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
-@dataclass(frozen=True)
-class DiaynConfig:
-    """Hyper-parameters of the skills agent. Invalid values raise ``ValueError`` naming the field."""
-
-    n_skills: int = DEFAULT_N_SKILLS
-    """Number of skills; p(z) is uniform over them (paper IV-A: 10)."""
-    n_bins: int = DEFAULT_BINS
-    """Bins per real-valued observation entry (paper III-D: 10)."""
-    episodes: int = 10_000
-    """Training budget in finished episodes (paper IV-B: 10,000)."""
-    learning_rate: float = 5e-4
-    """Adam learning rate of the actor and critics (authors' code)."""
-    batch_size: int = 256
-    """Transitions per gradient step (authors' code)."""
-    gamma: float = 0.98
-    """Discount factor (authors' code)."""
-    ent_coef: float = 0.1
-    """Fixed entropy coefficient alpha (authors' code; not learned)."""
-    tau: float = 0.005
-    """Polyak coefficient of the target critics (authors' code)."""
-    buffer_size: int = 10_000
-    """Replay buffer capacity in transitions (paper IV-A)."""
-    train_freq_steps: int = 16
-    """Env steps between two training phases (authors' code)."""
-    gradient_steps: int = 4
-    """Gradient steps per training phase (authors' code)."""
-    learning_starts_steps: int = 1_000
-    """Env steps of uniformly random actions before training starts [ours]."""
-    discriminator_lr: float | None = None
-    """Adam learning rate of the discriminator; ``None``: the same as ``learning_rate`` [ours]."""
-    randomise: bool = True
-    """Controlled randomisation of the executed action during training (paper IV-B)."""
-    accel_noise_std_mps2: float = DEFAULT_ACCEL_STD_MPS2
-    """Std of the acceleration noise of the controlled randomisation (paper IV-B: 1 m/s^2)."""
-    lp_noise_half_width: float = DEFAULT_LP_HALF_WIDTH
-    """Half-width of the uniform l_p noise of the controlled randomisation (paper IV-B: 0.1)."""
-    checkpoint_every_episodes: int = 200
-    """Finished episodes between two checkpoints (model, discriminator, replay buffer) [ours]."""
-    n_envs: int = 1
-    """SUMO workers collecting experience in parallel (``SubprocVecEnv`` processes when > 1)
-    [ours]. ``train_freq_steps`` counts transitions over all workers, so it must be a multiple."""
-    seed: int = 0
-    """Seed of torch, numpy, the env and the wrappers (worker i gets seed + i)."""
-    torch_threads: int = 1
-    """Threads torch may use during training (``torch.set_num_threads``)."""
-
-    def __post_init__(self) -> None:
-        for name, minimum in (
-            ("n_skills", 2),
-            ("n_bins", 2),
-            ("episodes", 1),
-            ("batch_size", 1),
-            ("buffer_size", 1),
-            ("train_freq_steps", 1),
-            ("gradient_steps", 1),
-            ("learning_starts_steps", 0),
-            ("seed", 0),
-            ("torch_threads", 1),
-            ("n_envs", 1),
-            ("checkpoint_every_episodes", 1),
-        ):
-            value = getattr(self, name)
-            _check(self, name, _is_int(value) and value >= minimum, f"an integer >= {minimum}")
-        for name in ("learning_rate", "tau"):
-            value = getattr(self, name)
-            _check(self, name, _is_real(value) and 0 < value <= 1, "a number in (0, 1]")
-        _check(self, "gamma", _is_real(self.gamma) and 0 <= self.gamma <= 1, "a number in [0, 1]")
-        for name in ("ent_coef", "accel_noise_std_mps2", "lp_noise_half_width"):
-            value = getattr(self, name)
-            _check(self, name, _is_real(value) and value >= 0, "a finite number >= 0")
-        lr = self.discriminator_lr
-        _check(
-            self,
-            "discriminator_lr",
-            lr is None or (_is_real(lr) and 0 < lr <= 1),
-            "None or a number in (0, 1]",
-        )
-        _check(self, "randomise", isinstance(self.randomise, bool), "a bool")
-        _check(
-            self,
-            "train_freq_steps",
-            self.train_freq_steps % self.n_envs == 0,
-            f"a multiple of n_envs = {self.n_envs} (it counts transitions of all workers)",
-        )
-
-    @property
-    def discriminator_learning_rate(self) -> float:
-        """``discriminator_lr``, or ``learning_rate`` when it is ``None``."""
-        return self.learning_rate if self.discriminator_lr is None else self.discriminator_lr
-
-    @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> DiaynConfig:
-        """A config from a dict of its fields (as saved in a skill set's metadata)."""
-        return config_from_dict(cls, values)
-
-
-# ------------------------------------------------------------------------------ discriminator
-class Discriminator(torch.nn.Module):
-    """q_phi(z | s): an MLP from the (binned) state to the logits of the skills.
-
-    ``obs_dim -> 64 -> 64 -> n_skills`` with leaky ReLU 0.01 and Xavier normal init (gain 1),
-    zero biases (paper IV-A).
-
-    Parameters
-    ----------
-    obs_dim
-        Entries of the state (the env observation, without the one-hot).
-    n_skills
-        Number of skills (outputs).
-    net_arch
-        Hidden layer widths.
-    """
-
-    def __init__(
-        self, obs_dim: int, n_skills: int, net_arch: Sequence[int] = DISCRIMINATOR_NET_ARCH
-    ) -> None:
-        super().__init__()
-        self.obs_dim, self.n_skills, self.net_arch = int(obs_dim), int(n_skills), tuple(net_arch)
-        layers: list[torch.nn.Module] = []
-        width = self.obs_dim
-        for hidden in self.net_arch:
-            layers += [torch.nn.Linear(width, int(hidden)), LeakyReLU001()]
-            width = int(hidden)
-        layers.append(torch.nn.Linear(width, self.n_skills))
-        self.net = torch.nn.Sequential(*layers)
-        xavier_init_(self)
-
-    def forward(self, states: torch.Tensor) -> torch.Tensor:
-        """Logits ``(n, n_skills)`` of q_phi(z | s) for states ``(n, obs_dim)``."""
-        return self.net(states)
 
 
 # ------------------------------------------------------------------------------- the SAC hook
@@ -394,7 +168,7 @@ class DIAYN(SAC):
     def _setup_model(self) -> None:
         super()._setup_model()
         n_skills = self.n_skills
-        if not _is_int(n_skills) or n_skills < 2:
+        if not is_int(n_skills) or n_skills < 2:
             raise ValueError(f"DIAYN.n_skills must be an integer >= 2, got {n_skills!r}")
         space = self.observation_space
         if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
@@ -568,7 +342,7 @@ def skill_set_from_model(
 ) -> SkillSet:
     """A :class:`SkillSet` holding copies of ``model``'s actor and discriminator.
 
-    The actor is rebuilt with :func:`agents.skills.build_actor` (as :meth:`SkillSet.load` does)
+    The actor is rebuilt with :func:`agents.networks.build_actor` (as :meth:`SkillSet.load` does)
     and loads the model's weights, so a saved and reloaded set acts identically.
     """
     env_space = model.action_space
@@ -600,7 +374,7 @@ def skill_set_from_model(
     )
 
 
-class _EpisodeLog(BaseCallback):
+class DiaynEpisodeLog(BaseCallback):
     """Per-episode log of a DIAYN run (any number of workers), written row by row to
     ``training_log.csv``; a checkpoint every ``checkpoint_every`` episodes; stops training after
     ``max_episodes`` finished episodes (counting those before a resume).
@@ -612,7 +386,7 @@ class _EpisodeLog(BaseCallback):
     def __init__(
         self,
         max_episodes: int | None,
-        log: EvalLog,
+        log: CsvLog,
         checkpoint: Callable[[int], None] | None = None,
         checkpoint_every: int = 1,
     ) -> None:
@@ -669,246 +443,3 @@ class _EpisodeLog(BaseCallback):
             if self.checkpoint is not None and self.episodes % self.checkpoint_every == 0:
                 self.checkpoint(self.episodes)
         return self.max_episodes is None or self.episodes < self.max_episodes
-
-
-def _write_csv(df: pd.DataFrame, path: Path) -> Path:
-    return atomic_write(path, lambda tmp: df.to_csv(tmp, index=False))
-
-
-def train_skills(
-    config: DiaynConfig,
-    scenario: ScenarioConfig,
-    out_dir: Path,
-    episodes: int | None = None,
-    total_steps: int | None = None,
-    progress_bar: bool = False,
-    resume: bool = False,
-) -> SkillSet:
-    """Train DIAYN skills on the scenario and save them.
-
-    Builds :func:`make_skill_env` and :func:`build_diayn`, trains, then writes into ``out_dir``:
-    ``skill_set/`` (the :class:`SkillSet`, with the discriminator) and ``training_log.csv`` (one
-    row per finished episode, columns :data:`TRAINING_LOG_COLUMNS`; the pseudo-reward sum there is
-    evaluated with the discriminator at the episode's end, the discriminator loss/accuracy are the
-    means of its updates during the episode, NaN before ``learning_starts``). The env is closed before
-    returning. SB3's SAC replaces the paper's value network by twin Qs with target copies (see
-    the module docstring).
-
-    Parameters
-    ----------
-    config
-        Hyper-parameters; ``config.episodes`` is the budget when neither ``episodes`` nor
-        ``total_steps`` is given.
-    scenario
-        The scenario (its ``fcd_path``, if set, records the whole training run).
-    out_dir
-        Output directory (created).
-    episodes
-        Stop after this many finished episodes.
-    total_steps
-        Stop after this many env steps. With ``episodes`` too, whichever comes first.
-    progress_bar
-        SB3's progress bar (needs ``tqdm`` and ``rich``).
-
-    Returns
-    -------
-    SkillSet
-        The trained skills (``skill_set.path`` is where they were saved).
-    """
-    for name, value in (("episodes", episodes), ("total_steps", total_steps)):
-        if value is not None and (not _is_int(value) or value < 1):
-            raise ValueError(f"{name} must be None or an integer >= 1, got {value!r}")
-    if episodes is None and total_steps is None:
-        episodes = config.episodes
-    budget_steps = total_steps if total_steps is not None else episodes * scenario.max_episode_steps
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    checkpoint_path = out_dir / CHECKPOINT_FILE
-    log_file = EvalLog(out_dir / TRAINING_LOG_CSV, TRAINING_LOG_COLUMNS)
-    run_doc = {
-        "kind": "diayn",
-        "config": dataclasses.asdict(config),
-        "scenario": json.loads(json.dumps(scenario.to_dict())),
-    }
-    if not resume and (checkpoint_path.exists() or log_file.n_rows):
-        raise FileExistsError(
-            f"{out_dir} already holds a skill-training run ({CHECKPOINT_FILE}, {TRAINING_LOG_CSV}):"
-            " pass resume=True (--resume) to continue it, or choose another output folder"
-        )
-    threads = torch.get_num_threads()
-    torch.set_num_threads(config.torch_threads)
-    env = make_skill_vec_env(config, scenario)
-    start = time.perf_counter()
-    try:
-        if resume:
-            model, state = load_checkpoint(checkpoint_path, env, model_class=DIAYN)
-            saved = {k: state.get(k) for k in run_doc}
-            if saved != run_doc:
-                raise ValueError(
-                    f"cannot resume {checkpoint_path}: it was started with other settings "
-                    "(kind, DiaynConfig or scenario differ)"
-                )
-            # Rows logged after the checkpoint belong to a discarded model.
-            log_file.truncate(int(state["episodes"]), out_dir / "training_log.discarded.csv")
-            model.set_random_seed(config.seed + int(state["episodes"]))
-        else:
-            model = build_diayn(config, env)
-
-        def checkpoint(done: int) -> None:
-            save_checkpoint(model, checkpoint_path, {**run_doc, "episodes": done})
-
-        log = _EpisodeLog(episodes, log_file, checkpoint, config.checkpoint_every_episodes)
-        remaining = budget_steps - int(model.num_timesteps)
-        if remaining > 0 and (episodes is None or log.episodes < episodes):
-            model.learn(
-                total_timesteps=remaining,
-                callback=CallbackList([log, StepBudgetCallback(budget_steps)]),
-                progress_bar=progress_bar,
-                reset_num_timesteps=False,
-            )
-        checkpoint(log.episodes)  # the final checkpoint
-        wall_time_s = time.perf_counter() - start
-    finally:
-        env.close()
-        torch.set_num_threads(threads)
-    training = {
-        "episodes": log.episodes,
-        "env_steps": int(model.num_timesteps),
-        "gradient_steps": int(model._n_updates),
-        "wall_time_s": wall_time_s,
-        "budget_episodes": episodes,
-        "budget_steps": total_steps,
-        "resumed": bool(resume),
-    }
-    skill_set = skill_set_from_model(model, config, scenario, training)
-    skill_set.save(out_dir / SKILL_SET_DIR)
-    return skill_set
-
-
-# ------------------------------------------------------------------------------- diagnostics
-def _nanmean(values: list[float]) -> float:
-    finite = [v for v in values if not math.isnan(v)]
-    return float(np.mean(finite)) if finite else math.nan
-
-
-def skill_diagnostics(
-    skill_set: SkillSet,
-    scenario: ScenarioConfig,
-    out_dir: Path,
-    episodes_per_skill: int = 3,
-    seed: int = DIAGNOSTICS_SEED,
-    skills: Sequence[int] | None = None,
-    deterministic: bool = False,
-) -> pd.DataFrame:
-    """Run every skill on seeded episodes and summarise what it does.
-
-    Roll-out e of every skill starts from ``reset(seed=seed + e)`` (the same traffic for all
-    skills), without the controlled randomisation, with actions sampled from the skill (unless
-    ``deterministic``) by a generator seeded from ``(seed, skill, e)``. Needs no other live
-    simulation in the process (run it after training has closed its env). Writes into
-    ``out_dir``: ``skills.fcd.xml`` (SUMO FCD of all roll-outs), ``skills_episodes.csv`` (one
-    row per roll-out), ``skills_summary.csv`` (the returned frame) and per skill
-    ``skill_<zz>_time_space.png`` (its first roll-out).
-
-    Returns
-    -------
-    pandas.DataFrame
-        One row per skill, columns :data:`SUMMARY_COLUMNS`: rates of merging, collision (ramp
-        end included), finishing and truncation; ``mean_merge_x_m`` (``info["ego_x_m"]`` at the
-        first merged step, mean over merging roll-outs); ``mean_speed_mps`` (mean over roll-outs
-        of the time-mean ego speed); ``mean_steps``; ``mean_env_return``;
-        ``discriminator_accuracy`` (share of visited states s' whose skill the saved
-        discriminator's arg-max names; NaN without a discriminator).
-    """
-    if not _is_int(episodes_per_skill) or episodes_per_skill < 1:
-        raise ValueError(f"episodes_per_skill must be an integer >= 1, got {episodes_per_skill!r}")
-    chosen = list(range(skill_set.n_skills)) if skills is None else [int(z) for z in skills]
-    for z in chosen:
-        if not 0 <= z < skill_set.n_skills:
-            raise ValueError(f"skills must be in 0..{skill_set.n_skills - 1}, got {z}")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    fcd_path = out_dir / SKILLS_FCD_FILE
-    base = SumoMergeEnv(dataclasses.replace(scenario, fcd_path=fcd_path))
-    env = skill_set.wrap_env(base)
-    has_disc = skill_set.discriminator is not None
-    rows: list[dict[str, Any]] = []
-    sim_episode = -1  # the env numbers its episodes 0, 1, ... from its first reset (FCD "episode")
-    try:
-        for z in chosen:
-            for e in range(episodes_per_skill):
-                rng = np.random.default_rng([seed, z, e])
-                obs, info = env.reset(seed=seed + e)
-                sim_episode += 1
-                speeds, visited = [], []
-                env_return, steps, merge_x = 0.0, 0, math.nan
-                while True:
-                    action = skill_set.act(obs, z, deterministic=deterministic, rng=rng)
-                    obs, reward, terminated, truncated, info = env.step(action)
-                    env_return += reward
-                    steps += 1
-                    speeds.append(info["ego_speed_mps"])
-                    visited.append(obs)
-                    if info["merged"] and math.isnan(merge_x):
-                        merge_x = info["ego_x_m"]
-                    if terminated or truncated:
-                        break
-                accuracy = math.nan
-                if has_disc:
-                    probs = skill_set.skill_probabilities(np.asarray(visited))
-                    accuracy = float(np.mean(probs.argmax(axis=1) == z))
-                rows.append(
-                    {
-                        "skill": z,
-                        "rollout": e,
-                        "seed": seed + e,
-                        "sim_episode": sim_episode,
-                        "steps": steps,
-                        "merged": bool(info["merged"]),
-                        "merge_x_m": merge_x,
-                        "collision": bool(info["collision"]),
-                        "finished": bool(info["finished"]),
-                        "truncated": bool(truncated),
-                        "mean_speed_mps": float(np.mean(speeds)),
-                        "env_return": env_return,
-                        "discriminator_accuracy": accuracy,
-                    }
-                )
-    finally:
-        env.close()
-    episodes_df = pd.DataFrame(rows)
-    _write_csv(episodes_df, out_dir / SKILLS_EPISODES_CSV)
-    summary = []
-    for z, group in episodes_df.groupby("skill", sort=True):
-        summary.append(
-            {
-                "skill": int(z),
-                "episodes": len(group),
-                "merge_rate": float(group["merged"].mean()),
-                "mean_merge_x_m": _nanmean(group["merge_x_m"].tolist()),
-                "collision_rate": float(group["collision"].mean()),
-                "finish_rate": float(group["finished"].mean()),
-                "truncation_rate": float(group["truncated"].mean()),
-                "mean_speed_mps": float(group["mean_speed_mps"].mean()),
-                "mean_steps": float(group["steps"].mean()),
-                "mean_env_return": float(group["env_return"].mean()),
-                "discriminator_accuracy": _nanmean(group["discriminator_accuracy"].tolist()),
-            }
-        )
-    summary_df = pd.DataFrame(summary, columns=list(SUMMARY_COLUMNS))
-    _write_csv(summary_df, out_dir / SKILLS_SUMMARY_CSV)
-
-    fcd = sumo_merge.read_fcd(fcd_path, lane_roles=base.geometry.lane_roles)
-    geometry = base.geometry
-    for z in chosen:
-        first = episodes_df[episodes_df["skill"] == z].iloc[0]
-        sumo_merge.plot_time_space(
-            fcd,
-            out_dir / TIME_SPACE_PNG.format(skill=z),
-            merge_start_m=geometry.merge_start_m,
-            ramp_end_m=geometry.ramp_end_m,
-            road_length_m=geometry.road_length_m,
-            title=f"Skill {z} (seed {int(first['seed'])})",
-            episode=int(first["sim_episode"]),
-        )
-    return summary_df

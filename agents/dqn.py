@@ -8,11 +8,11 @@ training time:
   ``_on_step`` after every env step, with ``progress_remaining`` updated just before by
   ``_update_current_progress_remaining``. :class:`BudgetDQN` overrides only that progress
   update: with a time budget, progress is ``1 - training_time / budget_s`` (read from a
-  :class:`agents.budget.TrainingClock`) instead of ``1 - steps / total_timesteps``. SB3's own
+  :class:`agents.clock.TrainingClock`) instead of ``1 - steps / total_timesteps``. SB3's own
   linear schedule then decays epsilon 1 -> 0.05 over the first 35 % of the training *time*;
   the learning-rate schedule (constant here) sees the same progress.
 * learning start: SB3 compares ``num_timesteps`` with the integer ``learning_starts``. With a
-  time budget :func:`make_dqn` sets it to :data:`LEARNING_NOT_STARTED`, and
+  time budget :func:`build_dqn` sets it to :data:`LEARNING_NOT_STARTED`, and
   :meth:`BudgetDQN._on_step` replaces it by the current step count at the first step at which
   ``learning_starts_fraction`` of the time budget is used (so a saved model records the step at
   which learning started). SB3 checks it once per rollout of ``train_freq`` steps, so the first
@@ -25,20 +25,18 @@ Functions and classes
 ---------------------
 make_flat_env
     The flat baseline's env: ``DiscreteActions(SumoMergeEnv(scenario), variant)``.
-make_dqn
+build_dqn
     A :class:`BudgetDQN` with the paper's settings (3 x 64 leaky-ReLU Q network, Xavier init).
 BudgetDQN
     SB3's DQN with the time-budget hooks above.
 CompactReplayBuffer
     SB3's replay buffer, pickled without its unused tail (smaller checkpoints).
-GreedyQPolicy
-    A numpy copy of a DQN's greedy (epsilon 0) policy: cheap to send to an evaluation process.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+import os
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -47,20 +45,17 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import GymEnv
 
-from sumo_merge import DiscreteActions, ScenarioConfig, SumoMergeEnv
+from sumo_merge import ActionVariant, DiscreteActions, ScenarioConfig, SumoMergeEnv
 
-from .config import ActionVariant, DqnConfig
+from .clock import TrainingClock
+from .config import DqnSettings
 from .networks import QPolicy, apply_xavier_init, dqn_policy_kwargs
-
-if TYPE_CHECKING:
-    from .budget import TrainingClock
 
 __all__ = [
     "LEARNING_NOT_STARTED",
     "BudgetDQN",
     "CompactReplayBuffer",
-    "GreedyQPolicy",
-    "make_dqn",
+    "build_dqn",
     "make_flat_env",
 ]
 
@@ -135,7 +130,7 @@ class BudgetDQN(DQN):
         With a time budget: learning starts once this fraction of ``time_budget_s`` is used
         (``learning_starts`` must then be :data:`LEARNING_NOT_STARTED`).
     training_clock
-        The :class:`agents.budget.TrainingClock` measuring training time; required with a time
+        The :class:`agents.clock.TrainingClock` measuring training time; required with a time
         budget, not saved with the model (attach a restored clock after ``load``).
     """
 
@@ -183,10 +178,25 @@ class BudgetDQN(DQN):
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "training_clock"]
 
+    @classmethod
+    def load_for_inference(cls, path: str | os.PathLike[str]) -> BudgetDQN:
+        """A saved model (``model.zip`` or a checkpoint) on the CPU, without its replay buffer.
 
-def make_dqn(
+        Raises ``ValueError`` naming the file when it is not a saved DQN (a truncated or foreign
+        zip, another algorithm's model).
+        """
+        try:
+            model = cls.load(path, device="cpu")
+        except Exception as exc:  # SB3 raises many kinds for a broken or foreign zip
+            raise ValueError(f"{path}: not a saved DQN model ({type(exc).__name__}: {exc})") from exc
+        if not isinstance(getattr(getattr(model, "policy", None), "q_net", None), torch.nn.Module):
+            raise ValueError(f"{path}: not a saved DQN model (no Q network)")
+        return model
+
+
+def build_dqn(
     env: GymEnv,
-    config: DqnConfig,
+    config: DqnSettings,
     tensorboard_log: str | None = None,
     *,
     clock: TrainingClock | None = None,
@@ -209,7 +219,7 @@ def make_dqn(
     tensorboard_log
         Folder of SB3's TensorBoard logs, or None.
     clock
-        The training clock of a time budget (a new :class:`agents.budget.TrainingClock` if
+        The training clock of a time budget (a new :class:`agents.clock.TrainingClock` if
         None); ignored, but attached, with a step budget.
     verbose
         SB3 verbosity.
@@ -219,13 +229,11 @@ def make_dqn(
     BudgetDQN
         The model (a ``stable_baselines3.DQN``).
     """
-    if not isinstance(config, DqnConfig):
-        raise TypeError(f"config must be a DqnConfig, got {type(config).__name__}")
+    if not isinstance(config, DqnSettings):
+        raise TypeError(f"config must be a DqnConfig or HrlConfig, got {type(config).__name__}")
     if config.budget_s is not None:
         learning_starts = LEARNING_NOT_STARTED
         if clock is None:
-            from .budget import TrainingClock  # agents.budget imports this module
-
             clock = TrainingClock()
     else:
         learning_starts = int(config.learning_starts_fraction * config.budget_steps)
@@ -255,69 +263,3 @@ def make_dqn(
     )
     apply_xavier_init(model)
     return model
-
-
-class GreedyQPolicy:
-    """The greedy (epsilon 0) action of a DQN, computed with numpy from a copy of its Q network.
-
-    Equals ``model.predict(obs, deterministic=True)`` for one observation, at a quarter of the
-    cost, and pickles to a few kB: the periodic evaluation sends one to its worker process and
-    runs whole episodes there. Supports the MLP Q networks SB3 builds (Flatten, Linear, LeakyReLU,
-    ReLU, Tanh, Identity); other layers raise ``TypeError``.
-
-    Parameters
-    ----------
-    layers
-        ``(kind, parameters)`` in forward order, as :meth:`from_model` builds them.
-    """
-
-    def __init__(self, layers: list[tuple[str, tuple[Any, ...]]]) -> None:
-        self.layers = layers
-
-    @classmethod
-    @torch.no_grad()
-    def from_model(cls, model: DQN) -> GreedyQPolicy:
-        """Snapshot of ``model.q_net`` (SB3 ``QNetwork``: features extractor, then the MLP)."""
-        ops: list[tuple[str, tuple[Any, ...]]] = []
-        for module in model.q_net.modules():
-            if list(module.children()):
-                continue  # a container: its leaves follow in forward order
-            if isinstance(module, torch.nn.Linear):
-                weight = module.weight.detach().cpu().numpy().T.astype(np.float32)
-                bias = (
-                    module.bias.detach().cpu().numpy().astype(np.float32)
-                    if module.bias is not None
-                    else np.zeros(weight.shape[1], dtype=np.float32)
-                )
-                ops.append(("linear", (weight.copy(), bias.copy())))
-            elif isinstance(module, torch.nn.LeakyReLU):
-                ops.append(("leaky_relu", (np.float32(module.negative_slope),)))
-            elif isinstance(module, torch.nn.ReLU):
-                ops.append(("leaky_relu", (np.float32(0.0),)))
-            elif isinstance(module, torch.nn.Tanh):
-                ops.append(("tanh", ()))
-            elif isinstance(module, torch.nn.Flatten | torch.nn.Identity):
-                ops.append(("flatten", ()))
-            else:
-                raise TypeError(f"GreedyQPolicy cannot copy a {type(module).__name__} layer")
-        return cls(ops)
-
-    def q_values(self, observation: np.ndarray) -> np.ndarray:
-        """Q values of the actions at one observation."""
-        x = np.asarray(observation, dtype=np.float32).reshape(-1)
-        for kind, params in self.layers:
-            if kind == "linear":
-                x = x @ params[0] + params[1]
-            elif kind == "leaky_relu":
-                x = np.where(x > 0, x, params[0] * x)
-            elif kind == "tanh":
-                x = np.tanh(x)
-        return x
-
-    def __call__(self, observation: np.ndarray) -> int:
-        """The greedy action (first maximum, as ``torch.argmax``)."""
-        return int(np.argmax(self.q_values(observation)))
-
-
-PolicyFactory = Callable[[DQN], Callable[[np.ndarray], Any]]
-"""Builds the evaluation policy (observation -> action) from a model, e.g. ``GreedyQPolicy.from_model``."""

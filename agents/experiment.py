@@ -1,6 +1,6 @@
 """The paper's Fig. 5 experiment: skill-based HRL vs the flat DQN over seeds, summarised and drawn.
 
-Paper IV-C (SPEC section 9, "Evaluation (Fig. 5)"): each agent is trained for 200 s of training
+Paper IV-C: each agent is trained for 200 s of training
 time; every 0.2 s of training time 10 greedy episodes are run and their mean episodic reward and
 finish rate stored; the running average over the last 15 s is taken at each point; the whole run
 is repeated 10 times and Fig. 5 shows the mean of the runs with error-of-the-mean bands.
@@ -21,8 +21,8 @@ plot_fig5
 Output folder of :func:`run_fig5`
 ---------------------------------
 ``fig5_config.json`` (the :class:`Fig5Config` and the scenario), ``<agent>/seed_<k>/`` (one
-training run each, the folder of :func:`agents.budget.train_dqn` /
-:func:`agents.hierarchical.train_hrl`: ``config.json``, ``eval.csv``, ``model.zip``, ...),
+training run each, the folder of :func:`agents.train.train_dqn` /
+:func:`agents.train.train_hrl`: ``config.json``, ``eval.csv``, ``model.zip``, ...),
 ``fig5_summary.csv`` (:data:`SUMMARY_COLUMNS`), ``fig5_milestones.csv``
 (:data:`MILESTONE_COLUMNS`) and ``fig5.png``.
 
@@ -38,8 +38,8 @@ Choices
   killed experiment restarts where it stopped. A run folder with an unfinished run (evaluation
   rows or a checkpoint, no ``model.zip``) makes the training function refuse to start unless
   ``resume=True``, which continues it from its last checkpoint.
-* Both agents use the paper's DQN settings (the :class:`agents.config.DqnConfig` defaults) with
-  the experiment's budget, evaluation schedule, seed and torch threads; both are evaluated on the
+* Each run is its agent's template (:class:`agents.config.Fig5Config`, ``dqn`` and ``hrl``) with
+  the run's seed; by default both templates hold the paper's DQN settings and evaluate on the
   same episodes (the default ``eval_seed``).
 * Aggregation (:func:`summarise_fig5`): the running average is applied to each run's own
   evaluation times first; each run is then resampled onto the grid ``0, grid_step_s, ...,
@@ -55,26 +55,34 @@ Choices
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Literal, Self
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from sumo_merge import ScenarioConfig
 from sumo_merge.files import atomic_write
+from sumo_merge.validation import is_real
 
-from .budget import CONFIG_FILE, EVAL_COLUMNS, EVAL_FILE, MODEL_FILE, OPERATIONAL_FIELDS
-from .config import ACTION_VARIANTS, DqnConfig, HrlConfig, config_from_dict
+from .config import DqnSettings, Fig5Config
+from .records import (
+    CONFIG_FILE,
+    EVAL_COLUMNS,
+    EVAL_FILE,
+    MODEL_FILE,
+    read_run_record,
+    settings_differences,
+    write_json,
+)
+from .skills import SkillSet
+from .train import DQN_RUN_FILES, train_dqn, train_hrl
 
 __all__ = [
-    "AGENTS",
     "AGENT_LABELS",
     "AUTHORS_FINISH_RATE",
     "FIG5_CONFIG_FILE",
@@ -84,8 +92,6 @@ __all__ = [
     "MILESTONES_S",
     "MILESTONE_COLUMNS",
     "SUMMARY_COLUMNS",
-    "Fig5Config",
-    "agent_config",
     "plot_fig5",
     "run_dir",
     "run_fig5",
@@ -95,9 +101,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-Agent = Literal["dqn", "hrl"]
-AGENTS: tuple[str, ...] = ("dqn", "hrl")
-"""The two agents of Fig. 5: the flat low-level DQN baseline and the skill-based high level."""
 AGENT_LABELS: Mapping[str, str] = {"dqn": "flat DQN (baseline)", "hrl": "HRL (skills)"}
 """Legend labels of the agents."""
 
@@ -107,12 +110,12 @@ FIG5_MILESTONES_FILE = "fig5_milestones.csv"
 FIG5_PLOT_FILE = "fig5.png"
 
 MILESTONES_S: tuple[float, ...] = (40.0, 100.0, 200.0)
-"""Training times (s) of the SPEC's comparison points."""
+"""Training times (s) at which the authors' stored results are compared."""
 AUTHORS_FINISH_RATE: Mapping[str, Mapping[float, float]] = {
     "hrl": {40.0: 0.80, 100.0: 0.93, 200.0: 0.99},
     "dqn": {40.0: 0.21, 100.0: 0.41, 200.0: 0.72},
 }
-"""The authors' stored results (their env and machine, 10 runs each; SPEC section 9): finish rate
+"""The authors' stored results (their env and machine, 10 runs each): finish rate
 at 40 / 100 / 200 s of training, HRL with randomised skills and the flat DQN."""
 
 SUMMARY_COLUMNS: tuple[str, ...] = (
@@ -140,150 +143,6 @@ authors' number for that agent."""
 
 _GRID_DECIMALS = 9
 """Grid times are rounded to this many decimals (0.6, not 0.6000000000000001)."""
-_TRAINING_FIELDS = (
-    "budget_s",
-    "eval_every_s",
-    "eval_episodes",
-    "skill_set",
-    "steps_per_skill",
-    "action_variant",
-)
-"""Fields of :class:`Fig5Config` that change what a run learns or measures."""
-
-
-# -------------------------------------------------------------------------------------- config
-def _fail(obj: object, name: str, expected: str) -> None:
-    raise ValueError(f"{type(obj).__name__}.{name} = {getattr(obj, name)!r}: expected {expected}")
-
-
-def _is_int(value: object) -> bool:
-    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
-
-
-def _is_real(value: object) -> bool:
-    return (
-        isinstance(value, int | float | np.integer | np.floating)
-        and not isinstance(value, bool | np.bool_)
-        and math.isfinite(value)
-    )
-
-
-@dataclass(frozen=True)
-class Fig5Config:
-    """Settings of the Fig. 5 experiment (paper IV-C); validated, frozen.
-
-    A bad value raises ``ValueError`` naming the field. ``skill_set`` has no default:
-    ``Fig5Config(skill_set="runs/skills/skill_set")``.
-    """
-
-    seeds: tuple[int, ...] = tuple(range(10))
-    """Seeds of the repeated runs, one run per seed and agent (paper: 10 runs); distinct integers
-    >= 0. A list is stored as a tuple."""
-    budget_s: float = 200.0
-    """Seconds of training time per run (paper IV-C: 200 s)."""
-    eval_every_s: float = 0.2
-    """Seconds of training time between evaluations (paper IV-C: 0.2 s)."""
-    eval_episodes: int = 10
-    """Greedy (epsilon 0) episodes per evaluation (paper IV-C: 10)."""
-    running_average_s: float = 15.0
-    """Window (s of training time) of the trailing running average (paper IV-C: 15 s)."""
-    skill_set: str = field(kw_only=True)
-    """Path of the frozen skill set of the HRL agent (``agents.skills.SkillSet.save``); required.
-    A path-like is stored as str."""
-    agents: tuple[str, ...] = AGENTS
-    """Agents to train: a non-empty subset of ``("dqn", "hrl")``, in this order of training within
-    a seed. A list is stored as a tuple."""
-    steps_per_skill: int = 16
-    """Low-level steps per skill decision of the HRL agent (paper IV-C: 16)."""
-    action_variant: str = "paper"
-    """Discrete actions of the flat DQN: "paper", or "authors" (the authors' env's defects)."""
-    grid_step_s: float | None = None
-    """Step (s) of the common time grid of the summary; None uses ``eval_every_s``
-    (:attr:`resolved_grid_step_s`)."""
-    torch_threads: int = 1
-    """``torch.set_num_threads`` of training and evaluation (1: the machine has 2 cores, one for
-    training, one for the evaluation worker)."""
-
-    def __post_init__(self) -> None:
-        if isinstance(self.seeds, list):
-            object.__setattr__(self, "seeds", tuple(self.seeds))
-        if isinstance(self.agents, list):
-            object.__setattr__(self, "agents", tuple(self.agents))
-        if isinstance(self.skill_set, os.PathLike):
-            object.__setattr__(self, "skill_set", os.fspath(self.skill_set))
-        seeds = self.seeds
-        if (
-            not isinstance(seeds, tuple)
-            or not seeds
-            or not all(_is_int(s) and s >= 0 for s in seeds)
-            or len(set(seeds)) != len(seeds)
-        ):
-            _fail(self, "seeds", "a non-empty tuple of distinct integers >= 0")
-        object.__setattr__(self, "seeds", tuple(int(s) for s in seeds))
-        for name in ("budget_s", "eval_every_s", "running_average_s"):
-            value = getattr(self, name)
-            if not (_is_real(value) and value > 0):
-                _fail(self, name, "a finite number > 0")
-        if self.grid_step_s is not None and not (
-            _is_real(self.grid_step_s) and 0 < self.grid_step_s <= self.budget_s
-        ):
-            _fail(
-                self, "grid_step_s", f"None or a finite number in (0, budget_s = {self.budget_s}]"
-            )
-        for name in ("eval_episodes", "steps_per_skill", "torch_threads"):
-            value = getattr(self, name)
-            if not (_is_int(value) and value >= 1):
-                _fail(self, name, "an integer >= 1")
-        if not isinstance(self.skill_set, str) or not self.skill_set:
-            _fail(self, "skill_set", "a non-empty path")
-        agents = self.agents
-        if (
-            not isinstance(agents, tuple)
-            or not agents
-            or not all(a in AGENTS for a in agents)
-            or len(set(agents)) != len(agents)
-        ):
-            _fail(self, "agents", f"a non-empty tuple of distinct agents from {list(AGENTS)}")
-        if self.action_variant not in ACTION_VARIANTS:
-            _fail(self, "action_variant", f"one of {list(ACTION_VARIANTS)}")
-
-    @property
-    def resolved_grid_step_s(self) -> float:
-        """The grid step in use: ``grid_step_s``, or ``eval_every_s`` when it is None."""
-        return float(self.grid_step_s if self.grid_step_s is not None else self.eval_every_s)
-
-    def to_dict(self) -> dict[str, Any]:
-        """The fields as a JSON-able dict (tuples as lists)."""
-        out: dict[str, Any] = {}
-        for f in fields(self):
-            value = getattr(self, f.name)
-            out[f.name] = list(value) if isinstance(value, tuple) else value
-        return out
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> Self:
-        """Rebuild a config from :meth:`to_dict`'s output; unknown keys raise ``ValueError``."""
-        return config_from_dict(cls, data)
-
-
-def agent_config(config: Fig5Config, agent: str, seed: int) -> DqnConfig:
-    """The training config of one run: the paper's DQN settings with the experiment's budget,
-    evaluation schedule, seed and torch threads (an :class:`HrlConfig` for ``"hrl"``)."""
-    common: dict[str, Any] = {
-        "budget_s": config.budget_s,
-        "budget_steps": None,
-        "eval_every_s": config.eval_every_s,
-        "eval_episodes": config.eval_episodes,
-        "seed": int(seed),
-        "torch_threads": config.torch_threads,
-    }
-    if agent == "dqn":
-        return DqnConfig(action_variant=config.action_variant, **common)
-    if agent == "hrl":
-        return HrlConfig(
-            skill_set=config.skill_set, steps_per_skill=config.steps_per_skill, **common
-        )
-    raise ValueError(f"agent = {agent!r}: expected one of {list(AGENTS)}")
 
 
 def run_dir(out_dir: str | os.PathLike[str], agent: str, seed: int) -> Path:
@@ -292,39 +151,16 @@ def run_dir(out_dir: str | os.PathLike[str], agent: str, seed: int) -> Path:
 
 
 # ------------------------------------------------------------------------------------ training
-def _same_path(a: Any, b: Any) -> bool:
-    try:
-        return Path(a).resolve() == Path(b).resolve()
-    except (TypeError, OSError):
-        return a == b
+def _run_record(config: DqnSettings, agent: str, scenario: ScenarioConfig) -> dict[str, Any]:
+    return {"kind": agent, "config": config.to_dict(), "scenario": scenario.to_dict()}
 
 
-def _check_finished_run(folder: Path, expected: DqnConfig, scenario: ScenarioConfig) -> None:
+def _check_finished_run(folder: Path, expected: Mapping[str, Any]) -> None:
     """Refuse to skip a finished run that another experiment's settings made."""
-    path = folder / CONFIG_FILE
-    if not path.is_file():
+    record = read_run_record(folder)
+    if not record:
         raise ValueError(f"{folder}: a model.zip without {CONFIG_FILE}; not a run of train_dqn/hrl")
-    try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
-    saved = dict(record.get("config", {}))
-    now = json.loads(json.dumps(expected.to_dict()))
-    problems = []
-    for name in sorted(set(saved) | set(now)):
-        if name in OPERATIONAL_FIELDS:
-            continue
-        a, b = saved.get(name), now.get(name)
-        same = _same_path(a, b) if name == "skill_set" and a and b else a == b
-        if not same:
-            problems.append(f"config.{name}: run {a!r}, now {b!r}")
-    try:
-        saved_scenario = ScenarioConfig.from_dict(record.get("scenario", {}), source=str(path))
-    except (ValueError, TypeError) as exc:
-        problems.append(f"scenario unreadable ({exc})")
-    else:
-        if saved_scenario != scenario:
-            problems.append("scenario differs")
+    problems = settings_differences(record, expected)
     if problems:
         raise ValueError(
             f"{folder} holds a finished run made with other settings ({'; '.join(problems)}): "
@@ -343,11 +179,10 @@ def run_fig5(
     """Run the Fig. 5 experiment: train every (seed, agent) run, then summarise and plot.
 
     Runs are trained one after the other in this process (see the module docstring for why not
-    in parallel), each with :func:`agents.budget.train_dqn` or
-    :func:`agents.hierarchical.train_hrl` into ``out_dir/<agent>/seed_<k>/``. The caller must not
-    hold a ``SumoMergeEnv`` open (libsumo runs one simulation per process), and a script calling
-    this must keep its top-level code under ``if __name__ == "__main__":`` (the evaluation
-    workers use ``forkserver``).
+    in parallel), each with :func:`agents.train.train_dqn` or :func:`agents.train.train_hrl` into
+    ``out_dir/<agent>/seed_<k>/``. The caller must not hold a ``SumoMergeEnv`` open (libsumo runs
+    one simulation per process), and a script calling this must keep its top-level code under
+    ``if __name__ == "__main__":`` (the evaluation workers use ``forkserver``).
 
     Parameters
     ----------
@@ -358,8 +193,8 @@ def run_fig5(
     out_dir
         Output folder (created); see the module docstring for its layout.
     resume
-        Continue unfinished runs from their checkpoints (``resume=True`` of the train function).
-        Finished runs (``model.zip`` present) are skipped either way.
+        Continue unfinished runs from their checkpoints. Finished runs (``model.zip`` present)
+        are skipped either way; runs not started yet start.
     progress_bar
         Show each run's training-time progress bar.
 
@@ -371,7 +206,7 @@ def run_fig5(
     Raises
     ------
     FileNotFoundError
-        If the HRL agent is requested and ``config.skill_set`` does not exist.
+        If the HRL agent is requested and its skill set does not exist.
     FileExistsError
         If a run folder holds an unfinished run and ``resume`` is False.
     ValueError
@@ -381,33 +216,28 @@ def run_fig5(
         raise TypeError(f"config must be a Fig5Config, got {type(config).__name__}")
     if not isinstance(scenario, ScenarioConfig):
         raise TypeError(f"scenario must be a ScenarioConfig, got {type(scenario).__name__}")
-    if "hrl" in config.agents and not Path(config.skill_set).exists():
-        raise FileNotFoundError(f"Fig5Config.skill_set = {config.skill_set!r}: no such skill set")
-    from .budget import train_dqn
-    from .hierarchical import train_hrl
-
+    if "hrl" in config.agents:
+        SkillSet.check_folder(config.template("hrl").skill_set, what="Fig5Config.hrl.skill_set")
     out = Path(out_dir)
     plan = [
-        (agent, seed, run_dir(out, agent, seed), agent_config(config, agent, seed))
+        (agent, seed, run_dir(out, agent, seed), config.run_config(agent, seed))
         for seed in config.seeds
         for agent in config.agents
     ]
-    for _, _, folder, run_config in plan:  # fail before training anything
+    for agent, _, folder, run_config in plan:  # fail before training anything
         if (folder / MODEL_FILE).is_file():
-            _check_finished_run(folder, run_config, scenario)
+            _check_finished_run(folder, _run_record(run_config, agent, scenario))
 
-    record = {"config": config.to_dict(), "scenario": scenario.to_dict()}
-    text = json.dumps(record, indent=2) + "\n"
-    atomic_write(out / FIG5_CONFIG_FILE, lambda tmp: tmp.write_text(text, encoding="utf-8"))
-
+    write_json(out / FIG5_CONFIG_FILE, {"config": config.to_dict(), "scenario": scenario.to_dict()})
     for index, (agent, seed, folder, run_config) in enumerate(plan, start=1):
         tag = f"[{index}/{len(plan)}] {agent} seed {seed}"
         if (folder / MODEL_FILE).is_file():
             log.info("%s: finished run in %s, skipped", tag, folder)
             continue
-        log.info("%s: training %g s into %s", tag, config.budget_s, folder)
+        started = any((folder / name).exists() for name in DQN_RUN_FILES)
+        log.info("%s: training %g s into %s", tag, run_config.budget_s, folder)
         train = train_hrl if agent == "hrl" else train_dqn
-        train(run_config, scenario, folder, resume=resume, progress_bar=progress_bar)
+        train(run_config, scenario, folder, resume=resume and started, progress_bar=progress_bar)
 
     summary = summarise_fig5(out, config)
     return plot_fig5(summary, out / FIG5_PLOT_FILE, running_average_s=config.running_average_s)
@@ -446,7 +276,7 @@ def running_average(
         raise ValueError(
             f"times_s and values must be 1-d of the same length, got shapes {t.shape} and {v.shape}"
         )
-    if not (_is_real(window_s) and window_s > 0):
+    if not (is_real(window_s) and window_s > 0):
         raise ValueError(f"window_s = {window_s!r}: expected a finite number > 0")
     if not np.all(np.isfinite(t)):
         raise ValueError("times_s must be finite")

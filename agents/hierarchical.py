@@ -3,8 +3,8 @@
 :class:`SkillOptions` turns SumoMergeEnv into a semi-MDP whose actions are skills: one high-level
 step runs the chosen skill for ``steps_per_skill`` low-level steps (or until the episode ends),
 and the high-level transition is (s, z, s_fin', r_cm) with r_cm the plain sum of the low-level
-rewards (the authors' code). :func:`train_hrl` trains SB3's DQN on it with the flat baseline's
-machinery and settings (:func:`agents.budget.run_training`).
+rewards (the authors' code). :func:`agents.train.train_hrl` trains SB3's DQN on it with the flat
+baseline's machinery and settings.
 
 Choices
 -------
@@ -21,23 +21,19 @@ Choices
 
 from __future__ import annotations
 
-import math
 import os
-from collections.abc import Sequence
-from functools import partial
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
 
-from sumo_merge import BinnedObservation, ScenarioConfig, SumoMergeEnv
+from sumo_merge import BinnedObservation, MergeTracker, ScenarioConfig, SumoMergeEnv
+from sumo_merge.validation import check_int
 
-from .budget import DEFAULT_START_METHOD, run_training
-from .config import HrlConfig
+from .skills import SkillSet
 
-__all__ = ["SkillOptions", "SkillSetLike", "load_skill_set", "make_hrl_env", "train_hrl"]
+__all__ = ["SkillOptions", "SkillSetLike", "load_skill_set", "make_hrl_env"]
 
 
 @runtime_checkable
@@ -59,8 +55,6 @@ class SkillSetLike(Protocol):
 def load_skill_set(skill_set: SkillSetLike | str | os.PathLike[str]) -> SkillSetLike:
     """A skill set object as is, or ``agents.skills.SkillSet.load(path)`` for a path."""
     if isinstance(skill_set, str | os.PathLike):
-        from .skills import SkillSet
-
         return SkillSet.load(Path(skill_set))
     if not isinstance(skill_set, SkillSetLike):
         raise TypeError(
@@ -101,28 +95,22 @@ class SkillOptions(gym.Wrapper):
         deterministic_skills: bool = False,
     ) -> None:
         super().__init__(env)
-        skill_set = load_skill_set(skill_set)
-        if (
-            isinstance(steps_per_skill, bool)
-            or not isinstance(steps_per_skill, int)
-            or steps_per_skill < 1
-        ):
-            raise ValueError(f"steps_per_skill must be an integer >= 1, got {steps_per_skill!r}")
-        self.skill_set = skill_set
         self.steps_per_skill = steps_per_skill
+        check_int(self, "steps_per_skill", 1)
+        self.skill_set = skill_set = load_skill_set(skill_set)
         self.deterministic_skills = bool(deterministic_skills)
         self.action_space = gym.spaces.Discrete(int(skill_set.n_skills))
         wrap = getattr(skill_set, "wrap_env", None)  # SkillSet checks the env's spaces
         self._binner = wrap(env) if callable(wrap) else BinnedObservation(env, skill_set.n_bins)
         self._obs: np.ndarray | None = None
-        self._merged = False
+        self._merges: MergeTracker | None = None
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         obs, info = self.env.reset(seed=seed, options=options)
         self._obs = obs
-        self._merged = bool(info.get("merged", False))
+        self._merges = MergeTracker(info)
         return obs, info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -132,13 +120,14 @@ class SkillOptions(gym.Wrapper):
             raise ValueError(f"skill must be an integer, got {action!r}") from exc
         if not 0 <= skill < self.action_space.n or skill != np.asarray(action).item():
             raise ValueError(f"skill must be in 0..{self.action_space.n - 1}, got {action!r}")
-        if self._obs is None:
+        if self._obs is None or self._merges is None:
             raise RuntimeError("SkillOptions.step called before reset()")
         rng = self.np_random
         act, binned = self.skill_set.act, self._binner.observation
+        merges = self._merges
+        merged_before = merges.merged
         total = 0.0
         steps = 0
-        merge_x = math.nan
         obs = self._obs
         terminated = truncated = False
         info: dict[str, Any] = {}
@@ -147,16 +136,13 @@ class SkillOptions(gym.Wrapper):
             obs, reward, terminated, truncated, info = self.env.step(low_action)
             total += float(reward)
             steps += 1
-            merged = bool(info.get("merged", False))
-            if merged and not self._merged and math.isnan(merge_x):
-                merge_x = float(info.get("ego_x_m", math.nan))
-            self._merged = merged
+            merges.update(info)
         self._obs = obs
         info = dict(info)
         info["low_level_steps"] = steps
         info["skill"] = skill
-        if not math.isnan(merge_x):
-            info["merge_x_m"] = merge_x
+        if merges.merged and not merged_before:
+            info["merge_x_m"] = merges.merge_x_m
         return obs, total, terminated, truncated, info
 
 
@@ -178,63 +164,3 @@ def make_hrl_env(
         Low-level steps per skill decision.
     """
     return SkillOptions(SumoMergeEnv(scenario), load_skill_set(skill_set), steps_per_skill)
-
-
-def train_hrl(
-    config: HrlConfig,
-    scenario: ScenarioConfig,
-    out_dir: str | os.PathLike[str],
-    resume: bool = False,
-    progress_bar: bool = False,
-    *,
-    skill_set: SkillSetLike | None = None,
-    callbacks: Sequence[BaseCallback] = (),
-    eval_start_method: str = DEFAULT_START_METHOD,
-) -> Path:
-    """Train the high-level DQN over ``config.skill_set``'s skills (same machinery as train_dqn).
-
-    Budget, epsilon, learning start, target updates and training frequency count high-level
-    decisions (SB3 steps); ``eval.csv``'s ``env_steps`` counts low-level steps.
-
-    Parameters
-    ----------
-    config
-        DQN settings, budget, ``steps_per_skill`` and the skill-set path.
-    scenario
-        The scenario of training and evaluation.
-    out_dir
-        Output folder (see :mod:`agents.budget`).
-    resume
-        Continue the run in ``out_dir`` from its last checkpoint.
-    progress_bar
-        Show a progress bar.
-    skill_set
-        A skill-set object to use instead of loading ``config.skill_set`` (it must be picklable:
-        the evaluation worker gets a copy); ``config.skill_set`` is still recorded.
-    callbacks
-        Extra SB3 callbacks.
-    eval_start_method
-        Start method of the evaluation worker process.
-
-    Returns
-    -------
-    pathlib.Path
-        The final model, ``out_dir / "model.zip"``.
-    """
-    if not isinstance(config, HrlConfig):
-        raise TypeError(f"config must be an HrlConfig, got {type(config).__name__}")
-    skills = skill_set if skill_set is not None else config.skill_set
-    if isinstance(skills, str | os.PathLike) and not Path(skills).exists():
-        raise FileNotFoundError(f"HrlConfig.skill_set = {config.skill_set!r}: no such skill set")
-    env_fn = partial(make_hrl_env, scenario, skills, config.steps_per_skill)
-    return run_training(
-        "hrl",
-        config,
-        scenario,
-        out_dir,
-        env_fn,
-        resume=resume,
-        progress_bar=progress_bar,
-        callbacks=callbacks,
-        eval_start_method=eval_start_method,
-    )

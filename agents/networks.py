@@ -1,4 +1,4 @@
-"""Network shapes, activation and initialisation shared by the agents (paper IV-A, SPEC section 9).
+"""Every network of the agents: shapes, activation, initialisation and numpy inference copies.
 
 Every network of the paper has hidden layers of 64 units with a leaky ReLU of slope 0.01 and is
 initialised with Xavier normal weights (gain 1) and zero biases. stable-baselines3 builds the
@@ -16,24 +16,50 @@ xavier_init_
     Xavier normal weights and zero biases for every ``torch.nn.Linear`` of a module, in place.
 apply_xavier_init
     :func:`xavier_init_` on an SB3 model's policy, then target networks := online networks.
+build_actor
+    An untrained SB3 SAC actor of the skills agent (what a saved skill set is loaded into).
+
+Classes
+-------
+SkillPolicy, QPolicy
+    SB3's SAC and DQN MLP policies with a cached training-mode switch.
+Discriminator
+    DIAYN's q_phi(z | s): an MLP obs_dim -> 64 -> 64 -> n_skills, returning logits.
+GreedyQPolicy
+    A numpy copy of a DQN's greedy (epsilon 0) policy: cheap to evaluate and to send to a worker.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
+import gymnasium as gym
+import numpy as np
 import torch
+from stable_baselines3 import DQN
+from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.dqn.policies import DQNPolicy
-from stable_baselines3.sac.policies import SACPolicy
+from stable_baselines3.sac.policies import Actor, SACPolicy
+
+from sumo_merge.validation import is_real
 
 __all__ = [
+    "ACTIVATIONS",
+    "DISCRIMINATOR_NET_ARCH",
     "DQN_HIDDEN_LAYERS",
     "HIDDEN_UNITS",
     "LEAKY_RELU_SLOPE",
     "SAC_HIDDEN_LAYERS",
     "XAVIER_GAIN",
+    "Discriminator",
+    "GreedyQPolicy",
     "LeakyReLU001",
+    "QPolicy",
+    "SkillPolicy",
+    "activation_class",
     "apply_xavier_init",
+    "build_actor",
     "dqn_policy_kwargs",
     "hidden_layers",
     "sac_policy_kwargs",
@@ -118,7 +144,7 @@ def xavier_init_(module: torch.nn.Module, gain: float = XAVIER_GAIN) -> torch.nn
     torch.nn.Module
         ``module``.
     """
-    if isinstance(gain, bool) or not isinstance(gain, int | float) or not gain > 0:
+    if not (is_real(gain) and gain > 0):
         raise ValueError(f"gain must be a positive number, got {gain!r}")
     for layer in module.modules():
         if isinstance(layer, torch.nn.Linear):
@@ -165,8 +191,8 @@ class _ModeCachingPolicy:
     """Mixin: ``set_training_mode`` returns at once when the mode is already set.
 
     SB3 calls ``policy.set_training_mode(False)`` before every action it predicts, and torch walks
-    every sub-module to set the flag (about 0.2 ms for these small nets, a third of the cost of an
-    action); the flag only flips between the collection and the training phases.
+    every sub-module to set the flag, a large share of the cost of one action for networks this
+    small; the flag only flips between the collection and the training phases.
     """
 
     def set_training_mode(self, mode: bool) -> None:
@@ -181,3 +207,149 @@ class SkillPolicy(_ModeCachingPolicy, SACPolicy):
 
 class QPolicy(_ModeCachingPolicy, DQNPolicy):
     """SB3's DQN ``MlpPolicy`` with the cached training-mode switch."""
+
+
+# ------------------------------------------------------------------------------ skills agent
+ACTIVATIONS: dict[str, type[torch.nn.Module]] = {LeakyReLU001.__name__: LeakyReLU001}
+"""Activations a saved skill set may name: the loader maps names to classes through this table,
+so nothing is imported or unpickled from the files."""
+DISCRIMINATOR_NET_ARCH = (HIDDEN_UNITS,) * SAC_HIDDEN_LAYERS
+"""Hidden layers of q_phi (paper IV-A: 2 x 64)."""
+
+
+def activation_class(name: str) -> type[torch.nn.Module]:
+    """The activation class named ``name`` in :data:`ACTIVATIONS`; ``ValueError`` otherwise."""
+    if name not in ACTIVATIONS:
+        raise ValueError(f"unknown activation {name!r}: expected one of {sorted(ACTIVATIONS)}")
+    return ACTIVATIONS[name]
+
+
+class Discriminator(torch.nn.Module):
+    """q_phi(z | s): an MLP from the (binned) state to the logits of the skills.
+
+    ``obs_dim -> 64 -> 64 -> n_skills`` with leaky ReLU 0.01 and Xavier normal init (gain 1),
+    zero biases (paper IV-A).
+
+    Parameters
+    ----------
+    obs_dim
+        Entries of the state (the env observation, without the one-hot).
+    n_skills
+        Number of skills (outputs).
+    net_arch
+        Hidden layer widths.
+    """
+
+    def __init__(
+        self, obs_dim: int, n_skills: int, net_arch: Sequence[int] = DISCRIMINATOR_NET_ARCH
+    ) -> None:
+        super().__init__()
+        self.obs_dim, self.n_skills, self.net_arch = int(obs_dim), int(n_skills), tuple(net_arch)
+        layers: list[torch.nn.Module] = []
+        width = self.obs_dim
+        for hidden in self.net_arch:
+            layers += [torch.nn.Linear(width, int(hidden)), LeakyReLU001()]
+            width = int(hidden)
+        layers.append(torch.nn.Linear(width, self.n_skills))
+        self.net = torch.nn.Sequential(*layers)
+        xavier_init_(self)
+
+    def forward(self, states: torch.Tensor) -> torch.Tensor:
+        """Logits ``(n, n_skills)`` of q_phi(z | s) for states ``(n, obs_dim)``."""
+        return self.net(states)
+
+
+def build_actor(
+    obs_dim: int,
+    n_skills: int,
+    action_low: np.ndarray,
+    action_high: np.ndarray,
+    net_arch: list[int],
+    activation: str = LeakyReLU001.__name__,
+) -> Actor:
+    """An untrained SB3 SAC :class:`~stable_baselines3.sac.policies.Actor` of the skills agent.
+
+    Its input is ``obs_dim`` observation entries followed by one-hot(z) of ``n_skills`` entries
+    (a ``FlattenExtractor``, no gSDE, as SB3's ``SAC("MlpPolicy")`` builds it); its output, as in
+    SB3, is squashed to [-1, 1] and rescaled to [action_low, action_high] by the caller.
+    """
+    low = np.concatenate([np.full(obs_dim, -np.inf), np.zeros(n_skills)]).astype(np.float32)
+    high = np.concatenate([np.full(obs_dim, np.inf), np.ones(n_skills)]).astype(np.float32)
+    obs_space = gym.spaces.Box(low, high, dtype=np.float32)
+    action_space = gym.spaces.Box(
+        np.asarray(action_low, dtype=np.float32),
+        np.asarray(action_high, dtype=np.float32),
+        dtype=np.float32,
+    )
+    extractor = FlattenExtractor(obs_space)
+    return Actor(
+        obs_space,
+        action_space,
+        net_arch=list(net_arch),
+        features_extractor=extractor,
+        features_dim=extractor.features_dim,
+        activation_fn=activation_class(activation),
+    )
+
+
+# ---------------------------------------------------------------------- numpy inference copies
+class GreedyQPolicy:
+    """The greedy (epsilon 0) action of a DQN, computed with numpy from a copy of its Q network.
+
+    Equals ``model.predict(obs, deterministic=True)`` for one observation, at a fraction of the
+    cost, and pickles to a few kB: the periodic evaluation sends one to its worker process and
+    runs whole episodes there. Supports the MLP Q networks SB3 builds (Flatten, Linear, LeakyReLU,
+    ReLU, Tanh, Identity); other layers raise ``TypeError``.
+
+    Parameters
+    ----------
+    layers
+        ``(kind, parameters)`` in forward order, as :meth:`from_model` builds them.
+    """
+
+    def __init__(self, layers: list[tuple[str, tuple[Any, ...]]]) -> None:
+        self.layers = layers
+
+    @classmethod
+    @torch.no_grad()
+    def from_model(cls, model: DQN) -> GreedyQPolicy:
+        """Snapshot of ``model.q_net`` (SB3 ``QNetwork``: features extractor, then the MLP)."""
+        ops: list[tuple[str, tuple[Any, ...]]] = []
+        for module in model.q_net.modules():
+            if list(module.children()):
+                continue  # a container: its leaves follow in forward order
+            if isinstance(module, torch.nn.Linear):
+                weight = module.weight.detach().cpu().numpy().T.astype(np.float32)
+                bias = (
+                    module.bias.detach().cpu().numpy().astype(np.float32)
+                    if module.bias is not None
+                    else np.zeros(weight.shape[1], dtype=np.float32)
+                )
+                ops.append(("linear", (weight.copy(), bias.copy())))
+            elif isinstance(module, torch.nn.LeakyReLU):
+                ops.append(("leaky_relu", (np.float32(module.negative_slope),)))
+            elif isinstance(module, torch.nn.ReLU):
+                ops.append(("leaky_relu", (np.float32(0.0),)))
+            elif isinstance(module, torch.nn.Tanh):
+                ops.append(("tanh", ()))
+            elif isinstance(module, torch.nn.Flatten | torch.nn.Identity):
+                ops.append(("flatten", ()))
+            else:
+                raise TypeError(f"GreedyQPolicy cannot copy a {type(module).__name__} layer")
+        return cls(ops)
+
+    def q_values(self, observation: np.ndarray) -> np.ndarray:
+        """Q values of the actions at one observation."""
+        x = np.asarray(observation, dtype=np.float32).reshape(-1)
+        for kind, params in self.layers:
+            if kind == "linear":
+                x = x @ params[0] + params[1]
+            elif kind == "leaky_relu":
+                x = np.where(x > 0, x, params[0] * x)
+            elif kind == "tanh":
+                x = np.tanh(x)
+        return x
+
+    def __call__(self, observation: np.ndarray) -> int:
+        """The greedy action (first maximum, as ``torch.argmax``)."""
+        return int(np.argmax(self.q_values(observation)))

@@ -31,46 +31,38 @@ Every file is written to a temporary file in the same directory and moved into p
 
 from __future__ import annotations
 
-import dataclasses
 import json
-import math
 import os
 from collections.abc import Mapping
-from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import stable_baselines3
 import torch
-from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.sac.policies import Actor
 
 import sumo_merge
 from sumo_merge.files import atomic_write
+from sumo_merge.validation import check_bool, check_int, check_real
 
-from .networks import LEAKY_RELU_SLOPE, LeakyReLU001
+from .config import DEFAULT_ACCEL_NOISE_STD_MPS2, DEFAULT_LP_NOISE_HALF_WIDTH, DEFAULT_N_SKILLS
+from .networks import (
+    LEAKY_RELU_SLOPE,
+    Discriminator,
+    LeakyReLU001,
+    activation_class,
+    build_actor,
+)
+from .records import jsonable, read_json, versions
 
 __all__ = [
-    "DEFAULT_ACCEL_STD_MPS2",
-    "DEFAULT_LP_HALF_WIDTH",
-    "DEFAULT_N_SKILLS",
     "SKILL_SET_FORMAT",
     "SKILL_SET_FORMAT_VERSION",
     "ActionNoise",
     "SkillObservation",
     "SkillSet",
-    "build_actor",
-    "jsonable",
 ]
-
-DEFAULT_N_SKILLS = 10
-"""Number of skills n_skills (paper IV-A)."""
-DEFAULT_ACCEL_STD_MPS2 = 1.0
-"""Standard deviation of the acceleration noise of the controlled randomisation (paper IV-B)."""
-DEFAULT_LP_HALF_WIDTH = 0.1
-"""Half-width of the uniform lane-change-probability noise (paper IV-B)."""
 
 SKILL_STREAM_TAG = 0x5C111
 """Mixed into the reset seed so the skill draws are independent of the env's own random stream."""
@@ -86,11 +78,6 @@ ACTOR_FILE = "actor.pt"
 DISCRIMINATOR_FILE = "discriminator.pt"
 ACTOR_CLASS = f"{Actor.__module__}.{Actor.__qualname__}"
 """The actor is SB3's SAC actor; recorded in the metadata, never imported from it."""
-PACKAGE_NAME = "sumo-merge"
-UNKNOWN_VERSION = "unknown"
-ACTIVATIONS: dict[str, type[torch.nn.Module]] = {LeakyReLU001.__name__: LeakyReLU001}
-"""Activations a saved skill set may name: the loader maps names to classes through this table,
-so nothing is imported or unpickled from the files."""
 
 
 def _seeded_rng(seed: int | None, tag: int) -> np.random.Generator:
@@ -98,12 +85,6 @@ def _seeded_rng(seed: int | None, tag: int) -> np.random.Generator:
     if seed is None:
         return np.random.default_rng()
     return np.random.default_rng([int(seed), tag])
-
-
-def _check_int(name: str, value: object, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
 
 
 # ---------------------------------------------------------------------------------- wrappers
@@ -135,7 +116,8 @@ class SkillObservation(gym.ObservationWrapper):
         self, env: gym.Env, n_skills: int = DEFAULT_N_SKILLS, fixed_skill: int | None = None
     ) -> None:
         super().__init__(env)
-        self.n_skills = _check_int("n_skills", n_skills, 1)
+        self.n_skills = n_skills
+        check_int(self, "n_skills", 1)
         space = env.observation_space
         if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
             raise ValueError(f"SkillObservation needs a 1-D Box observation space, got {space}")
@@ -159,11 +141,12 @@ class SkillObservation(gym.ObservationWrapper):
 
     @fixed_skill.setter
     def fixed_skill(self, value: int | None) -> None:
-        if value is not None:
-            value = _check_int("fixed_skill", value, 0)
-            if value >= self.n_skills:
-                raise ValueError(f"fixed_skill must be in 0..{self.n_skills - 1}, got {value}")
-        self._fixed_skill = value
+        previous, self._fixed_skill = self._fixed_skill, value
+        try:
+            check_int(self, "fixed_skill", 0, self.n_skills - 1, allow_none=True)
+        except ValueError:
+            self._fixed_skill = previous
+            raise
 
     @property
     def skill(self) -> int:
@@ -221,24 +204,22 @@ class ActionNoise(gym.ActionWrapper):
     def __init__(
         self,
         env: gym.Env,
-        accel_std_mps2: float = DEFAULT_ACCEL_STD_MPS2,
-        lp_half_width: float = DEFAULT_LP_HALF_WIDTH,
+        accel_std_mps2: float = DEFAULT_ACCEL_NOISE_STD_MPS2,
+        lp_half_width: float = DEFAULT_LP_NOISE_HALF_WIDTH,
         enabled: bool = True,
     ) -> None:
         super().__init__(env)
         space = env.action_space
         if not isinstance(space, gym.spaces.Box) or space.shape != (2,):
             raise ValueError(f"ActionNoise needs a Box((2,)) action space [a, l_p], got {space}")
-        for name, value in (("accel_std_mps2", accel_std_mps2), ("lp_half_width", lp_half_width)):
-            if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0:
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-            if not math.isfinite(value):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if not isinstance(enabled, bool):
-            raise ValueError(f"enabled must be a bool, got {enabled!r}")
+        self.accel_std_mps2 = accel_std_mps2
+        self.lp_half_width = lp_half_width
+        self.enabled = enabled
+        check_real(self, "accel_std_mps2", 0.0)
+        check_real(self, "lp_half_width", 0.0)
+        check_bool(self, "enabled")
         self.accel_std_mps2 = float(accel_std_mps2)
         self.lp_half_width = float(lp_half_width)
-        self.enabled = enabled
         self._low = space.low.astype(np.float64)
         self._high = space.high.astype(np.float64)
         self.noise_rng: np.random.Generator | None = None
@@ -270,84 +251,6 @@ class ActionNoise(gym.ActionWrapper):
 
 
 # ---------------------------------------------------------------------------------- skill set
-def jsonable(value: Any) -> Any:
-    """A JSON-compatible copy of ``value``: dataclasses become dicts, paths strings, tuples lists.
-
-    Non-finite floats become the strings ``"inf"``, ``"-inf"``, ``"nan"`` (strict JSON has none).
-    Raises ``TypeError`` for anything else that JSON cannot hold.
-    """
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if isinstance(value, Mapping):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return [jsonable(v) for v in value.tolist()]
-    if isinstance(value, os.PathLike):
-        return os.fspath(value)
-    if isinstance(value, bool | str) or value is None:
-        return value
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, int):
-        return value
-    if isinstance(value, float):
-        return value if math.isfinite(value) else str(value)
-    raise TypeError(f"cannot store {type(value).__name__} {value!r} as JSON")
-
-
-def _versions() -> dict[str, str]:
-    try:
-        own = importlib_metadata.version(PACKAGE_NAME)
-    except importlib_metadata.PackageNotFoundError:
-        own = UNKNOWN_VERSION
-    return {
-        PACKAGE_NAME: own,
-        "stable-baselines3": stable_baselines3.__version__,
-        "torch": torch.__version__,
-    }
-
-
-def _activation(name: str) -> type[torch.nn.Module]:
-    if name not in ACTIVATIONS:
-        raise ValueError(f"unknown activation {name!r}: expected one of {sorted(ACTIVATIONS)}")
-    return ACTIVATIONS[name]
-
-
-def build_actor(
-    obs_dim: int,
-    n_skills: int,
-    action_low: np.ndarray,
-    action_high: np.ndarray,
-    net_arch: list[int],
-    activation: str = LeakyReLU001.__name__,
-) -> Actor:
-    """An untrained SB3 SAC :class:`~stable_baselines3.sac.policies.Actor` of the skills agent.
-
-    Its input is ``obs_dim`` observation entries followed by one-hot(z) of ``n_skills`` entries
-    (a ``FlattenExtractor``, no gSDE, as SB3's ``SAC("MlpPolicy")`` builds it); its output, as in
-    SB3, is squashed to [-1, 1] and rescaled to [action_low, action_high] by the caller.
-    """
-    low = np.concatenate([np.full(obs_dim, -np.inf), np.zeros(n_skills)]).astype(np.float32)
-    high = np.concatenate([np.full(obs_dim, np.inf), np.ones(n_skills)]).astype(np.float32)
-    obs_space = gym.spaces.Box(low, high, dtype=np.float32)
-    action_space = gym.spaces.Box(
-        np.asarray(action_low, dtype=np.float32),
-        np.asarray(action_high, dtype=np.float32),
-        dtype=np.float32,
-    )
-    extractor = FlattenExtractor(obs_space)
-    return Actor(
-        obs_space,
-        action_space,
-        net_arch=list(net_arch),
-        features_extractor=extractor,
-        features_dim=extractor.features_dim,
-        activation_fn=_activation(activation),
-    )
-
-
 class SkillSet:
     """Frozen skill policies pi_z(a | s) = pi_theta(a | s, z) for the high-level agent.
 
@@ -386,9 +289,10 @@ class SkillSet:
         metadata: Mapping[str, Any] | None = None,
         seed: int | None = None,
     ) -> None:
-        self.n_skills = _check_int("n_skills", n_skills, 1)
-        self.n_bins = _check_int("n_bins", n_bins, 2)
-        self.obs_dim = _check_int("obs_dim", obs_dim, 1)
+        self.n_skills, self.n_bins, self.obs_dim = n_skills, n_bins, obs_dim
+        check_int(self, "n_skills", 1)
+        check_int(self, "n_bins", 2)
+        check_int(self, "obs_dim", 1)
         self.action_low = np.asarray(action_low, dtype=np.float32).copy()
         self.action_high = np.asarray(action_high, dtype=np.float32).copy()
         if self.action_low.shape != self.action_high.shape or self.action_low.ndim != 1:
@@ -516,6 +420,13 @@ class SkillSet:
             )
         return sumo_merge.BinnedObservation(env, self.n_bins)
 
+    def scenario(self) -> sumo_merge.ScenarioConfig:
+        """The scenario the skills were trained on (from the metadata)."""
+        where = str(self.path / METADATA_FILE) if self.path else "skill set metadata"
+        if "scenario" not in self.metadata:
+            raise ValueError(f"{where}: no recorded scenario (give the scenario options)")
+        return sumo_merge.ScenarioConfig.from_dict(self.metadata["scenario"], source=where)
+
     # ------------------------------------------------------------------ persistence
     @staticmethod
     def _network_metadata(net_arch: list[int], file: str) -> dict[str, Any]:
@@ -560,7 +471,7 @@ class SkillSet:
             "actor": actor_meta,
             "discriminator": disc_meta,
             **{k: v for k, v in self.metadata.items() if k not in ("versions",)},
-            "versions": _versions(),
+            "versions": versions(),
         }
         text = json.dumps(jsonable(doc), indent=2, allow_nan=False) + "\n"
         atomic_write(folder / METADATA_FILE, lambda tmp: tmp.write_text(text, encoding="utf-8"))
@@ -568,11 +479,19 @@ class SkillSet:
         return folder
 
     @classmethod
+    def check_folder(cls, path: str | os.PathLike[str], what: str = "skill set") -> None:
+        """Raise (naming ``what`` and the folder) unless ``path`` holds a loadable skill set."""
+        folder = Path(path)
+        if not folder.is_dir():
+            raise FileNotFoundError(f"{what} = {os.fspath(path)!r}: no such skill-set folder")
+        cls.load(folder)
+
+    @classmethod
     def load(cls, path: str | os.PathLike[str], seed: int | None = None) -> SkillSet:
         """Rebuild a saved set: the actor from the metadata, weights with ``weights_only=True``.
 
         Nothing is unpickled: the network classes are fixed (SB3's SAC ``Actor``, this project's
-        :class:`agents.diayn.Discriminator`) and the activation is looked up by name.
+        :class:`agents.networks.Discriminator`) and the activation is looked up by name.
 
         Raises
         ------
@@ -585,10 +504,9 @@ class SkillSet:
         meta_path = folder / METADATA_FILE
         if not meta_path.is_file():
             raise FileNotFoundError(f"no skill set in {folder}: {METADATA_FILE} is missing")
-        try:
-            doc = json.loads(meta_path.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{meta_path}: not valid JSON ({exc})") from exc
+        doc = read_json(meta_path)
+        if not isinstance(doc, dict):
+            raise ValueError(f"{meta_path}: not a {SKILL_SET_FORMAT} file")
         if doc.get("format") != SKILL_SET_FORMAT:
             raise ValueError(f"{meta_path}: not a {SKILL_SET_FORMAT} file")
         if doc.get("format_version") != SKILL_SET_FORMAT_VERSION:
@@ -605,16 +523,18 @@ class SkillSet:
             )
             actor_file = folder / actor_meta["weights_file"]
             disc_meta = doc.get("discriminator")
+            discriminator = None
+            if disc_meta is not None:
+                activation_class(disc_meta["activation"])
+                discriminator = Discriminator(obs_dim, n_skills, tuple(disc_meta["net_arch"]))
+                disc_file = folder / disc_meta["weights_file"]
         except KeyError as exc:
             raise ValueError(f"{meta_path}: missing key {exc}") from exc
-        actor.load_state_dict(_load_weights(actor_file))
-        discriminator = None
-        if disc_meta is not None:
-            from .diayn import Discriminator  # agents.diayn imports this module
-
-            _activation(disc_meta["activation"])
-            discriminator = Discriminator(obs_dim, n_skills, tuple(disc_meta["net_arch"]))
-            discriminator.load_state_dict(_load_weights(folder / disc_meta["weights_file"]))
+        except (TypeError, ValueError, RuntimeError) as exc:
+            raise ValueError(f"{meta_path}: metadata that builds no network ({exc})") from exc
+        _load_weights(actor, actor_file)
+        if discriminator is not None:
+            _load_weights(discriminator, disc_file)
         extra = {
             k: v
             for k, v in doc.items()
@@ -646,7 +566,15 @@ class SkillSet:
         return skill_set
 
 
-def _load_weights(path: Path) -> dict[str, torch.Tensor]:
+def _load_weights(module: torch.nn.Module, path: Path) -> None:
+    """``module.load_state_dict`` from a tensors-only file; errors name the file."""
     if not path.is_file():
         raise FileNotFoundError(f"skill-set weights file missing: {path}")
-    return torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        module.load_state_dict(state)
+    except Exception as exc:  # torch raises many kinds for a broken or mismatched file
+        raise ValueError(
+            f"{path}: not the weights this skill set's metadata describes "
+            f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+        ) from exc

@@ -23,9 +23,11 @@ import numpy as np
 import psutil
 
 import sumo_merge
-from sumo_merge import ScenarioConfig, SumoMergeEnv
+from sumo_merge import EGO_ID, HIGHWAY_PREFIX, ScenarioConfig, SumoMergeEnv
+from sumo_merge.names import EGO_TYPE, HIGHWAY_TYPE
 from sumo_merge.network import load_geometry
 from sumo_merge.sumo_backend import sumo_options
+from sumo_merge.traffic import PAPER
 
 TARGETS = {
     "env_paper_steps_per_s_min": 30_000,
@@ -36,7 +38,8 @@ TARGETS = {
 
 
 def bare_loop(steps: int, episode_steps: int, seed: int) -> float:
-    """Steps/s of libsumo alone: the ego and 5 highway cars, per-car getters + setSpeed."""
+    """Steps/s of libsumo alone: the ego and the paper preset's highway cars, per-car getters +
+    setSpeed."""
     cfg = ScenarioConfig()
     geometry = load_geometry(cfg.net_file)
     cmd = ["sumo", "-n", str(cfg.net_file), "-a", str(cfg.vtype_file)]
@@ -46,9 +49,12 @@ def bare_loop(steps: int, episode_steps: int, seed: int) -> float:
     for edge in (geometry.edges.approach, geometry.edges.merge, geometry.edges.exit):
         routes[edge] = f"route_from_{edge}"
         libsumo.route.add(routes[edge], list(geometry.route_from(edge)))
-    # The ego at 0 m on the ramp and 5 cars at the mean positions of the paper preset.
-    ids = ["ego"] + [f"hw.{i}" for i in range(5)]
-    places = [("ramp", 0.0)] + [("highway", 23.28 + 50.0 * i) for i in range(5)]
+    # The ego at 0 m on the ramp and the cars at the mean positions of the paper preset.
+    n_cars = cfg.n_highway_cars
+    ids = [EGO_ID] + [f"{HIGHWAY_PREFIX}{i}" for i in range(n_cars)]
+    places = [("ramp", 0.0)] + [
+        ("highway", PAPER.headway_mean_m + PAPER.spacing_m * i) for i in range(n_cars)
+    ]
     starts = []
     for role, x in places:
         seg = geometry.segment(role, x)
@@ -63,7 +69,7 @@ def bare_loop(steps: int, episode_steps: int, seed: int) -> float:
             v.add(
                 vid,
                 route,
-                typeID="ego" if vid == "ego" else "highway",
+                typeID=EGO_TYPE if vid == EGO_ID else HIGHWAY_TYPE,
                 depart="now",
                 departLane=lane,
                 departPos=str(pos),

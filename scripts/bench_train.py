@@ -5,7 +5,7 @@
 
 Prints JSON with
 
-* ``dqn``: env steps/s of ``model.learn`` of the paper's flat DQN (``make_dqn`` with the
+* ``dqn``: env steps/s of ``model.learn`` of the paper's flat DQN (``build_dqn`` with the
   ``DqnConfig`` defaults and a step budget, learning start at 10 % of it) on
   ``make_flat_env(ScenarioConfig())`` and of the same DQN on gymnasium's ``CartPole-v1``, measured
   alternately (SUMO, CartPole, SUMO, ...) for ``--rounds`` rounds; the medians and the median of
@@ -46,10 +46,11 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
 import sumo_merge
-from agents.config import DqnConfig
-from agents.diayn import TRAINING_LOG_CSV, DiaynConfig, train_skills
-from agents.dqn import make_dqn, make_flat_env
+from agents.config import DiaynConfig, DqnConfig
+from agents.dqn import build_dqn, make_flat_env
 from agents.hierarchical import make_hrl_env
+from agents.records import TRAINING_LOG_FILE
+from agents.train import train_skills
 from sumo_merge import ScenarioConfig
 
 TARGETS = {
@@ -142,14 +143,14 @@ class _LowLevelSteps(BaseCallback):
 
 
 def time_dqn_learn(env: gym.Env, steps: int, seed: int) -> dict[str, float]:
-    """Steps/s of ``make_dqn(env, paper settings).learn(steps)``; closes ``env``.
+    """Steps/s of ``build_dqn(env, paper settings).learn(steps)``; closes ``env``.
 
     The env is reset once before the model is built, so a SUMO start is not timed (``learn``
     resets it again, as in training).
     """
     try:
         env.reset(seed=seed)
-        model = make_dqn(env, paper_dqn_config(steps, seed))
+        model = build_dqn(env, paper_dqn_config(steps, seed))
         counter = _LowLevelSteps()
         t0 = time.perf_counter()
         model.learn(total_timesteps=steps, callback=counter)
@@ -184,7 +185,7 @@ def bench_dqn(steps: int, rounds: int, seed: int) -> dict[str, Any]:
         "steps_per_measurement": steps,
         "rounds": rounds,
         "learning_starts": int(cfg.learning_starts_fraction * steps),
-        "builder": "agents.dqn.make_dqn (accepts CartPole-v1: Box obs, Discrete(2) actions)",
+        "builder": "agents.dqn.build_dqn (accepts CartPole-v1: Box obs, Discrete(2) actions)",
         "sumo_env_steps_per_s": med(s["env_steps_per_s"] for s in sumo),
         "cartpole_env_steps_per_s": med(c["env_steps_per_s"] for c in cartpole),
         "ratio_sumo_to_cartpole": med(ratios),
@@ -255,7 +256,7 @@ def bench_diayn_variant(
     t0 = time.perf_counter()
     skill_set = train_skills(cfg, scenario, out_dir, total_steps=learning_starts + warmup + steps)
     total_s = time.perf_counter() - t0
-    log = pd.read_csv(out_dir / TRAINING_LOG_CSV)
+    log = pd.read_csv(out_dir / TRAINING_LOG_FILE)
     training = skill_set.metadata["training"]
     measured = measure_log(log, learning_starts + warmup, learning_starts)
     grad_steps = int(training["gradient_steps"])

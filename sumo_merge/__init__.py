@@ -10,9 +10,20 @@ from gymnasium.envs.registration import register, registry
 from .config import DriverParams, RewardWeights, ScenarioConfig, load_profile, profile_names
 from .driver_model import DriverAction
 from .env import InitialState, SumoMergeEnv
+from .episodes import EPISODE_COLUMNS, EpisodeSummary, MergeTracker, run_episode
 from .fcd import export_trajectories, merge_events, plot_time_space, read_fcd
+from .names import (
+    ACTION_VARIANTS,
+    EGO_ID,
+    HIGHWAY_PREFIX,
+    TRAFFIC_PRESETS,
+    ActionVariant,
+    SumoInterface,
+    TrafficPreset,
+)
 from .network import RoadEdges, RoadGeometry, ScenarioError, load_geometry
 from .observation import OBSERVATION_NAMES
+from .validation import config_from_dict, config_to_dict
 from .wrappers import BinnedObservation, DiscreteActions
 
 ENV_ID = "SumoMerge-v0"
@@ -28,19 +39,31 @@ if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="sumo_merge.env:SumoMergeEnv")
 
 __all__ = [
+    "ACTION_VARIANTS",
+    "EGO_ID",
     "ENV_ID",
+    "EPISODE_COLUMNS",
+    "HIGHWAY_PREFIX",
     "OBSERVATION_NAMES",
+    "TRAFFIC_PRESETS",
+    "ActionVariant",
     "BinnedObservation",
     "DiscreteActions",
     "DriverAction",
     "DriverParams",
+    "EpisodeSummary",
     "InitialState",
+    "MergeTracker",
     "RewardWeights",
     "RoadEdges",
     "RoadGeometry",
     "ScenarioConfig",
     "ScenarioError",
+    "SumoInterface",
     "SumoMergeEnv",
+    "TrafficPreset",
+    "config_from_dict",
+    "config_to_dict",
     "export_trajectories",
     "load_geometry",
     "load_profile",
@@ -48,4 +71,5 @@ __all__ = [
     "plot_time_space",
     "profile_names",
     "read_fcd",
+    "run_episode",
 ]

@@ -6,16 +6,33 @@ raises ``ValueError`` at construction, naming the field and the expected range.
 
 from __future__ import annotations
 
-import math
 import tomllib
-from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar
 
 from sumo_net import DEFAULT_NET_FILE, DEFAULT_VTYPE_FILE
 
+from .names import (
+    HEADWAY_SHAPES,
+    SUMO_INTERFACES,
+    TRAFFIC_PRESETS,
+    HeadwayShape,
+    SumoInterface,
+    TrafficPreset,
+)
 from .network import RoadEdges
+from .validation import (
+    check_bool,
+    check_choice,
+    check_int,
+    check_real,
+    config_from_dict,
+    config_to_dict,
+    fail,
+)
 
 NGSIM_MEAN_SPEED_MPS = 9.01
 """Mean speed on the rightmost lane of NGSIM I-80 (paper III-A): v_nom and the initial-speed mean."""
@@ -23,39 +40,16 @@ NGSIM_MEAN_SPEED_MPS = 9.01
 NGSIM_MEAN_HEADWAY_M = 23.28
 """Mean headway on the rightmost lane of NGSIM I-80 (paper III-A): the initial spacing draw."""
 
-TrafficPreset = Literal["paper", "dense"]
-TRAFFIC_PRESETS: tuple[str, ...] = ("paper", "dense")
-HeadwayShape = Literal["paper", "authors"]
-SumoInterface = Literal["libsumo", "traci"]
+PAPER_HIGHWAY_CARS = 5
+"""Default number of highway cars of the "paper" traffic preset (``n`` of paper III-B)."""
 
-
-def _finite(
-    obj: object,
-    name: str,
-    *,
-    low: float | None = None,
-    high: float | None = None,
-    low_open: bool = False,
-    high_open: bool = False,
-) -> None:
-    """Raise ``ValueError`` unless ``obj.name`` is a finite real in the given range."""
-    value = getattr(obj, name)
-    cls = type(obj).__name__
-    lo = "-inf" if low is None else f"{low:g}"
-    hi = "inf" if high is None else f"{high:g}"
-    expected = f"{'(' if low_open else '['}{lo}, {hi}{')' if high_open else ']'}"
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    if ok and low is not None:
-        ok = value > low if low_open else value >= low
-    if ok and high is not None:
-        ok = value < high if high_open else value <= high
-    if not ok:
-        raise ValueError(f"{cls}.{name} = {value!r}: expected a finite number in {expected}")
+SUMO_SEED_LIMIT = 2**31
+"""SUMO's ``--seed`` is a non-negative 32-bit signed integer: below this."""
 
 
 @dataclass(frozen=True)
 class DriverParams:
-    """Constants of the drivers (paper III-C to III-F; SPEC sections 4, 6, 7)."""
+    """Constants of the drivers (paper III-C to III-F)."""
 
     max_speed_mps: float = 29.16
     """v_max: speed limit; every car's speed is clipped to it."""
@@ -86,17 +80,13 @@ class DriverParams:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            _finite(self, f.name, low=0.0, low_open=True)
+            check_real(self, f.name, 0.0, low_open=True)
         if self.ttc_hard_decelerate_s > self.ttc_decelerate_s:
-            raise ValueError(
-                f"DriverParams.ttc_hard_decelerate_s = {self.ttc_hard_decelerate_s} must not exceed "
-                f"ttc_decelerate_s = {self.ttc_decelerate_s}"
+            fail(
+                self, "ttc_hard_decelerate_s", f"at most ttc_decelerate_s = {self.ttc_decelerate_s}"
             )
         if self.close_gap_m >= self.nominal_gap_m:
-            raise ValueError(
-                f"DriverParams.close_gap_m = {self.close_gap_m} must be below nominal_gap_m = "
-                f"{self.nominal_gap_m}"
-            )
+            fail(self, "close_gap_m", f"below nominal_gap_m = {self.nominal_gap_m}")
         if not (
             self.maintain_limit_mps2
             < self.moderate_limit_mps2
@@ -109,15 +99,12 @@ class DriverParams:
                 f"{self.moderate_limit_mps2}, {self.hard_accel_limit_mps2}, {self.max_accel_mps2}"
             )
         if self.nominal_speed_mps >= self.max_speed_mps:
-            raise ValueError(
-                f"DriverParams.nominal_speed_mps = {self.nominal_speed_mps} must be below "
-                f"max_speed_mps = {self.max_speed_mps}"
-            )
+            fail(self, "nominal_speed_mps", f"below max_speed_mps = {self.max_speed_mps}")
 
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of the reward r = c w_c + h w_h + m w_m + nm w_nm (paper III-G, SPEC section 8).
+    """Weights of the reward r = c w_c + h w_h + m w_m + nm w_nm (paper III-G).
 
     The default follows the authors' code (w_c = 1000, the others 1). Named driver profiles are TOML
     files: see :func:`load_profile`.
@@ -136,11 +123,8 @@ class RewardWeights:
 
     def __post_init__(self) -> None:
         for name in ("collision", "headway", "speed", "not_merged"):
-            _finite(self, name)
-        if self.headway_shape not in ("paper", "authors"):
-            raise ValueError(
-                f"RewardWeights.headway_shape = {self.headway_shape!r}: expected 'paper' or 'authors'"
-            )
+            check_real(self, name)
+        check_choice(self, "headway_shape", HEADWAY_SHAPES)
 
     @classmethod
     def from_toml(cls, path: str | Path) -> RewardWeights:
@@ -155,16 +139,7 @@ class RewardWeights:
         table = data.get("reward")
         if not isinstance(table, dict):
             raise ValueError(f"{path}: expected a [reward] table with the fields of RewardWeights")
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(table) - known)
-        if unknown:
-            raise ValueError(
-                f"{path}: unknown key(s) {unknown} in [reward]; known: {sorted(known)}"
-            )
-        try:
-            return cls(**table)
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from exc
+        return config_from_dict(cls, table, f"{path} [reward]")
 
 
 def profile_names() -> list[str]:
@@ -198,7 +173,7 @@ class ScenarioConfig:
     traffic: TrafficPreset = "paper"
     """"paper": n cars at 50 (i-1) + N(23.28, 1) m; "dense": the authors' code, road filled and
     fed by inflow (``n_highway_cars`` is then unused)."""
-    n_highway_cars: int = 5
+    n_highway_cars: int = PAPER_HIGHWAY_CARS
     """Highway cars of the "paper" preset (cars placed beyond the road are not inserted)."""
     min_speed_mps: float = 3.0
     """v_min: every speed is clipped to [v_min, v_max]; 0 lets cars stop (authors: v_nom / 3)."""
@@ -221,105 +196,71 @@ class ScenarioConfig:
     sumo_seed: int | None = None
     """SUMO's ``--seed``; None derives it from the seed of the first ``reset``."""
     sumo_interface: SumoInterface = "libsumo"
-    """"libsumo" (in-process, fast) or "traci" (a SUMO process over a socket, ~170x slower)."""
+    """"libsumo" (in the Python process, the fast one) or "traci" (a SUMO process over a socket,
+    needed for ``gui``)."""
     gui: bool = False
     """Show the run in ``sumo-gui`` (needs ``sumo_interface="traci"`` and a display)."""
 
+    _NESTED: ClassVar[dict[str, type]] = {
+        "reward": RewardWeights,
+        "driver": DriverParams,
+        "edges": RoadEdges,
+    }
+    """The fields that hold a config dataclass of their own."""
+
     def __post_init__(self) -> None:
-        _finite(self, "dt_s", low=0.0, low_open=True, high=10.0)
-        if self.traffic not in TRAFFIC_PRESETS:
-            raise ValueError(
-                f"ScenarioConfig.traffic = {self.traffic!r}: expected one of {list(TRAFFIC_PRESETS)}"
-            )
-        for name in ("n_highway_cars", "fcd_precision"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ValueError(f"ScenarioConfig.{name} = {value!r}: expected an integer >= 0")
-        if not isinstance(self.driver, DriverParams):
-            raise ValueError(
-                f"ScenarioConfig.driver must be a DriverParams, got {type(self.driver).__name__}"
-            )
-        if not isinstance(self.reward, RewardWeights):
-            raise ValueError(
-                f"ScenarioConfig.reward must be a RewardWeights, got {type(self.reward).__name__}"
-            )
-        if not isinstance(self.edges, RoadEdges):
-            raise ValueError(
-                f"ScenarioConfig.edges must be a RoadEdges, got {type(self.edges).__name__}"
-            )
-        _finite(self, "min_speed_mps", low=0.0, high=self.driver.max_speed_mps, high_open=True)
+        check_real(self, "dt_s", 0.0, 10.0, low_open=True)
+        check_choice(self, "traffic", TRAFFIC_PRESETS)
+        check_int(self, "n_highway_cars", 0)
+        check_int(self, "fcd_precision", 0)
+        for name, kind in self._NESTED.items():
+            if not isinstance(getattr(self, name), kind):
+                fail(self, name, f"a {kind.__name__}")
+        check_real(self, "min_speed_mps", 0.0, self.driver.max_speed_mps, high_open=True)
         if self.min_speed_mps >= self.driver.nominal_speed_mps:
-            raise ValueError(
-                f"ScenarioConfig.min_speed_mps = {self.min_speed_mps}: expected below the nominal "
-                f"speed {self.driver.nominal_speed_mps} m/s"
+            fail(
+                self,
+                "min_speed_mps",
+                f"below the nominal speed {self.driver.nominal_speed_mps} m/s",
             )
-        _finite(self, "max_episode_s", low=self.dt_s)
-        if self.sumo_seed is not None and (
-            isinstance(self.sumo_seed, bool)
-            or not isinstance(self.sumo_seed, int)
-            or not 0 <= self.sumo_seed < 2**31
-        ):
-            raise ValueError(
-                f"ScenarioConfig.sumo_seed = {self.sumo_seed!r}: expected None or an int in [0, 2**31)"
-            )
-        if self.sumo_interface not in ("libsumo", "traci"):
-            raise ValueError(
-                f"ScenarioConfig.sumo_interface = {self.sumo_interface!r}: expected 'libsumo' or 'traci'"
-            )
-        if not isinstance(self.gui, bool) or (self.gui and self.sumo_interface != "traci"):
-            raise ValueError(
-                f"ScenarioConfig.gui = {self.gui!r}: expected a bool; True needs sumo_interface='traci'"
-            )
+        check_real(self, "max_episode_s", self.dt_s)
+        check_int(self, "sumo_seed", 0, SUMO_SEED_LIMIT - 1, allow_none=True)
+        check_choice(self, "sumo_interface", SUMO_INTERFACES)
+        check_bool(self, "gui")
+        if self.gui and self.sumo_interface != "traci":
+            fail(self, "gui", "False unless sumo_interface='traci' (sumo-gui runs over TraCI)")
         for name in ("net_file", "vtype_file", "fcd_path"):
             value = getattr(self, name)
             if value is None and name == "fcd_path":
                 continue
             if not isinstance(value, str | Path) or not str(value):
-                raise ValueError(f"ScenarioConfig.{name} must be a path, got {value!r}")
+                fail(self, name, "a path" + (" or None" if name == "fcd_path" else ""))
             object.__setattr__(self, name, Path(value))  # normalised: equal configs compare equal
 
     def to_dict(self) -> dict[str, Any]:
         """JSON/TOML-able values of every field (paths as strings, nested tables)."""
-        out: dict[str, Any] = {}
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if is_dataclass(value):
-                value = asdict(value)
-            elif isinstance(value, Path):
-                value = str(value)
-            out[f.name] = value
-        return out
+        return config_to_dict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "scenario") -> ScenarioConfig:
+    def from_dict(cls, data: Mapping[str, Any], source: str = "scenario") -> ScenarioConfig:
         """Build from :meth:`to_dict` output or a TOML ``[scenario]`` table.
 
         ``reward`` may be a table of :class:`RewardWeights` fields or a profile name / path;
-        ``driver`` and ``edges`` are tables. Unknown keys raise ``ValueError`` naming ``source``.
+        ``driver`` and ``edges`` are tables. Unknown keys raise ``ValueError`` naming ``source``
+        (``"<source>.driver"`` for a key of the driver table).
         """
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"{source}: unknown key(s) {unknown}; known: {sorted(known)}")
+        if not isinstance(data, Mapping):
+            return config_from_dict(cls, data, source)  # raises: not a mapping
         kwargs = dict(data)
-        nested = {"reward": RewardWeights, "driver": DriverParams, "edges": RoadEdges}
-        for name, kind in nested.items():
-            if name not in kwargs:
-                continue
-            value = kwargs[name]
+        for name, kind in cls._NESTED.items():
+            value = kwargs.get(name)
             if name == "reward" and isinstance(value, str):
                 kwargs[name] = load_profile(value)
-            elif isinstance(value, dict):
-                sub_known = {f.name for f in fields(kind)}
-                sub_unknown = sorted(set(value) - sub_known)
-                if sub_unknown:
-                    raise ValueError(
-                        f"{source}.{name}: unknown key(s) {sub_unknown}; known: {sorted(sub_known)}"
-                    )
-                kwargs[name] = kind(**value)
-            elif not isinstance(value, kind):
+            elif isinstance(value, Mapping):
+                kwargs[name] = config_from_dict(kind, value, f"{source}.{name}")
+            elif name in kwargs and not isinstance(value, kind):
                 raise ValueError(f"{source}.{name}: expected a table, got {value!r}")
-        return cls(**kwargs)
+        return config_from_dict(cls, kwargs, source)
 
     @property
     def max_episode_steps(self) -> int:

@@ -7,91 +7,73 @@ summary line per episode. ``python -m sumo_merge.demo --help``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
 from .config import ScenarioConfig
 from .env import SumoMergeEnv
+from .episodes import run_episode
 from .fcd import export_trajectories, plot_time_space, read_fcd
+from .names import TRAFFIC_PRESETS
 from .policies import GapAcceptancePolicy
 
+FCD_FILE = "demo.fcd.xml"
+CSV_FILE = "demo_fcd.csv"
+PLOT_FILE = "demo_time_space.png"
 
-def run_demo(
-    out_dir: Path, episodes: int, seed: int, traffic: str, gui: bool = False
-) -> list[dict]:
-    """Run ``episodes`` seeded episodes; return their summaries and write FCD, CSV and PNG.
 
-    ``gui=True`` shows the run in sumo-gui (SUMO over a TraCI socket; needs a display).
+def _outcome(finished: bool, collision: bool) -> str:
+    return "finished" if finished else "collision" if collision else "truncated"
+
+
+def run_demo(out_dir: Path, episodes: int, seed: int, scenario: ScenarioConfig) -> list[dict]:
+    """Run ``episodes`` episodes seeded ``seed``, ``seed + 1``, ... of ``scenario`` with the
+    gap-acceptance policy; return one summary dict per episode and write FCD, CSV and PNG.
+
+    The FCD file is written to ``out_dir`` (``scenario.fcd_path`` is replaced); the rest of the
+    scenario is used as given, ``gui`` included (sumo-gui over TraCI; needs a display).
     """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    fcd_path = out_dir / "demo.fcd.xml"
-    interface = "traci" if gui else "libsumo"
-    env = SumoMergeEnv(
-        ScenarioConfig(traffic=traffic, fcd_path=fcd_path, sumo_interface=interface, gui=gui)
-    )
+    fcd_path = out_dir / FCD_FILE
+    env = SumoMergeEnv(dataclasses.replace(scenario, fcd_path=fcd_path))
     policy = GapAcceptancePolicy()
     rows = []
     try:
         for ep in range(episodes):
-            obs, info = env.reset(seed=seed + ep)
-            total, steps, merge_x = 0.0, 0, float("nan")
-            while True:
-                obs, reward, terminated, truncated, info = env.step(policy(obs))
-                total += reward
-                steps += 1
-                if info["merged"] and merge_x != merge_x:
-                    merge_x = info["ego_x_m"]
-                if terminated or truncated:
-                    break
-            outcome = (
-                "finished"
-                if info["finished"]
-                else "collision"
-                if info["collision"]
-                else "truncated"
-            )
+            summary = run_episode(env, policy, seed + ep)
             rows.append(
                 {
                     "episode": ep,
-                    "seed": seed + ep,
-                    "steps": steps,
-                    "reward": total,
-                    "outcome": outcome,
-                    "merge_x_m": merge_x,
+                    "seed": summary.seed,
+                    "steps": summary.agent_steps,
+                    "reward": summary.reward,
+                    "outcome": _outcome(summary.finished, summary.collision),
+                    "merge_x_m": summary.merge_x_m,
                 }
             )
     finally:
         env.close()
     df = read_fcd(fcd_path, lane_roles=env.geometry.lane_roles)
-    export_trajectories(df, out_dir / "demo_fcd.csv")
+    export_trajectories(df, out_dir / CSV_FILE)
     g = env.geometry
     plot_time_space(
         df,
-        out_dir / "demo_time_space.png",
+        out_dir / PLOT_FILE,
         merge_start_m=g.merge_start_m,
         ramp_end_m=g.ramp_end_m,
         road_length_m=g.road_length_m,
         episode=0,
-        title=f"SumoMerge-v0 ({traffic}), gap-acceptance policy, seed {seed}",
+        title=f"SumoMerge-v0 ({scenario.traffic}), gap-acceptance policy, seed {seed}",
     )
     return rows
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m sumo_merge.demo", description=__doc__.splitlines()[0]
-    )
-    parser.add_argument("--out-dir", type=Path, default=Path("outputs/demo"), help="output folder")
-    parser.add_argument("--episodes", type=int, default=5, help="number of episodes")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the first episode")
-    parser.add_argument(
-        "--traffic", choices=("paper", "dense"), default="paper", help="traffic preset"
-    )
-    parser.add_argument("--gui", action="store_true", help="show the run in sumo-gui (TraCI)")
-    args = parser.parse_args(argv)
-    if args.episodes < 1:
-        parser.error(f"--episodes must be >= 1, got {args.episodes}")
-    rows = run_demo(args.out_dir, args.episodes, args.seed, args.traffic, gui=args.gui)
+def print_summary(rows: list[dict], out_dir: Path) -> None:
+    """Print :func:`run_demo`'s rows as a table, the finish rate and the files written."""
     print(
         f"{'episode':>7} {'seed':>5} {'steps':>5} {'reward':>10} {'outcome':>10} {'merge_x_m':>9}"
     )
@@ -102,9 +84,32 @@ def main(argv: list[str] | None = None) -> int:
         )
     finished = sum(r["outcome"] == "finished" for r in rows)
     print(
-        f"finish rate {finished}/{len(rows)}; wrote {args.out_dir}/demo.fcd.xml, demo_fcd.csv, "
-        "demo_time_space.png"
+        f"finish rate {finished}/{len(rows)}; wrote {out_dir}/{FCD_FILE}, {CSV_FILE}, {PLOT_FILE}"
     )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m sumo_merge.demo", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("--out-dir", type=Path, default=Path("outputs/demo"), help="output folder")
+    parser.add_argument("--episodes", type=int, default=5, help="number of episodes")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first episode")
+    parser.add_argument(
+        "--traffic",
+        choices=TRAFFIC_PRESETS,
+        default=ScenarioConfig.traffic,
+        help="traffic preset",
+    )
+    parser.add_argument("--gui", action="store_true", help="show the run in sumo-gui (TraCI)")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    scenario = ScenarioConfig(traffic=args.traffic)
+    if args.gui:
+        scenario = dataclasses.replace(scenario, sumo_interface="traci", gui=True)
+    rows = run_demo(args.out_dir, args.episodes, args.seed, scenario)
+    print_summary(rows, args.out_dir)
     return 0
 
 

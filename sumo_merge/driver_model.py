@@ -1,6 +1,6 @@
 """The paper's discrete driving actions and Algorithm 1, as plain Python (no SUMO).
 
-The six actions (paper III-E, SPEC section 6) are sampled by inverse transform from one uniform
+The six actions (paper III-E) are sampled by inverse transform from one uniform
 number ``u`` in [0, 1), so every sampler is a pure function that tests can drive exactly; the
 randomness comes from an injected ``numpy.random.Generator`` (:func:`sample_action`, or
 :class:`UniformStream` for the environment's hot loop).
@@ -11,13 +11,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from enum import IntEnum
-from typing import Literal
 
 import numpy as np
 
 from .config import DriverParams
-
-ActionVariant = Literal["paper", "authors"]
+from .names import ACTION_VARIANTS, ActionVariant
 
 
 class DriverAction(IntEnum):
@@ -57,11 +55,14 @@ def make_acceleration_sampler(
     """``f(action, u)``: the acceleration (m/s^2) of ``action`` for the uniform draw ``u``.
 
     The constants are bound once, for the environment's per-car loop.
-    ``variant="authors"`` reproduces the two defects of the authors' discrete environment
-    (SPEC section 9): Hard-Accelerate is max(2 + Exp, 4.5) and the result is multiplied by a_max.
+    ``variant="authors"`` reproduces the two defects of the discrete environment in the authors'
+    released code (not in the paper): Hard-Accelerate is max(2 + Exp, 4.5) and the result is
+    multiplied by a_max.
     """
-    if variant not in ("paper", "authors"):
-        raise ValueError(f"unknown action variant {variant!r}: expected 'paper' or 'authors'")
+    if variant not in ACTION_VARIANTS:
+        raise ValueError(
+            f"unknown action variant {variant!r}: expected one of {list(ACTION_VARIANTS)}"
+        )
     b, c = params.maintain_laplace_scale_mps2, params.maintain_limit_mps2
     rate, moderate = params.exp_rate_per_mps2, params.moderate_limit_mps2
     hard, a_max = params.hard_accel_limit_mps2, params.max_accel_mps2

@@ -10,22 +10,24 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from . import traffic
 from .config import NGSIM_MEAN_SPEED_MPS, ScenarioConfig
 from .driver_model import UniformStream, make_acceleration_sampler, make_algorithm1
-from .network import LaneRole, RoadGeometry, load_geometry, load_vehicle_types
+from .names import EGO_ID, HIGHWAY_PREFIX, LANE_ROLES, LaneRole
+from .network import RoadGeometry, load_geometry, load_vehicle_types
 from .observation import OBSERVATION_SIZE, ObservationScale, neighbours, normalise, slot
 from .reward import reward_terms, total_reward
 from .sumo_backend import SumoBackend
+from .traffic import traffic_layout
+from .validation import check_choice, check_number, check_real
 
-EGO_ID = "ego"
-"""SUMO vehicle id of the ego."""
-HIGHWAY_PREFIX = "hw."
-"""SUMO vehicle ids of highway cars are this prefix plus a per-episode counter."""
 LANE_CHANGE_PROB_RANGE = (-0.1, 1.1)
 """Range of the ego's lane-change probability action l_p."""
 RAMP_END_TOLERANCE_M = 1e-9
 """SUMO stops a car at the dead end of the ramp exactly at the ramp end; this absorbs rounding."""
+EGO_START_X_M = 0.0
+"""Where the ego starts an episode of the preset (front bumper, m from the road start)."""
+EGO_START_LANE: LaneRole = "ramp"
+"""The lane the ego starts an episode of the preset on."""
 
 
 @dataclass(frozen=True)
@@ -37,36 +39,25 @@ class InitialState:
     [v_min, v_max] raise ``ValueError`` (nothing is clipped).
     """
 
-    ego_x_m: float = 0.0
+    ego_x_m: float = EGO_START_X_M
     ego_speed_mps: float = NGSIM_MEAN_SPEED_MPS
-    ego_lane: LaneRole = "ramp"
+    ego_lane: LaneRole = EGO_START_LANE
     highway: tuple[tuple[float, float], ...] = ()
     """(x_m, speed_mps) of each highway car."""
 
     def check(self, geometry: RoadGeometry, v_min: float, v_max: float) -> None:
         """Raise ``ValueError`` naming the field if the state does not fit the road."""
-        if self.ego_lane not in ("ramp", "highway"):
-            raise ValueError(
-                f"InitialState.ego_lane = {self.ego_lane!r}: expected 'ramp' or 'highway'"
-            )
+        check_choice(self, "ego_lane", LANE_ROLES)
         end = geometry.ramp_end_m if self.ego_lane == "ramp" else geometry.road_length_m
-        values = [("ego_x_m", self.ego_x_m, end), ("ego_speed_mps", self.ego_speed_mps, None)]
+        check_real(self, "ego_x_m", 0.0, end, high_open=True)
+        check_real(self, "ego_speed_mps", v_min, v_max)
         for i, car in enumerate(self.highway):
             if len(car) != 2:
                 raise ValueError(f"InitialState.highway[{i}] = {car!r}: expected (x_m, speed_mps)")
-            values += [
-                (f"highway[{i}] x_m", car[0], geometry.road_length_m),
-                (f"highway[{i}] speed_mps", car[1], None),
-            ]
-        for name, value, x_end in values:
-            if not math.isfinite(value):
-                raise ValueError(f"InitialState.{name} = {value!r}: expected a finite number")
-            if x_end is not None and not 0.0 <= value < x_end:
-                raise ValueError(f"InitialState.{name} = {value}: expected in [0, {x_end}) m")
-            if x_end is None and not v_min <= value <= v_max:
-                raise ValueError(
-                    f"InitialState.{name} = {value}: expected in [{v_min}, {v_max}] m/s"
-                )
+            x_m, speed_mps = car
+            label = f"InitialState.highway[{i}]"
+            check_number(f"{label} x_m", x_m, 0.0, geometry.road_length_m, high_open=True)
+            check_number(f"{label} speed_mps", speed_mps, v_min, v_max)
 
 
 class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -148,11 +139,12 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             self.geometry,
             config.vtype_file,
             config.dt_s,
-            config.fcd_path,
-            config.fcd_precision,
+            fcd_path=config.fcd_path,
+            fcd_precision=config.fcd_precision,
             interface=config.sumo_interface,
             gui=config.gui,
         )
+        self._traffic = traffic_layout(config)
         # Constants of the hot loop, looked up once.
         self._driver = p
         self._decide = make_algorithm1(p)
@@ -168,7 +160,7 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._ramp_end = self.geometry.ramp_end_m
         self._road_end = self.geometry.road_length_m
         self._max_steps = config.max_episode_steps
-        self._dense = config.traffic == "dense"
+        self._inflow = self._traffic.has_inflow
         self._episode = -1
         self._live = False
         self._uniform: UniformStream | None = None
@@ -230,12 +222,9 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             ego_v, ego_x, ego_role = initial.ego_speed_mps, initial.ego_x_m, initial.ego_lane
             cars = [(float(x), float(v)) for x, v in initial.highway]
         else:
-            ego_v, ego_x, ego_role = traffic.ego_speed(rng, v_min, v_max), 0.0, "ramp"
-            if cfg.traffic == "paper":
-                cars = traffic.paper_cars(rng, cfg.n_highway_cars, self.road_length_m, v_min, v_max)
-            else:
-                cars = traffic.dense_cars(rng, self.road_length_m, v_min, v_max)
-        self._entry_gap_m = traffic.dense_gap(rng) if cfg.traffic == "dense" else math.inf
+            ego_x, ego_role = EGO_START_X_M, EGO_START_LANE
+            ego_v, cars = self._traffic.initial_vehicles(rng, self.road_length_m, v_min, v_max)
+        self._entry_gap_m = self._traffic.entry_gap(rng)
         cars.sort(key=lambda c: -c[0])  # front-first
         types = self.vehicle_types
         backend.add(EGO_ID, types.ego_type, ego_role, ego_x, ego_v, self._episode)
@@ -299,9 +288,9 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             speeds.append(min(max(v + a * dt, v_min), v_max))
             lead_x, lead_v, lead_len, has_lead = x, v, len_hw, True
 
-        # Dense inflow: a car enters at 0 m once the rearmost one is a fresh gap away.
+        # Inflow: a car enters at 0 m once the rearmost one is a fresh gap away.
         entering = None
-        if self._dense and (not xs or xs[-1] >= self._entry_gap_m):
+        if self._inflow and (not xs or xs[-1] >= self._entry_gap_m):
             entering = self._add_entering_car()
 
         # One SUMO step.
@@ -343,14 +332,14 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         return obs, reward, terminated, truncated, self._info(collision, finished, terms)
 
     def _add_entering_car(self) -> str:
-        """Queue the dense preset's next car at 0 m; it enters in the coming SUMO step."""
+        """Queue the inflow's next car at 0 m; it enters in the coming SUMO step."""
         vid = f"{HIGHWAY_PREFIX}{self._next_car}"
         self._next_car += 1
-        speed = traffic.dense_speed(self.np_random, self._v_min, self._v_max)
+        speed = self._traffic.entry_speed(self.np_random, self._v_min, self._v_max)
         self._backend.add(
             vid, self.vehicle_types.highway_type, "highway", 0.0, speed, self._episode
         )
-        self._entry_gap_m = traffic.dense_gap(self.np_random)
+        self._entry_gap_m = self._traffic.entry_gap(self.np_random)
         return vid
 
     def close(self) -> None:

@@ -35,6 +35,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from .files import atomic_write
+from .names import EGO_ID, HIGHWAY_PREFIX, LANE_ROLES
 
 __all__ = [
     "COLUMN_DTYPES",
@@ -56,16 +57,11 @@ TIMESTEP_ATTRS = ("time",)
 #: Every attribute we may read from a ``<vehicle>``; any of them may be absent except ``id``.
 VEHICLE_ATTRS = ("id", "x", "y", "speed", "lane", "acceleration", "episode")
 
-# --- vehicle and lane roles ---------------------------------------------------------------
-EGO_ID = "ego"
-HIGHWAY_ID_PREFIX = "hw."
+# --- vehicle and lane roles (vehicle ids and lane roles: sumo_merge.names) ----------------
 ROLE_EGO = "ego"
 ROLE_HIGHWAY = "highway"
 ROLE_OTHER = "other"
-LANE_ROLE_RAMP = "ramp"
 LANE_ROLE_HIGHWAY = "highway"
-#: Accepted values of the ``lane_roles`` mapping.
-LANE_ROLES = frozenset({LANE_ROLE_RAMP, LANE_ROLE_HIGHWAY})
 
 # --- output columns -----------------------------------------------------------------------
 #: The installed pandas' default string dtype (``str`` on pandas 3, ``object`` on pandas 2);
@@ -97,7 +93,6 @@ CSV_SUFFIX = ".csv"
 PARQUET_SUFFIX = ".parquet"
 EXPORT_SUFFIXES = (CSV_SUFFIX, PARQUET_SUFFIX)
 PARQUET_ENGINE = "pyarrow"
-#: Permissions of written files (``mkstemp`` would leave them owner-only).
 
 # --- plot style ---------------------------------------------------------------------------
 PNG_SUFFIX = ".png"
@@ -142,7 +137,7 @@ def _int_or_na(value: str | None) -> int | None:
 def _vehicle_role(vehicle_id: str) -> str:
     if vehicle_id == EGO_ID:
         return ROLE_EGO
-    if vehicle_id.startswith(HIGHWAY_ID_PREFIX):
+    if vehicle_id.startswith(HIGHWAY_PREFIX):
         return ROLE_HIGHWAY
     return ROLE_OTHER
 

@@ -18,11 +18,11 @@ from __future__ import annotations
 import xml.sax
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import sumolib
 
-LaneRole = Literal["ramp", "highway"]
+from .names import EGO_TYPE, HIGHWAY_TYPE, LaneRole
+from .validation import fail
 
 GEOMETRY_TOLERANCE_M = 1e-6
 """How far a lane's drawn length may differ from its x extent (m) and still count as straight."""
@@ -51,7 +51,7 @@ class RoadEdges:
         for name in ("approach", "merge", "exit"):
             value = getattr(self, name)
             if not isinstance(value, str) or not value:
-                raise ValueError(f"RoadEdges.{name} must be a non-empty edge id, got {value!r}")
+                fail(self, name, "a non-empty edge id")
         if len({self.approach, self.merge, self.exit}) != 3:
             raise ValueError(f"RoadEdges ids must be distinct, got {self}")
 
@@ -262,12 +262,12 @@ class VehicleTypes:
     vtype_file: Path
     ego_length_m: float
     highway_length_m: float
-    ego_type: str = "ego"
-    highway_type: str = "highway"
+    ego_type: str = EGO_TYPE
+    highway_type: str = HIGHWAY_TYPE
 
 
 def load_vehicle_types(
-    vtype_file: str | Path, ego_type: str = "ego", highway_type: str = "highway"
+    vtype_file: str | Path, ego_type: str = EGO_TYPE, highway_type: str = HIGHWAY_TYPE
 ) -> VehicleTypes:
     """Read the vehicle lengths from a SUMO additional file holding ``<vType>`` elements."""
     path = Path(vtype_file)

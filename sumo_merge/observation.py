@@ -1,4 +1,4 @@
-"""The 12-entry observation of a vehicle (paper III-D, SPEC section 5), ego and highway cars alike.
+"""The 12-entry observation of a vehicle (paper III-D), ego and highway cars alike.
 
 Order (index: name):
 

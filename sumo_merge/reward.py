@@ -1,14 +1,15 @@
-"""The reward as named terms (paper III-G, SPEC section 8): r = c w_c + h w_h + m w_m + nm w_nm."""
+"""The reward as named terms (paper III-G): r = c w_c + h w_h + m w_m + nm w_nm."""
 
 from __future__ import annotations
 
 from .config import DriverParams, RewardWeights
+from .names import HeadwayShape
 
 REWARD_TERMS: tuple[str, ...] = ("collision", "headway", "speed", "not_merged")
 """Keys of :func:`reward_terms` (c, h, m, nm), in the paper's order."""
 
 
-def headway_term(front_gap_m: float, params: DriverParams, shape: str = "paper") -> float:
+def headway_term(front_gap_m: float, params: DriverParams, shape: HeadwayShape = "paper") -> float:
     """h: -1 below d_close; (d - d_nom) / (d_nom - d_close) up to d_nom ("paper"; 0 for
     "authors"); 0 from d_nom on."""
     d_close, d_nom = params.close_gap_m, params.nominal_gap_m

@@ -2,7 +2,7 @@
 
 libsumo runs one simulation per process and a second ``libsumo.start`` silently replaces the
 first, so :class:`SumoBackend` refuses to start while another libsumo backend of this process is
-live. The same adapter also drives SUMO over a TraCI socket (``interface="traci"``), which is ~170x
+live. The same adapter also drives SUMO over a TraCI socket (``interface="traci"``), which is much
 slower but can show ``sumo-gui``; libsumo and TraCI share one API, so the code paths are the same.
 
 Vehicles are commanded, never left to SUMO's own driver model: speed mode 0 (no safety checks)
@@ -10,7 +10,7 @@ with ``setSpeed(v + a dt)`` under the ballistic update gives x += v dt + a dt^2 
 change mode 0 with lane changes applied by ``moveTo`` before the step, so that the lane and the
 position after a step follow the paper's transition (``changeLane`` would only act after SUMO's
 move, which mishandles a merge in the last metre of the ramp). An episode is reset by removing and
-re-adding vehicles in the running simulation (``load()`` is 14x slower).
+re-adding vehicles in the running simulation (much faster than ``load()``, which restarts SUMO).
 """
 
 from __future__ import annotations
@@ -18,18 +18,16 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import libsumo
 import sumolib
 
-from .network import LaneRole, RoadGeometry
+from .names import SUMO_INTERFACES, LaneRole, SumoInterface
+from .network import RoadGeometry
 
 EPISODE_PARAM = "episode"
 """Generic vehicle parameter holding the 0-based episode counter (written to the FCD file)."""
-
-SumoInterface = Literal["libsumo", "traci"]
-SUMO_INTERFACES: tuple[str, ...] = ("libsumo", "traci")
 
 _live: SumoBackend | None = None
 _traci_labels = itertools.count()
@@ -39,9 +37,12 @@ def sumo_options(
     dt_s: float,
     seed: int,
     fcd_path: str | Path | None = None,
-    fcd_precision: int = 4,
+    fcd_precision: int | None = None,
 ) -> list[str]:
-    """SUMO command-line options of the scenario (``sumo_net/merge.sumocfg`` mirrors them)."""
+    """SUMO command-line options of the scenario (``sumo_net/merge.sumocfg`` mirrors them).
+
+    ``fcd_path`` turns on the FCD output with ``fcd_precision`` decimal places (None: SUMO's).
+    """
     opts = [
         "--step-length",
         repr(float(dt_s)),
@@ -74,9 +75,9 @@ def sumo_options(
             "true",
             "--fcd-output.params",
             EPISODE_PARAM,
-            "--precision",
-            str(int(fcd_precision)),
         ]
+        if fcd_precision is not None:
+            opts += ["--precision", str(int(fcd_precision))]
     return opts
 
 
@@ -117,10 +118,11 @@ class SumoBackend:
         geometry: RoadGeometry,
         vtype_file: str | Path,
         dt_s: float,
-        fcd_path: str | Path | None = None,
-        fcd_precision: int = 4,
-        interface: SumoInterface = "libsumo",
-        gui: bool = False,
+        *,
+        fcd_path: str | Path | None,
+        fcd_precision: int,
+        interface: SumoInterface,
+        gui: bool,
     ) -> None:
         if interface not in SUMO_INTERFACES:
             raise ValueError(f"interface = {interface!r}: expected one of {list(SUMO_INTERFACES)}")

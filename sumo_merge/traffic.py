@@ -1,17 +1,109 @@
-"""Initial traffic and inflow of the two presets (SPEC section 3), drawn from an injected Generator."""
+"""Initial traffic and inflow of the traffic presets, drawn from an injected Generator.
+
+A preset (``ScenarioConfig.traffic``) is resolved once, by :func:`traffic_layout`, into a
+:class:`TrafficLayout`: an object that draws the ego's initial speed and the highway cars of a new
+episode and, when the preset feeds the road, the speed and spacing of the cars that enter it. The
+environment asks the layout and never tests the preset's name. A new preset is a new subclass,
+``class MyTraffic(TrafficLayout, preset="mine")``, with its name added to
+:data:`sumo_merge.names.TRAFFIC_PRESETS`.
+
+The random draws happen in a fixed order (ego speed, highway cars, first entry gap; then, per
+entering car, its speed and the next gap), so a seeded episode is a function of its seed.
+"""
 
 from __future__ import annotations
 
+import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar, Self
 
 import numpy as np
 
-from .config import NGSIM_MEAN_HEADWAY_M, NGSIM_MEAN_SPEED_MPS
+from .config import (
+    NGSIM_MEAN_HEADWAY_M,
+    NGSIM_MEAN_SPEED_MPS,
+    PAPER_HIGHWAY_CARS,
+    ScenarioConfig,
+)
+from .names import TRAFFIC_PRESETS
+from .validation import check_int, check_real, fail
+
+Cars = list[tuple[float, float]]
+"""(x_m, speed_mps) of highway cars, front bumpers in metres from the road start."""
+
+LAYOUTS: dict[str, type[TrafficLayout]] = {}
+"""Preset name -> its layout class (filled by the subclasses' ``preset=`` keyword)."""
+
+
+class TrafficLayout(ABC):
+    """How a traffic preset starts an episode and feeds the road.
+
+    Subclasses implement :meth:`highway_cars`; a preset with an inflow sets ``has_inflow`` and
+    implements :meth:`entry_gap` and :meth:`entry_speed`. Speeds are clipped to the scenario's
+    [v_min, v_max], passed in by the environment.
+    """
+
+    preset: ClassVar[str]
+    """The ``ScenarioConfig.traffic`` name of the layout."""
+    has_inflow: ClassVar[bool] = False
+    """Whether cars enter the highway at 0 m during the episode."""
+
+    def __init_subclass__(cls, *, preset: str | None = None, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        if preset is None:
+            return
+        if preset not in TRAFFIC_PRESETS:
+            raise TypeError(
+                f"{cls.__name__}: preset {preset!r} is not in TRAFFIC_PRESETS {list(TRAFFIC_PRESETS)}"
+            )
+        if preset in LAYOUTS:
+            raise TypeError(f"{cls.__name__}: preset {preset!r} is {LAYOUTS[preset].__name__}'s")
+        cls.preset = preset
+        LAYOUTS[preset] = cls
+
+    @classmethod
+    def from_scenario(cls, scenario: ScenarioConfig) -> Self:
+        """The layout with the scenario's settings (the class's own defaults for the rest)."""
+        return cls()
+
+    def initial_vehicles(
+        self,
+        rng: np.random.Generator,
+        road_length_m: float,
+        min_speed_mps: float,
+        max_speed_mps: float,
+    ) -> tuple[float, Cars]:
+        """The ego's initial speed (the paper's, :func:`ego_speed`, for every preset so far) and
+        the highway cars of a new episode (rearmost first), drawn in this order."""
+        ego = ego_speed(rng, min_speed_mps, max_speed_mps)
+        return ego, self.highway_cars(rng, road_length_m, min_speed_mps, max_speed_mps)
+
+    @abstractmethod
+    def highway_cars(
+        self,
+        rng: np.random.Generator,
+        road_length_m: float,
+        min_speed_mps: float,
+        max_speed_mps: float,
+    ) -> Cars:
+        """(x, v) of the initial highway cars on a road of ``road_length_m``, rearmost first."""
+
+    def entry_gap(self, rng: np.random.Generator) -> float:
+        """Distance (m) the rearmost car must have from the road start before the next car enters
+        there; ``inf`` (and no draw) for a preset without inflow."""
+        return math.inf
+
+    def entry_speed(
+        self, rng: np.random.Generator, min_speed_mps: float, max_speed_mps: float
+    ) -> float:
+        """Speed of a car entering at 0 m (only called when ``has_inflow``)."""
+        raise NotImplementedError(f"{type(self).__name__} has no inflow")
 
 
 @dataclass(frozen=True)
-class PaperTraffic:
-    """The paper's layout (III-B): car i (1-based) at spacing (i - 1) + N(headway, std)."""
+class PaperTraffic(TrafficLayout, preset="paper"):
+    """The paper's layout (III-B): car i (1-based) at spacing (i - 1) + N(headway, std), no inflow."""
 
     spacing_m: float = 50.0
     """Distance between the nominal positions of successive cars."""
@@ -20,11 +112,36 @@ class PaperTraffic:
     headway_std_m: float = 1.0
     speed_mean_mps: float = NGSIM_MEAN_SPEED_MPS
     speed_std_mps: float = 1.0
+    n_cars: int = PAPER_HIGHWAY_CARS
+    """Cars placed (those beyond the road end are dropped): ``ScenarioConfig.n_highway_cars``."""
+
+    def __post_init__(self) -> None:
+        check_real(self, "spacing_m", 0.0)
+        check_real(self, "headway_mean_m")
+        check_real(self, "speed_mean_mps")
+        for name in ("headway_std_m", "speed_std_mps"):
+            check_real(self, name, 0.0)
+        check_int(self, "n_cars", 0)
+
+    @classmethod
+    def from_scenario(cls, scenario: ScenarioConfig) -> Self:
+        return cls(n_cars=scenario.n_highway_cars)
+
+    def highway_cars(
+        self,
+        rng: np.random.Generator,
+        road_length_m: float,
+        min_speed_mps: float,
+        max_speed_mps: float,
+    ) -> Cars:
+        return paper_cars(rng, self.n_cars, road_length_m, min_speed_mps, max_speed_mps, self)
 
 
 @dataclass(frozen=True)
-class DenseTraffic:
+class DenseTraffic(TrafficLayout, preset="dense"):
     """The authors' code: the road filled at NGSIM headways, then fed by an inflow at 0 m."""
+
+    has_inflow: ClassVar[bool] = True
 
     gap_mean_m: float = NGSIM_MEAN_HEADWAY_M
     """Mean front-to-front distance of successive cars (initial layout and inflow)."""
@@ -38,9 +155,43 @@ class DenseTraffic:
     speed_low_mps: float = 6.0
     speed_high_mps: float = 12.0
 
+    def __post_init__(self) -> None:
+        check_real(self, "gap_mean_m", 0.0, low_open=True)
+        # A positive smallest gap: the initial layout is finite and cars enter one at a time.
+        check_real(self, "gap_clip_m", 0.0, self.gap_mean_m, high_open=True)
+        for name in ("gap_std_m", "shift_max_m", "speed_std_mps"):
+            check_real(self, name, 0.0)
+        check_real(self, "speed_mean_mps")
+        check_real(self, "speed_low_mps")
+        check_real(self, "speed_high_mps")
+        if self.speed_low_mps > self.speed_high_mps:
+            fail(self, "speed_low_mps", f"at most speed_high_mps = {self.speed_high_mps}")
+
+    def highway_cars(
+        self,
+        rng: np.random.Generator,
+        road_length_m: float,
+        min_speed_mps: float,
+        max_speed_mps: float,
+    ) -> Cars:
+        return dense_cars(rng, road_length_m, min_speed_mps, max_speed_mps, self)
+
+    def entry_gap(self, rng: np.random.Generator) -> float:
+        return dense_gap(rng, self)
+
+    def entry_speed(
+        self, rng: np.random.Generator, min_speed_mps: float, max_speed_mps: float
+    ) -> float:
+        return dense_speed(rng, min_speed_mps, max_speed_mps, self)
+
 
 PAPER = PaperTraffic()
 DENSE = DenseTraffic()
+
+
+def traffic_layout(scenario: ScenarioConfig) -> TrafficLayout:
+    """The layout of ``scenario.traffic``, with the scenario's settings."""
+    return LAYOUTS[scenario.traffic].from_scenario(scenario)
 
 
 def ego_speed(rng: np.random.Generator, min_speed_mps: float, max_speed_mps: float) -> float:
@@ -56,7 +207,7 @@ def paper_cars(
     min_speed_mps: float,
     max_speed_mps: float,
     p: PaperTraffic = PAPER,
-) -> list[tuple[float, float]]:
+) -> Cars:
     """(x, v) of the highway cars, rearmost first; cars placed off the road are dropped."""
     offsets = rng.normal(p.headway_mean_m, p.headway_std_m, size=n_cars)
     speeds = np.clip(
@@ -88,7 +239,7 @@ def dense_cars(
     min_speed_mps: float,
     max_speed_mps: float,
     d: DenseTraffic = DENSE,
-) -> list[tuple[float, float]]:
+) -> Cars:
     """(x, v) of the initial dense traffic over the whole road, rearmost first."""
     positions = []
     x = dense_gap(rng, d)

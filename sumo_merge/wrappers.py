@@ -1,4 +1,8 @@
-"""Wrappers of SumoMergeEnv: discrete actions (low-level DQN) and binned observations (skills)."""
+"""Wrappers of SumoMergeEnv: discrete actions (low-level DQN) and binned observations (skills).
+
+Both record their constructor arguments (``gymnasium.utils.RecordConstructorArgs``), so a wrapped
+env's ``spec`` rebuilds the whole stack: ``gymnasium.make(env.spec)``.
+"""
 
 from __future__ import annotations
 
@@ -6,33 +10,32 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.utils import RecordConstructorArgs
 
-from .driver_model import (
-    ActionVariant,
-    DriverAction,
-    acceleration_from_uniform,
-    lane_change_probability,
-)
+from .driver_model import DriverAction, acceleration_from_uniform, lane_change_probability
+from .names import ACTION_VARIANTS, ActionVariant
 from .observation import REAL_ENTRIES
+from .validation import check_choice, check_int
 
 DEFAULT_BINS = 10
 """Bins per real-valued observation entry (paper III-D)."""
 
 
-class DiscreteActions(gym.ActionWrapper):
+class DiscreteActions(gym.ActionWrapper, RecordConstructorArgs):
     """The paper's six discrete actions (III-E), in its order (:class:`DriverAction`).
 
     ``Discrete(6)``: 0 Maintain, 1 Accelerate, 2 Decelerate, 3 Hard-Accelerate, 4 Hard-Decelerate,
     5 Merge. Each step draws the action's acceleration from its distribution with the env's
     ``np_random`` (so a seeded reset fixes the draws). ``variant="authors"`` reproduces the two
-    defects of the authors' discrete env (SPEC section 9) so their effect can be measured.
+    defects of the discrete env in the authors' released code (not in the paper) so that their
+    effect can be measured.
     """
 
     def __init__(self, env: gym.Env, variant: ActionVariant = "paper") -> None:
-        super().__init__(env)
-        if variant not in ("paper", "authors"):
-            raise ValueError(f"DiscreteActions variant {variant!r}: expected 'paper' or 'authors'")
+        RecordConstructorArgs.__init__(self, variant=variant)
+        gym.ActionWrapper.__init__(self, env)
         self.variant = variant
+        check_choice(self, "variant", ACTION_VARIANTS)
         self.action_space = gym.spaces.Discrete(len(DriverAction))
         self._params = env.unwrapped.config.driver
         self._low = env.action_space.low.astype(np.float64)
@@ -50,7 +53,7 @@ class DiscreteActions(gym.ActionWrapper):
         return np.clip(np.array([accel, lane_change_probability(index)]), self._low, self._high)
 
 
-class BinnedObservation(gym.ObservationWrapper):
+class BinnedObservation(gym.ObservationWrapper, RecordConstructorArgs):
     """Quantises every real-valued observation entry into ``n_bins`` equal bins over its range.
 
     An entry x in [low, high] becomes the centre of its bin, low + (k + 1/2) (high - low) / n with
@@ -59,10 +62,10 @@ class BinnedObservation(gym.ObservationWrapper):
     """
 
     def __init__(self, env: gym.Env, n_bins: int = DEFAULT_BINS) -> None:
-        super().__init__(env)
-        if isinstance(n_bins, bool) or not isinstance(n_bins, int) or n_bins < 2:
-            raise ValueError(f"n_bins must be an integer >= 2, got {n_bins!r}")
+        RecordConstructorArgs.__init__(self, n_bins=n_bins)
+        gym.ObservationWrapper.__init__(self, env)
         self.n_bins = n_bins
+        check_int(self, "n_bins", 2)
         space = env.observation_space
         self._idx = np.array(REAL_ENTRIES)
         self._low = space.low[self._idx].astype(np.float64)

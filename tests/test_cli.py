@@ -176,8 +176,8 @@ def test_demo_subcommand(tmp_path):
 def parse_config(argv: list[str]):
     """The learner and scenario configs the CLI would build, without training."""
     from agents.cli import _learner, _scenario
+    from agents.cli_options import read_toml
     from agents.config import DqnConfig
-    from agents.options import read_toml
 
     args = build_parser().parse_args(argv)
     tables = read_toml(args.config)

@@ -16,20 +16,14 @@ import pandas as pd
 import pytest
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
-from agents.budget import (
-    EVAL_COLUMNS,
-    EvalLog,
-    PeriodicEvaluation,
-    TimeBudgetCallback,
-    TrainingClock,
-    TrainingCounters,
-    TrainingTracker,
-    load_checkpoint,
-    make_eval_worker,
-    save_checkpoint,
-)
+from agents.callbacks import PeriodicEvaluation, TimeBudgetCallback, TrainingTracker
+from agents.checkpoints import load_checkpoint, save_checkpoint
+from agents.clock import TrainingClock, TrainingCounters
 from agents.config import DqnConfig
-from agents.dqn import GreedyQPolicy, make_dqn, make_flat_env
+from agents.dqn import BudgetDQN, build_dqn, make_flat_env
+from agents.evaluation import make_eval_worker
+from agents.networks import GreedyQPolicy
+from agents.records import EVAL_COLUMNS, CsvLog
 from sumo_merge import ScenarioConfig
 
 STEP_S = 0.25
@@ -116,7 +110,7 @@ def _train_with_evaluation(tmp_path, eval_worker, *, budget_s, extra=()):
         TimeBudgetCallback(clock, budget_s),
         *extra,
     ]
-    model = make_dqn(env, config, clock=clock)
+    model = build_dqn(env, config, clock=clock)
     try:
         model.learn(10**9, callback=CallbackList(callbacks))
     finally:
@@ -185,7 +179,7 @@ def test_checkpoint_round_trip_and_atomicity(tmp_path):
     clock = TrainingClock(time_fn=fake)
     env = make_flat_env(ScenarioConfig())
     try:
-        model = make_dqn(
+        model = build_dqn(
             env, DqnConfig(budget_s=None, budget_steps=200, buffer_size=50_000), clock=clock
         )
         model.learn(128)  # SB3 collects whole rollouts of train_freq = 16 steps
@@ -212,7 +206,7 @@ def test_checkpoint_round_trip_and_atomicity(tmp_path):
     # The half-written third checkpoint left its buffer; the complete second one is intact.
     assert "checkpoint_replay_buffer_208.pkl" in names
     assert "checkpoint_replay_buffer_128.pkl" not in names
-    loaded, state = load_checkpoint(path)
+    loaded, state = load_checkpoint(path, model_class=BudgetDQN)
     assert state["note"] == "second" and loaded.num_timesteps == 208
     assert state["clock"]["training_time_s"] == 7.0
     assert loaded.training_clock.elapsed_s == 7.0 and not loaded.training_clock.started
@@ -226,7 +220,7 @@ def test_checkpoint_round_trip_and_atomicity(tmp_path):
 
 
 def test_eval_log_appends_and_truncates(tmp_path):
-    log = EvalLog(tmp_path / "eval.csv", columns=("a", "b"))
+    log = CsvLog(tmp_path / "eval.csv", columns=("a", "b"))
     for k in range(4):
         log.append({"a": k, "b": 0.5 * k})
     assert log.n_rows == 4
@@ -234,11 +228,11 @@ def test_eval_log_appends_and_truncates(tmp_path):
         log.append({"a": 1})
     moved = log.truncate(2, tmp_path / "discarded.csv")
     assert moved == 2 and log.n_rows == 2
-    assert [r["a"] for r in EvalLog(tmp_path / "eval.csv", ("a", "b")).read()] == ["0", "1"]
-    assert [r["b"] for r in EvalLog(tmp_path / "discarded.csv", ("a", "b")).read()] == [
+    assert [r["a"] for r in CsvLog(tmp_path / "eval.csv", ("a", "b")).read()] == ["0", "1"]
+    assert [r["b"] for r in CsvLog(tmp_path / "discarded.csv", ("a", "b")).read()] == [
         "1.0",
         "1.5",
     ]
     with pytest.raises(ValueError, match="header"):
-        EvalLog(tmp_path / "eval.csv", columns=("x",))
+        CsvLog(tmp_path / "eval.csv", columns=("x",))
     assert Path(tmp_path / "eval.csv").read_text().startswith("a,b\n")

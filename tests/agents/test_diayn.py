@@ -13,24 +13,19 @@ import pytest
 import torch
 from stable_baselines3.common.logger import configure
 
+from agents.config import DiaynConfig
+from agents.diagnostics import SKILLS_SUMMARY_COLUMNS, SKILLS_SUMMARY_FILE, skill_diagnostics
 from agents.diayn import (
     DIAYN,
-    SKILL_SET_DIR,
-    SKILLS_SUMMARY_CSV,
-    SUMMARY_COLUMNS,
-    TRAINING_LOG_COLUMNS,
-    TRAINING_LOG_CSV,
-    DiaynConfig,
     DiaynReplayBuffer,
-    Discriminator,
     build_diayn,
     make_skill_env,
-    skill_diagnostics,
     skill_set_from_model,
-    train_skills,
 )
-from agents.networks import LEAKY_RELU_SLOPE
+from agents.networks import LEAKY_RELU_SLOPE, Discriminator
+from agents.records import SKILL_SET_DIR, TRAINING_LOG_COLUMNS, TRAINING_LOG_FILE
 from agents.skills import SkillSet
+from agents.train import train_skills
 from sumo_merge import ScenarioConfig
 
 N_SKILLS = 10
@@ -234,7 +229,7 @@ def test_tiny_training_run_writes_a_loadable_skill_set_and_diagnostics(tmp_path)
     steps = 600
     skills = train_skills(TINY, scenario, tmp_path, total_steps=steps)
 
-    log = pd.read_csv(tmp_path / TRAINING_LOG_CSV)
+    log = pd.read_csv(tmp_path / TRAINING_LOG_FILE)
     assert list(log.columns) == list(TRAINING_LOG_COLUMNS)
     assert len(log) >= 1 and log["steps"].sum() <= steps
     assert log["skill"].between(0, N_SKILLS - 1).all()
@@ -256,9 +251,9 @@ def test_tiny_training_run_writes_a_loadable_skill_set_and_diagnostics(tmp_path)
 
     diag_dir = tmp_path / "diagnostics"
     summary = skill_diagnostics(loaded, scenario, diag_dir, episodes_per_skill=1, skills=[0, 1])
-    assert list(summary.columns) == list(SUMMARY_COLUMNS)
+    assert list(summary.columns) == list(SKILLS_SUMMARY_COLUMNS)
     assert summary["skill"].tolist() == [0, 1]
-    on_disk = pd.read_csv(diag_dir / SKILLS_SUMMARY_CSV)
+    on_disk = pd.read_csv(diag_dir / SKILLS_SUMMARY_FILE)
     assert on_disk["skill"].tolist() == [0, 1]
     for column in ("merge_rate", "collision_rate", "finish_rate", "discriminator_accuracy"):
         assert summary[column].between(0, 1).all(), column
@@ -271,7 +266,7 @@ def test_tiny_training_run_writes_a_loadable_skill_set_and_diagnostics(tmp_path)
 
 def test_episode_budget_stops_after_that_many_episodes(tmp_path):
     skills = train_skills(TINY, ScenarioConfig(), tmp_path, episodes=2)
-    log = pd.read_csv(tmp_path / TRAINING_LOG_CSV)
+    log = pd.read_csv(tmp_path / TRAINING_LOG_FILE)
     assert log["episode"].tolist() == [0, 1]
     assert skills.metadata["training"]["episodes"] == 2
     assert skills.metadata["training"]["env_steps"] == log["steps"].sum()
@@ -282,7 +277,7 @@ def test_training_is_reproducible_from_the_seed(tmp_path):
     _, states, z = _batch(BATCH)
     for run in ("a", "b"):
         skills = train_skills(TINY, ScenarioConfig(), tmp_path / run, episodes=2)
-        logs.append(pd.read_csv(tmp_path / run / TRAINING_LOG_CSV).drop(columns="wall_time_s"))
+        logs.append(pd.read_csv(tmp_path / run / TRAINING_LOG_FILE).drop(columns="wall_time_s"))
         actions.append(skills.act_batch(states.numpy(), z.numpy(), deterministic=True))
     pd.testing.assert_frame_equal(logs[0], logs[1])
     assert np.array_equal(actions[0], actions[1])

@@ -20,18 +20,13 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
 
-from agents.budget import (
-    EPISODE_COLUMNS,
-    TimeBudgetCallback,
-    TrainingClock,
-    TrainingCounters,
-    TrainingTracker,
-    evaluate,
-    train_dqn,
-)
+from agents.callbacks import TimeBudgetCallback, TrainingTracker
+from agents.clock import TrainingClock, TrainingCounters
 from agents.config import DqnConfig, HrlConfig
-from agents.dqn import LEARNING_NOT_STARTED, BudgetDQN, GreedyQPolicy, make_dqn, make_flat_env
-from sumo_merge import ScenarioConfig
+from agents.dqn import LEARNING_NOT_STARTED, BudgetDQN, build_dqn, make_flat_env
+from agents.networks import GreedyQPolicy
+from agents.train import evaluate, train_dqn
+from sumo_merge import EPISODE_COLUMNS, ScenarioConfig
 
 
 class FakeTime:
@@ -104,7 +99,7 @@ def test_config_validation_names_the_field():
 
 
 def test_q_network_is_the_papers(flat_env):
-    model = make_dqn(flat_env, DqnConfig(seed=3))
+    model = build_dqn(flat_env, DqnConfig(seed=3))
     layers = list(model.q_net.q_net)
     linears = [m for m in layers if isinstance(m, torch.nn.Linear)]
     assert [(m.in_features, m.out_features) for m in linears] == [
@@ -129,7 +124,7 @@ def test_q_network_is_the_papers(flat_env):
 
 
 def test_hyperparameters_are_the_papers(flat_env):
-    model = make_dqn(flat_env, DqnConfig(budget_s=None, budget_steps=20_000))
+    model = build_dqn(flat_env, DqnConfig(budget_s=None, budget_steps=20_000))
     assert isinstance(model, DQN)
     assert model.learning_rate == 0.9e-3
     assert model.policy.optimizer.param_groups[0]["lr"] == 0.9e-3
@@ -144,18 +139,18 @@ def test_hyperparameters_are_the_papers(flat_env):
     assert model.exploration_fraction == 0.35
     assert model.learning_starts == 2_000
     assert model.seed == 0 and model.device.type == "cpu"
-    timed = make_dqn(flat_env, DqnConfig())
+    timed = build_dqn(flat_env, DqnConfig())
     assert timed.time_budget_s == 200.0 and timed.learning_starts == LEARNING_NOT_STARTED
 
 
 def test_epsilon_and_learning_start_over_a_step_budget(flat_env):
-    model = make_dqn(flat_env, DqnConfig(budget_s=None, budget_steps=400, buffer_size=10_000))
+    model = build_dqn(flat_env, DqnConfig(budget_s=None, budget_steps=400, buffer_size=10_000))
     model.set_logger(configure(None, []))  # SB3's _on_step logs epsilon
     for steps_done, expected in ((0, 1.0), (70, 0.525), (140, 0.05), (300, 0.05)):
         model._update_current_progress_remaining(steps_done, 400)
         model._on_step()
         assert model.exploration_rate == pytest.approx(expected)
-    model = make_dqn(flat_env, DqnConfig(budget_s=None, budget_steps=400, buffer_size=10_000))
+    model = build_dqn(flat_env, DqnConfig(budget_s=None, budget_steps=400, buffer_size=10_000))
     record = Record()
     model.learn(400, callback=record)
     eps = {n - 1: e for n, _, e, _ in record.rows}  # epsilon after n - 1 steps
@@ -171,7 +166,7 @@ def test_epsilon_and_learning_start_over_a_step_budget(flat_env):
 def test_epsilon_and_learning_start_follow_training_time(flat_env):
     fake = FakeTime()
     clock = TrainingClock(time_fn=fake)
-    model = make_dqn(flat_env, DqnConfig(budget_s=10.0, buffer_size=10_000), clock=clock)
+    model = build_dqn(flat_env, DqnConfig(budget_s=10.0, buffer_size=10_000), clock=clock)
     model.set_logger(configure(None, []))
     model._update_current_progress_remaining(0, 1)  # before any training time: epsilon 1
     model._on_step()
@@ -197,7 +192,7 @@ def test_epsilon_and_learning_start_follow_training_time(flat_env):
 
 
 def test_save_load_gives_the_same_greedy_actions(flat_env, tmp_path):
-    model = make_dqn(flat_env, DqnConfig(budget_s=None, budget_steps=256, buffer_size=10_000))
+    model = build_dqn(flat_env, DqnConfig(budget_s=None, budget_steps=256, buffer_size=10_000))
     model.learn(256)
     model.save(tmp_path / "model.zip")
     loaded = BudgetDQN.load(tmp_path / "model.zip", device="cpu")
@@ -215,7 +210,7 @@ def test_save_load_gives_the_same_greedy_actions(flat_env, tmp_path):
 CHILD = textwrap.dedent(
     """
     import sys
-    from agents.budget import train_dqn
+    from agents.train import train_dqn
     from agents.config import DqnConfig
     from sumo_merge import ScenarioConfig
 

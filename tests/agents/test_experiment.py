@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import math
@@ -12,19 +13,17 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from agents.budget import EVAL_COLUMNS
-from agents.config import DqnConfig, HrlConfig
-from agents.diayn import DiaynConfig, train_skills
+from agents.config import DiaynConfig, DqnConfig, Fig5Config, HrlConfig
 from agents.experiment import (
     MILESTONE_COLUMNS,
     SUMMARY_COLUMNS,
-    Fig5Config,
-    agent_config,
     plot_fig5,
     run_fig5,
     running_average,
     summarise_fig5,
 )
+from agents.records import EVAL_COLUMNS
+from agents.train import train_skills
 from sumo_merge import ScenarioConfig
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -32,15 +31,23 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 # ------------------------------------------------------------------------------------- config
+def fig5_config(skill_set: str = "skills", fig5: dict | None = None, **template) -> Fig5Config:
+    """A Fig5Config whose two templates share the DQN settings ``template``."""
+    return Fig5Config(
+        dqn=DqnConfig(**template), hrl=HrlConfig(skill_set=skill_set, **template), **(fig5 or {})
+    )
+
+
 def test_config_defaults_follow_the_paper():
-    c = Fig5Config(skill_set=Path("skills"))
-    assert c.seeds == tuple(range(10))
-    assert (c.budget_s, c.eval_every_s, c.eval_episodes, c.running_average_s) == (200, 0.2, 10, 15)
-    assert c.agents == ("dqn", "hrl") and c.steps_per_skill == 16 and c.torch_threads == 1
-    assert c.skill_set == "skills" and c.resolved_grid_step_s == 0.2
-    assert Fig5Config(skill_set="s", grid_step_s=1.0).resolved_grid_step_s == 1.0
-    assert Fig5Config(skill_set="s", seeds=[3, 1]).seeds == (3, 1)
+    c = Fig5Config(hrl=HrlConfig(skill_set=Path("skills")))
+    assert c.seeds == tuple(range(10)) and c.agents == ("dqn", "hrl")
+    assert c.dqn == DqnConfig() and c.hrl == HrlConfig(skill_set="skills")
+    assert (c.budget_s, c.running_average_s, c.resolved_grid_step_s) == (200, 15, 2.0)
+    assert fig5_config(fig5={"grid_step_s": 1.0}).resolved_grid_step_s == 1.0
+    assert fig5_config(eval_every_s=0.2).resolved_grid_step_s == 0.2
+    assert fig5_config(fig5={"seeds": [3, 1]}).seeds == (3, 1)
     assert Fig5Config.from_dict(json.loads(json.dumps(c.to_dict()))) == c
+    assert Fig5Config(agents=("dqn",)).hrl is None  # the HRL template only when it is trained
 
 
 @pytest.mark.parametrize(
@@ -51,41 +58,34 @@ def test_config_defaults_follow_the_paper():
         ("seeds", (-1,)),
         ("seeds", (True,)),
         ("seeds", (0.5,)),
-        ("budget_s", 0.0),
-        ("budget_s", math.inf),
-        ("eval_every_s", -0.2),
-        ("eval_episodes", 0),
         ("running_average_s", 0),
-        ("skill_set", ""),
         ("agents", ()),
         ("agents", ("ppo",)),
         ("agents", ("dqn", "dqn")),
-        ("steps_per_skill", 0),
-        ("action_variant", "mine"),
         ("grid_step_s", 0.0),
         ("grid_step_s", 500.0),
-        ("torch_threads", 0),
+        ("hrl", None),
+        ("dqn", HrlConfig(skill_set="s")),
+        ("dqn", DqnConfig(budget_s=None, budget_steps=10)),
     ],
 )
 def test_config_errors_name_the_field(field, value):
-    kwargs = {"skill_set": "skills", field: value}
+    kwargs = {"dqn": DqnConfig(), "hrl": HrlConfig(skill_set="skills"), field: value}
     with pytest.raises(ValueError, match=rf"Fig5Config\.{field} = "):
         Fig5Config(**kwargs)
 
 
-def test_run_configs_are_the_paper_dqn_with_the_experiment_schedule():
-    c = Fig5Config(skill_set="sk", budget_s=50.0, eval_every_s=0.5, eval_episodes=3)
-    dqn, hrl = agent_config(c, "dqn", 4), agent_config(c, "hrl", 4)
-    assert type(dqn) is DqnConfig and isinstance(hrl, HrlConfig)
-    paper = DqnConfig()
-    for cfg in (dqn, hrl):
-        assert (cfg.budget_s, cfg.eval_every_s, cfg.eval_episodes, cfg.seed) == (50, 0.5, 3, 4)
-        assert (cfg.learning_rate, cfg.batch_size, cfg.buffer_size) == (
-            paper.learning_rate,
-            paper.batch_size,
-            paper.buffer_size,
-        )
-    assert hrl.skill_set == "sk" and hrl.steps_per_skill == 16
+def test_template_errors_name_the_template_field():
+    with pytest.raises(ValueError, match=r"Fig5Config.hrl.*steps_per_skill"):
+        Fig5Config.from_dict({"hrl": {"skill_set": "s", "steps_per_skill": 0}})
+
+
+def test_run_configs_are_the_templates_with_the_run_seed():
+    c = fig5_config("sk", budget_s=50.0, eval_every_s=0.5, eval_episodes=3)
+    dqn, hrl = c.run_config("dqn", 4), c.run_config("hrl", 4)
+    assert type(dqn) is DqnConfig and type(hrl) is HrlConfig
+    assert dqn == DqnConfig(budget_s=50.0, eval_every_s=0.5, eval_episodes=3, seed=4)
+    assert hrl == HrlConfig(skill_set="sk", budget_s=50.0, eval_every_s=0.5, eval_episodes=3, seed=4)
 
 
 # ---------------------------------------------------------------------------- running average
@@ -140,8 +140,8 @@ def hand_runs(tmp_path):
     _write_eval(tmp_path / "dqn/seed_1", [0.25, 0.75, 1.25, 2.25], [-8, -4, -6, -2], [1, 0, 1, 1])
     _write_eval(tmp_path / "hrl/seed_0", [0, 0.5, 1, 1.5, 2], [-1] * 5, [1] * 5)
     _write_eval(tmp_path / "hrl/seed_1", [0, 0.5, 1], [-3, -1, -2], [0, 1, 0])  # unfinished
-    config = Fig5Config(
-        skill_set="unused", seeds=(0, 1), budget_s=2.0, eval_every_s=0.5, running_average_s=1.0
+    config = fig5_config(
+        "unused", {"seeds": (0, 1), "running_average_s": 1.0}, budget_s=2.0, eval_every_s=0.5
     )
     return tmp_path, config
 
@@ -191,7 +191,7 @@ def test_summary_by_hand(hand_runs):
 
 def test_summary_grid_step_and_missing_runs(hand_runs):
     out, config = hand_runs
-    coarse = Fig5Config(**{**config.to_dict(), "grid_step_s": 1.0, "seeds": [0, 1, 7]})
+    coarse = dataclasses.replace(config, grid_step_s=1.0, seeds=(0, 1, 7))
     summary = summarise_fig5(out, coarse)  # seed 7 has no run: left out
     dqn = summary[summary["agent"] == "dqn"]
     assert dqn["training_time_s"].tolist() == [0.0, 1.0, 2.0]
@@ -205,7 +205,7 @@ def test_milestones_against_the_authors(tmp_path):
     _write_eval(tmp_path / "dqn/seed_0", times, [0] * 7, [0, 0, 0.2, 0.3, 0.4, 0.5, 0.7])
     _write_eval(tmp_path / "dqn/seed_1", times, [0] * 7, [0, 0, 0.4, 0.5, 0.6, 0.7, 0.9])
     _write_eval(tmp_path / "hrl/seed_0", times, [0] * 7, [0, 0, 0.9, 1, 1, 1, 1])
-    config = Fig5Config(skill_set="x", seeds=(0, 1), running_average_s=15.0, grid_step_s=10.0)
+    config = fig5_config("x", {"seeds": (0, 1), "running_average_s": 15.0, "grid_step_s": 10.0})
     summarise_fig5(tmp_path, config)
     m = pd.read_csv(tmp_path / "fig5_milestones.csv")
     assert m["agent"].tolist() == ["dqn"] * 3 + ["hrl"] * 3
@@ -229,18 +229,17 @@ def test_plot_writes_a_png(hand_runs, tmp_path):
 
 
 # ------------------------------------------------------------------------------------- script
-def test_script_parses_its_options(tmp_path):
+def test_script_is_an_alias_of_the_fig5_subcommand(tmp_path, capsys):
     spec = importlib.util.spec_from_file_location(
         "reproduce_fig5", REPO / "scripts/reproduce_fig5.py"
     )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    args = module.build_parser().parse_args(
-        ["--skill-set", "sk", "--out-dir", str(tmp_path), "--seeds", "3", "--resume"]
-    )
-    assert (args.seeds, args.budget_s, args.eval_every_s, args.resume) == (3, 200.0, 0.2, True)
-    with pytest.raises(SystemExit, match="eval_every_s"):
+    with pytest.raises(SystemExit) as exit_info:
         module.main(["--skill-set", "sk", "--out-dir", str(tmp_path), "--eval-every-s", "0"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "sumo-merge fig5: error:" in err and "eval_every_s = 0.0" in err
 
 
 # --------------------------------------------------------------------------------- end to end
@@ -251,8 +250,8 @@ def test_run_fig5_end_to_end(tmp_path):
         tmp_path / "skills",
         total_steps=300,
     )
-    config = Fig5Config(
-        skill_set=str(skills.path), seeds=(0, 1), budget_s=1.5, eval_every_s=0.5, eval_episodes=1
+    config = fig5_config(
+        str(skills.path), {"seeds": (0, 1)}, budget_s=1.5, eval_every_s=0.5, eval_episodes=1
     )
     out = tmp_path / "fig5"
     figure = run_fig5(config, ScenarioConfig(), out)
@@ -294,8 +293,8 @@ def test_run_fig5_end_to_end(tmp_path):
     assert (unfinished / "eval.csv").read_bytes() == evals[unfinished]
 
     # finished runs of other settings are never mixed in
-    other = Fig5Config(**{**config.to_dict(), "budget_s": 2.0})
-    with pytest.raises(ValueError, match=r"config\.budget_s: run 1\.5, now 2\.0"):
+    other = dataclasses.replace(config, dqn=dataclasses.replace(config.dqn, budget_s=2.0))
+    with pytest.raises(ValueError, match=r"config\.budget_s: saved 1\.5, now 2\.0"):
         run_fig5(other, ScenarioConfig(), out)
-    with pytest.raises(ValueError, match="scenario differs"):
+    with pytest.raises(ValueError, match=r"scenario\.n_highway_cars: saved 5, now 3"):
         run_fig5(config, ScenarioConfig(n_highway_cars=3), out)

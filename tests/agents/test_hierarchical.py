@@ -15,10 +15,11 @@ import pandas as pd
 import pytest
 
 import sumo_merge
-from agents.budget import evaluate
 from agents.config import HrlConfig
-from agents.hierarchical import SkillOptions, make_hrl_env, train_hrl
-from agents.skills import SkillSet, build_actor
+from agents.hierarchical import SkillOptions, make_hrl_env
+from agents.networks import build_actor
+from agents.skills import SkillSet
+from agents.train import evaluate, train_hrl
 from sumo_merge import BinnedObservation, ScenarioConfig, SumoMergeEnv
 
 MERGE_LEGAL = 3

@@ -11,14 +11,8 @@ import pytest
 import torch
 
 import sumo_merge
-from agents.diayn import Discriminator
-from agents.networks import xavier_init_
-from agents.skills import (
-    ActionNoise,
-    SkillObservation,
-    SkillSet,
-    build_actor,
-)
+from agents.networks import Discriminator, build_actor, xavier_init_
+from agents.skills import ActionNoise, SkillObservation, SkillSet
 
 N_SKILLS = 10
 OBS_DIM = 12

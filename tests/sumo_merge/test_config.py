@@ -247,3 +247,14 @@ def test_gui_needs_the_traci_interface():
     with pytest.raises(ValueError, match="sumo_interface"):
         ScenarioConfig(sumo_interface="socket")
     assert ScenarioConfig(sumo_interface="traci", gui=True).gui
+
+
+def test_scenario_from_dict_names_the_source_of_a_bad_value_or_table():
+    with pytest.raises(ValueError, match=r"^run\.toml: ScenarioConfig\.dt_s = -1\.0"):
+        ScenarioConfig.from_dict({"dt_s": -1.0}, source="run.toml")
+    with pytest.raises(ValueError, match=r"^scenario\.driver: DriverParams\.close_gap_m"):
+        ScenarioConfig.from_dict({"driver": {"close_gap_m": -1.0}})
+    with pytest.raises(ValueError, match=r"^scenario\.edges: expected a table"):
+        ScenarioConfig.from_dict({"edges": 3})
+    with pytest.raises(ValueError, match=r"^scenario: expected a mapping of fields, got list"):
+        ScenarioConfig.from_dict([("dt_s", 0.1)])  # type: ignore[arg-type]

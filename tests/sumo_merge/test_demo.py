@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from sumo_merge import read_fcd
-from sumo_merge.demo import main
+import pytest
+
+from sumo_merge import ScenarioConfig, read_fcd
+from sumo_merge.demo import main, run_demo
 
 
 def test_demo_writes_fcd_csv_png_and_a_summary(tmp_path, capsys):
@@ -15,3 +17,17 @@ def test_demo_writes_fcd_csv_png_and_a_summary(tmp_path, capsys):
     assert (tmp_path / "demo_time_space.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     df = read_fcd(tmp_path / "demo.fcd.xml")
     assert sorted(df["episode"].dropna().unique().tolist()) == [0, 1]
+
+
+def test_run_demo_takes_a_scenario_and_writes_its_fcd_into_out_dir(tmp_path):
+    elsewhere = tmp_path / "elsewhere.fcd.xml"
+    scenario = ScenarioConfig(traffic="dense", max_episode_s=5.0, fcd_path=elsewhere)
+    rows = run_demo(tmp_path / "out", 1, 4, scenario)
+    assert [(r["episode"], r["seed"]) for r in rows] == [(0, 4)]
+    assert set(rows[0]) == {"episode", "seed", "steps", "reward", "outcome", "merge_x_m"}
+    assert rows[0]["steps"] <= 50 and rows[0]["outcome"] in ("finished", "collision", "truncated")
+    assert not elsewhere.exists()
+    df = read_fcd(tmp_path / "out" / "demo.fcd.xml")
+    assert df["vehicle_id"].nunique() > 10  # the dense preset, as the scenario asked
+    with pytest.raises(ValueError, match="episodes"):
+        run_demo(tmp_path / "none", 0, 0, scenario)

@@ -65,16 +65,73 @@ def start(env: SumoMergeEnv, seed: int = 0, **state) -> tuple[np.ndarray, dict]:
 # --------------------------------------------------------------------------- API
 
 
-@pytest.mark.parametrize("wrapper", [None, DiscreteActions, BinnedObservation])
-def test_check_env(wrapper):
-    env = SumoMergeEnv()
+def binned_discrete(env: gym.Env) -> gym.Env:
+    return DiscreteActions(BinnedObservation(env, n_bins=5), variant="authors")
+
+
+WRAPPERS = {
+    "raw": lambda env: env,
+    "discrete": DiscreteActions,
+    "binned": BinnedObservation,
+    "stack": binned_discrete,
+}
+
+
+@pytest.mark.parametrize("made", [False, True], ids=["direct", "gym.make"])
+@pytest.mark.parametrize("wrapper", list(WRAPPERS))
+def test_check_env(wrapper, made):
+    """check_env passes on the raw env, each wrapper and the stack; with a spec (gym.make) it
+    also rebuilds the wrapped env from its spec."""
+    env = gym.make(sumo_merge.ENV_ID) if made else SumoMergeEnv()
     try:
-        wrapped = env if wrapper is None else wrapper(env)
+        wrapped = WRAPPERS[wrapper](env)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # check_env warns that the Box is not [-1, 1]
             check_env(wrapped, skip_render_check=True)
     finally:
         env.close()
+
+
+def discrete_trace(env: gym.Env, seed: int, n_steps: int = 60) -> list:
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    trace = [obs]
+    for _ in range(n_steps):
+        obs, reward, terminated, truncated, info = env.step(int(rng.integers(6)))
+        trace.append((obs, reward, info["ego_x_m"], info["ego_speed_mps"]))
+        if terminated or truncated:
+            break
+    return trace
+
+
+def test_wrapped_env_is_rebuilt_from_its_spec():
+    config = ScenarioConfig(traffic="dense", max_episode_s=20.0)
+    env = binned_discrete(gym.make(sumo_merge.ENV_ID, config=config))
+    names = [w.name for w in env.spec.additional_wrappers]
+    assert names == ["BinnedObservation", "DiscreteActions"]
+    assert [w.kwargs for w in env.spec.additional_wrappers] == [
+        {"n_bins": 5},
+        {"variant": "authors"},
+    ]
+    try:
+        first = discrete_trace(env, seed=8)
+    finally:
+        env.close()
+    rebuilt = gym.make(env.spec)
+    try:
+        assert rebuilt.unwrapped.config == config
+        assert (rebuilt.env.n_bins, rebuilt.variant) == (5, "authors")
+        second = discrete_trace(rebuilt, seed=8)
+    finally:
+        rebuilt.close()
+    assert len(first) == len(second) > 1
+    np.testing.assert_array_equal(first[0], second[0])
+    for (o1, *rest1), (o2, *rest2) in zip(first[1:], second[1:], strict=True):
+        np.testing.assert_array_equal(o1, o2)
+        assert rest1 == rest2
+    again = env.spec.make()
+    assert isinstance(again, DiscreteActions) and isinstance(again.env, BinnedObservation)
+    again.close()
 
 
 def test_gym_make_with_config_and_registration():

@@ -2,18 +2,26 @@
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 import pytest
 
+from sumo_merge import TRAFFIC_PRESETS, ScenarioConfig
 from sumo_merge.traffic import (
     DENSE,
+    LAYOUTS,
     PAPER,
     DenseTraffic,
+    PaperTraffic,
+    TrafficLayout,
     dense_cars,
     dense_gap,
     dense_speed,
     ego_speed,
     paper_cars,
+    traffic_layout,
 )
 
 ROAD = 263.0
@@ -165,3 +173,77 @@ def test_ego_speed() -> None:
     assert abs(free.std() - 1.0) < 0.05
     assert isinstance(ego_speed(rng(0), V_MIN, V_MAX), float)
     assert ego_speed(rng(4), V_MIN, V_MAX) == ego_speed(rng(4), V_MIN, V_MAX)
+
+
+# ----------------------------------------------------------------------------- layouts
+
+
+def test_every_preset_has_one_layout() -> None:
+    assert set(LAYOUTS) == set(TRAFFIC_PRESETS)
+    for name, cls in LAYOUTS.items():
+        assert cls.preset == name
+        assert isinstance(traffic_layout(ScenarioConfig(traffic=name)), cls)
+
+
+def test_traffic_layout_takes_the_scenario_settings() -> None:
+    assert traffic_layout(ScenarioConfig()) == PAPER
+    assert traffic_layout(ScenarioConfig(n_highway_cars=2)) == PaperTraffic(n_cars=2)
+    assert traffic_layout(ScenarioConfig(traffic="dense", n_highway_cars=2)) == DENSE
+    assert not PAPER.has_inflow and DENSE.has_inflow
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_paper_layout_draws_as_the_functions_do(seed: int) -> None:
+    """The layout draws the ego's speed, then the cars, and nothing for an entry gap."""
+    g, ref = rng(seed), rng(seed)
+    layout = PaperTraffic(n_cars=3)
+    ego, cars = layout.initial_vehicles(g, ROAD, V_MIN, V_MAX)
+    assert ego == ego_speed(ref, V_MIN, V_MAX)
+    assert cars == paper_cars(ref, 3, ROAD, V_MIN, V_MAX)
+    assert layout.entry_gap(g) == math.inf
+    assert g.random() == ref.random()  # same state: no hidden draw
+    with pytest.raises(NotImplementedError, match="no inflow"):
+        layout.entry_speed(g, V_MIN, V_MAX)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_dense_layout_draws_as_the_functions_do(seed: int) -> None:
+    g, ref = rng(seed), rng(seed)
+    ego, cars = DENSE.initial_vehicles(g, ROAD, V_MIN, V_MAX)
+    assert ego == ego_speed(ref, V_MIN, V_MAX)
+    assert cars == dense_cars(ref, ROAD, V_MIN, V_MAX)
+    assert DENSE.entry_gap(g) == dense_gap(ref)
+    assert DENSE.entry_speed(g, V_MIN, V_MAX) == dense_speed(ref, V_MIN, V_MAX)
+
+
+@pytest.mark.parametrize(
+    ("cls", "kwargs", "name"),
+    [
+        (PaperTraffic, {"n_cars": -1}, "n_cars"),
+        (PaperTraffic, {"headway_std_m": -1.0}, "headway_std_m"),
+        (PaperTraffic, {"spacing_m": float("nan")}, "spacing_m"),
+        (DenseTraffic, {"gap_clip_m": 23.28}, "gap_clip_m"),  # a gap of 0 m could be drawn
+        (DenseTraffic, {"gap_mean_m": 0.0}, "gap_mean_m"),
+        (DenseTraffic, {"speed_low_mps": 13.0}, "speed_low_mps"),
+    ],
+)
+def test_layout_parameters_are_validated(cls: type, kwargs: dict, name: str) -> None:
+    with pytest.raises(ValueError, match=f"{cls.__name__}.{name}"):
+        cls(**kwargs)
+
+
+def test_a_layout_registers_under_a_known_preset_only() -> None:
+    with pytest.raises(TypeError, match="TRAFFIC_PRESETS"):
+
+        class Mine(TrafficLayout, preset="mine"):
+            def highway_cars(self, rng, road_length_m, min_speed_mps, max_speed_mps):
+                return []
+
+    with pytest.raises(TypeError, match="PaperTraffic"):
+
+        @dataclass(frozen=True)
+        class Other(TrafficLayout, preset="paper"):
+            def highway_cars(self, rng, road_length_m, min_speed_mps, max_speed_mps):
+                return []
+
+    assert LAYOUTS["paper"] is PaperTraffic

@@ -20,6 +20,8 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
+from sumo_merge.validation import config_from_dict
+
 
 class OptionError(ValueError):
     """A bad option: the message names the file or flag and the field."""
@@ -157,8 +159,6 @@ def read_toml(path: Path | None) -> dict[str, Any]:
 
 def build(cls: type, table: dict[str, Any], cli: dict[str, Any], source: str) -> Any:
     """``cls(**defaults | table | cli)`` with errors naming ``source`` and the field."""
-    from .config import config_from_dict
-
     values = {**_none_strings(cls, table), **cli}
     try:
         return config_from_dict(cls, values, source)

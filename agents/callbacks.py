@@ -1,0 +1,304 @@
+"""SB3 callbacks that measure training by the clock: budgets, progress, evaluations, checkpoints.
+
+* :class:`TrainingTracker`: starts/pauses the :class:`agents.clock.TrainingClock` with ``learn()``
+  and counts low-level env steps (``info["low_level_steps"]`` for the high level, else 1 per step)
+  and episodes.
+* :class:`TimeBudgetCallback`: stops ``learn()`` once ``budget_s`` of training time is used.
+  A step budget is SB3's ``total_timesteps``, made exact by :class:`StepBudgetCallback`.
+* :class:`PeriodicEvaluation`: every ``eval_every_s`` of training time (and at 0 s) pauses the
+  clock, runs the evaluation episodes and appends one row to ``eval.csv`` at once.
+* :class:`PeriodicCheckpoint`: calls a save function every ``every_s`` of training time.
+* :class:`TrainingTimeProgressBar`: a tqdm bar over training seconds (time budgets; step budgets
+  use SB3's ``progress_bar``).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecEnv
+from tqdm import tqdm
+
+from sumo_merge.validation import is_int, is_real
+
+from .clock import TrainingClock, TrainingCounters, due, next_index
+from .evaluation import EpisodeRunner, PolicyFactory
+from .networks import GreedyQPolicy
+from .records import EVAL_COLUMNS, CsvLog
+
+__all__ = [
+    "PeriodicCheckpoint",
+    "PeriodicEvaluation",
+    "StepBudgetCallback",
+    "TimeBudgetCallback",
+    "TrainingTimeProgressBar",
+    "TrainingTracker",
+]
+
+
+class TrainingTracker(BaseCallback):
+    """Runs the clock during ``learn()`` and counts env steps and episodes.
+
+    Put it first in a ``CallbackList``: the clock starts (or resumes) at the start of training,
+    before the other callbacks look at it, and pauses when ``learn()`` returns.
+    """
+
+    def __init__(self, clock: TrainingClock, counters: TrainingCounters) -> None:
+        super().__init__()
+        self.clock = clock
+        self.counters = counters
+
+    def _on_training_start(self) -> None:
+        if not self.clock.started:
+            self.clock.start()
+        elif not self.clock.running:
+            self.clock.resume()
+
+    def _on_step(self) -> bool:
+        steps = 0
+        for info in self.locals["infos"]:
+            steps += int(info.get("low_level_steps", 1))
+        self.counters.env_steps += steps
+        self.counters.episodes += int(np.count_nonzero(self.locals["dones"]))
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.clock.running:
+            self.clock.pause()
+
+
+class TimeBudgetCallback(BaseCallback):
+    """Stops ``learn()`` at the first step at which ``budget_s`` of training time is used."""
+
+    def __init__(self, clock: TrainingClock, budget_s: float) -> None:
+        super().__init__()
+        if not (is_real(budget_s) and budget_s > 0):
+            raise ValueError(f"TimeBudgetCallback budget_s = {budget_s!r}: expected a number > 0")
+        self.clock = clock
+        self.budget_s = float(budget_s)
+
+    def _on_step(self) -> bool:
+        return self.clock.elapsed_s < self.budget_s
+
+
+class StepBudgetCallback(BaseCallback):
+    """Stops ``learn()`` exactly at ``budget_steps`` agent steps.
+
+    SB3 alone stops at the end of the rollout (``train_freq`` steps) that reaches
+    ``total_timesteps``, which overshoots after a checkpoint taken mid-rollout.
+    """
+
+    def __init__(self, budget_steps: int) -> None:
+        super().__init__()
+        if not (is_int(budget_steps) and budget_steps >= 1):
+            raise ValueError(f"StepBudgetCallback budget_steps = {budget_steps!r}: expected >= 1")
+        self.budget_steps = budget_steps
+
+    def _on_step(self) -> bool:
+        return self.num_timesteps < self.budget_steps
+
+
+class TrainingTimeProgressBar(BaseCallback):
+    """A tqdm bar over seconds of training time (for time budgets).
+
+    Parameters
+    ----------
+    clock, budget_s
+        The training clock and the budget the bar fills up to.
+    update_every_steps
+        Steps between updates of the bar (tqdm throttles drawing itself, too).
+    """
+
+    def __init__(self, clock: TrainingClock, budget_s: float, update_every_steps: int = 64) -> None:
+        super().__init__()
+        self.clock = clock
+        self.budget_s = float(budget_s)
+        self.update_every_steps = max(1, int(update_every_steps))
+        self._bar: Any = None
+
+    def _on_training_start(self) -> None:
+        self._bar = tqdm(
+            total=self.budget_s,
+            initial=min(self.clock.elapsed_s, self.budget_s),
+            unit="s",
+            desc="training time",
+            bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} s [wall {elapsed}<{remaining}]",
+        )
+
+    def _sync(self) -> None:
+        if self._bar is not None:
+            self._bar.update(min(self.clock.elapsed_s, self.budget_s) - self._bar.n)
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.update_every_steps == 0:
+            self._sync()
+        return True
+
+    def _on_training_end(self) -> None:
+        self._sync()
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
+class PeriodicEvaluation(BaseCallback):
+    """Greedy evaluations at 0 s and every ``every_s`` seconds of training time, one CSV row each.
+
+    At the first step at which the training clock reaches ``k * every_s`` (k = 0, 1, ...) the
+    clock is paused, the evaluation env runs ``episodes`` episodes of the policy built by
+    ``policy_fn(model)`` (greedy by default), and a row (:data:`EVAL_COLUMNS`) is appended to the
+    CSV and recorded in SB3's logger as ``eval/*``. A step where the clock jumped several periods
+    (a slow step) evaluates once. With ``final=True``, ``learn()``'s end evaluates the final model
+    unless the last step was already evaluated.
+
+    Parameters
+    ----------
+    eval_env
+        An :class:`agents.evaluation.EpisodeRunner` (this process) or a one-env VecEnv of one
+        (:func:`agents.evaluation.make_eval_worker`, another process).
+    clock
+        The training clock.
+    log
+        The CSV (a :class:`agents.records.CsvLog` of :data:`agents.records.EVAL_COLUMNS` or a
+        path).
+    every_s
+        Seconds of training time between evaluations.
+    episodes
+        Episodes per evaluation.
+    seed
+        Episode k of every evaluation is reset with ``seed + k``.
+    counters
+        Env steps and episodes for the rows; None uses SB3's ``num_timesteps`` and
+        ``_episode_num``.
+    policy_fn
+        Model -> picklable policy (observation -> action).
+    next_index
+        k of the next evaluation (a resumed run continues its schedule).
+    final
+        Evaluate at the end of ``learn()``.
+    """
+
+    def __init__(
+        self,
+        eval_env: EpisodeRunner | VecEnv,
+        clock: TrainingClock,
+        log: CsvLog | str | os.PathLike[str],
+        every_s: float,
+        episodes: int,
+        seed: int,
+        counters: TrainingCounters | None = None,
+        *,
+        policy_fn: PolicyFactory = GreedyQPolicy.from_model,
+        next_index: int = 0,
+        final: bool = True,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        if isinstance(eval_env, VecEnv) and eval_env.num_envs != 1:
+            raise ValueError(f"eval_env must hold one env, got {eval_env.num_envs}")
+        if not every_s > 0:
+            raise ValueError(f"every_s = {every_s!r}: expected > 0")
+        self.eval_env = eval_env
+        self.clock = clock
+        self.log = log if isinstance(log, CsvLog) else CsvLog(log, EVAL_COLUMNS)
+        self.every_s = float(every_s)
+        self.seeds = [int(seed) + k for k in range(int(episodes))]
+        self.counters = counters
+        self.policy_fn = policy_fn
+        self.next_index = int(next_index)
+        self.final = final
+        self.last_results: list[dict[str, Any]] = []
+        """Per-episode results of the latest evaluation (:data:`sumo_merge.EPISODE_COLUMNS`)."""
+        self._last_eval_timesteps: int | None = None
+
+    def _maybe_evaluate(self) -> None:
+        elapsed = self.clock.elapsed_s
+        if due(elapsed, self.next_index, self.every_s):
+            self.next_index = next_index(elapsed, self.every_s, self.next_index)
+            self.evaluate()
+
+    def _on_training_start(self) -> None:
+        self._maybe_evaluate()
+
+    def _on_step(self) -> bool:
+        self._maybe_evaluate()
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.final and self._last_eval_timesteps != self.model.num_timesteps:
+            self.evaluate()
+
+    def evaluate(self) -> dict[str, Any]:
+        """Run one evaluation now (clock paused), append its row and return it."""
+        with self.clock.paused():
+            training_s = self.clock.elapsed_s
+            wall_start = self.clock.wall_s
+            policy = self.policy_fn(self.model)
+            if isinstance(self.eval_env, VecEnv):
+                results = self.eval_env.env_method("run_episodes", policy, self.seeds, indices=[0])[
+                    0
+                ]
+            else:
+                results = self.eval_env.run_episodes(policy, self.seeds)
+            duration = self.clock.wall_s - wall_start
+        counters = self.counters
+        row = {
+            "training_time_s": training_s,
+            "env_steps": counters.env_steps if counters else self.model.num_timesteps,
+            "agent_steps": int(self.model.num_timesteps),
+            "episodes": counters.episodes if counters else int(self.model._episode_num),
+            "mean_episode_reward": float(np.mean([r["reward"] for r in results])),
+            "finish_rate": float(np.mean([r["finished"] for r in results])),
+            "collision_rate": float(np.mean([r["collision"] for r in results])),
+            "wall_time_s": wall_start,
+            "eval_duration_s": duration,
+        }
+        self.log.append(row)
+        self.last_results = results
+        self._last_eval_timesteps = self.model.num_timesteps
+        for key in ("mean_episode_reward", "finish_rate", "collision_rate", "training_time_s"):
+            self.logger.record(f"eval/{key}", row[key])
+        self.logger.dump(self.model.num_timesteps)
+        return row
+
+
+class PeriodicCheckpoint(BaseCallback):
+    """Calls ``save_fn()`` (clock paused) every ``every_s`` seconds of training time.
+
+    Parameters
+    ----------
+    clock
+        The training clock.
+    every_s
+        Seconds of training time between checkpoints; None: never (only explicit saves).
+    save_fn
+        Writes the checkpoint (e.g. :func:`save_checkpoint` with the run's state).
+    next_index
+        k of the next checkpoint at ``k * every_s`` (k >= 1).
+    """
+
+    def __init__(
+        self,
+        clock: TrainingClock,
+        every_s: float | None,
+        save_fn: Callable[[], Any],
+        next_index: int = 1,
+    ) -> None:
+        super().__init__()
+        self.clock = clock
+        self.every_s = every_s
+        self.save_fn = save_fn
+        self.next_index = max(1, int(next_index))
+
+    def _on_step(self) -> bool:
+        if self.every_s is not None:
+            elapsed = self.clock.elapsed_s
+            if due(elapsed, self.next_index, self.every_s):
+                self.next_index = next_index(elapsed, self.every_s, self.next_index)
+                with self.clock.paused():
+                    self.save_fn()
+        return True

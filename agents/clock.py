@@ -1,0 +1,148 @@
+"""Training time: the clock every budget, schedule and curve of the DQN learners is measured by.
+
+The paper (IV-B, IV-C) gives each agent a budget of *training time* and evaluates it at fixed
+points of training time; evaluation does not count. :class:`TrainingClock` measures that time (wall
+time with pauses for evaluations and checkpoints taken out) and the run's wall time, with an
+injectable time source for tests. :func:`due` and :func:`next_index` are the schedule arithmetic of
+"every ``every_s`` seconds of training time" shared by evaluations and checkpoints.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
+
+from sumo_merge.validation import is_real
+
+__all__ = ["TrainingClock", "TrainingCounters", "due", "next_index"]
+
+SCHEDULE_TOLERANCE_S = 1e-9
+"""Tolerance of schedule comparisons (0.6 s is "3 x 0.2 s" although 3 * 0.2 > 0.6 in floats)."""
+
+
+class TrainingClock:
+    """Seconds of training time and of wall time of one training run.
+
+    Training time runs between :meth:`start` and :meth:`pause`, and again after :meth:`resume`;
+    wall time runs from :meth:`start` on, paused or not. Both continue from the values given at
+    construction (a resumed run).
+
+    Parameters
+    ----------
+    time_fn
+        Monotonic seconds; inject a fake for tests.
+    training_time_s, wall_time_s
+        Seconds already used by earlier sessions of the run.
+    """
+
+    def __init__(
+        self,
+        time_fn: Callable[[], float] = time.perf_counter,
+        *,
+        training_time_s: float = 0.0,
+        wall_time_s: float = 0.0,
+    ) -> None:
+        for name, value in (("training_time_s", training_time_s), ("wall_time_s", wall_time_s)):
+            if not (is_real(value) and value >= 0):
+                raise ValueError(f"TrainingClock {name} = {value!r}: expected a number >= 0")
+        self._time = time_fn
+        self._training_s = float(training_time_s)
+        self._wall_s = float(wall_time_s)
+        self._started_at: float | None = None
+        self._running_since: float | None = None
+
+    @property
+    def started(self) -> bool:
+        """Whether :meth:`start` was called."""
+        return self._started_at is not None
+
+    @property
+    def running(self) -> bool:
+        """Whether training time is running (started and not paused)."""
+        return self._running_since is not None
+
+    def start(self) -> None:
+        """Start both clocks; raises ``RuntimeError`` if already started."""
+        if self.started:
+            raise RuntimeError("TrainingClock already started")
+        now = self._time()
+        self._started_at = self._running_since = now
+
+    def pause(self) -> None:
+        """Stop training time (evaluation, checkpoint, end of ``learn``); wall time goes on."""
+        if self._running_since is None:
+            raise RuntimeError("TrainingClock.pause: the clock is not running")
+        self._training_s += self._time() - self._running_since
+        self._running_since = None
+
+    def resume(self) -> None:
+        """Let training time run again after :meth:`pause`."""
+        if not self.started:
+            raise RuntimeError("TrainingClock.resume: the clock was never started")
+        if self.running:
+            raise RuntimeError("TrainingClock.resume: the clock is already running")
+        self._running_since = self._time()
+
+    @contextlib.contextmanager
+    def paused(self) -> Iterator[None]:
+        """``with clock.paused():`` excludes the block from training time (no-op if not running)."""
+        was_running = self.running
+        if was_running:
+            self.pause()
+        try:
+            yield
+        finally:
+            if was_running:
+                self.resume()
+
+    @property
+    def elapsed_s(self) -> float:
+        """Seconds of training time so far."""
+        if self._running_since is None:
+            return self._training_s
+        return self._training_s + (self._time() - self._running_since)
+
+    @property
+    def wall_s(self) -> float:
+        """Seconds of wall time since the run started (earlier sessions included)."""
+        if self._started_at is None:
+            return self._wall_s
+        return self._wall_s + (self._time() - self._started_at)
+
+    def state_dict(self) -> dict[str, float]:
+        """``{"training_time_s", "wall_time_s"}``, to continue the run with :meth:`from_state`."""
+        return {"training_time_s": self.elapsed_s, "wall_time_s": self.wall_s}
+
+    @classmethod
+    def from_state(
+        cls, state: Mapping[str, float], time_fn: Callable[[], float] = time.perf_counter
+    ) -> TrainingClock:
+        """A new (not started) clock continuing from :meth:`state_dict`'s output."""
+        return cls(
+            time_fn,
+            training_time_s=float(state["training_time_s"]),
+            wall_time_s=float(state["wall_time_s"]),
+        )
+
+
+@dataclass
+class TrainingCounters:
+    """What training has consumed, besides time (mutable, shared by the callbacks)."""
+
+    env_steps: int = 0
+    """Low-level env steps: the sum of ``info["low_level_steps"]`` (1 per step when absent)."""
+    episodes: int = 0
+    """Training episodes ended (terminated or truncated)."""
+
+
+def due(elapsed_s: float, index: int, every_s: float) -> bool:
+    """Whether the ``index``-th point ``index * every_s`` of a schedule has been reached."""
+    return elapsed_s + SCHEDULE_TOLERANCE_S >= index * every_s
+
+
+def next_index(elapsed_s: float, every_s: float, current: int) -> int:
+    """The index after ``current`` of the next point not yet reached (a slow step may skip some)."""
+    return max(current + 1, math.floor((elapsed_s + SCHEDULE_TOLERANCE_S) / every_s) + 1)

@@ -1,0 +1,261 @@
+"""What trained agents do: seeded roll-outs of skills and saved agents, with FCD files and pictures.
+
+* :func:`skill_diagnostics`: every skill of a skill set on the same seeded episodes; a per-skill
+  summary (merge, collision and finish rates, merge position, speed, discriminator accuracy) and a
+  time-space picture of each skill (the paper's Fig. 3 and 4).
+* :func:`rollout`: episodes of a saved agent or of one skill, with SUMO's FCD file, a time-space
+  PNG per episode and a summary CSV.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from sumo_merge import (
+    ScenarioConfig,
+    SumoMergeEnv,
+    load_geometry,
+    plot_time_space,
+    read_fcd,
+    run_episode,
+)
+from sumo_merge.files import atomic_write
+from sumo_merge.validation import is_int
+
+from .records import read_run_record
+from .skills import SkillSet
+from .train import evaluate, run_scenario
+
+__all__ = [
+    "DIAGNOSTICS_SEED",
+    "ROLLOUT_FCD_FILE",
+    "SKILLS_EPISODES_FILE",
+    "SKILLS_FCD_FILE",
+    "SKILLS_SUMMARY_COLUMNS",
+    "SKILLS_SUMMARY_FILE",
+    "rollout",
+    "skill_diagnostics",
+]
+
+SKILLS_SUMMARY_FILE = "skills_summary.csv"
+SKILLS_EPISODES_FILE = "skills_episodes.csv"
+SKILLS_FCD_FILE = "skills.fcd.xml"
+SKILL_TIME_SPACE_PNG = "skill_{skill:02d}_time_space.png"
+"""File name pattern of :func:`skill_diagnostics`' per-skill time-space pictures."""
+ROLLOUT_FCD_FILE = "rollout.fcd.xml"
+"""FCD file of an agent roll-out, inside the output folder."""
+DIAGNOSTICS_SEED = 12345
+"""Default seed of :func:`skill_diagnostics` (roll-out e of every skill uses seed + e)."""
+SKILLS_SUMMARY_COLUMNS = (
+    "skill",
+    "episodes",
+    "merge_rate",
+    "mean_merge_x_m",
+    "collision_rate",
+    "finish_rate",
+    "truncation_rate",
+    "mean_speed_mps",
+    "mean_steps",
+    "mean_env_return",
+    "discriminator_accuracy",
+)
+"""Columns of ``skills_summary.csv``, in order."""
+
+
+def _write_csv(df: pd.DataFrame, path: Path) -> Path:
+    return atomic_write(path, lambda tmp: df.to_csv(tmp, index=False))
+
+
+def _nanmean(values: list[float]) -> float:
+    finite = [v for v in values if not math.isnan(v)]
+    return float(np.mean(finite)) if finite else math.nan
+
+
+def skill_diagnostics(
+    skill_set: SkillSet,
+    scenario: ScenarioConfig,
+    out_dir: Path,
+    episodes_per_skill: int = 3,
+    seed: int = DIAGNOSTICS_SEED,
+    skills: Sequence[int] | None = None,
+    deterministic: bool = False,
+) -> pd.DataFrame:
+    """Run every skill on seeded episodes and summarise what it does.
+
+    Roll-out e of every skill starts from ``reset(seed=seed + e)`` (the same traffic for all
+    skills), without the controlled randomisation, with actions sampled from the skill (unless
+    ``deterministic``) by a generator seeded from ``(seed, skill, e)``. Needs no other live
+    simulation in the process (run it after training has closed its env). Writes into
+    ``out_dir``: ``skills.fcd.xml`` (SUMO FCD of all roll-outs), ``skills_episodes.csv`` (one
+    row per roll-out), ``skills_summary.csv`` (the returned frame) and per skill
+    ``skill_<zz>_time_space.png`` (its first roll-out).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per skill, columns :data:`SKILLS_SUMMARY_COLUMNS`: rates of merging, collision (ramp
+        end included), finishing and truncation; ``mean_merge_x_m`` (``info["ego_x_m"]`` at the
+        first merged step, mean over merging roll-outs); ``mean_speed_mps`` (mean over roll-outs
+        of the time-mean ego speed); ``mean_steps``; ``mean_env_return``;
+        ``discriminator_accuracy`` (share of visited states s' whose skill the saved
+        discriminator's arg-max names; NaN without a discriminator).
+    """
+    if not is_int(episodes_per_skill) or episodes_per_skill < 1:
+        raise ValueError(f"episodes_per_skill must be an integer >= 1, got {episodes_per_skill!r}")
+    chosen = list(range(skill_set.n_skills)) if skills is None else [int(z) for z in skills]
+    for z in chosen:
+        if not 0 <= z < skill_set.n_skills:
+            raise ValueError(f"skills must be in 0..{skill_set.n_skills - 1}, got {z}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fcd_path = out_dir / SKILLS_FCD_FILE
+    base = SumoMergeEnv(dataclasses.replace(scenario, fcd_path=fcd_path))
+    env = skill_set.wrap_env(base)
+    has_disc = skill_set.discriminator is not None
+    rows: list[dict[str, Any]] = []
+    sim_episode = -1  # the env numbers its episodes 0, 1, ... from its first reset (FCD "episode")
+    try:
+        for z in chosen:
+            for e in range(episodes_per_skill):
+                rng = np.random.default_rng([seed, z, e])
+                sim_episode += 1
+                speeds: list[float] = []
+                visited: list[np.ndarray] = []
+
+                def record(
+                    obs: np.ndarray,
+                    reward: float,
+                    info: dict[str, Any],
+                    speeds: list[float] = speeds,
+                    visited: list[np.ndarray] = visited,
+                ) -> None:
+                    speeds.append(info["ego_speed_mps"])
+                    visited.append(obs)
+
+                def policy(obs: np.ndarray, z: int = z, rng: np.random.Generator = rng) -> Any:
+                    return skill_set.act(obs, z, deterministic=deterministic, rng=rng)
+
+                episode = run_episode(env, policy, seed + e, on_step=record)
+                accuracy = math.nan
+                if has_disc:
+                    probs = skill_set.skill_probabilities(np.asarray(visited))
+                    accuracy = float(np.mean(probs.argmax(axis=1) == z))
+                rows.append(
+                    {
+                        "skill": z,
+                        "rollout": e,
+                        "seed": seed + e,
+                        "sim_episode": sim_episode,
+                        "steps": episode.steps,
+                        "merged": episode.merged,
+                        "merge_x_m": episode.merge_x_m,
+                        "collision": episode.collision,
+                        "finished": episode.finished,
+                        "truncated": episode.truncated,
+                        "mean_speed_mps": float(np.mean(speeds)),
+                        "env_return": episode.reward,
+                        "discriminator_accuracy": accuracy,
+                    }
+                )
+    finally:
+        env.close()
+    episodes_df = pd.DataFrame(rows)
+    _write_csv(episodes_df, out_dir / SKILLS_EPISODES_FILE)
+    summary = []
+    for z, group in episodes_df.groupby("skill", sort=True):
+        summary.append(
+            {
+                "skill": int(z),
+                "episodes": len(group),
+                "merge_rate": float(group["merged"].mean()),
+                "mean_merge_x_m": _nanmean(group["merge_x_m"].tolist()),
+                "collision_rate": float(group["collision"].mean()),
+                "finish_rate": float(group["finished"].mean()),
+                "truncation_rate": float(group["truncated"].mean()),
+                "mean_speed_mps": float(group["mean_speed_mps"].mean()),
+                "mean_steps": float(group["steps"].mean()),
+                "mean_env_return": float(group["env_return"].mean()),
+                "discriminator_accuracy": _nanmean(group["discriminator_accuracy"].tolist()),
+            }
+        )
+    summary_df = pd.DataFrame(summary, columns=list(SKILLS_SUMMARY_COLUMNS))
+    _write_csv(summary_df, out_dir / SKILLS_SUMMARY_FILE)
+
+    fcd = read_fcd(fcd_path, lane_roles=base.geometry.lane_roles)
+    geometry = base.geometry
+    for z in chosen:
+        first = episodes_df[episodes_df["skill"] == z].iloc[0]
+        plot_time_space(
+            fcd,
+            out_dir / SKILL_TIME_SPACE_PNG.format(skill=z),
+            merge_start_m=geometry.merge_start_m,
+            ramp_end_m=geometry.ramp_end_m,
+            road_length_m=geometry.road_length_m,
+            title=f"Skill {z} (seed {int(first['seed'])})",
+            episode=int(first["sim_episode"]),
+        )
+    return summary_df
+
+
+def rollout(
+    scenario: ScenarioConfig | None,
+    out_dir: Path,
+    *,
+    model: Path | None = None,
+    kind: str | None = None,
+    skill_set: Path | None = None,
+    skill: int | None = None,
+    episodes: int = 1,
+    seed: int = 0,
+) -> pd.DataFrame:
+    """Run ``episodes`` seeded episodes of a saved model (``model``, optionally ``kind``) or of
+    one skill (``skill_set`` + ``skill``), writing the FCD file and one time-space PNG per episode.
+
+    ``scenario`` None uses the one the model's run (or the skill set) was trained on. Returns the
+    per-episode summary (also written as ``rollout.csv``).
+    """
+    if (model is None) == (skill_set is None):
+        raise ValueError("rollout: give either --model (with --kind) or --skill-set (with --skill)")
+    if episodes < 1:
+        raise ValueError(f"rollout: --episodes must be >= 1, got {episodes}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if skill_set is not None:
+        skills = SkillSet.load(skill_set)
+        if skill is None or not 0 <= skill < skills.n_skills:
+            raise ValueError(f"rollout: --skill must be in 0..{skills.n_skills - 1}, got {skill}")
+        if scenario is None:
+            scenario = skills.scenario()
+        return skill_diagnostics(
+            skills, scenario, out_dir, episodes_per_skill=episodes, seed=seed, skills=[skill]
+        )
+    if kind not in (None, "dqn", "hrl"):
+        raise ValueError(f"rollout: --kind must be 'dqn' or 'hrl' with --model, got {kind!r}")
+    model = Path(model)
+    if scenario is None:
+        scenario = run_scenario(model.parent)
+    fcd = out_dir / ROLLOUT_FCD_FILE
+    with_fcd = dataclasses.replace(scenario, fcd_path=fcd)
+    summary = evaluate(model, with_fcd, episodes=episodes, seed=seed, kind=kind)
+    kind = str(read_run_record(model.parent).get("kind", kind))
+    geometry = load_geometry(scenario.net_file, scenario.edges)
+    df = read_fcd(fcd, lane_roles=geometry.lane_roles)
+    for episode in sorted(df["episode"].dropna().unique()):
+        plot_time_space(
+            df,
+            out_dir / f"rollout_episode_{int(episode):03d}.png",
+            merge_start_m=geometry.merge_start_m,
+            ramp_end_m=geometry.ramp_end_m,
+            road_length_m=geometry.road_length_m,
+            episode=int(episode),
+            title=f"{kind.upper()} agent {model.parent.name}, seed {seed + int(episode)}",
+        )
+    summary.to_csv(out_dir / "rollout.csv", index=False)
+    return summary

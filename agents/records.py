@@ -1,0 +1,318 @@
+"""What a run folder holds and how it is written: file names, append-only CSV logs, JSON records.
+
+Every training function writes into one folder: ``config.json`` (the run record: kind, config,
+scenario, seed, versions), a CSV log (``eval.csv`` of the DQN learners, ``training_log.csv`` of
+DIAYN), a checkpoint and the final model. This module owns those names and the rules shared by
+every trainer:
+
+* :func:`prepare_run_folder`: a fresh run refuses a folder that holds one, and ``resume`` refuses a
+  folder that holds none (the same in every trainer).
+* :func:`settings_differences`: one "was this run made with the same settings?" check, used to
+  resume a run and to skip a finished one in an experiment.
+* :class:`CsvLog`: rows appended one by one (open, append, close), so a killed run keeps every row.
+
+Torch-free (versions are read from the installed distributions).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import sys
+from collections.abc import Iterable, Mapping, Sequence
+from importlib import metadata
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+
+from sumo_merge.files import atomic_write_stream
+from sumo_merge.validation import config_to_dict
+
+from .config import OPERATIONAL_FIELDS
+
+__all__ = [
+    "CHECKPOINT_FILE",
+    "CONFIG_FILE",
+    "EVAL_COLUMNS",
+    "EVAL_DISCARDED_FILE",
+    "EVAL_FILE",
+    "MODEL_FILE",
+    "SKILL_SET_DIR",
+    "TENSORBOARD_DIR",
+    "TRAINING_LOG_COLUMNS",
+    "TRAINING_LOG_DISCARDED_FILE",
+    "TRAINING_LOG_FILE",
+    "CsvLog",
+    "jsonable",
+    "prepare_run_folder",
+    "read_json",
+    "read_run_record",
+    "settings_differences",
+    "versions",
+    "write_json",
+]
+
+CONFIG_FILE = "config.json"
+"""The run record: kind, config, scenario, seed, versions."""
+EVAL_FILE = "eval.csv"
+"""Periodic greedy evaluations of a DQN run (:data:`EVAL_COLUMNS`)."""
+EVAL_DISCARDED_FILE = "eval.discarded.csv"
+"""Evaluation rows written after the last checkpoint of a killed run (they describe a model that
+was lost), moved aside when the run resumes."""
+CHECKPOINT_FILE = "checkpoint.zip"
+"""The latest checkpoint (with ``checkpoint.json`` and the replay buffer beside it)."""
+MODEL_FILE = "model.zip"
+"""The final model of a DQN run."""
+TENSORBOARD_DIR = "tb"
+"""SB3's TensorBoard logs."""
+TRAINING_LOG_FILE = "training_log.csv"
+"""Per-episode log of a DIAYN run (:data:`TRAINING_LOG_COLUMNS`)."""
+TRAINING_LOG_DISCARDED_FILE = "training_log.discarded.csv"
+"""DIAYN rows written after the last checkpoint of a killed run."""
+SKILL_SET_DIR = "skill_set"
+"""Sub-folder of a DIAYN run with the trained :class:`agents.skills.SkillSet`."""
+
+EVAL_COLUMNS: tuple[str, ...] = (
+    "training_time_s",
+    "env_steps",
+    "agent_steps",
+    "episodes",
+    "mean_episode_reward",
+    "finish_rate",
+    "collision_rate",
+    "wall_time_s",
+    "eval_duration_s",
+)
+"""Columns of ``eval.csv``: training time of the evaluation, low-level env steps and agent steps
+(SB3 ``num_timesteps``; equal for the flat DQN) and training episodes so far, the greedy episodes'
+mean reward, finish and collision rates, the run's wall time when the evaluation began and how
+long it took (wall seconds)."""
+
+TRAINING_LOG_COLUMNS: tuple[str, ...] = (
+    "episode",
+    "total_steps",
+    "steps",
+    "skill",
+    "pseudo_reward_sum",
+    "env_reward_sum",
+    "merged",
+    "collision",
+    "finished",
+    "truncated",
+    "discriminator_loss",
+    "discriminator_accuracy",
+    "wall_time_s",
+)
+"""Columns of ``training_log.csv``, in order."""
+
+_DISTRIBUTIONS = ("sumo-merge", "stable-baselines3", "torch", "gymnasium", "numpy", "libsumo")
+"""Distributions whose versions a run records."""
+_PATH_FIELDS = ("skill_set", "net_file", "vtype_file")
+"""Record fields holding paths: compared as resolved paths, so ``./x`` equals ``x``."""
+
+
+# ----------------------------------------------------------------------------------- JSON
+def jsonable(value: Any) -> Any:
+    """A strict-JSON copy of ``value``: dataclasses become dicts, paths strings, tuples lists.
+
+    Non-finite floats become the strings ``"inf"``, ``"-inf"``, ``"nan"`` (strict JSON has none).
+    Raises ``TypeError`` for anything else that JSON cannot hold.
+    """
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return jsonable(config_to_dict(value))
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [jsonable(v) for v in value.tolist()]
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    if isinstance(value, bool | str) or value is None:
+        return value
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, int):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else str(value)
+    raise TypeError(f"cannot store {type(value).__name__} {value!r} as JSON")
+
+
+def write_json(path: str | os.PathLike[str], doc: Any) -> Path:
+    """Write ``jsonable(doc)`` as indented UTF-8 JSON, atomically."""
+    text = json.dumps(jsonable(doc), indent=2, allow_nan=False) + "\n"
+    return atomic_write_stream(path, lambda f: f.write(text.encode("utf-8")))
+
+
+def read_json(path: str | os.PathLike[str]) -> Any:
+    """The JSON document at ``path``; ``ValueError`` naming the file if it is not valid JSON."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+
+
+def read_run_record(folder: str | os.PathLike[str]) -> dict[str, Any]:
+    """The ``config.json`` of a run folder ({} if there is none)."""
+    path = Path(folder) / CONFIG_FILE
+    if not path.is_file():
+        return {}
+    record = read_json(path)
+    if not isinstance(record, dict):
+        raise ValueError(f"{path}: expected a JSON object, got {type(record).__name__}")
+    return record
+
+
+def versions() -> dict[str, str]:
+    """Python's version and those of the distributions a run depends on ("unknown" if absent)."""
+    out = {"python": sys.version.split()[0]}
+    for name in _DISTRIBUTIONS:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "unknown"
+    return out
+
+
+# ----------------------------------------------------------------------------- run folders
+def prepare_run_folder(
+    folder: str | os.PathLike[str], markers: Iterable[str], *, resume: bool
+) -> Path:
+    """Check that ``folder`` fits a fresh run (``resume=False``) or a resumed one; create it.
+
+    A folder holds a run when any of ``markers`` (file names: checkpoint, log, model) exists in
+    it. A fresh run refuses such a folder (``FileExistsError``); ``resume`` refuses a folder that
+    holds no run (``FileNotFoundError``). Both messages name the folder.
+    """
+    path = Path(folder)
+    present = [name for name in markers if (path / name).exists()]
+    if present and not resume:
+        raise FileExistsError(
+            f"{path} already holds a run ({', '.join(present)}): pass resume=True (--resume) to "
+            "continue it, or choose another output folder"
+        )
+    if resume and not present:
+        raise FileNotFoundError(f"{path}: no run to resume (none of {sorted(markers)} is there)")
+    if path.exists() and not path.is_dir():
+        raise NotADirectoryError(f"{path}: the output folder is a file")
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _same_value(name: str, saved: Any, now: Any) -> bool:
+    if name in _PATH_FIELDS and isinstance(saved, str) and isinstance(now, str):
+        return Path(saved).resolve() == Path(now).resolve()
+    return saved == now
+
+
+def _differences(prefix: str, saved: Mapping[str, Any], now: Mapping[str, Any]) -> list[str]:
+    problems = []
+    for name in sorted(set(saved) | set(now)):
+        if name in OPERATIONAL_FIELDS:
+            continue
+        a, b = saved.get(name), now.get(name)
+        if isinstance(a, Mapping) and isinstance(b, Mapping):
+            problems += _differences(f"{prefix}{name}.", a, b)
+        elif not _same_value(name, a, b):
+            problems.append(f"{prefix}{name}: saved {a!r}, now {b!r}")
+    return problems
+
+
+def settings_differences(saved: Mapping[str, Any], now: Mapping[str, Any]) -> list[str]:
+    """What differs between two run records' ``kind``, ``config`` and ``scenario``.
+
+    Both are records as written to ``config.json`` (or a checkpoint's state); the values are
+    compared as JSON, paths as resolved paths, and :data:`agents.config.OPERATIONAL_FIELDS`
+    (checkpoint interval, torch threads) are ignored. An empty list means "the same run".
+    """
+    saved_doc = jsonable({k: saved.get(k) for k in ("kind", "config", "scenario")})
+    now_doc = jsonable({k: now.get(k) for k in ("kind", "config", "scenario")})
+    return _differences("", saved_doc, now_doc)
+
+
+# ------------------------------------------------------------------------------------- CSV
+def _csv_value(value: Any) -> str:
+    if isinstance(value, bool | np.bool_):
+        return str(int(value))
+    if isinstance(value, float | np.floating):
+        return repr(float(value))
+    return str(value)
+
+
+class CsvLog:
+    """An append-only CSV log: each row is written (and the file closed) at once.
+
+    Parameters
+    ----------
+    path
+        The CSV file; created with a header row by the first :meth:`append`.
+    columns
+        Column names, in order (e.g. :data:`EVAL_COLUMNS`).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], columns: Sequence[str]) -> None:
+        self.path = Path(path)
+        self.columns = tuple(columns)
+        self.n_rows = len(self.read())
+        """Rows in the file (read once, then counted)."""
+
+    def read(self) -> list[dict[str, str]]:
+        """The rows as dicts of strings ([] if the file does not exist)."""
+        if not self.path.is_file() or self.path.stat().st_size == 0:
+            return []
+        with open(self.path, newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            if tuple(reader.fieldnames or ()) != self.columns:
+                raise ValueError(
+                    f"{self.path}: header {reader.fieldnames} differs from the expected "
+                    f"columns {list(self.columns)}"
+                )
+            return list(reader)
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        """Append one row (keys must be exactly :attr:`columns`); flushed and closed at once."""
+        if set(row) != set(self.columns):
+            raise ValueError(
+                f"row keys {sorted(row)} differ from the columns {sorted(self.columns)}"
+            )
+        new = not self.path.is_file() or self.path.stat().st_size == 0
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path, "a", newline="", encoding="utf-8") as f:
+            writer = csv.writer(f)
+            if new:
+                writer.writerow(self.columns)
+            writer.writerow([_csv_value(row[c]) for c in self.columns])
+            f.flush()
+        self.n_rows += 1
+
+    def truncate(self, n_rows: int, discarded: str | os.PathLike[str] | None = None) -> int:
+        """Keep the first ``n_rows`` rows; append the others to ``discarded`` (if given).
+
+        Returns
+        -------
+        int
+            How many rows were removed.
+        """
+        rows = self.read()
+        extra = rows[n_rows:]
+        if extra and discarded is not None:
+            spill = CsvLog(discarded, self.columns)
+            for row in extra:
+                spill.append(row)
+        if extra:
+            kept = rows[:n_rows]
+
+            def write(f: BinaryIO) -> None:
+                lines = [",".join(self.columns)]
+                lines += [",".join(r[c] for c in self.columns) for r in kept]
+                f.write(("\n".join(lines) + "\n").encode("utf-8"))
+
+            atomic_write_stream(self.path, write)
+        self.n_rows = min(len(rows), n_rows)
+        return len(extra)

@@ -1,0 +1,568 @@
+"""Every entry point of training and evaluation: the one module that knows every learner.
+
+* :func:`train_dqn`: the flat low-level DQN baseline on the paper's six discrete actions.
+* :func:`train_hrl`: the skill-based high-level DQN over a frozen skill set.
+* :func:`train_skills`: DIAYN skills (SAC) for an episode or step budget.
+* :func:`evaluate`: greedy episodes of a saved DQN agent, with the settings of its run.
+
+Output folder of the DQN learners (:func:`train_dqn`, :func:`train_hrl`)
+-----------------------------------------------------------------------
+``config.json`` (kind, config, scenario, seed, versions), ``eval.csv``
+(:data:`agents.records.EVAL_COLUMNS`), ``checkpoint.zip`` + ``checkpoint.json`` +
+``checkpoint_replay_buffer_<steps>.pkl``, ``model.zip`` (final model), ``tb/`` (SB3's TensorBoard
+logs, with the evaluation rows as ``eval/*``). The evaluation env runs in a worker process
+(:mod:`agents.evaluation`); every ``eval_every_s`` of training time it runs ``eval_episodes``
+greedy episodes, episode k reset with seed ``eval_seed + k``: every evaluation sees the same
+episodes, so the curves compare policies, not draws.
+
+Resuming (``resume=True``) continues the step count, the training clock (so epsilon continues from
+the elapsed training time), the counters and the evaluation schedule; rows of ``eval.csv`` written
+after the checkpoint describe a discarded model and move to ``eval.discarded.csv``. The resumed
+session reseeds SB3 and the env with a seed derived from (seed, session): the run is
+reproducible, but not identical to an uninterrupted one. A run killed before its first checkpoint
+starts again from scratch. ``resume`` on a folder holding no run is an error, in every trainer.
+
+Output folder of :func:`train_skills`
+-------------------------------------
+``skill_set/`` (the :class:`agents.skills.SkillSet`, with the discriminator), ``training_log.csv``
+(one row per finished episode, :data:`agents.records.TRAINING_LOG_COLUMNS`), ``checkpoint.zip``
+(+ ``checkpoint.json`` and the replay buffer) every ``checkpoint_every_episodes`` and at the end.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import time
+from collections.abc import Callable, Mapping, Sequence
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+import torch
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+
+from sumo_merge import EPISODE_COLUMNS, ScenarioConfig
+from sumo_merge.files import atomic_write_stream
+from sumo_merge.validation import is_int
+
+from .callbacks import (
+    PeriodicCheckpoint,
+    PeriodicEvaluation,
+    StepBudgetCallback,
+    TimeBudgetCallback,
+    TrainingTimeProgressBar,
+    TrainingTracker,
+)
+from .checkpoints import load_checkpoint, save_checkpoint
+from .clock import TrainingClock, TrainingCounters
+from .config import DiaynConfig, DqnConfig, DqnSettings, HrlConfig
+from .diayn import DIAYN, DiaynEpisodeLog, build_diayn, make_skill_vec_env, skill_set_from_model
+from .dqn import BudgetDQN, build_dqn, make_flat_env
+from .evaluation import DEFAULT_START_METHOD, make_eval_worker, run_policy_episodes
+from .hierarchical import SkillSetLike, make_hrl_env
+from .networks import GreedyQPolicy
+from .records import (
+    CHECKPOINT_FILE,
+    CONFIG_FILE,
+    EVAL_COLUMNS,
+    EVAL_DISCARDED_FILE,
+    EVAL_FILE,
+    MODEL_FILE,
+    SKILL_SET_DIR,
+    TENSORBOARD_DIR,
+    TRAINING_LOG_COLUMNS,
+    TRAINING_LOG_DISCARDED_FILE,
+    TRAINING_LOG_FILE,
+    CsvLog,
+    prepare_run_folder,
+    read_json,
+    read_run_record,
+    settings_differences,
+    versions,
+    write_json,
+)
+from .skills import SkillSet
+
+__all__ = [
+    "DQN_RUN_FILES",
+    "SKILL_RUN_FILES",
+    "agent_config_from_record",
+    "agent_env_fn",
+    "evaluate",
+    "run_scenario",
+    "train_dqn",
+    "train_hrl",
+    "train_skills",
+]
+
+DQN_RUN_FILES = (CHECKPOINT_FILE, EVAL_FILE, MODEL_FILE)
+"""Files whose presence means a folder holds a DQN run."""
+SKILL_RUN_FILES = (CHECKPOINT_FILE, TRAINING_LOG_FILE)
+"""Files whose presence means a folder holds a skill-training run."""
+UNBOUNDED_STEPS = 10**15
+"""``total_timesteps`` of a time-budget ``learn()``: the budget callback stops it."""
+
+_CONFIG_CLASSES: Mapping[str, type[DqnSettings]] = {"dqn": DqnConfig, "hrl": HrlConfig}
+
+
+def _session_seed(seed: int, session: int) -> int:
+    return int(np.random.SeedSequence([seed, session]).generate_state(1)[0])
+
+
+def _refuse_other_settings(where: Path, saved: Mapping[str, Any], now: Mapping[str, Any]) -> None:
+    problems = settings_differences(saved, now)
+    if problems:
+        raise ValueError(
+            f"cannot resume {where}: the run was started with other settings ("
+            + "; ".join(problems)
+            + ")"
+        )
+
+
+# ----------------------------------------------------------------------------- DQN learners
+def agent_env_fn(
+    config: DqnSettings, scenario: ScenarioConfig, skill_set: SkillSetLike | None = None
+) -> Callable[[], gym.Env]:
+    """The (picklable) env factory of a DQN learner: flat actions for a :class:`DqnConfig`, skill
+    options for an :class:`HrlConfig` (``skill_set`` overrides loading ``config.skill_set``)."""
+    if isinstance(config, DqnConfig):
+        return partial(make_flat_env, scenario, config.action_variant)
+    if isinstance(config, HrlConfig):
+        skills = skill_set if skill_set is not None else config.skill_set
+        return partial(make_hrl_env, scenario, skills, config.steps_per_skill)
+    raise TypeError(f"config must be a DqnConfig or HrlConfig, got {type(config).__name__}")
+
+
+def _kind(config: DqnSettings) -> str:
+    return "hrl" if isinstance(config, HrlConfig) else "dqn"
+
+
+def _train_dqn_learner(
+    config: DqnSettings,
+    scenario: ScenarioConfig,
+    out_dir: str | os.PathLike[str],
+    env_fn: Callable[[], gym.Env],
+    *,
+    resume: bool,
+    progress_bar: bool,
+    callbacks: Sequence[BaseCallback],
+    eval_start_method: str,
+) -> Path:
+    """Train a DQN on ``env_fn()`` within ``config``'s budget; the machinery of both DQN agents.
+
+    Seeds SB3 (numpy, torch, action space, the env's first reset) with ``config.seed``, sets
+    ``torch.set_num_threads(config.torch_threads)``, starts the evaluation worker with ``env_fn``,
+    trains with :class:`TrainingTracker`, :class:`PeriodicEvaluation`, :class:`PeriodicCheckpoint`
+    and the budget callback, then writes the final checkpoint and ``model.zip``.
+    """
+    if not isinstance(scenario, ScenarioConfig):
+        raise TypeError(f"scenario must be a ScenarioConfig, got {type(scenario).__name__}")
+    kind = _kind(config)
+    out = prepare_run_folder(out_dir, DQN_RUN_FILES, resume=resume)
+    checkpoint, model_file = out / CHECKPOINT_FILE, out / MODEL_FILE
+    now = {"kind": kind, "config": config.to_dict(), "scenario": scenario.to_dict()}
+    if resume and checkpoint.with_suffix(".json").is_file():  # fail fast, before any process
+        saved_state = read_json(checkpoint.with_suffix(".json"))
+        _refuse_other_settings(out, saved_state, now)
+        if saved_state.get("run", {}).get("complete") and model_file.is_file():
+            return model_file  # the JSON is written after the zip: the run is complete
+    torch.set_num_threads(config.torch_threads)
+    log = CsvLog(out / EVAL_FILE, EVAL_COLUMNS)
+    eval_env = make_eval_worker(
+        env_fn, start_method=eval_start_method, torch_threads=config.torch_threads
+    )
+    train_env: gym.Env | None = None
+    try:
+        train_env = env_fn()
+        resumed = checkpoint.is_file()
+        if resumed:
+            model, state = load_checkpoint(checkpoint, train_env, model_class=BudgetDQN)
+            _refuse_other_settings(out, state, now)
+            run = state["run"]
+            clock = model.training_clock
+            session = int(run["session"]) + 1
+            counters = TrainingCounters(int(run["env_steps"]), int(run["episodes"]))
+            eval_index = int(run["eval_next_index"])
+            checkpoint_index = int(run["checkpoint_next_index"])
+            log.truncate(int(run["eval_rows"]), out / EVAL_DISCARDED_FILE)
+            model.tensorboard_log = str(out / TENSORBOARD_DIR)
+            model.set_random_seed(_session_seed(config.seed, session))
+            if run.get("complete"):
+                if not model_file.is_file():
+                    atomic_write_stream(model_file, model.save)
+                return model_file
+        else:
+            log.truncate(0, out / EVAL_DISCARDED_FILE)  # rows of a run killed before a checkpoint
+            clock = TrainingClock()
+            session, counters, eval_index, checkpoint_index = 0, TrainingCounters(), 0, 1
+            model = build_dqn(
+                train_env, config, tensorboard_log=str(out / TENSORBOARD_DIR), clock=clock
+            )
+            record = {
+                **now,
+                "seed": config.seed,
+                "eval_start_method": eval_start_method,
+                "versions": versions(),
+            }
+            write_json(out / CONFIG_FILE, record)
+
+        evaluation = PeriodicEvaluation(
+            eval_env,
+            clock,
+            log,
+            config.eval_every_s,
+            config.eval_episodes,
+            config.eval_seed,
+            counters,
+            next_index=eval_index,
+        )
+
+        def save(complete: bool) -> dict[str, Any]:
+            run_state = {
+                "session": session,
+                "env_steps": counters.env_steps,
+                "episodes": counters.episodes,
+                "eval_next_index": evaluation.next_index,
+                "eval_rows": log.n_rows,
+                "checkpoint_next_index": checkpointer.next_index,
+                "complete": complete,
+            }
+            return save_checkpoint(model, checkpoint, {**now, "seed": config.seed, "run": run_state})
+
+        checkpointer = PeriodicCheckpoint(
+            clock, config.checkpoint_every_s, partial(save, False), checkpoint_index
+        )
+        chain: list[BaseCallback] = [TrainingTracker(clock, counters), evaluation, checkpointer]
+        if config.budget_s is not None:
+            chain.append(TimeBudgetCallback(clock, config.budget_s))
+            if progress_bar:
+                chain.append(TrainingTimeProgressBar(clock, config.budget_s))
+            total = UNBOUNDED_STEPS
+        else:
+            chain.append(StepBudgetCallback(config.budget_steps))
+            total = config.budget_steps - model.num_timesteps
+        chain.extend(callbacks)
+        if total > 0 and (config.budget_s is None or clock.elapsed_s < config.budget_s):
+            model.learn(
+                total_timesteps=total,
+                callback=CallbackList(chain),
+                tb_log_name=kind.upper(),
+                reset_num_timesteps=not resumed,
+                progress_bar=progress_bar and config.budget_s is None,
+            )
+        if config.budget_s is not None:
+            complete = clock.elapsed_s >= config.budget_s
+        else:
+            complete = model.num_timesteps >= config.budget_steps
+        with clock.paused():
+            save(complete)
+            atomic_write_stream(model_file, model.save)
+        return model_file
+    finally:
+        with contextlib.suppress(Exception):
+            eval_env.close()
+        if train_env is not None:
+            train_env.close()
+
+
+def train_dqn(
+    config: DqnConfig,
+    scenario: ScenarioConfig,
+    out_dir: str | os.PathLike[str],
+    resume: bool = False,
+    progress_bar: bool = False,
+    *,
+    callbacks: Sequence[BaseCallback] = (),
+    eval_start_method: str = DEFAULT_START_METHOD,
+) -> Path:
+    """Train the flat low-level DQN baseline on ``DiscreteActions(SumoMergeEnv(scenario))``.
+
+    Parameters
+    ----------
+    config
+        The DQN settings and budget (``config.action_variant`` picks the discrete actions).
+    scenario
+        The scenario of training and evaluation.
+    out_dir
+        Output folder (see the module docstring); a fresh run needs one without a run.
+    resume
+        Continue the run in ``out_dir`` (an error if it holds none).
+    progress_bar
+        Show a progress bar.
+    callbacks
+        Extra SB3 callbacks, called after the built-in ones.
+    eval_start_method
+        Start method of the evaluation worker process.
+
+    Returns
+    -------
+    pathlib.Path
+        The final model, ``out_dir / "model.zip"``.
+    """
+    if not isinstance(config, DqnConfig):
+        raise TypeError(f"train_dqn needs a DqnConfig, got {type(config).__name__}")
+    return _train_dqn_learner(
+        config,
+        scenario,
+        out_dir,
+        agent_env_fn(config, scenario),
+        resume=resume,
+        progress_bar=progress_bar,
+        callbacks=callbacks,
+        eval_start_method=eval_start_method,
+    )
+
+
+def train_hrl(
+    config: HrlConfig,
+    scenario: ScenarioConfig,
+    out_dir: str | os.PathLike[str],
+    resume: bool = False,
+    progress_bar: bool = False,
+    *,
+    skill_set: SkillSetLike | None = None,
+    callbacks: Sequence[BaseCallback] = (),
+    eval_start_method: str = DEFAULT_START_METHOD,
+) -> Path:
+    """Train the high-level DQN over ``config.skill_set``'s skills (the machinery of train_dqn).
+
+    Budget, epsilon, learning start, target updates and training frequency count high-level
+    decisions (SB3 steps); ``eval.csv``'s ``env_steps`` counts low-level steps. The parameters are
+    those of :func:`train_dqn`, plus ``skill_set``: a skill-set object to use instead of loading
+    ``config.skill_set`` (it must be picklable: the evaluation worker gets a copy);
+    ``config.skill_set`` is still recorded.
+    """
+    if not isinstance(config, HrlConfig):
+        raise TypeError(f"train_hrl needs an HrlConfig, got {type(config).__name__}")
+    if skill_set is None:
+        SkillSet.check_folder(config.skill_set, what="HrlConfig.skill_set")
+    return _train_dqn_learner(
+        config,
+        scenario,
+        out_dir,
+        agent_env_fn(config, scenario, skill_set),
+        resume=resume,
+        progress_bar=progress_bar,
+        callbacks=callbacks,
+        eval_start_method=eval_start_method,
+    )
+
+
+def agent_config_from_record(record: Mapping[str, Any], where: Path) -> DqnSettings:
+    """The :class:`DqnConfig` / :class:`HrlConfig` a run record (``config.json``) was made with."""
+    kind = record.get("kind")
+    if kind not in _CONFIG_CLASSES:
+        raise ValueError(f"{where}: kind {kind!r} is not a DQN agent ('dqn' or 'hrl')")
+    return _CONFIG_CLASSES[kind].from_dict(record.get("config", {}), source=str(where))
+
+
+def run_scenario(folder: str | os.PathLike[str]) -> ScenarioConfig:
+    """The scenario a run was trained on, from its ``config.json``."""
+    record = read_run_record(folder)
+    path = Path(folder) / CONFIG_FILE
+    if "scenario" not in record:
+        raise ValueError(f"{path}: no recorded scenario (give the scenario options)")
+    return ScenarioConfig.from_dict(record["scenario"], source=str(path))
+
+
+def evaluate(
+    model_path: str | os.PathLike[str],
+    scenario: ScenarioConfig | None,
+    episodes: int,
+    seed: int,
+    kind: str | None = None,
+    *,
+    action_variant: str | None = None,
+    skill_set: SkillSetLike | str | os.PathLike[str] | None = None,
+    steps_per_skill: int | None = None,
+    start_method: str | None = None,
+) -> pd.DataFrame:
+    """Greedy (epsilon 0) episodes of a saved flat or high-level DQN.
+
+    What the env needs and the model does not hold (the scenario; the flat DQN's action variant;
+    the high level's skill set and steps per skill) comes from the run's ``config.json`` next to
+    the model unless given here.
+
+    Parameters
+    ----------
+    model_path
+        A ``model.zip`` (or checkpoint) of :func:`train_dqn` / :func:`train_hrl`.
+    scenario
+        The evaluation scenario; None: the run's recorded one.
+    episodes
+        Number of episodes; episode k is reset with seed ``seed + k``.
+    seed
+        Seed of the first episode.
+    kind
+        ``"dqn"`` (flat) or ``"hrl"`` (high level); None: the run's recorded kind. A kind that
+        contradicts the record is an error.
+    action_variant, skill_set, steps_per_skill
+        Overrides of the values in ``config.json``.
+    start_method
+        None: run the env in this process (which must not hold a live SumoMergeEnv); else a
+        worker process with this start method.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per episode, columns :data:`sumo_merge.EPISODE_COLUMNS`.
+    """
+    if kind is not None and kind not in _CONFIG_CLASSES:
+        raise ValueError(f"kind = {kind!r}: expected 'dqn' or 'hrl'")
+    if not is_int(episodes) or episodes < 1:
+        raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
+    model_path = Path(model_path)
+    if not model_path.is_file():
+        raise FileNotFoundError(f"no model at {model_path}")
+    folder = model_path.parent
+    record = read_run_record(folder)
+    recorded_kind = record.get("kind")
+    if kind is not None and recorded_kind is not None and kind != recorded_kind:
+        raise ValueError(
+            f"{model_path}: {folder / CONFIG_FILE} records a {recorded_kind!r} run, not {kind!r}"
+        )
+    kind = kind or recorded_kind
+    if kind is None:
+        raise ValueError(f"{model_path}: no {CONFIG_FILE} beside it: give the kind ('dqn' or 'hrl')")
+    skills_object = None if skill_set is None or isinstance(skill_set, str | os.PathLike) else skill_set
+    if record:
+        config = agent_config_from_record(record, folder / CONFIG_FILE)
+    elif kind == "hrl" and skill_set is None:
+        raise ValueError(
+            f"{model_path}: no {CONFIG_FILE} beside it names a skill set: give one (--skill-set)"
+        )
+    elif kind == "hrl":
+        config = HrlConfig(skill_set="(given)", budget_steps=1, budget_s=None)
+    else:
+        config = DqnConfig()
+    overrides: dict[str, Any] = {}
+    if action_variant is not None and kind == "dqn":
+        overrides["action_variant"] = action_variant
+    if skill_set is not None and skills_object is None and kind == "hrl":
+        overrides["skill_set"] = os.fspath(skill_set)
+    if steps_per_skill is not None and kind == "hrl":
+        overrides["steps_per_skill"] = steps_per_skill
+    config = dataclasses.replace(config, **overrides)
+    if isinstance(config, HrlConfig) and skills_object is None:
+        SkillSet.check_folder(config.skill_set, what=f"the skill set of {model_path}")
+    if scenario is None:
+        scenario = run_scenario(folder)
+    model = BudgetDQN.load_for_inference(model_path)
+    env_fn = agent_env_fn(config, scenario, skills_object)
+    probe = env_fn()  # SUMO starts at reset: building the env only checks its spaces
+    try:
+        if probe.action_space != model.action_space or (
+            probe.observation_space.shape != model.observation_space.shape
+        ):
+            raise ValueError(
+                f"{model_path}: the model acts in {model.action_space} on observations "
+                f"{model.observation_space.shape}, the {kind!r} env in {probe.action_space} on "
+                f"{probe.observation_space.shape}: a model of another kind or skill set?"
+            )
+    finally:
+        probe.close()
+    policy = GreedyQPolicy.from_model(model)
+    seeds = [int(seed) + k for k in range(episodes)]
+    results = run_policy_episodes(env_fn, policy, seeds, start_method=start_method)
+    return pd.DataFrame(results, columns=list(EPISODE_COLUMNS))
+
+
+# ------------------------------------------------------------------------------ skills agent
+def train_skills(
+    config: DiaynConfig,
+    scenario: ScenarioConfig,
+    out_dir: str | os.PathLike[str],
+    episodes: int | None = None,
+    total_steps: int | None = None,
+    progress_bar: bool = False,
+    resume: bool = False,
+) -> SkillSet:
+    """Train DIAYN skills on the scenario and save them (see the module docstring's folder).
+
+    The pseudo-reward sum in ``training_log.csv`` is evaluated with the discriminator at the
+    episode's end; the discriminator loss/accuracy are the means of its updates during the
+    episode (NaN before ``learning_starts``). The env is closed before returning.
+
+    Parameters
+    ----------
+    config
+        Hyper-parameters; ``config.episodes`` is the budget when neither ``episodes`` nor
+        ``total_steps`` is given.
+    scenario
+        The scenario (its ``fcd_path``, if set, records the whole training run).
+    out_dir
+        Output folder; a fresh run needs one without a run.
+    episodes
+        Stop after this many finished episodes.
+    total_steps
+        Stop after this many env steps. With ``episodes`` too, whichever comes first.
+    progress_bar
+        SB3's progress bar (needs ``tqdm`` and ``rich``).
+    resume
+        Continue the run in ``out_dir`` from its last checkpoint (an error if it holds no run;
+        a run killed before its first checkpoint starts again).
+
+    Returns
+    -------
+    SkillSet
+        The trained skills (``skill_set.path`` is where they were saved).
+    """
+    for name, value in (("episodes", episodes), ("total_steps", total_steps)):
+        if value is not None and (not is_int(value) or value < 1):
+            raise ValueError(f"{name} = {value!r}: expected None or an integer >= 1")
+    if episodes is None and total_steps is None:
+        episodes = config.episodes
+    budget_steps = total_steps if total_steps is not None else episodes * scenario.max_episode_steps
+    out = prepare_run_folder(out_dir, SKILL_RUN_FILES, resume=resume)
+    checkpoint_path = out / CHECKPOINT_FILE
+    log_file = CsvLog(out / TRAINING_LOG_FILE, TRAINING_LOG_COLUMNS)
+    run_doc = {"kind": "diayn", "config": config.to_dict(), "scenario": scenario.to_dict()}
+    threads = torch.get_num_threads()
+    torch.set_num_threads(config.torch_threads)
+    env = make_skill_vec_env(config, scenario)
+    start = time.perf_counter()
+    try:
+        if checkpoint_path.is_file():  # only with resume (prepare_run_folder)
+            model, state = load_checkpoint(checkpoint_path, env, model_class=DIAYN)
+            _refuse_other_settings(out, state, run_doc)
+            # Rows logged after the checkpoint belong to a discarded model.
+            log_file.truncate(int(state["episodes"]), out / TRAINING_LOG_DISCARDED_FILE)
+            model.set_random_seed(config.seed + int(state["episodes"]))
+        else:
+            log_file.truncate(0, out / TRAINING_LOG_DISCARDED_FILE)
+            model = build_diayn(config, env)
+
+        def checkpoint(done: int) -> None:
+            save_checkpoint(model, checkpoint_path, {**run_doc, "episodes": done})
+
+        log = DiaynEpisodeLog(episodes, log_file, checkpoint, config.checkpoint_every_episodes)
+        remaining = budget_steps - int(model.num_timesteps)
+        if remaining > 0 and (episodes is None or log.episodes < episodes):
+            model.learn(
+                total_timesteps=remaining,
+                callback=CallbackList([log, StepBudgetCallback(budget_steps)]),
+                progress_bar=progress_bar,
+                reset_num_timesteps=False,
+            )
+        checkpoint(log.episodes)  # the final checkpoint
+        wall_time_s = time.perf_counter() - start
+    finally:
+        env.close()
+        torch.set_num_threads(threads)
+    training = {
+        "episodes": log.episodes,
+        "env_steps": int(model.num_timesteps),
+        "gradient_steps": int(model._n_updates),
+        "wall_time_s": wall_time_s,
+        "budget_episodes": episodes,
+        "budget_steps": total_steps,
+        "resumed": bool(resume),
+    }
+    skill_set = skill_set_from_model(model, config, scenario, training)
+    skill_set.save(out / SKILL_SET_DIR)
+    return skill_set
