@@ -2,8 +2,8 @@
 
 Modules, each importing only those listed before it (``tests/agents/test_layering.py``):
 ``config`` (every learner's settings, torch-free) -> ``records`` (run-folder files) -> ``clock``
--> ``networks`` -> ``evaluation`` -> ``checkpoints`` -> ``callbacks`` -> ``dqn`` / ``skills`` ->
-``diayn`` / ``hierarchical`` -> ``train`` (every entry point) -> ``diagnostics`` -> ``experiment``
--> ``cli_options`` -> ``cli`` (the ``sumo-merge`` command). Importing the package imports none
-of them.
+-> ``networks`` -> ``evaluation`` -> ``checkpoints`` -> ``callbacks`` -> ``dqn`` -> ``skills`` ->
+``skill_set`` -> ``diayn`` -> ``hierarchical`` -> ``train`` (every entry point) ->
+``diagnostics`` -> ``experiment`` -> ``cli_options`` -> ``cli`` (the ``sumo-merge`` command).
+Importing the package imports none of them.
 """

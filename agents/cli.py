@@ -294,7 +294,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     _check_tables(args, tables, (SCENARIO_TABLE,))
     from sumo_merge import export_trajectories
 
-    from .train import evaluate, run_scenario
+    from .records import run_scenario
+    from .train import evaluate
 
     if not args.model.is_file():
         raise FileNotFoundError(f"no model at {args.model}")
@@ -325,8 +326,8 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     tables = read_toml(args.config)
     _check_tables(args, tables, (SCENARIO_TABLE,))
     from .diagnostics import rollout
-    from .skills import SkillSet
-    from .train import run_scenario
+    from .records import run_scenario
+    from .skill_set import SkillSet
 
     if (args.model is None) == (args.skill_set is None):
         raise OptionError("rollout: give either --model (with --kind) or --skill-set (with --skill)")

@@ -29,9 +29,9 @@ from sumo_merge import (
 from sumo_merge.files import atomic_write
 from sumo_merge.validation import is_int
 
-from .records import read_run_record
-from .skills import SkillSet
-from .train import evaluate, run_scenario
+from .records import read_run_record, run_scenario
+from .skill_set import SkillSet
+from .train import evaluate
 
 __all__ = [
     "DIAGNOSTICS_SEED",

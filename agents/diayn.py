@@ -61,7 +61,8 @@ from .networks import (
     sac_policy_kwargs,
 )
 from .records import CsvLog, jsonable
-from .skills import ActionNoise, SkillObservation, SkillSet
+from .skill_set import SkillSet
+from .skills import ActionNoise, SkillObservation
 
 __all__ = [
     "DIAYN",

@@ -79,7 +79,7 @@ from .records import (
     settings_differences,
     write_json,
 )
-from .skills import SkillSet
+from .skill_set import SkillSet
 from .train import DQN_RUN_FILES, train_dqn, train_hrl
 
 __all__ = [

@@ -31,7 +31,7 @@ import numpy as np
 from sumo_merge import BinnedObservation, MergeTracker, ScenarioConfig, SumoMergeEnv
 from sumo_merge.validation import check_int
 
-from .skills import SkillSet
+from .skill_set import SkillSet
 
 __all__ = ["SkillOptions", "SkillSetLike", "load_skill_set", "make_hrl_env"]
 

@@ -29,10 +29,11 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
+from sumo_merge import ScenarioConfig
 from sumo_merge.files import atomic_write_stream
 from sumo_merge.validation import config_to_dict
 
-from .config import OPERATIONAL_FIELDS
+from .config import OPERATIONAL_FIELDS, DqnConfig, DqnSettings, HrlConfig
 
 __all__ = [
     "CHECKPOINT_FILE",
@@ -47,10 +48,13 @@ __all__ = [
     "TRAINING_LOG_DISCARDED_FILE",
     "TRAINING_LOG_FILE",
     "CsvLog",
+    "agent_config_from_record",
+    "check_same_settings",
     "jsonable",
     "prepare_run_folder",
     "read_json",
     "read_run_record",
+    "run_scenario",
     "settings_differences",
     "versions",
     "write_json",
@@ -234,6 +238,37 @@ def settings_differences(saved: Mapping[str, Any], now: Mapping[str, Any]) -> li
     saved_doc = jsonable({k: saved.get(k) for k in ("kind", "config", "scenario")})
     now_doc = jsonable({k: now.get(k) for k in ("kind", "config", "scenario")})
     return _differences("", saved_doc, now_doc)
+
+
+def check_same_settings(where: Path, saved: Mapping[str, Any], now: Mapping[str, Any]) -> None:
+    """Refuse to continue the run in ``where`` with other settings (:func:`settings_differences`)."""
+    problems = settings_differences(saved, now)
+    if problems:
+        raise ValueError(
+            f"cannot resume {where}: the run was started with other settings ("
+            + "; ".join(problems)
+            + ")"
+        )
+
+
+_AGENT_CONFIGS: Mapping[str, type[DqnSettings]] = {"dqn": DqnConfig, "hrl": HrlConfig}
+
+
+def agent_config_from_record(record: Mapping[str, Any], where: Path) -> DqnSettings:
+    """The :class:`DqnConfig` / :class:`HrlConfig` a run record (``config.json``) was made with."""
+    kind = record.get("kind")
+    if kind not in _AGENT_CONFIGS:
+        raise ValueError(f"{where}: kind {kind!r} is not a DQN agent ('dqn' or 'hrl')")
+    return _AGENT_CONFIGS[kind].from_dict(record.get("config", {}), source=str(where))
+
+
+def run_scenario(folder: str | os.PathLike[str]) -> ScenarioConfig:
+    """The scenario a run was trained on, from its ``config.json``."""
+    record = read_run_record(folder)
+    path = Path(folder) / CONFIG_FILE
+    if "scenario" not in record:
+        raise ValueError(f"{path}: no recorded scenario (give the scenario options)")
+    return ScenarioConfig.from_dict(record["scenario"], source=str(path))
 
 
 # ------------------------------------------------------------------------------------- CSV

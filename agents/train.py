@@ -35,7 +35,7 @@ import contextlib
 import dataclasses
 import os
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -60,7 +60,7 @@ from .callbacks import (
 )
 from .checkpoints import load_checkpoint, save_checkpoint
 from .clock import TrainingClock, TrainingCounters
-from .config import DiaynConfig, DqnConfig, DqnSettings, HrlConfig
+from .config import AGENTS, DiaynConfig, DqnConfig, DqnSettings, HrlConfig
 from .diayn import DIAYN, DiaynEpisodeLog, build_diayn, make_skill_vec_env, skill_set_from_model
 from .dqn import BudgetDQN, build_dqn, make_flat_env
 from .evaluation import DEFAULT_START_METHOD, make_eval_worker, run_policy_episodes
@@ -79,22 +79,22 @@ from .records import (
     TRAINING_LOG_DISCARDED_FILE,
     TRAINING_LOG_FILE,
     CsvLog,
+    agent_config_from_record,
+    check_same_settings,
     prepare_run_folder,
     read_json,
     read_run_record,
-    settings_differences,
+    run_scenario,
     versions,
     write_json,
 )
-from .skills import SkillSet
+from .skill_set import SkillSet
 
 __all__ = [
     "DQN_RUN_FILES",
     "SKILL_RUN_FILES",
-    "agent_config_from_record",
     "agent_env_fn",
     "evaluate",
-    "run_scenario",
     "train_dqn",
     "train_hrl",
     "train_skills",
@@ -107,21 +107,10 @@ SKILL_RUN_FILES = (CHECKPOINT_FILE, TRAINING_LOG_FILE)
 UNBOUNDED_STEPS = 10**15
 """``total_timesteps`` of a time-budget ``learn()``: the budget callback stops it."""
 
-_CONFIG_CLASSES: Mapping[str, type[DqnSettings]] = {"dqn": DqnConfig, "hrl": HrlConfig}
 
 
 def _session_seed(seed: int, session: int) -> int:
     return int(np.random.SeedSequence([seed, session]).generate_state(1)[0])
-
-
-def _refuse_other_settings(where: Path, saved: Mapping[str, Any], now: Mapping[str, Any]) -> None:
-    problems = settings_differences(saved, now)
-    if problems:
-        raise ValueError(
-            f"cannot resume {where}: the run was started with other settings ("
-            + "; ".join(problems)
-            + ")"
-        )
 
 
 # ----------------------------------------------------------------------------- DQN learners
@@ -168,7 +157,7 @@ def _train_dqn_learner(
     now = {"kind": kind, "config": config.to_dict(), "scenario": scenario.to_dict()}
     if resume and checkpoint.with_suffix(".json").is_file():  # fail fast, before any process
         saved_state = read_json(checkpoint.with_suffix(".json"))
-        _refuse_other_settings(out, saved_state, now)
+        check_same_settings(out, saved_state, now)
         if saved_state.get("run", {}).get("complete") and model_file.is_file():
             return model_file  # the JSON is written after the zip: the run is complete
     torch.set_num_threads(config.torch_threads)
@@ -182,7 +171,7 @@ def _train_dqn_learner(
         resumed = checkpoint.is_file()
         if resumed:
             model, state = load_checkpoint(checkpoint, train_env, model_class=BudgetDQN)
-            _refuse_other_settings(out, state, now)
+            check_same_settings(out, state, now)
             run = state["run"]
             clock = model.training_clock
             session = int(run["session"]) + 1
@@ -353,23 +342,6 @@ def train_hrl(
     )
 
 
-def agent_config_from_record(record: Mapping[str, Any], where: Path) -> DqnSettings:
-    """The :class:`DqnConfig` / :class:`HrlConfig` a run record (``config.json``) was made with."""
-    kind = record.get("kind")
-    if kind not in _CONFIG_CLASSES:
-        raise ValueError(f"{where}: kind {kind!r} is not a DQN agent ('dqn' or 'hrl')")
-    return _CONFIG_CLASSES[kind].from_dict(record.get("config", {}), source=str(where))
-
-
-def run_scenario(folder: str | os.PathLike[str]) -> ScenarioConfig:
-    """The scenario a run was trained on, from its ``config.json``."""
-    record = read_run_record(folder)
-    path = Path(folder) / CONFIG_FILE
-    if "scenario" not in record:
-        raise ValueError(f"{path}: no recorded scenario (give the scenario options)")
-    return ScenarioConfig.from_dict(record["scenario"], source=str(path))
-
-
 def evaluate(
     model_path: str | os.PathLike[str],
     scenario: ScenarioConfig | None,
@@ -412,7 +384,7 @@ def evaluate(
     pandas.DataFrame
         One row per episode, columns :data:`sumo_merge.EPISODE_COLUMNS`.
     """
-    if kind is not None and kind not in _CONFIG_CLASSES:
+    if kind is not None and kind not in AGENTS:
         raise ValueError(f"kind = {kind!r}: expected 'dqn' or 'hrl'")
     if not is_int(episodes) or episodes < 1:
         raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
@@ -529,7 +501,7 @@ def train_skills(
     try:
         if checkpoint_path.is_file():  # only with resume (prepare_run_folder)
             model, state = load_checkpoint(checkpoint_path, env, model_class=DIAYN)
-            _refuse_other_settings(out, state, run_doc)
+            check_same_settings(out, state, run_doc)
             # Rows logged after the checkpoint belong to a discarded model.
             log_file.truncate(int(state["episodes"]), out / TRAINING_LOG_DISCARDED_FILE)
             model.set_random_seed(config.seed + int(state["episodes"]))

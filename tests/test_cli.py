@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
 from agents.cli import build_parser, main
+from sumo_merge import read_fcd
+
+pytestmark = pytest.mark.sumo
 
 SUBCOMMANDS = (
     "quickstart",
@@ -74,7 +78,7 @@ def dqn_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("dqn")
     code = main(
         ["train-dqn", "--out-dir", str(out), "--budget-steps", "400", "--eval-episodes", "2"]
-        + ["--eval-every-s", "1000", "--no-progress"]
+        + ["--eval-every-s", "1000", "--no-progress", "--n-highway-cars", "4"]
     )
     assert code == 0
     return out
@@ -121,7 +125,7 @@ def test_train_hrl_on_the_skill_set_then_evaluate_and_rollout(skills_dir, tmp_pa
     assert (tmp_path / "ro" / "rollout_episode_000.png").is_file()
 
 
-def test_evaluate_and_rollout_of_the_flat_dqn(dqn_dir, tmp_path):
+def test_evaluate_and_rollout_of_the_flat_dqn(dqn_dir, tmp_path, capsys):
     assert (
         main(
             ["evaluate", str(dqn_dir / "model.zip"), "--kind", "dqn", "--episodes", "2"]
@@ -129,6 +133,7 @@ def test_evaluate_and_rollout_of_the_flat_dqn(dqn_dir, tmp_path):
         )
         == 0
     )
+    assert "scenario: the run's\n" in capsys.readouterr().out
     df = pd.read_csv(tmp_path / "ev" / "evaluation.csv")
     assert df["seed"].tolist() == [100_000, 100_001]
     assert (
@@ -139,6 +144,43 @@ def test_evaluate_and_rollout_of_the_flat_dqn(dqn_dir, tmp_path):
         == 0
     )
     assert len(list((tmp_path / "ro").glob("rollout_episode_*.png"))) == 2
+    # the run's scenario (4 highway cars), not the default one (5)
+    fcd = read_fcd(tmp_path / "ro" / "rollout.fcd.xml")
+    assert sorted(fcd.loc[fcd["role"] == "highway", "vehicle_id"].unique()) == [f"hw.{i}" for i in range(4)]
+
+
+def test_evaluate_reports_a_scenario_override(dqn_dir, tmp_path, capsys):
+    argv = ["evaluate", str(dqn_dir / "model.zip"), "--episodes", "1", "--n-highway-cars", "2"]
+    assert main([*argv, "--out-dir", str(tmp_path)]) == 0
+    assert "scenario: the run's, with ['n_highway_cars'] overridden" in capsys.readouterr().out
+
+
+def test_evaluate_refuses_a_model_of_another_kind(dqn_dir, skills_dir, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["evaluate", str(dqn_dir / "model.zip"), "--kind", "hrl", "--out-dir", str(tmp_path)])
+    assert exit_info.value.code == 2
+    assert "records a 'dqn' run, not 'hrl'" in capsys.readouterr().err
+    # a flat model placed beside an HRL run's config.json
+    impostor = tmp_path / "impostor"
+    impostor.mkdir()
+    record = json.loads((dqn_dir / "config.json").read_text())
+    record["kind"] = "hrl"
+    record["config"] = {**record["config"], "skill_set": str(skills_dir / "skill_set")}
+    record["config"].pop("action_variant")
+    (impostor / "config.json").write_text(json.dumps(record))
+    shutil.copy(dqn_dir / "model.zip", impostor / "model.zip")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["evaluate", str(impostor / "model.zip"), "--out-dir", str(tmp_path / "ev")])
+    assert exit_info.value.code == 2
+    assert "a model of another kind or skill set?" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["train-dqn", "train-skills"])
+def test_resume_of_a_folder_without_a_run_is_an_error(command, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main([command, "--out-dir", str(tmp_path / "empty"), "--resume", "--no-progress"])
+    assert exit_info.value.code == 2
+    assert f"{tmp_path / 'empty'}: no run to resume" in capsys.readouterr().err
 
 
 def test_rollout_of_one_skill(skills_dir, tmp_path):

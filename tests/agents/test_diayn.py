@@ -24,9 +24,11 @@ from agents.diayn import (
 )
 from agents.networks import LEAKY_RELU_SLOPE, Discriminator
 from agents.records import SKILL_SET_DIR, TRAINING_LOG_COLUMNS, TRAINING_LOG_FILE
-from agents.skills import SkillSet
+from agents.skill_set import SkillSet
 from agents.train import train_skills
 from sumo_merge import ScenarioConfig
+
+pytestmark = pytest.mark.sumo
 
 N_SKILLS = 10
 OBS_DIM = 12

@@ -27,14 +27,9 @@ from agents.dqn import LEARNING_NOT_STARTED, BudgetDQN, build_dqn, make_flat_env
 from agents.networks import GreedyQPolicy
 from agents.train import evaluate, train_dqn
 from sumo_merge import EPISODE_COLUMNS, ScenarioConfig
+from tests.conftest import Advance, FakeTime
 
-
-class FakeTime:
-    def __init__(self) -> None:
-        self.now = 0.0
-
-    def __call__(self) -> float:
-        return self.now
+pytestmark = pytest.mark.sumo
 
 
 class Record(BaseCallback):
@@ -54,16 +49,6 @@ class Record(BaseCallback):
         seconds = self.clock.elapsed_s if self.clock is not None else math.nan
         m = self.model
         self.rows.append((m.num_timesteps, seconds, m.exploration_rate, m._n_updates))
-        return True
-
-
-class Advance(BaseCallback):
-    def __init__(self, fake: FakeTime, seconds: float) -> None:
-        super().__init__()
-        self.fake, self.seconds = fake, seconds
-
-    def _on_step(self) -> bool:
-        self.fake.now += self.seconds
         return True
 
 

@@ -243,6 +243,7 @@ def test_script_is_an_alias_of_the_fig5_subcommand(tmp_path, capsys):
 
 
 # --------------------------------------------------------------------------------- end to end
+@pytest.mark.sumo
 def test_run_fig5_end_to_end(tmp_path):
     skills = train_skills(
         DiaynConfig(learning_starts_steps=100, n_skills=3),

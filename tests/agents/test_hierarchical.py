@@ -18,9 +18,11 @@ import sumo_merge
 from agents.config import HrlConfig
 from agents.hierarchical import SkillOptions, make_hrl_env
 from agents.networks import build_actor
-from agents.skills import SkillSet
+from agents.skill_set import SkillSet
 from agents.train import evaluate, train_hrl
 from sumo_merge import BinnedObservation, ScenarioConfig, SumoMergeEnv
+
+pytestmark = pytest.mark.sumo
 
 MERGE_LEGAL = 3
 """Index of the observation's merge-legal flag."""

@@ -23,7 +23,8 @@ LAYERS: tuple[str, ...] = (
     "checkpoints",  # atomic save / load of models, buffers, clocks
     "callbacks",  # budgets, progress, periodic evaluation and checkpoints
     "dqn",  # the flat DQN (BudgetDQN) and its env
-    "skills",  # skill-conditioned observation, controlled randomisation, SkillSet
+    "skills",  # skill-conditioned observation, controlled randomisation
+    "skill_set",  # SkillSet: the frozen skills, saved without pickle
     "diayn",  # DIAYN(SAC) with the sample-time pseudo-reward
     "hierarchical",  # SkillOptions: 16 low-level steps a decision
     "train",  # train_dqn / train_hrl / train_skills / evaluate

@@ -12,7 +12,8 @@ import torch
 
 import sumo_merge
 from agents.networks import Discriminator, build_actor, xavier_init_
-from agents.skills import ActionNoise, SkillObservation, SkillSet
+from agents.skill_set import SkillSet
+from agents.skills import ActionNoise, SkillObservation
 
 N_SKILLS = 10
 OBS_DIM = 12
@@ -68,6 +69,7 @@ def test_skill_observation_space_appends_a_one_hot(skill_env):
     assert np.all(space.low[OBS_DIM:] == 0) and np.all(space.high[OBS_DIM:] == 1)
 
 
+@pytest.mark.sumo
 def test_skill_observation_appends_the_episodes_one_hot_on_reset_and_step(skill_env):
     obs, info = skill_env.reset(seed=4)
     z = info["skill"]
@@ -85,6 +87,7 @@ def test_skill_observation_appends_the_episodes_one_hot_on_reset_and_step(skill_
     assert obs[:OBS_DIM] in skill_env.env.observation_space
 
 
+@pytest.mark.sumo
 def test_skill_is_redrawn_every_episode_and_fixed_by_the_seed(skill_env):
     seeded = [skill_env.reset(seed=s)[1]["skill"] for s in range(N_RESETS)]
     assert len(set(seeded)) >= MIN_DISTINCT_SKILLS
@@ -98,12 +101,14 @@ def test_skill_is_redrawn_every_episode_and_fixed_by_the_seed(skill_env):
     assert [skill_env.reset()[1]["skill"] for _ in range(N_RESETS)] == unseeded
 
 
+@pytest.mark.sumo
 def test_skill_draws_do_not_disturb_the_traffic(skill_env):
     obs, _ = skill_env.reset(seed=7)
     plain = skill_env.env
     assert np.array_equal(obs[:OBS_DIM], plain.reset(seed=7)[0])
 
 
+@pytest.mark.sumo
 def test_fixed_skill_runs_one_skill(skill_env):
     skill_env.fixed_skill = 7
     skills = {skill_env.reset(seed=s)[1]["skill"] for s in range(10)}
@@ -175,6 +180,7 @@ def test_action_noise_is_reproducible_from_the_reset_seed():
     assert not np.array_equal(draws(3), draws(4))
 
 
+@pytest.mark.sumo
 def test_action_noise_on_sumo_changes_the_trajectory_reproducibly():
     def ego_positions(enabled: bool) -> list[float]:
         env = ActionNoise(sumo_merge.SumoMergeEnv(), enabled=enabled)
@@ -284,6 +290,7 @@ def test_skill_set_load_refuses_other_formats(tmp_path):
         SkillSet.load(tmp_path / "nowhere")
 
 
+@pytest.mark.sumo
 def test_skill_set_wraps_a_sumo_env_with_its_binning():
     skills = _random_skill_set()
     env = skills.wrap_env(sumo_merge.SumoMergeEnv())

@@ -1,0 +1,392 @@
+"""Frozen skills for the high level: :class:`SkillSet`, the DIAYN actor saved without pickle.
+
+The high-level agent (paper IV-A) picks among the skills pi_z(a | s) = pi_theta(a | s, z) that
+DIAYN discovered; a :class:`SkillSet` holds a copy of the actor (and the discriminator, for
+diagnostics) with the settings the skills need, and saves / loads them as plain tensors + JSON.
+
+File format of a saved :class:`SkillSet` (a directory)
+------------------------------------------------------
+``skill_set.json``
+    Metadata (UTF-8 JSON, written last, so its presence marks a complete save): ``format``,
+    ``format_version``, ``n_skills``, ``n_bins``, ``obs_dim`` (env observation entries, without
+    the one-hot), ``action_low`` / ``action_high``, ``actor`` (``class``, ``net_arch``,
+    ``activation``, ``leaky_relu_slope``, ``weights_file``), ``discriminator`` (the same keys, or
+    ``null``), ``diayn_config``, ``scenario`` (the :class:`sumo_merge.ScenarioConfig` fields as
+    JSON values, paths as strings), ``training`` (episodes, env steps, wall time),
+    ``versions`` (sumo-merge, stable-baselines3, torch).
+``actor.pt``
+    ``torch.save`` of the actor's ``state_dict`` (tensors only: loads with
+    ``torch.load(path, weights_only=True)``).
+``discriminator.pt``
+    The discriminator's ``state_dict``, when the skill set has one.
+
+Every file is written to a temporary file in the same directory and moved into place with
+:func:`os.replace`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3.sac.policies import Actor
+
+import sumo_merge
+from sumo_merge.files import atomic_write
+from sumo_merge.validation import check_int
+
+from .networks import (
+    LEAKY_RELU_SLOPE,
+    Discriminator,
+    LeakyReLU001,
+    activation_class,
+    build_actor,
+)
+from .records import jsonable, read_json, versions
+
+__all__ = ["SKILL_SET_FORMAT", "SKILL_SET_FORMAT_VERSION", "SkillSet"]
+
+SKILL_SET_FORMAT = "sumo-merge-skill-set"
+"""Value of the ``format`` key of ``skill_set.json``."""
+SKILL_SET_FORMAT_VERSION = 1
+"""Version of the skill-set format; :meth:`SkillSet.load` refuses other versions."""
+METADATA_FILE = "skill_set.json"
+ACTOR_FILE = "actor.pt"
+DISCRIMINATOR_FILE = "discriminator.pt"
+ACTOR_CLASS = f"{Actor.__module__}.{Actor.__qualname__}"
+"""The actor is SB3's SAC actor; recorded in the metadata, never imported from it."""
+
+
+class SkillSet:
+    """Frozen skill policies pi_z(a | s) = pi_theta(a | s, z) for the high-level agent.
+
+    Holds a copy of the DIAYN actor (an SB3 SAC ``Actor`` rebuilt by :func:`build_actor`, in eval
+    mode), optionally the discriminator q_phi(z | s), and the settings the skills need: they run
+    on :class:`sumo_merge.BinnedObservation` observations with ``n_bins`` bins (use
+    :meth:`wrap_env`) and act in the env's action box ``[action_low, action_high]``.
+
+    Parameters
+    ----------
+    actor
+        SB3 SAC actor with input ``obs_dim + n_skills``.
+    n_skills, n_bins, obs_dim
+        Number of skills, observation bins, env observation entries (without the one-hot).
+    action_low, action_high
+        The env's action box.
+    discriminator
+        The DIAYN discriminator (maps ``obs_dim`` entries to ``n_skills`` logits), or ``None``.
+    metadata
+        Extra JSON-able information saved with the set: ``diayn_config``, ``scenario``,
+        ``training``.
+    seed
+        Seed of the generator :meth:`act` uses when no ``rng`` is passed (None: OS entropy).
+    """
+
+    def __init__(
+        self,
+        actor: Actor,
+        *,
+        n_skills: int,
+        n_bins: int,
+        obs_dim: int,
+        action_low: np.ndarray,
+        action_high: np.ndarray,
+        discriminator: torch.nn.Module | None = None,
+        metadata: Mapping[str, Any] | None = None,
+        seed: int | None = None,
+    ) -> None:
+        self.n_skills, self.n_bins, self.obs_dim = n_skills, n_bins, obs_dim
+        check_int(self, "n_skills", 1)
+        check_int(self, "n_bins", 2)
+        check_int(self, "obs_dim", 1)
+        self.action_low = np.asarray(action_low, dtype=np.float32).copy()
+        self.action_high = np.asarray(action_high, dtype=np.float32).copy()
+        if self.action_low.shape != self.action_high.shape or self.action_low.ndim != 1:
+            raise ValueError("action_low and action_high must be 1-D arrays of one shape")
+        if not isinstance(actor, Actor):
+            raise TypeError(f"actor must be an SB3 SAC Actor, got {type(actor).__name__}")
+        in_dim = actor.observation_space.shape[0]
+        if in_dim != self.obs_dim + self.n_skills:
+            raise ValueError(
+                f"actor input has {in_dim} entries, expected obs_dim + n_skills = "
+                f"{self.obs_dim + self.n_skills}"
+            )
+        self.actor = actor.eval()
+        self.discriminator = discriminator.eval() if discriminator is not None else None
+        self.metadata: dict[str, Any] = jsonable(dict(metadata or {}))
+        self.path: Path | None = None
+        """Directory this set was saved to or loaded from, if any."""
+        self.rng = np.random.default_rng(seed)
+        """Generator of :meth:`act` when none is passed."""
+
+    # ------------------------------------------------------------------ acting
+    @property
+    def action_dim(self) -> int:
+        return int(self.action_low.shape[0])
+
+    def _inputs(self, obs_binned: np.ndarray, skills: np.ndarray) -> torch.Tensor:
+        obs = np.asarray(obs_binned, dtype=np.float32)
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(f"observations must have shape (n, {self.obs_dim}), got {obs.shape}")
+        skills = np.asarray(skills)
+        if skills.shape != (obs.shape[0],) or not np.issubdtype(skills.dtype, np.integer):
+            raise ValueError(
+                f"skills must be {obs.shape[0]} integers, got {skills!r} (shape {skills.shape})"
+            )
+        if skills.size and (skills.min() < 0 or skills.max() >= self.n_skills):
+            raise ValueError(f"skills must be in 0..{self.n_skills - 1}, got {skills!r}")
+        one_hot = np.zeros((obs.shape[0], self.n_skills), dtype=np.float32)
+        one_hot[np.arange(obs.shape[0]), skills] = 1.0
+        return torch.from_numpy(np.concatenate([obs, one_hot], axis=1))
+
+    @torch.no_grad()
+    def act_batch(
+        self,
+        obs_binned: np.ndarray,
+        skills: np.ndarray,
+        deterministic: bool = False,
+        rng: np.random.Generator | None = None,
+    ) -> np.ndarray:
+        """Actions of ``skills[i]`` at ``obs_binned[i]``.
+
+        Parameters
+        ----------
+        obs_binned
+            ``(n, obs_dim)`` binned observations (from :meth:`wrap_env`'s env).
+        skills
+            ``(n,)`` skill indices in ``0 .. n_skills - 1``.
+        deterministic
+            ``True``: the squashed mean tanh(mu), as SB3's ``predict(deterministic=True)``;
+            ``False``: a sample tanh(mu + sigma eps), eps ~ N(0, I) drawn from ``rng``.
+        rng
+            Generator of eps; ``None`` uses :attr:`rng`.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(n, action_dim)`` float32 actions in ``[action_low, action_high]``.
+        """
+        inputs = self._inputs(obs_binned, skills)
+        mean, log_std, _ = self.actor.get_action_dist_params(inputs)
+        if deterministic:
+            squashed = torch.tanh(mean)
+        else:
+            generator = rng if rng is not None else self.rng
+            eps = torch.from_numpy(generator.standard_normal(mean.shape).astype(np.float32))
+            squashed = torch.tanh(mean + log_std.exp() * eps)
+        scaled = squashed.numpy()
+        # SB3's BasePolicy.unscale_action, so deterministic actions equal model.predict's.
+        low, high = self.action_low, self.action_high
+        return np.clip(low + (0.5 * (scaled + 1.0) * (high - low)), low, high)
+
+    def act(
+        self,
+        obs_binned: np.ndarray,
+        skill: int,
+        deterministic: bool = False,
+        rng: np.random.Generator | None = None,
+    ) -> np.ndarray:
+        """Action ``(action_dim,)`` of skill ``skill`` at one binned observation ``(obs_dim,)``.
+
+        Sampled by default (the paper samples while a skill runs); see :meth:`act_batch`.
+        """
+        obs = np.asarray(obs_binned, dtype=np.float32)
+        if obs.shape != (self.obs_dim,):
+            raise ValueError(f"observation must have shape ({self.obs_dim},), got {obs.shape}")
+        return self.act_batch(obs[None], np.array([skill]), deterministic, rng)[0]
+
+    @torch.no_grad()
+    def skill_probabilities(self, obs_binned: np.ndarray) -> np.ndarray:
+        """q_phi(z | s) of the saved discriminator: ``(n, n_skills)`` for ``(n, obs_dim)`` states."""
+        if self.discriminator is None:
+            raise ValueError("this skill set has no discriminator")
+        obs = np.asarray(obs_binned, dtype=np.float32)
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(f"observations must have shape (n, {self.obs_dim}), got {obs.shape}")
+        return torch.softmax(self.discriminator(torch.from_numpy(obs)), dim=1).numpy()
+
+    def wrap_env(self, env: gym.Env) -> sumo_merge.BinnedObservation:
+        """``BinnedObservation(env, n_bins)`` after checking the env's spaces fit the skills.
+
+        ``env`` is an unbinned SumoMergeEnv (or a wrapper of one that keeps its spaces).
+        """
+        obs_space, action_space = env.observation_space, env.action_space
+        if obs_space.shape != (self.obs_dim,):
+            raise ValueError(
+                f"env observations have shape {obs_space.shape}, the skills expect ({self.obs_dim},)"
+            )
+        if not (
+            isinstance(action_space, gym.spaces.Box)
+            and np.allclose(action_space.low, self.action_low)
+            and np.allclose(action_space.high, self.action_high)
+        ):
+            raise ValueError(
+                f"env action space {action_space} differs from the skills' box "
+                f"[{self.action_low}, {self.action_high}]"
+            )
+        return sumo_merge.BinnedObservation(env, self.n_bins)
+
+    def scenario(self) -> sumo_merge.ScenarioConfig:
+        """The scenario the skills were trained on (from the metadata)."""
+        where = str(self.path / METADATA_FILE) if self.path else "skill set metadata"
+        if "scenario" not in self.metadata:
+            raise ValueError(f"{where}: no recorded scenario (give the scenario options)")
+        return sumo_merge.ScenarioConfig.from_dict(self.metadata["scenario"], source=where)
+
+    # ------------------------------------------------------------------ persistence
+    @staticmethod
+    def _network_metadata(net_arch: list[int], file: str) -> dict[str, Any]:
+        return {
+            "net_arch": list(net_arch),
+            "activation": LeakyReLU001.__name__,
+            "leaky_relu_slope": LEAKY_RELU_SLOPE,
+            "weights_file": file,
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the set into directory ``path`` (created if needed); see the module docstring.
+
+        Returns
+        -------
+        pathlib.Path
+            ``path``.
+        """
+        folder = Path(path)
+        folder.mkdir(parents=True, exist_ok=True)
+        actor_meta = self._network_metadata(self.actor.net_arch, ACTOR_FILE)
+        actor_meta["class"] = ACTOR_CLASS
+        atomic_write(folder / ACTOR_FILE, lambda tmp: torch.save(self.actor.state_dict(), tmp))
+        disc_meta = None
+        if self.discriminator is not None:
+            disc = self.discriminator
+            disc_meta = self._network_metadata(list(disc.net_arch), DISCRIMINATOR_FILE)
+            disc_meta["class"] = f"{type(disc).__module__}.{type(disc).__qualname__}"
+            atomic_write(
+                folder / DISCRIMINATOR_FILE, lambda tmp: torch.save(disc.state_dict(), tmp)
+            )
+        else:
+            (folder / DISCRIMINATOR_FILE).unlink(missing_ok=True)
+        doc = {
+            "format": SKILL_SET_FORMAT,
+            "format_version": SKILL_SET_FORMAT_VERSION,
+            "n_skills": self.n_skills,
+            "n_bins": self.n_bins,
+            "obs_dim": self.obs_dim,
+            "action_low": self.action_low.tolist(),
+            "action_high": self.action_high.tolist(),
+            "actor": actor_meta,
+            "discriminator": disc_meta,
+            **{k: v for k, v in self.metadata.items() if k not in ("versions",)},
+            "versions": versions(),
+        }
+        text = json.dumps(jsonable(doc), indent=2, allow_nan=False) + "\n"
+        atomic_write(folder / METADATA_FILE, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+        self.path = folder
+        return folder
+
+    @classmethod
+    def check_folder(cls, path: str | os.PathLike[str], what: str = "skill set") -> None:
+        """Raise (naming ``what`` and the folder) unless ``path`` holds a loadable skill set."""
+        folder = Path(path)
+        if not folder.is_dir():
+            raise FileNotFoundError(f"{what} = {os.fspath(path)!r}: no such skill-set folder")
+        cls.load(folder)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], seed: int | None = None) -> SkillSet:
+        """Rebuild a saved set: the actor from the metadata, weights with ``weights_only=True``.
+
+        Nothing is unpickled: the network classes are fixed (SB3's SAC ``Actor``, this project's
+        :class:`agents.networks.Discriminator`) and the activation is looked up by name.
+
+        Raises
+        ------
+        FileNotFoundError
+            If ``path`` has no ``skill_set.json`` or a weights file is missing.
+        ValueError
+            If the metadata is not a skill set of this format version or the weights do not fit.
+        """
+        folder = Path(path)
+        meta_path = folder / METADATA_FILE
+        if not meta_path.is_file():
+            raise FileNotFoundError(f"no skill set in {folder}: {METADATA_FILE} is missing")
+        doc = read_json(meta_path)
+        if not isinstance(doc, dict):
+            raise ValueError(f"{meta_path}: not a {SKILL_SET_FORMAT} file")
+        if doc.get("format") != SKILL_SET_FORMAT:
+            raise ValueError(f"{meta_path}: not a {SKILL_SET_FORMAT} file")
+        if doc.get("format_version") != SKILL_SET_FORMAT_VERSION:
+            raise ValueError(
+                f"{meta_path}: format_version {doc.get('format_version')!r}, this code reads "
+                f"{SKILL_SET_FORMAT_VERSION}"
+            )
+        try:
+            n_skills, n_bins, obs_dim = doc["n_skills"], doc["n_bins"], doc["obs_dim"]
+            low, high = np.array(doc["action_low"]), np.array(doc["action_high"])
+            actor_meta = doc["actor"]
+            actor = build_actor(
+                obs_dim, n_skills, low, high, actor_meta["net_arch"], actor_meta["activation"]
+            )
+            actor_file = folder / actor_meta["weights_file"]
+            disc_meta = doc.get("discriminator")
+            discriminator = None
+            if disc_meta is not None:
+                activation_class(disc_meta["activation"])
+                discriminator = Discriminator(obs_dim, n_skills, tuple(disc_meta["net_arch"]))
+                disc_file = folder / disc_meta["weights_file"]
+        except KeyError as exc:
+            raise ValueError(f"{meta_path}: missing key {exc}") from exc
+        except (TypeError, ValueError, RuntimeError) as exc:
+            raise ValueError(f"{meta_path}: metadata that builds no network ({exc})") from exc
+        _load_weights(actor, actor_file)
+        if discriminator is not None:
+            _load_weights(discriminator, disc_file)
+        extra = {
+            k: v
+            for k, v in doc.items()
+            if k
+            not in {
+                "format",
+                "format_version",
+                "n_skills",
+                "n_bins",
+                "obs_dim",
+                "action_low",
+                "action_high",
+                "actor",
+                "discriminator",
+            }
+        }
+        skill_set = cls(
+            actor,
+            n_skills=n_skills,
+            n_bins=n_bins,
+            obs_dim=obs_dim,
+            action_low=low,
+            action_high=high,
+            discriminator=discriminator,
+            metadata=extra,
+            seed=seed,
+        )
+        skill_set.path = folder
+        return skill_set
+
+
+def _load_weights(module: torch.nn.Module, path: Path) -> None:
+    """``module.load_state_dict`` from a tensors-only file; errors name the file."""
+    if not path.is_file():
+        raise FileNotFoundError(f"skill-set weights file missing: {path}")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        module.load_state_dict(state)
+    except Exception as exc:  # torch raises many kinds for a broken or mismatched file
+        raise ValueError(
+            f"{path}: not the weights this skill set's metadata describes "
+            f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+        ) from exc

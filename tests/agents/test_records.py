@@ -1,0 +1,89 @@
+"""Run folders: append-only CSV logs, JSON records, the same-settings check, fresh vs resume."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.config import DqnConfig
+from agents.records import (
+    CsvLog,
+    jsonable,
+    prepare_run_folder,
+    read_json,
+    read_run_record,
+    settings_differences,
+    versions,
+    write_json,
+)
+from sumo_merge import ScenarioConfig
+
+
+def test_eval_log_appends_and_truncates(tmp_path):
+    log = CsvLog(tmp_path / "eval.csv", columns=("a", "b"))
+    for k in range(4):
+        log.append({"a": k, "b": 0.5 * k})
+    assert log.n_rows == 4
+    with pytest.raises(ValueError, match="differ"):
+        log.append({"a": 1})
+    moved = log.truncate(2, tmp_path / "discarded.csv")
+    assert moved == 2 and log.n_rows == 2
+    assert [r["a"] for r in CsvLog(tmp_path / "eval.csv", ("a", "b")).read()] == ["0", "1"]
+    assert [r["b"] for r in CsvLog(tmp_path / "discarded.csv", ("a", "b")).read()] == [
+        "1.0",
+        "1.5",
+    ]
+    with pytest.raises(ValueError, match="header"):
+        CsvLog(tmp_path / "eval.csv", columns=("x",))
+    assert Path(tmp_path / "eval.csv").read_text().startswith("a,b\n")
+
+
+def test_fresh_runs_refuse_a_run_and_resume_refuses_an_empty_folder(tmp_path):
+    markers = ("checkpoint.zip", "eval.csv")
+    assert prepare_run_folder(tmp_path / "new", markers, resume=False).is_dir()
+    with pytest.raises(FileNotFoundError, match=r"new2: no run to resume"):
+        prepare_run_folder(tmp_path / "new2", markers, resume=True)
+    (tmp_path / "new" / "eval.csv").write_text("a\n")
+    with pytest.raises(FileExistsError, match=r"already holds a run \(eval.csv\).*resume"):
+        prepare_run_folder(tmp_path / "new", markers, resume=False)
+    assert prepare_run_folder(tmp_path / "new", markers, resume=True) == tmp_path / "new"
+    (tmp_path / "file").write_text("")
+    with pytest.raises(NotADirectoryError, match="file"):
+        prepare_run_folder(tmp_path / "file", markers, resume=False)
+
+
+def _record(config: DqnConfig, scenario: ScenarioConfig, kind: str = "dqn") -> dict:
+    return jsonable({"kind": kind, "config": config.to_dict(), "scenario": scenario.to_dict()})
+
+
+def test_settings_differences_name_what_differs_and_ignore_operational_fields():
+    base = _record(DqnConfig(), ScenarioConfig())
+    assert settings_differences(base, base) == []
+    assert settings_differences(base, _record(DqnConfig(torch_threads=2), ScenarioConfig())) == []
+    assert settings_differences(base, _record(DqnConfig(checkpoint_every_s=5), ScenarioConfig())) == []
+    assert settings_differences(base, _record(DqnConfig(batch_size=64), ScenarioConfig())) == [
+        "config.batch_size: saved 512, now 64"
+    ]
+    assert settings_differences(base, _record(DqnConfig(), ScenarioConfig(), "hrl")) == [
+        "kind: saved 'dqn', now 'hrl'"
+    ]
+    other = _record(DqnConfig(), ScenarioConfig(dt_s=0.2))
+    assert settings_differences(base, other) == ["scenario.dt_s: saved 0.1, now 0.2"]
+
+
+def test_json_records_are_strict_and_errors_name_the_file(tmp_path):
+    doc = {"path": Path("a/b"), "tuple": (1, 2), "inf": math.inf, "np": np.float32(0.5)}
+    write_json(tmp_path / "x.json", doc)
+    assert read_json(tmp_path / "x.json") == {
+        "path": "a/b", "tuple": [1, 2], "inf": "inf", "np": 0.5
+    }
+    with pytest.raises(TypeError, match="cannot store"):
+        jsonable(object())
+    (tmp_path / "config.json").write_text("{truncated")
+    with pytest.raises(ValueError, match=r"config.json: not valid JSON"):
+        read_run_record(tmp_path)
+    assert read_run_record(tmp_path / "none") == {}
+    assert {"python", "torch", "stable-baselines3", "sumo-merge"} <= set(versions())
