@@ -117,7 +117,13 @@ def load_checkpoint(
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no checkpoint at {path}")
-    model = model_class.load(path, env=env, device=device)
+    try:
+        model = model_class.load(path, env=env, device=device)
+    except Exception as exc:  # SB3 raises many kinds for a broken or foreign zip
+        raise ValueError(
+            f"{path}: not a loadable {model_class.__name__} checkpoint ({type(exc).__name__}: "
+            f"{exc})"
+        ) from exc
     state = getattr(model, "checkpoint_state", None)
     if not isinstance(state, dict):
         raise ValueError(f"{path}: a model without checkpoint state (not a save_checkpoint file)")
@@ -126,7 +132,12 @@ def load_checkpoint(
         buffer_path = path.parent / buffer_name
         if not buffer_path.is_file():
             raise FileNotFoundError(f"{path}: its replay buffer {buffer_path} is missing")
-        model.load_replay_buffer(buffer_path)
+        try:
+            model.load_replay_buffer(buffer_path)
+        except Exception as exc:  # a truncated or foreign pickle
+            raise ValueError(
+                f"{buffer_path}: not a loadable replay buffer ({type(exc).__name__}: {exc})"
+            ) from exc
     clock_state = state.get("clock")
     model.training_clock = (
         TrainingClock.from_state(clock_state, time_fn) if clock_state else TrainingClock(time_fn)

@@ -12,7 +12,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import os
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -65,11 +67,14 @@ def _scenario(
     """The scenario: ``base`` (defaults if None), then the TOML table, then the flags."""
     source = f"{args.config} [{SCENARIO_TABLE}]" if args.config else "scenario options"
     try:
-        return ScenarioConfig.from_dict(
+        scenario = ScenarioConfig.from_dict(
             {**(base or {}), **_scenario_overrides(args, tables)}, source=source
         )
     except (TypeError, ValueError) as exc:
         raise OptionError(str(exc) if source in str(exc) else f"{source}: {exc}") from exc
+    if scenario.gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise OptionError("--gui: sumo-gui needs a display, and DISPLAY is not set")
+    return scenario
 
 
 def _recorded_scenario(
@@ -124,6 +129,25 @@ def _check_tables(
     unknown = sorted(set(tables) - set(allowed))
     if unknown:
         raise OptionError(f"{args.config}: unknown table(s) {unknown}; expected {list(allowed)}")
+
+
+def _check_out_dir(path: Path | None) -> None:
+    """Fail before any work when ``--out-dir`` cannot be written (a file in the way, no
+    permission, a read-only file system), with one line naming the folder."""
+    if path is None:
+        return
+    existing = path
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OptionError(f"--out-dir {path}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise OptionError(f"--out-dir {path}: {existing} is not writable")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as exc:
+        raise OptionError(f"--out-dir {path}: cannot write in {existing} ({exc.strerror})") from exc
 
 
 def _check_count(name: str, value: int, minimum: int = 1) -> None:
@@ -451,6 +475,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        _check_out_dir(args.out_dir)
         return args.func(args)
     except (OptionError, FileNotFoundError, FileExistsError, ValueError) as exc:
         # Bad input (options, files, settings): every such error names what it is about.

@@ -5,8 +5,8 @@ scenario, seed, versions), a CSV log (``eval.csv`` of the DQN learners, ``traini
 DIAYN), a checkpoint and the final model. This module owns those names and the rules shared by
 every trainer:
 
-* :func:`prepare_run_folder`: a fresh run refuses a folder that holds one, and ``resume`` refuses a
-  folder that holds none (the same in every trainer).
+* :func:`run_folder`: one writer per run folder (a lock); a fresh run refuses a folder that holds
+  one, and ``resume`` refuses a folder that holds none (the same in every trainer).
 * :func:`settings_differences`: one "was this run made with the same settings?" check, used to
   resume a run and to skip a finished one in an experiment.
 * :class:`CsvLog`: rows appended one by one (open, append, close), so a killed run keeps every row.
@@ -16,13 +16,15 @@ Torch-free (versions are read from the installed distributions).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
+import fcntl
 import json
 import math
 import os
 import sys
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -51,9 +53,9 @@ __all__ = [
     "agent_config_from_record",
     "check_same_settings",
     "jsonable",
-    "prepare_run_folder",
     "read_json",
     "read_run_record",
+    "run_folder",
     "run_scenario",
     "settings_differences",
     "versions",
@@ -185,28 +187,58 @@ def versions() -> dict[str, str]:
 
 
 # ----------------------------------------------------------------------------- run folders
-def prepare_run_folder(
+LOCK_FILE = ".lock"
+"""Held (``flock``) by the one process writing a run folder; released when that process ends."""
+
+
+@contextlib.contextmanager
+def run_folder(
     folder: str | os.PathLike[str], markers: Iterable[str], *, resume: bool
-) -> Path:
-    """Check that ``folder`` fits a fresh run (``resume=False``) or a resumed one; create it.
+) -> Iterator[Path]:
+    """Hold ``folder`` for one writer while a run is trained into it.
 
     A folder holds a run when any of ``markers`` (file names: checkpoint, log, model) exists in
-    it. A fresh run refuses such a folder (``FileExistsError``); ``resume`` refuses a folder that
-    holds no run (``FileNotFoundError``). Both messages name the folder.
+    it. A fresh run (``resume=False``) refuses such a folder (``FileExistsError``); ``resume``
+    refuses a folder that holds none (``FileNotFoundError``). While the block runs, the folder is
+    locked (an exclusive ``flock`` on its ``.lock`` file): a second process training into the same
+    folder is refused at once (``FileExistsError`` naming the holder's pid) instead of mixing its
+    rows and models with the first one's. The lock dies with its process, so a killed run leaves
+    none behind. Every message names the folder.
     """
     path = Path(folder)
-    present = [name for name in markers if (path / name).exists()]
-    if present and not resume:
-        raise FileExistsError(
-            f"{path} already holds a run ({', '.join(present)}): pass resume=True (--resume) to "
-            "continue it, or choose another output folder"
-        )
-    if resume and not present:
-        raise FileNotFoundError(f"{path}: no run to resume (none of {sorted(markers)} is there)")
+    markers = tuple(markers)
     if path.exists() and not path.is_dir():
         raise NotADirectoryError(f"{path}: the output folder is a file")
+    no_run = f"{path}: no run to resume (none of {sorted(markers)} is there)"
+    if resume and not path.is_dir():
+        raise FileNotFoundError(no_run)
     path.mkdir(parents=True, exist_ok=True)
-    return path
+    with open(path / LOCK_FILE, "a+", encoding="utf-8") as lock:
+        try:
+            fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.seek(0)
+            holder = lock.read().strip() or "unknown"
+            raise FileExistsError(
+                f"{path} is being written by another process (pid {holder}): one writer per run "
+                "folder; wait for it or choose another output folder"
+            ) from None
+        lock.seek(0)
+        lock.truncate()
+        lock.write(f"{os.getpid()}\n")
+        lock.flush()
+        present = [name for name in markers if (path / name).exists()]
+        if resume and not present:
+            raise FileNotFoundError(no_run)
+        if present and not resume:
+            raise FileExistsError(
+                f"{path} already holds a run ({', '.join(present)}): pass resume=True (--resume) "
+                "to continue it, or choose another output folder"
+            )
+        try:
+            yield path
+        finally:
+            fcntl.flock(lock.fileno(), fcntl.LOCK_UN)
 
 
 def _same_value(name: str, saved: Any, now: Any) -> bool:

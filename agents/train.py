@@ -46,7 +46,7 @@ import pandas as pd
 import torch
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
-from sumo_merge import EPISODE_COLUMNS, ScenarioConfig
+from sumo_merge import EPISODE_COLUMNS, ScenarioConfig, SumoMergeEnv
 from sumo_merge.files import atomic_write_stream
 from sumo_merge.validation import is_int
 
@@ -81,9 +81,9 @@ from .records import (
     CsvLog,
     agent_config_from_record,
     check_same_settings,
-    prepare_run_folder,
     read_json,
     read_run_record,
+    run_folder,
     run_scenario,
     versions,
     write_json,
@@ -108,9 +108,16 @@ UNBOUNDED_STEPS = 10**15
 """``total_timesteps`` of a time-budget ``learn()``: the budget callback stops it."""
 
 
-
 def _session_seed(seed: int, session: int) -> int:
     return int(np.random.SeedSequence([seed, session]).generate_state(1)[0])
+
+
+def _check_scenario(scenario: ScenarioConfig) -> None:
+    """Read the scenario's SUMO files (no simulation starts): bad files fail before any folder,
+    process or model is made."""
+    if not isinstance(scenario, ScenarioConfig):
+        raise TypeError(f"scenario must be a ScenarioConfig, got {type(scenario).__name__}")
+    SumoMergeEnv(scenario).close()
 
 
 # ----------------------------------------------------------------------------- DQN learners
@@ -144,15 +151,39 @@ def _train_dqn_learner(
 ) -> Path:
     """Train a DQN on ``env_fn()`` within ``config``'s budget; the machinery of both DQN agents.
 
-    Seeds SB3 (numpy, torch, action space, the env's first reset) with ``config.seed``, sets
-    ``torch.set_num_threads(config.torch_threads)``, starts the evaluation worker with ``env_fn``,
-    trains with :class:`TrainingTracker`, :class:`PeriodicEvaluation`, :class:`PeriodicCheckpoint`
-    and the budget callback, then writes the final checkpoint and ``model.zip``.
+    Holds the run folder (one writer), builds the training env (which checks the scenario's
+    files) before it starts the evaluation worker with ``env_fn``, seeds SB3 (numpy, torch,
+    action space, the env's first reset) with ``config.seed``, sets
+    ``torch.set_num_threads(config.torch_threads)``, trains with :class:`TrainingTracker`,
+    :class:`PeriodicEvaluation`, :class:`PeriodicCheckpoint` and the budget callback, then writes
+    the final checkpoint and ``model.zip``.
     """
-    if not isinstance(scenario, ScenarioConfig):
-        raise TypeError(f"scenario must be a ScenarioConfig, got {type(scenario).__name__}")
+    _check_scenario(scenario)
+    with run_folder(out_dir, DQN_RUN_FILES, resume=resume) as out:
+        return _train_dqn_into(
+            out,
+            config,
+            scenario,
+            env_fn,
+            resume=resume,
+            progress_bar=progress_bar,
+            callbacks=callbacks,
+            eval_start_method=eval_start_method,
+        )
+
+
+def _train_dqn_into(
+    out: Path,
+    config: DqnSettings,
+    scenario: ScenarioConfig,
+    env_fn: Callable[[], gym.Env],
+    *,
+    resume: bool,
+    progress_bar: bool,
+    callbacks: Sequence[BaseCallback],
+    eval_start_method: str,
+) -> Path:
     kind = _kind(config)
-    out = prepare_run_folder(out_dir, DQN_RUN_FILES, resume=resume)
     checkpoint, model_file = out / CHECKPOINT_FILE, out / MODEL_FILE
     now = {"kind": kind, "config": config.to_dict(), "scenario": scenario.to_dict()}
     if resume and checkpoint.with_suffix(".json").is_file():  # fail fast, before any process
@@ -162,12 +193,12 @@ def _train_dqn_learner(
             return model_file  # the JSON is written after the zip: the run is complete
     torch.set_num_threads(config.torch_threads)
     log = CsvLog(out / EVAL_FILE, EVAL_COLUMNS)
-    eval_env = make_eval_worker(
-        env_fn, start_method=eval_start_method, torch_threads=config.torch_threads
-    )
-    train_env: gym.Env | None = None
+    train_env = env_fn()  # bad scenario files or skill sets fail here, before any worker starts
+    eval_env = None
     try:
-        train_env = env_fn()
+        eval_env = make_eval_worker(
+            env_fn, start_method=eval_start_method, torch_threads=config.torch_threads
+        )
         resumed = checkpoint.is_file()
         if resumed:
             model, state = load_checkpoint(checkpoint, train_env, model_class=BudgetDQN)
@@ -221,7 +252,9 @@ def _train_dqn_learner(
                 "checkpoint_next_index": checkpointer.next_index,
                 "complete": complete,
             }
-            return save_checkpoint(model, checkpoint, {**now, "seed": config.seed, "run": run_state})
+            return save_checkpoint(
+                model, checkpoint, {**now, "seed": config.seed, "run": run_state}
+            )
 
         checkpointer = PeriodicCheckpoint(
             clock, config.checkpoint_every_s, partial(save, False), checkpoint_index
@@ -253,10 +286,10 @@ def _train_dqn_learner(
             atomic_write_stream(model_file, model.save)
         return model_file
     finally:
-        with contextlib.suppress(Exception):
-            eval_env.close()
-        if train_env is not None:
-            train_env.close()
+        if eval_env is not None:
+            with contextlib.suppress(Exception):
+                eval_env.close()
+        train_env.close()
 
 
 def train_dqn(
@@ -400,8 +433,12 @@ def evaluate(
         )
     kind = kind or recorded_kind
     if kind is None:
-        raise ValueError(f"{model_path}: no {CONFIG_FILE} beside it: give the kind ('dqn' or 'hrl')")
-    skills_object = None if skill_set is None or isinstance(skill_set, str | os.PathLike) else skill_set
+        raise ValueError(
+            f"{model_path}: no {CONFIG_FILE} beside it: give the kind ('dqn' or 'hrl')"
+        )
+    skills_object = (
+        None if skill_set is None or isinstance(skill_set, str | os.PathLike) else skill_set
+    )
     if record:
         config = agent_config_from_record(record, folder / CONFIG_FILE)
     elif kind == "hrl" and skill_set is None:
@@ -490,7 +527,23 @@ def train_skills(
     if episodes is None and total_steps is None:
         episodes = config.episodes
     budget_steps = total_steps if total_steps is not None else episodes * scenario.max_episode_steps
-    out = prepare_run_folder(out_dir, SKILL_RUN_FILES, resume=resume)
+    _check_scenario(scenario)
+    with run_folder(out_dir, SKILL_RUN_FILES, resume=resume) as out:
+        return _train_skills_into(
+            out, config, scenario, episodes, total_steps, budget_steps, progress_bar, resume
+        )
+
+
+def _train_skills_into(
+    out: Path,
+    config: DiaynConfig,
+    scenario: ScenarioConfig,
+    episodes: int | None,
+    total_steps: int | None,
+    budget_steps: int,
+    progress_bar: bool,
+    resume: bool,
+) -> SkillSet:
     checkpoint_path = out / CHECKPOINT_FILE
     log_file = CsvLog(out / TRAINING_LOG_FILE, TRAINING_LOG_COLUMNS)
     run_doc = {"kind": "diayn", "config": config.to_dict(), "scenario": scenario.to_dict()}
@@ -499,7 +552,7 @@ def train_skills(
     env = make_skill_vec_env(config, scenario)
     start = time.perf_counter()
     try:
-        if checkpoint_path.is_file():  # only with resume (prepare_run_folder)
+        if checkpoint_path.is_file():  # only with resume (run_folder)
             model, state = load_checkpoint(checkpoint_path, env, model_class=DIAYN)
             check_same_settings(out, state, run_doc)
             # Rows logged after the checkpoint belong to a discarded model.

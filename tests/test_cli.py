@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import shutil
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -146,7 +149,9 @@ def test_evaluate_and_rollout_of_the_flat_dqn(dqn_dir, tmp_path, capsys):
     assert len(list((tmp_path / "ro").glob("rollout_episode_*.png"))) == 2
     # the run's scenario (4 highway cars), not the default one (5)
     fcd = read_fcd(tmp_path / "ro" / "rollout.fcd.xml")
-    assert sorted(fcd.loc[fcd["role"] == "highway", "vehicle_id"].unique()) == [f"hw.{i}" for i in range(4)]
+    assert sorted(fcd.loc[fcd["role"] == "highway", "vehicle_id"].unique()) == [
+        f"hw.{i}" for i in range(4)
+    ]
 
 
 def test_evaluate_reports_a_scenario_override(dqn_dir, tmp_path, capsys):
@@ -304,3 +309,98 @@ def test_fig5_subcommand_at_a_tiny_budget(skills_dir, tmp_path, capsys):
     assert set(summary["agent"]) == {"dqn", "hrl"}
     assert summary["n_runs"].max() == 2
     assert (tmp_path / "fig5.png").read_bytes()[:4] == b"\x89PNG"
+
+
+# --------------------------------------------------------------------------- bad input, faults
+def _fails_with(argv: list[str], message: str, capsys) -> str:
+    """``main(argv)`` exits 2 with one line naming ``message``; returns the error text."""
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2, err
+    assert message in err, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    return err
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["quickstart", "--episodes", "0"], "--episodes = 0: expected an integer >= 1"),
+        (["quickstart", "--hrl-budget-s", "nan"], "--hrl-budget-s"),
+        (["train-skills", "--diagnostic-episodes", "0"], "--diagnostic-episodes = 0"),
+        (["train-dqn", "--net-file", "missing.net.xml"], "missing.net.xml"),
+        (["train-dqn", "--vtype-file", "missing.add.xml"], "missing.add.xml"),
+        (["train-hrl", "--skill-set", "."], "no skill set in"),
+        (["demo", "--gui"], "--gui: sumo-gui needs a display"),
+    ],
+)
+def test_bad_input_fails_before_any_work(argv, message, tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    out = tmp_path / "out"
+    _fails_with([*argv, "--out-dir", str(out)], message, capsys)
+    assert not out.exists() or not any(out.iterdir())  # nothing trained, nothing written
+
+
+def test_out_dir_errors_are_one_line(tmp_path, capsys):
+    (tmp_path / "afile").write_text("")
+    _fails_with(["train-dqn", "--out-dir", str(tmp_path / "afile" / "sub")], "is a file", capsys)
+    _fails_with(
+        ["evaluate", "x.zip", "--out-dir", "/proc/sumo-merge"], "cannot write in /proc", capsys
+    )
+
+
+def test_broken_models_and_skill_sets_are_named(dqn_dir, skills_dir, tmp_path, capsys):
+    broken = tmp_path / "broken"
+    shutil.copytree(dqn_dir, broken, ignore=shutil.ignore_patterns("tb", "*.pkl"))
+    data = (broken / "model.zip").read_bytes()
+    (broken / "model.zip").write_bytes(data[: len(data) // 2])
+    _fails_with(
+        ["evaluate", str(broken / "model.zip"), "--out-dir", str(tmp_path / "ev")],
+        "not a saved DQN model",
+        capsys,
+    )
+    skills = tmp_path / "skills"
+    shutil.copytree(skills_dir / "skill_set", skills)
+    (skills / "actor.pt").write_bytes(b"not torch")
+    _fails_with(
+        ["rollout", "--skill-set", str(skills), "--skill", "0", "--out-dir", str(tmp_path / "r")],
+        f"{skills / 'actor.pt'}: not the weights",
+        capsys,
+    )
+    meta = json.loads((skills_dir / "skill_set" / "skill_set.json").read_text())
+    shutil.copy(skills_dir / "skill_set" / "actor.pt", skills / "actor.pt")
+    (skills / "skill_set.json").write_text(json.dumps({**meta, "obs_dim": 5}))
+    _fails_with(
+        ["rollout", "--skill-set", str(skills), "--skill", "0", "--out-dir", str(tmp_path / "r")],
+        "actor.pt: not the weights",
+        capsys,
+    )
+
+
+def test_two_runs_into_one_folder_are_refused(tmp_path, capsys):
+    out = tmp_path / "run"
+    first = subprocess.Popen(
+        [sys.executable, "-m", "agents.cli", "train-dqn", "--out-dir", str(out)]
+        + ["--budget-s", "60", "--no-progress"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        lock = out / ".lock"
+        for _ in range(600):  # wait until the first run holds the folder
+            if lock.is_file() and lock.read_text().strip() == str(first.pid):
+                break
+            time.sleep(0.05)
+        else:
+            pytest.fail("the first run never took the folder")
+        _fails_with(
+            ["train-dqn", "--out-dir", str(out), "--budget-s", "1", "--no-progress", "--resume"],
+            f"being written by another process (pid {first.pid})",
+            capsys,
+        )
+    finally:
+        first.kill()
+        first.wait()

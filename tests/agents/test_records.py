@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,9 +14,9 @@ from agents.config import DqnConfig
 from agents.records import (
     CsvLog,
     jsonable,
-    prepare_run_folder,
     read_json,
     read_run_record,
+    run_folder,
     settings_differences,
     versions,
     write_json,
@@ -41,18 +43,54 @@ def test_eval_log_appends_and_truncates(tmp_path):
     assert Path(tmp_path / "eval.csv").read_text().startswith("a,b\n")
 
 
+def enter(folder, markers, *, resume: bool) -> None:
+    """Take and release the run folder."""
+    with run_folder(folder, markers, resume=resume):
+        pass
+
+
 def test_fresh_runs_refuse_a_run_and_resume_refuses_an_empty_folder(tmp_path):
     markers = ("checkpoint.zip", "eval.csv")
-    assert prepare_run_folder(tmp_path / "new", markers, resume=False).is_dir()
+    with run_folder(tmp_path / "new", markers, resume=False) as folder:
+        assert folder.is_dir()
     with pytest.raises(FileNotFoundError, match=r"new2: no run to resume"):
-        prepare_run_folder(tmp_path / "new2", markers, resume=True)
+        enter(tmp_path / "new2", markers, resume=True)
+    assert not (tmp_path / "new2").exists()
     (tmp_path / "new" / "eval.csv").write_text("a\n")
     with pytest.raises(FileExistsError, match=r"already holds a run \(eval.csv\).*resume"):
-        prepare_run_folder(tmp_path / "new", markers, resume=False)
-    assert prepare_run_folder(tmp_path / "new", markers, resume=True) == tmp_path / "new"
+        enter(tmp_path / "new", markers, resume=False)
+    with run_folder(tmp_path / "new", markers, resume=True) as folder:
+        assert folder == tmp_path / "new"
     (tmp_path / "file").write_text("")
     with pytest.raises(NotADirectoryError, match="file"):
-        prepare_run_folder(tmp_path / "file", markers, resume=False)
+        enter(tmp_path / "file", markers, resume=False)
+
+
+def test_a_run_folder_has_one_writer_at_a_time(tmp_path):
+    """A second process is refused while the first holds the folder; a dead holder leaves none."""
+    folder = tmp_path / "run"
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time\n"
+            "from agents.records import run_folder\n"
+            f"with run_folder({str(folder)!r}, ('eval.csv',), resume=False):\n"
+            "    print('held', flush=True)\n"
+            "    time.sleep(60)\n",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(FileExistsError, match=rf"another process \(pid {holder.pid}\)"):
+            enter(folder, ("eval.csv",), resume=False)
+    finally:
+        holder.kill()
+        holder.wait()
+    with run_folder(folder, ("eval.csv",), resume=False):  # the lock died with its holder
+        pass
 
 
 def _record(config: DqnConfig, scenario: ScenarioConfig, kind: str = "dqn") -> dict:
