@@ -55,6 +55,7 @@ from .config import DiaynConfig
 from .networks import (
     DISCRIMINATOR_NET_ARCH,
     Discriminator,
+    NumpySkillActor,
     SkillPolicy,
     apply_xavier_init,
     build_actor,
@@ -163,6 +164,8 @@ class DIAYN(SAC):
         self.discriminator_net_arch = tuple(discriminator_net_arch)
         self._discriminator_training = False
         self._discriminator_stats: list[tuple[float, float]] = []
+        self._acting_actor: NumpySkillActor | None = None
+        self._action_rng = np.random.default_rng(kwargs.get("seed"))
         super().__init__(policy, env, **kwargs)
 
     # ------------------------------------------------------------------ setup and persistence
@@ -202,7 +205,42 @@ class DIAYN(SAC):
             "discriminator",
             "discriminator_optimizer",
             "_discriminator_stats",
+            "_acting_actor",
+            "_action_rng",
         ]
+
+    def set_random_seed(self, seed: int | None = None) -> None:
+        """SB3's seeding, plus the generator of the actions sampled during collection."""
+        super().set_random_seed(seed)
+        self._action_rng = np.random.default_rng(seed)
+
+    # ------------------------------------------------------------------ collection
+    def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
+        self._acting_actor = None  # weights may have been loaded since the last copy
+        return super()._setup_learn(*args, **kwargs)
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """SB3's action sampling, with the policy's sample drawn by a numpy copy of the actor.
+
+        After ``learning_starts`` SB3 samples a ~ pi(. | s, z) through ``predict`` (a torch
+        forward per env step); here the same distribution, tanh(mu + sigma eps) with eps from
+        this model's own seeded generator, comes from :class:`agents.networks.NumpySkillActor`,
+        re-copied after every training phase (the actor changes only there). The returned pair
+        (executed action, buffer action) is built exactly as SB3 builds it.
+        """
+        if self.num_timesteps < learning_starts or action_noise is not None:
+            return super()._sample_action(learning_starts, action_noise, n_envs)
+        if self._acting_actor is None:
+            self._acting_actor = NumpySkillActor.from_actor(self.actor)
+        obs = np.asarray(self._last_obs, dtype=np.float32).reshape(n_envs, -1)
+        eps = self._action_rng.standard_normal((n_envs, self.action_space.shape[0]))
+        squashed = self._acting_actor.squashed(obs, eps.astype(np.float32))
+        low, high = self.action_space.low, self.action_space.high
+        unscaled = np.clip(self.policy.unscale_action(squashed), low, high)  # as predict() does
+        buffer_action = self.policy.scale_action(unscaled)
+        return self.policy.unscale_action(buffer_action), buffer_action
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()
@@ -268,6 +306,7 @@ class DIAYN(SAC):
             super().train(gradient_steps, batch_size)
         finally:
             self._discriminator_training = False
+            self._acting_actor = None  # the actor changed: copy it again before acting
         new = self._discriminator_stats[start:]
         if new:
             self.logger.record("train/discriminator_loss", float(np.mean([s[0] for s in new])))

@@ -25,6 +25,8 @@ SkillPolicy, QPolicy
     SB3's SAC and DQN MLP policies with a cached training-mode switch.
 Discriminator
     DIAYN's q_phi(z | s): an MLP obs_dim -> 64 -> 64 -> n_skills, returning logits.
+NumpyMlp, NumpySkillActor
+    Numpy copies of torch MLPs and of the SAC actor, for inference where no gradient flows.
 GreedyQPolicy
     A numpy copy of a DQN's greedy (epsilon 0) policy: cheap to evaluate and to send to a worker.
 """
@@ -40,7 +42,7 @@ import torch
 from stable_baselines3 import DQN
 from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.dqn.policies import DQNPolicy
-from stable_baselines3.sac.policies import Actor, SACPolicy
+from stable_baselines3.sac.policies import LOG_STD_MAX, LOG_STD_MIN, Actor, SACPolicy
 
 from sumo_merge.validation import is_real
 
@@ -55,6 +57,8 @@ __all__ = [
     "Discriminator",
     "GreedyQPolicy",
     "LeakyReLU001",
+    "NumpyMlp",
+    "NumpySkillActor",
     "QPolicy",
     "SkillPolicy",
     "activation_class",
@@ -293,18 +297,18 @@ def build_actor(
 
 
 # ---------------------------------------------------------------------- numpy inference copies
-class GreedyQPolicy:
-    """The greedy (epsilon 0) action of a DQN, computed with numpy from a copy of its Q network.
+class NumpyMlp:
+    """A numpy copy of a torch MLP (SB3's ``Flatten``/``Linear``/activation stacks) for inference.
 
-    Equals ``model.predict(obs, deterministic=True)`` for one observation, at a fraction of the
-    cost, and pickles to a few kB: the periodic evaluation sends one to its worker process and
-    runs whole episodes there. Supports the MLP Q networks SB3 builds (Flatten, Linear, LeakyReLU,
-    ReLU, Tanh, Identity); other layers raise ``TypeError``.
+    Where no gradient flows (evaluation, frozen skills, action selection) a numpy forward of these
+    small networks costs a fraction of a torch call, and the copy pickles to a few kB (it is what
+    an evaluation worker receives). Supports Flatten, Identity, Linear, LeakyReLU, ReLU and Tanh;
+    other layers raise ``TypeError``. Outputs equal torch's to float32 rounding.
 
     Parameters
     ----------
     layers
-        ``(kind, parameters)`` in forward order, as :meth:`from_model` builds them.
+        ``(kind, parameters)`` in forward order, as :meth:`from_module` builds them.
     """
 
     def __init__(self, layers: list[tuple[str, tuple[Any, ...]]]) -> None:
@@ -312,44 +316,99 @@ class GreedyQPolicy:
 
     @classmethod
     @torch.no_grad()
-    def from_model(cls, model: DQN) -> GreedyQPolicy:
-        """Snapshot of ``model.q_net`` (SB3 ``QNetwork``: features extractor, then the MLP)."""
+    def from_module(cls, module: torch.nn.Module) -> NumpyMlp:
+        """Copy the leaves of ``module`` in forward (registration) order."""
         ops: list[tuple[str, tuple[Any, ...]]] = []
-        for module in model.q_net.modules():
-            if list(module.children()):
+        for leaf in module.modules():
+            if list(leaf.children()):
                 continue  # a container: its leaves follow in forward order
-            if isinstance(module, torch.nn.Linear):
-                weight = module.weight.detach().cpu().numpy().T.astype(np.float32)
+            if isinstance(leaf, torch.nn.Linear):
+                weight = leaf.weight.detach().cpu().numpy().T.astype(np.float32)
                 bias = (
-                    module.bias.detach().cpu().numpy().astype(np.float32)
-                    if module.bias is not None
+                    leaf.bias.detach().cpu().numpy().astype(np.float32)
+                    if leaf.bias is not None
                     else np.zeros(weight.shape[1], dtype=np.float32)
                 )
                 ops.append(("linear", (weight.copy(), bias.copy())))
-            elif isinstance(module, torch.nn.LeakyReLU):
-                ops.append(("leaky_relu", (np.float32(module.negative_slope),)))
-            elif isinstance(module, torch.nn.ReLU):
+            elif isinstance(leaf, torch.nn.LeakyReLU):
+                ops.append(("leaky_relu", (np.float32(leaf.negative_slope),)))
+            elif isinstance(leaf, torch.nn.ReLU):
                 ops.append(("leaky_relu", (np.float32(0.0),)))
-            elif isinstance(module, torch.nn.Tanh):
+            elif isinstance(leaf, torch.nn.Tanh):
                 ops.append(("tanh", ()))
-            elif isinstance(module, torch.nn.Flatten | torch.nn.Identity):
-                ops.append(("flatten", ()))
+            elif isinstance(leaf, torch.nn.Flatten | torch.nn.Identity):
+                continue  # inputs are already flat vectors
             else:
-                raise TypeError(f"GreedyQPolicy cannot copy a {type(module).__name__} layer")
+                raise TypeError(f"NumpyMlp cannot copy a {type(leaf).__name__} layer")
         return cls(ops)
 
-    def q_values(self, observation: np.ndarray) -> np.ndarray:
-        """Q values of the actions at one observation."""
-        x = np.asarray(observation, dtype=np.float32).reshape(-1)
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """The output for inputs ``(..., in_dim)`` (float32)."""
+        x = np.asarray(x, dtype=np.float32)
         for kind, params in self.layers:
             if kind == "linear":
                 x = x @ params[0] + params[1]
             elif kind == "leaky_relu":
                 x = np.where(x > 0, x, params[0] * x)
-            elif kind == "tanh":
+            else:  # tanh
                 x = np.tanh(x)
         return x
+
+
+class GreedyQPolicy:
+    """The greedy (epsilon 0) action of a DQN, from a numpy copy of its Q network.
+
+    Equals ``model.predict(obs, deterministic=True)`` for one observation (first maximum, as
+    ``torch.argmax``); see :class:`NumpyMlp` for why numpy.
+    """
+
+    def __init__(self, q_net: NumpyMlp) -> None:
+        self.q_net = q_net
+
+    @classmethod
+    def from_model(cls, model: DQN) -> GreedyQPolicy:
+        """Snapshot of ``model.q_net`` (SB3 ``QNetwork``: features extractor, then the MLP)."""
+        return cls(NumpyMlp.from_module(model.q_net))
+
+    def q_values(self, observation: np.ndarray) -> np.ndarray:
+        """Q values of the actions at one observation."""
+        return self.q_net(np.asarray(observation, dtype=np.float32).reshape(-1))
 
     def __call__(self, observation: np.ndarray) -> int:
         """The greedy action (first maximum, as ``torch.argmax``)."""
         return int(np.argmax(self.q_values(observation)))
+
+
+class NumpySkillActor:
+    """A numpy copy of an SB3 SAC :class:`~stable_baselines3.sac.policies.Actor` (no gSDE).
+
+    :meth:`squashed` returns tanh(mu) (deterministic) or tanh(mu + sigma eps) for given standard
+    normal ``eps``, in [-1, 1], as ``Actor.get_action_dist_params`` plus SB3's squashing do;
+    scaling to the action box is the caller's.
+    """
+
+    def __init__(self, latent: NumpyMlp, mu: NumpyMlp, log_std: NumpyMlp) -> None:
+        self.latent, self.mu, self.log_std = latent, mu, log_std
+
+    @classmethod
+    def from_actor(cls, actor: Actor) -> NumpySkillActor:
+        """Copy ``actor``'s weights (taken now: copy again after the actor trains)."""
+        if actor.use_sde:
+            raise TypeError("NumpySkillActor does not copy gSDE actors")
+        return cls(
+            NumpyMlp.from_module(actor.latent_pi),
+            NumpyMlp.from_module(actor.mu),
+            NumpyMlp.from_module(actor.log_std),
+        )
+
+    def mean_log_std(self, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(mu, log sigma)`` for inputs ``(n, in_dim)``, log sigma clamped as SB3 does."""
+        latent = self.latent(inputs)
+        return self.mu(latent), np.clip(self.log_std(latent), LOG_STD_MIN, LOG_STD_MAX)
+
+    def squashed(self, inputs: np.ndarray, eps: np.ndarray | None) -> np.ndarray:
+        """tanh(mu) when ``eps`` is None, else tanh(mu + exp(log sigma) eps)."""
+        mean, log_std = self.mean_log_std(inputs)
+        if eps is None:
+            return np.tanh(mean)
+        return np.tanh(mean + np.exp(log_std) * eps)

@@ -45,6 +45,7 @@ from .networks import (
     LEAKY_RELU_SLOPE,
     Discriminator,
     LeakyReLU001,
+    NumpySkillActor,
     activation_class,
     build_actor,
 )
@@ -118,6 +119,8 @@ class SkillSet:
                 f"{self.obs_dim + self.n_skills}"
             )
         self.actor = actor.eval()
+        self._numpy_actor = NumpySkillActor.from_actor(self.actor)
+        self._one_input = np.zeros(self.obs_dim + self.n_skills, dtype=np.float32)
         self.discriminator = discriminator.eval() if discriminator is not None else None
         self.metadata: dict[str, Any] = jsonable(dict(metadata or {}))
         self.path: Path | None = None
@@ -130,7 +133,7 @@ class SkillSet:
     def action_dim(self) -> int:
         return int(self.action_low.shape[0])
 
-    def _inputs(self, obs_binned: np.ndarray, skills: np.ndarray) -> torch.Tensor:
+    def _inputs(self, obs_binned: np.ndarray, skills: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs_binned, dtype=np.float32)
         if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
             raise ValueError(f"observations must have shape (n, {self.obs_dim}), got {obs.shape}")
@@ -143,9 +146,8 @@ class SkillSet:
             raise ValueError(f"skills must be in 0..{self.n_skills - 1}, got {skills!r}")
         one_hot = np.zeros((obs.shape[0], self.n_skills), dtype=np.float32)
         one_hot[np.arange(obs.shape[0]), skills] = 1.0
-        return torch.from_numpy(np.concatenate([obs, one_hot], axis=1))
+        return np.concatenate([obs, one_hot], axis=1)
 
-    @torch.no_grad()
     def act_batch(
         self,
         obs_binned: np.ndarray,
@@ -173,17 +175,30 @@ class SkillSet:
             ``(n, action_dim)`` float32 actions in ``[action_low, action_high]``.
         """
         inputs = self._inputs(obs_binned, skills)
-        mean, log_std, _ = self.actor.get_action_dist_params(inputs)
-        if deterministic:
-            squashed = torch.tanh(mean)
-        else:
+        eps = None
+        if not deterministic:
             generator = rng if rng is not None else self.rng
-            eps = torch.from_numpy(generator.standard_normal(mean.shape).astype(np.float32))
-            squashed = torch.tanh(mean + log_std.exp() * eps)
-        scaled = squashed.numpy()
+            eps = generator.standard_normal((inputs.shape[0], self.action_dim)).astype(np.float32)
+        return self._scale(self._numpy_actor.squashed(inputs, eps))
+
+    def _scale(self, squashed: np.ndarray) -> np.ndarray:
         # SB3's BasePolicy.unscale_action, so deterministic actions equal model.predict's.
         low, high = self.action_low, self.action_high
-        return np.clip(low + (0.5 * (scaled + 1.0) * (high - low)), low, high)
+        return np.clip(low + (0.5 * (squashed + 1.0) * (high - low)), low, high)
+
+    @torch.no_grad()
+    def act_batch_torch(
+        self, obs_binned: np.ndarray, skills: np.ndarray, eps: np.ndarray | None = None
+    ) -> np.ndarray:
+        """:meth:`act_batch` through the torch actor (the reference the numpy copy is tested
+        and benchmarked against); ``eps`` None is the deterministic action."""
+        inputs = torch.from_numpy(self._inputs(obs_binned, skills))
+        mean, log_std, _ = self.actor.get_action_dist_params(inputs)
+        if eps is None:
+            squashed = torch.tanh(mean)
+        else:
+            squashed = torch.tanh(mean + log_std.exp() * torch.from_numpy(eps))
+        return self._scale(squashed.numpy())
 
     def act(
         self,
@@ -199,7 +214,19 @@ class SkillSet:
         obs = np.asarray(obs_binned, dtype=np.float32)
         if obs.shape != (self.obs_dim,):
             raise ValueError(f"observation must have shape ({self.obs_dim},), got {obs.shape}")
-        return self.act_batch(obs[None], np.array([skill]), deterministic, rng)[0]
+        if isinstance(skill, bool) or not isinstance(skill, int | np.integer):
+            raise ValueError(f"skill must be an integer, got {skill!r}")
+        if not 0 <= skill < self.n_skills:
+            raise ValueError(f"skills must be in 0..{self.n_skills - 1}, got {skill!r}")
+        inputs = self._one_input  # [obs, one-hot(skill)], reused: one call at a time
+        inputs[: self.obs_dim] = obs
+        inputs[self.obs_dim :] = 0.0
+        inputs[self.obs_dim + int(skill)] = 1.0
+        eps = None
+        if not deterministic:
+            generator = rng if rng is not None else self.rng
+            eps = generator.standard_normal((1, self.action_dim)).astype(np.float32)
+        return self._scale(self._numpy_actor.squashed(inputs[None], eps))[0]
 
     @torch.no_grad()
     def skill_probabilities(self, obs_binned: np.ndarray) -> np.ndarray:

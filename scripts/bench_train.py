@@ -388,6 +388,9 @@ def bench_hrl(decisions: int, skill_steps: int, seed: int, work_dir: Path) -> di
     skills_s = time.perf_counter() - t0
     steps_per_skill = 16
     result = time_dqn_learn(make_hrl_env(scenario, skill_set, steps_per_skill), decisions, seed)
+    torch_path = time_dqn_learn(
+        make_hrl_env(scenario, TorchActingSkills(skill_set), steps_per_skill), decisions, seed
+    )
     return {
         "decisions": result["agent_steps"],
         "steps_per_skill": steps_per_skill,
@@ -401,7 +404,22 @@ def bench_hrl(decisions: int, skill_steps: int, seed: int, work_dir: Path) -> di
         "mean_low_level_steps_per_decision": result["env_steps"] / max(1, result["agent_steps"]),
         "episodes": result["episodes"],
         "elapsed_s": result["elapsed_s"],
+        "torch_skills_decisions_per_s": torch_path["agent_steps_per_s"],
+        "speedup_over_torch_skills": result["agent_steps_per_s"] / torch_path["agent_steps_per_s"],
     }
+
+
+class TorchActingSkills:
+    """The skill set acting through its torch actor: the previous implementation, as a baseline."""
+
+    def __init__(self, skill_set: Any) -> None:
+        self.skill_set = skill_set
+        self.n_skills, self.n_bins = skill_set.n_skills, skill_set.n_bins
+        self.wrap_env = skill_set.wrap_env
+
+    def act(self, obs: np.ndarray, skill: int, deterministic: bool = False, rng: Any = None):
+        eps = None if deterministic else rng.standard_normal((1, 2)).astype(np.float32)
+        return self.skill_set.act_batch_torch(obs[None], np.array([skill]), eps)[0]
 
 
 # ------------------------------------------------------------------------------------- main

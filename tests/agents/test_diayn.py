@@ -210,12 +210,35 @@ def test_sampling_outside_train_relabels_without_training_the_discriminator(mode
         assert torch.equal(value, state[name])
 
 
+def test_collection_samples_the_policy_through_a_numpy_copy_synced_after_training(model):
+    """After learning starts, actions are drawn from pi(. | s, z) as SB3's predict draws them
+    (same moments), stored scaled as SB3 stores them, and the copy follows every training phase."""
+    obs, _, _ = _batch(1, seed=3)
+    model._last_obs = obs.numpy()
+    ours = np.array([model._sample_action(learning_starts=0)[0][0] for _ in range(3000)])
+    sb3 = np.array([model.predict(obs.numpy(), deterministic=False)[0][0] for _ in range(3000)])
+    np.testing.assert_allclose(ours.mean(axis=0), sb3.mean(axis=0), atol=0.1)
+    np.testing.assert_allclose(ours.std(axis=0), sb3.std(axis=0), rtol=0.1, atol=0.02)
+    action, buffer_action = model._sample_action(learning_starts=0)
+    np.testing.assert_allclose(model.policy.scale_action(action), buffer_action, atol=1e-6)
+    assert np.all(np.abs(buffer_action) <= 1.0)
+    copy = model._acting_actor
+    _fill(model, 300, reward=0.0)
+    model.train(gradient_steps=2, batch_size=BATCH)
+    model._sample_action(learning_starts=0)
+    assert model._acting_actor is not copy  # re-copied from the trained actor
+    latent = model._acting_actor.mean_log_std(obs.numpy())[0]
+    with torch.no_grad():
+        torch_mean = model.actor.get_action_dist_params(obs)[0].numpy()
+    np.testing.assert_allclose(latent, torch_mean, atol=1e-6)
+
+
 def test_skill_set_acts_like_the_model_and_sb3_save_keeps_the_discriminator(model, tmp_path):
     skills = skill_set_from_model(model, TINY, ScenarioConfig())
     obs, states, z = _batch(BATCH)
     expected, _ = model.predict(obs.numpy(), deterministic=True)
     got = skills.act_batch(states.numpy(), z.numpy(), deterministic=True)
-    assert np.array_equal(got, expected)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-6)  # numpy copy vs SB3's torch
 
     model.save(tmp_path / "diayn.zip")
     restored = DIAYN.load(tmp_path / "diayn.zip", device="cpu")

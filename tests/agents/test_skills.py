@@ -278,6 +278,38 @@ def test_skill_set_actions_are_in_the_box_and_act_matches_act_batch():
         skills.act(obs[0, :5], 0)
 
 
+def test_numpy_skill_actions_equal_the_torch_actors():
+    """The numpy copy the skills act with gives the torch actor's actions (deterministic: to
+    1e-6; sampled: the same eps gives the same action to 1e-6)."""
+    skills = _random_skill_set(seed=4)
+    obs, z = _inputs(seed=5)
+    np.testing.assert_allclose(
+        skills.act_batch(obs, z, deterministic=True), skills.act_batch_torch(obs, z), atol=1e-6
+    )
+    eps = np.random.default_rng(2).standard_normal((len(z), 2)).astype(np.float32)
+    np.testing.assert_allclose(
+        skills.act_batch(obs, z, rng=np.random.default_rng(2)),
+        skills.act_batch_torch(obs, z, eps),
+        atol=1e-6,
+    )
+    # SB3's own sampling (torch's generator) draws from the same distribution: compare moments
+    repeats = 4000
+    inputs = torch.from_numpy(
+        np.repeat(
+            np.concatenate([obs[:1], np.eye(N_SKILLS)[z[:1]]], 1).astype(np.float32), repeats, 0
+        )
+    )
+    torch.manual_seed(0)
+    with torch.no_grad():
+        sb3 = skills.actor(inputs, deterministic=False).numpy()  # squashed, in [-1, 1]
+    sb3 = skills.action_low + 0.5 * (sb3 + 1.0) * (skills.action_high - skills.action_low)
+    ours = skills.act_batch(
+        np.repeat(obs[:1], repeats, 0), np.repeat(z[:1], repeats), rng=np.random.default_rng(0)
+    )
+    np.testing.assert_allclose(ours.mean(axis=0), sb3.mean(axis=0), atol=0.08)
+    np.testing.assert_allclose(ours.std(axis=0), sb3.std(axis=0), rtol=0.1, atol=0.02)
+
+
 def test_skill_set_load_refuses_other_formats(tmp_path):
     folder = _random_skill_set().save(tmp_path / "skills")
     meta = folder / "skill_set.json"
