@@ -30,6 +30,9 @@ from .evaluation import EpisodeRunner, PolicyFactory
 from .networks import GreedyQPolicy
 from .records import EVAL_COLUMNS, CsvLog
 
+FRESH_SEED_TAG = 0xF2E5
+"""Mixed into the generator of "fresh" evaluation seeds, apart from every other stream."""
+
 __all__ = [
     "PeriodicCheckpoint",
     "PeriodicEvaluation",
@@ -170,7 +173,7 @@ class PeriodicEvaluation(BaseCallback):
     episodes
         Episodes per evaluation.
     seed
-        Episode k of every evaluation is reset with ``seed + k``.
+        First reset seed of the evaluation episodes.
     counters
         Env steps and episodes for the rows; None uses SB3's ``num_timesteps`` and
         ``_episode_num``.
@@ -180,6 +183,12 @@ class PeriodicEvaluation(BaseCallback):
         k of the next evaluation (a resumed run continues its schedule).
     final
         Evaluate at the end of ``learn()``.
+    seeds
+        Which episodes evaluation i runs (:attr:`agents.config.DqnSettings.eval_seeds`):
+        ``"per_evaluation"`` (``seed + i * episodes + k``), ``"same"`` (``seed + k``) or
+        ``"fresh"`` (drawn from ``(run_seed, i)``).
+    run_seed
+        The run's seed (``"fresh"`` seeds only).
     """
 
     def __init__(
@@ -195,6 +204,8 @@ class PeriodicEvaluation(BaseCallback):
         policy_fn: PolicyFactory = GreedyQPolicy.from_model,
         next_index: int = 0,
         final: bool = True,
+        seeds: str = "same",
+        run_seed: int = 0,
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
@@ -206,7 +217,10 @@ class PeriodicEvaluation(BaseCallback):
         self.clock = clock
         self.log = log if isinstance(log, CsvLog) else CsvLog(log, EVAL_COLUMNS)
         self.every_s = float(every_s)
-        self.seeds = [int(seed) + k for k in range(int(episodes))]
+        if seeds not in ("per_evaluation", "same", "fresh"):
+            raise ValueError(f"seeds = {seeds!r}: expected 'per_evaluation', 'same' or 'fresh'")
+        self.first_seed, self.episodes, self.seed_mode = int(seed), int(episodes), seeds
+        self.run_seed = int(run_seed)
         self.counters = counters
         self.policy_fn = policy_fn
         self.next_index = int(next_index)
@@ -215,11 +229,22 @@ class PeriodicEvaluation(BaseCallback):
         """Per-episode results of the latest evaluation (:data:`sumo_merge.EPISODE_COLUMNS`)."""
         self._last_eval_timesteps: int | None = None
 
+    def episode_seeds(self, index: int) -> list[int]:
+        """Reset seeds of the episodes of evaluation ``index`` (see ``seeds``)."""
+        n = self.episodes
+        if self.seed_mode == "same":
+            return [self.first_seed + k for k in range(n)]
+        if self.seed_mode == "per_evaluation":
+            return [self.first_seed + index * n + k for k in range(n)]
+        rng = np.random.default_rng([self.run_seed, index, FRESH_SEED_TAG])
+        return [int(s) for s in rng.integers(self.first_seed, 2**31 - 1, size=n)]
+
     def _maybe_evaluate(self) -> None:
         elapsed = self.clock.elapsed_s
         if due(elapsed, self.next_index, self.every_s):
+            index = self.next_index
             self.next_index = next_index(elapsed, self.every_s, self.next_index)
-            self.evaluate()
+            self.evaluate(index)
 
     def _on_training_start(self) -> None:
         self._maybe_evaluate()
@@ -230,20 +255,21 @@ class PeriodicEvaluation(BaseCallback):
 
     def _on_training_end(self) -> None:
         if self.final and self._last_eval_timesteps != self.model.num_timesteps:
-            self.evaluate()
+            self.evaluate(self.next_index)
 
-    def evaluate(self) -> dict[str, Any]:
-        """Run one evaluation now (clock paused), append its row and return it."""
+    def evaluate(self, index: int) -> dict[str, Any]:
+        """Run evaluation ``index`` now (clock paused), append its row and return it."""
+        seeds = self.episode_seeds(index)
         with self.clock.paused():
             training_s = self.clock.elapsed_s
             wall_start = self.clock.wall_s
             policy = self.policy_fn(self.model)
             if isinstance(self.eval_env, VecEnv):
-                results = self.eval_env.env_method("run_episodes", policy, self.seeds, indices=[0])[
+                results = self.eval_env.env_method("run_episodes", policy, seeds, indices=[0])[
                     0
                 ]
             else:
-                results = self.eval_env.run_episodes(policy, self.seeds)
+                results = self.eval_env.run_episodes(policy, seeds)
             duration = self.clock.wall_s - wall_start
         counters = self.counters
         row = {

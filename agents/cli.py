@@ -21,9 +21,22 @@ from typing import Any
 from sumo_merge import ScenarioConfig
 
 from .cli_options import OptionError, add_dataclass_options, build, overrides, read_toml
-from .config import AGENTS, DiaynConfig, DqnConfig, DqnSettings, Fig5Config, HrlConfig
+from .config import (
+    AGENTS,
+    DQN_PROFILES,
+    EVAL_PROTOCOLS,
+    DiaynConfig,
+    DqnConfig,
+    DqnSettings,
+    Fig5Config,
+    HrlConfig,
+    apply_profiles,
+)
 
 SCENARIO_TABLE = "scenario"
+PROFILE_KEYS = ("profile", "eval_protocol")
+"""TOML keys of a DQN table that name settings profiles (:func:`agents.config.apply_profiles`)."""
+PROFILE_FLAGS = (("dqn_profile", "profile"), ("eval_protocol", "eval_protocol"))
 BUDGETS = ("budget_s", "budget_steps")
 """The two exclusive training budgets of the DQN learners: naming one switches the other off."""
 
@@ -119,6 +132,17 @@ def _learner(
     table = _table(args, tables, table_name)
     source = f"{args.config} [{table_name}]" if args.config else f"{table_name} options"
     cli = dict(overrides(args, cls) if cli is None else cli)
+    if issubclass(cls, DqnSettings):  # named profiles: under the TOML table and the flags
+        names = {k: table.pop(k) for k in PROFILE_KEYS if k in table}
+        names.update(
+            {key: getattr(args, flag) for flag, key in PROFILE_FLAGS if getattr(args, flag, None)}
+        )
+        try:
+            base = apply_profiles(cls, names)
+        except ValueError as exc:
+            raise OptionError(f"{source}: {exc}") from exc
+        _budget_table(cls, table, cli)
+        table = {**base, **table}
     _budget_table(cls, table, cli)
     return build(cls, table, cli, source)
 
@@ -248,7 +272,10 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
         out = Path("runs/quickstart") / stamp
     print(f"[1/3] DIAYN skills: {args.skill_steps} env steps (the paper trains 10,000 episodes)")
     skill_set = train_skills(
-        skill_config, scenario, out / "skills", total_steps=args.skill_steps,
+        skill_config,
+        scenario,
+        out / "skills",
+        total_steps=args.skill_steps,
         progress_bar=args.progress,
     )
     print(f"[2/3] high-level DQN on {skill_set.n_skills} skills: {args.hrl_budget_s} s of training")
@@ -354,7 +381,9 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     from .skill_set import SkillSet
 
     if (args.model is None) == (args.skill_set is None):
-        raise OptionError("rollout: give either --model (with --kind) or --skill-set (with --skill)")
+        raise OptionError(
+            "rollout: give either --model (with --kind) or --skill-set (with --skill)"
+        )
     if args.model is not None:
         if not args.model.is_file():
             raise FileNotFoundError(f"no model at {args.model}")
@@ -377,6 +406,23 @@ def cmd_rollout(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------- parser
+def _add_profile_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--dqn-profile",
+        choices=sorted(DQN_PROFILES),
+        default=None,
+        help="named DQN settings under the TOML table and the flags: 'paper' (the defaults) or "
+        "'authors' (their stored models); TOML: profile = ...",
+    )
+    parser.add_argument(
+        "--eval-protocol",
+        choices=sorted(EVAL_PROTOCOLS),
+        default=None,
+        help="named budget and evaluation schedule: 'paper' (200 s, every 0.2 s) or 'authors' "
+        "(400 s, 10 fresh episodes every 4 s); TOML: eval_protocol = ...",
+    )
+
+
 def _add_training_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue the run in --out-dir")
     parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
@@ -414,12 +460,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train-dqn", help="the flat low-level DQN baseline")
     _add_common(p, "runs/dqn")
     add_dataclass_options(p, DqnConfig)
+    _add_profile_flags(p)
     _add_training_flags(p)
     p.set_defaults(func=cmd_train_dqn)
 
     p = sub.add_parser("train-hrl", help="the skill-based high-level DQN (needs a skill set)")
     _add_common(p, "runs/hrl")
     add_dataclass_options(p, HrlConfig)
+    _add_profile_flags(p)
     _add_training_flags(p)
     p.set_defaults(func=cmd_train_hrl)
 
@@ -438,6 +486,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_dataclass_options(p, DqnSettings)
     add_dataclass_options(p, DqnConfig, skip=_fields(DqnSettings))
     add_dataclass_options(p, HrlConfig, skip=_fields(DqnSettings))
+    _add_profile_flags(p)
     p.add_argument("--seeds", type=int, default=None, help="run seeds 0..N-1 (default: 10)")
     p.add_argument(
         "--agents", nargs="+", choices=AGENTS, default=None, help="agents to train (default: both)"

@@ -36,6 +36,8 @@ __all__ = [
     "DEFAULT_ACCEL_NOISE_STD_MPS2",
     "DEFAULT_LP_NOISE_HALF_WIDTH",
     "DEFAULT_N_SKILLS",
+    "DQN_PROFILES",
+    "EVAL_PROTOCOLS",
     "OPERATIONAL_FIELDS",
     "Agent",
     "BudgetKind",
@@ -44,7 +46,15 @@ __all__ = [
     "DqnSettings",
     "Fig5Config",
     "HrlConfig",
+    "apply_profiles",
 ]
+
+DqnActivation = Literal["leaky_relu", "relu"]
+DQN_ACTIVATIONS: tuple[str, ...] = ("leaky_relu", "relu")
+WeightInit = Literal["xavier_normal", "torch_default"]
+WEIGHT_INITS: tuple[str, ...] = ("xavier_normal", "torch_default")
+EvalSeeds = Literal["per_evaluation", "same", "fresh"]
+EVAL_SEEDS: tuple[str, ...] = ("per_evaluation", "same", "fresh")
 
 Agent = Literal["dqn", "hrl"]
 AGENTS: tuple[str, ...] = ("dqn", "hrl")
@@ -59,9 +69,7 @@ DEFAULT_LP_NOISE_HALF_WIDTH = 0.1
 """Half-width of the uniform lane-change-probability noise of the controlled randomisation
 (paper IV-B)."""
 
-OPERATIONAL_FIELDS = frozenset(
-    {"checkpoint_every_s", "checkpoint_every_episodes", "torch_threads"}
-)
+OPERATIONAL_FIELDS = frozenset({"checkpoint_every_s", "checkpoint_every_episodes", "torch_threads"})
 """Config fields that may change when a run is resumed or compared: they do not change what is
 learnt or measured."""
 
@@ -117,10 +125,24 @@ class DqnSettings(_Serialisable):
     exploration_final_eps: float = 0.05
     """Epsilon once the exploration decay is over (paper IV-A)."""
     exploration_fraction: float = 0.35
-    """Fraction of the budget over which epsilon decays linearly to its final value (paper IV-A)."""
+    """Fraction of the budget (or of ``schedule_steps``) over which epsilon decays linearly to its
+    final value (paper IV-A)."""
     learning_starts_fraction: float = 0.10
-    """Fraction of the budget spent collecting uniformly random transitions before the first
-    gradient step (authors' code)."""
+    """Fraction of the budget (or of ``schedule_steps``) spent collecting uniformly random
+    transitions before the first gradient step (authors' code)."""
+    schedule_steps: int | None = None
+    """Agent steps that ``exploration_fraction`` and ``learning_starts_fraction`` are fractions
+    of, whatever stops training; None: the budget itself (with a time budget, fractions of the
+    training time). The authors' runs: SB3's ``total_timesteps`` of 500,000 env steps (flat) and
+    57,812 decisions (HRL), stopped by a 400 s time budget."""
+    net_arch: tuple[int, ...] = (64, 64, 64)
+    """Hidden layers of the Q network (paper IV-A: 3 x 64). A list is stored as a tuple."""
+    activation: DqnActivation = "leaky_relu"
+    """Hidden activation: "leaky_relu" (slope 0.01, paper IV-A) or "relu" (SB3's default, the
+    authors' stored models)."""
+    weight_init: WeightInit = "xavier_normal"
+    """Initial weights: "xavier_normal" (gain 1, zero biases; paper IV-A) or "torch_default"
+    (what SB3 builds, as in the authors' runs)."""
     budget_s: float | None = 200.0
     """Training budget in seconds of training time (evaluation and checkpoints excluded; paper
     IV-B: 200 s). None when ``budget_steps`` is set."""
@@ -133,8 +155,13 @@ class DqnSettings(_Serialisable):
     eval_episodes: int = 10
     """Greedy (epsilon 0) episodes per evaluation (paper IV-C)."""
     eval_seed: int = 10_000
-    """Episode k of every evaluation is reset with seed ``eval_seed + k``: the same episodes at
-    every evaluation, disjoint from the training seeds."""
+    """First reset seed of the evaluation episodes (disjoint from the training seeds)."""
+    eval_seeds: EvalSeeds = "per_evaluation"
+    """Which episodes evaluation i runs: "per_evaluation" (episode k of evaluation i is reset with
+    ``eval_seed + i * eval_episodes + k``: new episodes at every point of the curve, the same for
+    every run and agent, so curves compare policies rather than draws and no policy is tuned to
+    ten lucky episodes) [ours]; "same" (``eval_seed + k`` at every evaluation); "fresh" (seeds
+    drawn from the run's seed: other episodes in every run; the authors' protocol)."""
     checkpoint_every_s: float | None = 30.0
     """Seconds of training time between checkpoints (model, replay buffer, counters); None writes
     only the final one."""
@@ -162,6 +189,20 @@ class DqnSettings(_Serialisable):
         check_real(self, "learning_starts_fraction", 0.0, 1.0, high_open=True)
         check_real(self, "budget_s", 0.0, low_open=True, allow_none=True)
         check_int(self, "budget_steps", 1, allow_none=True)
+        check_int(self, "schedule_steps", 1, allow_none=True)
+        if isinstance(self.net_arch, list):
+            object.__setattr__(self, "net_arch", tuple(self.net_arch))
+        if (
+            not isinstance(self.net_arch, tuple)
+            or not self.net_arch
+            or not all(
+                isinstance(u, int) and not isinstance(u, bool) and u >= 1 for u in self.net_arch
+            )
+        ):
+            fail(self, "net_arch", "a non-empty tuple of integers >= 1")
+        check_choice(self, "activation", DQN_ACTIVATIONS)
+        check_choice(self, "weight_init", WEIGHT_INITS)
+        check_choice(self, "eval_seeds", EVAL_SEEDS)
         if (self.budget_s is None) == (self.budget_steps is None):
             raise ValueError(
                 f"{type(self).__name__}.budget_s = {self.budget_s!r}, budget_steps = "
@@ -214,6 +255,71 @@ class HrlConfig(DqnSettings):
         super().__post_init__()
         check_int(self, "steps_per_skill", 1)
         _store_path(self, "skill_set")
+
+
+_AUTHORS_DQN: Mapping[str, Any] = {
+    "learning_rate": 1e-3,
+    "batch_size": 128,
+    "buffer_size": 100_000,
+    "gamma": 0.98,
+    "target_update_interval": 256,
+    "train_freq": 32,
+    "gradient_steps": 8,
+    "exploration_initial_eps": 1.0,
+    "exploration_final_eps": 0.07,
+    "exploration_fraction": 0.3,
+    "learning_starts_fraction": 0.1,
+    "net_arch": (128, 128, 64),
+    "activation": "relu",
+    "weight_init": "torch_default",
+}
+"""The DQN settings stored in the authors' model zips (both agents)."""
+
+DQN_PROFILES: Mapping[str, Mapping[str, Mapping[str, Any]]] = {
+    "paper": {"dqn": {}, "hrl": {}},
+    "authors": {
+        "dqn": {**_AUTHORS_DQN, "schedule_steps": 500_000},
+        "hrl": {**_AUTHORS_DQN, "schedule_steps": 57_812},
+    },
+}
+"""Named DQN settings per agent: "paper" (the paper's IV-A, the field defaults) and "authors"
+(their model zips; learning starts at 50,000 env steps flat and 5,781 decisions HRL, a tenth of
+their SB3 ``total_timesteps``)."""
+
+EVAL_PROTOCOLS: Mapping[str, Mapping[str, Any]] = {
+    "paper": {"budget_s": 200.0, "budget_steps": None, "eval_every_s": 0.2, "eval_episodes": 10},
+    "authors": {
+        "budget_s": 400.0,
+        "budget_steps": None,
+        "eval_every_s": 4.0,
+        "eval_episodes": 10,
+        "eval_seeds": "fresh",
+    },
+}
+"""Named training budgets and evaluation schedules: "paper" (IV-C: 200 s, 10 greedy episodes
+every 0.2 s) and "authors" (their runs: 400 s, 10 fresh random episodes every 4 s). The default
+``eval_seeds`` ("per_evaluation") is kept by "paper": the paper does not say which episodes."""
+
+
+def apply_profiles(cls: type[DqnSettings], values: Mapping[str, Any]) -> dict[str, Any]:
+    """``values`` with its ``profile`` (:data:`DQN_PROFILES`) and ``eval_protocol``
+    (:data:`EVAL_PROTOCOLS`) names replaced by the settings they stand for; explicit values win.
+    An unknown name raises ``ValueError`` naming the choices."""
+    out = dict(values)
+    base: dict[str, Any] = {}
+    profile = out.pop("profile", None)
+    if profile is not None:
+        if profile not in DQN_PROFILES:
+            raise ValueError(f"profile = {profile!r}: expected one of {sorted(DQN_PROFILES)}")
+        base.update(DQN_PROFILES[profile]["hrl" if issubclass(cls, HrlConfig) else "dqn"])
+    protocol = out.pop("eval_protocol", None)
+    if protocol is not None:
+        if protocol not in EVAL_PROTOCOLS:
+            raise ValueError(
+                f"eval_protocol = {protocol!r}: expected one of {sorted(EVAL_PROTOCOLS)}"
+            )
+        base.update(EVAL_PROTOCOLS[protocol])
+    return {**base, **out}
 
 
 @dataclass(frozen=True)
@@ -330,7 +436,8 @@ class Fig5Config(_Serialisable):
         for name, cls in (("dqn", DqnConfig), ("hrl", HrlConfig)):
             value = getattr(self, name)
             if isinstance(value, Mapping):  # from JSON / TOML
-                object.__setattr__(self, name, config_from_dict(cls, value, f"Fig5Config.{name}"))
+                template = config_from_dict(cls, apply_profiles(cls, value), f"Fig5Config.{name}")
+                object.__setattr__(self, name, template)
             elif value is not None and type(value) is not cls:
                 fail(self, name, f"a {cls.__name__}" + (" or None" if name == "hrl" else ""))
         if self.dqn is None:

@@ -20,6 +20,8 @@ training time:
 
 With a step budget :class:`BudgetDQN` is SB3's DQN unchanged: ``learning_starts =
 int(0.1 * budget_steps)`` and ``exploration_fraction`` over ``total_timesteps = budget_steps``.
+With ``schedule_steps`` set (the authors' runs) both fractions refer to that many agent steps,
+whatever budget stops training.
 
 Functions and classes
 ---------------------
@@ -138,12 +140,14 @@ class BudgetDQN(DQN):
         self,
         *args: Any,
         time_budget_s: float | None = None,
+        schedule_steps: int | None = None,
         learning_starts_fraction: float = 0.1,
         training_clock: TrainingClock | None = None,
         **kwargs: Any,
     ) -> None:
         super().__init__(*args, **kwargs)
         self.time_budget_s = time_budget_s
+        self.schedule_steps = schedule_steps
         self.learning_starts_fraction = learning_starts_fraction
         self.training_clock = training_clock
 
@@ -160,6 +164,10 @@ class BudgetDQN(DQN):
         return super()._setup_learn(*args, **kwargs)
 
     def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
+        schedule_steps = getattr(self, "schedule_steps", None)
+        if schedule_steps is not None:
+            self._current_progress_remaining = max(0.0, 1.0 - num_timesteps / schedule_steps)
+            return
         if self.time_budget_s is None:
             super()._update_current_progress_remaining(num_timesteps, total_timesteps)
             return
@@ -231,12 +239,17 @@ def build_dqn(
     """
     if not isinstance(config, DqnSettings):
         raise TypeError(f"config must be a DqnConfig or HrlConfig, got {type(config).__name__}")
-    if config.budget_s is not None:
+    if clock is None:
+        clock = TrainingClock()
+    if config.schedule_steps is not None:
+        learning_starts = int(config.learning_starts_fraction * config.schedule_steps)
+        time_budget_s = None  # epsilon and learning start follow schedule_steps
+    elif config.budget_s is not None:
         learning_starts = LEARNING_NOT_STARTED
-        if clock is None:
-            clock = TrainingClock()
+        time_budget_s = config.budget_s
     else:
         learning_starts = int(config.learning_starts_fraction * config.budget_steps)
+        time_budget_s = None
     model = BudgetDQN(
         QPolicy,
         env,
@@ -252,14 +265,16 @@ def build_dqn(
         exploration_initial_eps=config.exploration_initial_eps,
         exploration_final_eps=config.exploration_final_eps,
         replay_buffer_class=CompactReplayBuffer,
-        policy_kwargs=dqn_policy_kwargs(),
+        policy_kwargs=dqn_policy_kwargs(config.net_arch, config.activation),
         tensorboard_log=tensorboard_log,
         seed=config.seed,
         device="cpu",
         verbose=verbose,
-        time_budget_s=config.budget_s,
+        time_budget_s=time_budget_s,
+        schedule_steps=config.schedule_steps,
         learning_starts_fraction=config.learning_starts_fraction,
         training_clock=clock,
     )
-    apply_xavier_init(model)
+    if config.weight_init == "xavier_normal":
+        apply_xavier_init(model)
     return model

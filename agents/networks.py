@@ -49,6 +49,7 @@ from sumo_merge.validation import is_real
 __all__ = [
     "ACTIVATIONS",
     "DISCRIMINATOR_NET_ARCH",
+    "DQN_ACTIVATIONS",
     "DQN_HIDDEN_LAYERS",
     "HIDDEN_UNITS",
     "LEAKY_RELU_SLOPE",
@@ -117,15 +118,28 @@ def sac_policy_kwargs() -> dict[str, Any]:
     return {"net_arch": {"pi": list(layers), "qf": list(layers)}, "activation_fn": LeakyReLU001}
 
 
-def dqn_policy_kwargs() -> dict[str, Any]:
-    """SB3 ``policy_kwargs`` of the DQN agents: a Q network with 3 x 64 leaky-ReLU layers.
+DQN_ACTIVATIONS: dict[str, type[torch.nn.Module]] = {
+    "leaky_relu": LeakyReLU001,
+    "relu": torch.nn.ReLU,
+}
+"""Hidden activations a DQN config may name: the paper's leaky ReLU 0.01, or ReLU (SB3's default,
+what the authors' stored models use)."""
+
+
+def dqn_policy_kwargs(
+    net_arch: Sequence[int] | None = None, activation: str = "leaky_relu"
+) -> dict[str, Any]:
+    """SB3 ``policy_kwargs`` of the DQN agents; by default the paper's 3 x 64 leaky-ReLU layers.
 
     Returns
     -------
     dict
-        ``dict(net_arch=[64, 64, 64], activation_fn=LeakyReLU001)``; a fresh dict on every call.
+        ``dict(net_arch=[...], activation_fn=...)``; a fresh dict on every call.
     """
-    return {"net_arch": hidden_layers(DQN_HIDDEN_LAYERS), "activation_fn": LeakyReLU001}
+    arch = hidden_layers(DQN_HIDDEN_LAYERS) if net_arch is None else [int(u) for u in net_arch]
+    if activation not in DQN_ACTIVATIONS:
+        raise ValueError(f"unknown activation {activation!r}: expected one of {sorted(DQN_ACTIVATIONS)}")
+    return {"net_arch": arch, "activation_fn": DQN_ACTIVATIONS[activation]}
 
 
 @torch.no_grad()

@@ -240,6 +240,8 @@ def _train_dqn_into(
             config.eval_seed,
             counters,
             next_index=eval_index,
+            seeds=config.eval_seeds,
+            run_seed=config.seed,
         )
 
         def save(complete: bool) -> dict[str, Any]:

@@ -248,6 +248,22 @@ def test_toml_config_with_command_line_overrides(tmp_path):
     assert scenario.reward.not_merged == 3.0
 
 
+def test_dqn_profiles_and_evaluation_protocols_sit_under_the_table_and_flags(tmp_path):
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('[dqn]\nprofile = "authors"\nbatch_size = 64\n')
+    dqn, _ = parse_config(["train-dqn", "--config", str(cfg), "--eval-protocol", "authors"])
+    assert (dqn.learning_rate, dqn.net_arch, dqn.activation, dqn.schedule_steps) == (
+        1e-3,
+        (128, 128, 64),
+        "relu",
+        500_000,
+    )
+    assert dqn.batch_size == 64  # the table's value wins over the profile's
+    assert (dqn.budget_s, dqn.eval_every_s, dqn.eval_seeds) == (400, 4.0, "fresh")
+    dqn, _ = parse_config(["train-dqn", "--dqn-profile", "authors", "--budget-steps", "99"])
+    assert (dqn.budget_steps, dqn.budget_s, dqn.batch_size) == (99, None, 128)
+
+
 @pytest.mark.parametrize(
     ("toml", "argv", "message"),
     [
@@ -258,6 +274,7 @@ def test_toml_config_with_command_line_overrides(tmp_path):
         ("[scenario]\ndt_s = 0\n", [], r"ScenarioConfig\.dt_s"),
         ("[dqn]\nbudget_s = 5\nbudget_steps = 10\n", [], r"budget"),
         ("[scenario]\nreward = 'nobody'\n", [], r"unknown driver profile 'nobody'"),
+        ("[dqn]\nprofile = 'nobody'\n", [], r"run\.toml \[dqn\]: profile = 'nobody'"),
         ("not toml = = 1", [], r"run\.toml: not valid TOML"),
         ("", ["--n-highway-cars", "-1"], r"ScenarioConfig\.n_highway_cars"),
     ],

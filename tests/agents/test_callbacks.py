@@ -127,3 +127,26 @@ def test_csv_survives_an_exception_mid_training(tmp_path, eval_worker):
 
 
 
+
+
+def _evaluation(mode: str, run_seed: int = 0) -> PeriodicEvaluation:
+    """An evaluation callback of 3 episodes from seed 100 (no env: only its seeds are used)."""
+    return PeriodicEvaluation(
+        None, TrainingClock(), "no-such-dir/eval.csv", 1.0, 3, 100, seeds=mode, run_seed=run_seed
+    )
+
+
+def test_evaluation_episodes_per_protocol():
+    """per_evaluation: new episodes at every point, the same for every run; same: one set;
+    fresh: the run's own draws."""
+    per = _evaluation("per_evaluation")
+    assert per.episode_seeds(0) == [100, 101, 102] and per.episode_seeds(2) == [106, 107, 108]
+    assert _evaluation("per_evaluation", run_seed=5).episode_seeds(2) == per.episode_seeds(2)
+    same = _evaluation("same")
+    assert same.episode_seeds(0) == same.episode_seeds(7) == [100, 101, 102]
+    fresh = _evaluation("fresh", run_seed=1)
+    assert fresh.episode_seeds(3) == _evaluation("fresh", run_seed=1).episode_seeds(3)
+    assert fresh.episode_seeds(3) != fresh.episode_seeds(4)
+    assert fresh.episode_seeds(3) != _evaluation("fresh", run_seed=2).episode_seeds(3)
+    with pytest.raises(ValueError, match="seeds = 'lucky'"):
+        _evaluation("lucky")

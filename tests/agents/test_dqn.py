@@ -22,7 +22,7 @@ from stable_baselines3.common.logger import configure
 
 from agents.callbacks import TimeBudgetCallback, TrainingTracker
 from agents.clock import TrainingClock, TrainingCounters
-from agents.config import DqnConfig, HrlConfig
+from agents.config import DqnConfig, HrlConfig, apply_profiles
 from agents.dqn import LEARNING_NOT_STARTED, BudgetDQN, build_dqn, make_flat_env
 from agents.networks import GreedyQPolicy
 from agents.train import evaluate, train_dqn
@@ -126,6 +126,31 @@ def test_hyperparameters_are_the_papers(flat_env):
     assert model.seed == 0 and model.device.type == "cpu"
     timed = build_dqn(flat_env, DqnConfig())
     assert timed.time_budget_s == 200.0 and timed.learning_starts == LEARNING_NOT_STARTED
+
+
+def test_the_authors_profile_builds_their_stored_models(flat_env):
+    """As stored in their model zips: [128, 128, 64] ReLU, lr 1e-3, batch 128, buffer 1e5, 8
+    gradient steps every 32, epsilon 1 -> 0.07 over 30 % of 500,000 steps, learning from 50,000."""
+    config = DqnConfig(**apply_profiles(DqnConfig, {"profile": "authors"}))
+    model = build_dqn(flat_env, config)
+    linears = [m for m in model.q_net.q_net if isinstance(m, torch.nn.Linear)]
+    assert [m.out_features for m in linears] == [128, 128, 64, 6]
+    assert any(isinstance(m, torch.nn.ReLU) for m in model.q_net.q_net)
+    assert not any(isinstance(m, torch.nn.LeakyReLU) for m in model.q_net.q_net)
+    assert (model.learning_rate, model.batch_size, model.buffer_size) == (1e-3, 128, 100_000)
+    assert (model.train_freq.frequency, model.gradient_steps) == (32, 8)
+    assert model.exploration_final_eps == 0.07 and model.exploration_fraction == 0.3
+    assert model.learning_starts == 50_000 and model.time_budget_s is None
+    model.set_logger(configure(None, []))
+    model._update_current_progress_remaining(75_000, 10**15)  # half the decay, any budget
+    model._on_step()
+    assert model.exploration_rate == pytest.approx(1.0 + 0.5 * (0.07 - 1.0))
+    hrl = HrlConfig(skill_set="s", **apply_profiles(HrlConfig, {"profile": "authors"}))
+    assert int(hrl.learning_starts_fraction * hrl.schedule_steps) == 5_781
+    timed = apply_profiles(DqnConfig, {"profile": "authors", "eval_protocol": "authors"})
+    assert (timed["budget_s"], timed["eval_every_s"], timed["eval_seeds"]) == (400, 4.0, "fresh")
+    with pytest.raises(ValueError, match="profile = 'mine': expected one of"):
+        apply_profiles(DqnConfig, {"profile": "mine"})
 
 
 def test_epsilon_and_learning_start_over_a_step_budget(flat_env):
