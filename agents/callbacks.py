@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -26,12 +27,15 @@ from tqdm import tqdm
 from sumo_merge.validation import is_int, is_real
 
 from .clock import TrainingClock, TrainingCounters, due, next_index
-from .evaluation import EpisodeRunner, PolicyFactory
+from .evaluation import (
+    EpisodeRunner,
+    PolicyFactory,
+    PolicySnapshot,
+    evaluation_row,
+    evaluation_seeds,
+)
 from .networks import GreedyQPolicy
-from .records import EVAL_COLUMNS, CsvLog
-
-FRESH_SEED_TAG = 0xF2E5
-"""Mixed into the generator of "fresh" evaluation seeds, apart from every other stream."""
+from .records import EVAL_COLUMNS, CsvLog, snapshot_name
 
 __all__ = [
     "PeriodicCheckpoint",
@@ -189,6 +193,11 @@ class PeriodicEvaluation(BaseCallback):
         ``"fresh"`` (drawn from ``(run_seed, i)``).
     run_seed
         The run's seed (``"fresh"`` seeds only).
+    snapshot_dir
+        Instead of running the episodes, write a :class:`agents.evaluation.PolicySnapshot` of
+        evaluation i to ``snapshot_dir / snapshot_name(i)`` and go on training (the clock is
+        paused only while the file is written); the CSV is then written by whoever evaluates
+        the snapshots (:func:`agents.train.evaluate_snapshots`).
     """
 
     def __init__(
@@ -206,6 +215,7 @@ class PeriodicEvaluation(BaseCallback):
         final: bool = True,
         seeds: str = "same",
         run_seed: int = 0,
+        snapshot_dir: str | os.PathLike[str] | None = None,
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
@@ -217,10 +227,10 @@ class PeriodicEvaluation(BaseCallback):
         self.clock = clock
         self.log = log if isinstance(log, CsvLog) else CsvLog(log, EVAL_COLUMNS)
         self.every_s = float(every_s)
-        if seeds not in ("per_evaluation", "same", "fresh"):
-            raise ValueError(f"seeds = {seeds!r}: expected 'per_evaluation', 'same' or 'fresh'")
         self.first_seed, self.episodes, self.seed_mode = int(seed), int(episodes), seeds
         self.run_seed = int(run_seed)
+        self.episode_seeds(0)  # an unknown seed mode fails here
+        self.snapshot_dir = None if snapshot_dir is None else Path(snapshot_dir)
         self.counters = counters
         self.policy_fn = policy_fn
         self.next_index = int(next_index)
@@ -231,13 +241,9 @@ class PeriodicEvaluation(BaseCallback):
 
     def episode_seeds(self, index: int) -> list[int]:
         """Reset seeds of the episodes of evaluation ``index`` (see ``seeds``)."""
-        n = self.episodes
-        if self.seed_mode == "same":
-            return [self.first_seed + k for k in range(n)]
-        if self.seed_mode == "per_evaluation":
-            return [self.first_seed + index * n + k for k in range(n)]
-        rng = np.random.default_rng([self.run_seed, index, FRESH_SEED_TAG])
-        return [int(s) for s in rng.integers(self.first_seed, 2**31 - 1, size=n)]
+        return evaluation_seeds(
+            self.seed_mode, self.first_seed, self.episodes, index, self.run_seed
+        )
 
     def _maybe_evaluate(self) -> None:
         elapsed = self.clock.elapsed_s
@@ -258,31 +264,44 @@ class PeriodicEvaluation(BaseCallback):
             self.evaluate(self.next_index)
 
     def evaluate(self, index: int) -> dict[str, Any]:
-        """Run evaluation ``index`` now (clock paused), append its row and return it."""
+        """Run evaluation ``index`` now (clock paused) and append its row, or write its snapshot
+        (``snapshot_dir``); returns the row (or the snapshot's counters)."""
         seeds = self.episode_seeds(index)
+        counters = self.counters
+        env_steps = counters.env_steps if counters else self.model.num_timesteps
+        episodes = counters.episodes if counters else int(self.model._episode_num)
         with self.clock.paused():
             training_s = self.clock.elapsed_s
             wall_start = self.clock.wall_s
             policy = self.policy_fn(self.model)
+            if self.snapshot_dir is not None:
+                snapshot = PolicySnapshot(
+                    index,
+                    training_s,
+                    env_steps,
+                    int(self.model.num_timesteps),
+                    episodes,
+                    wall_start,
+                    tuple(seeds),
+                    policy,
+                )
+                snapshot.save(self.snapshot_dir / snapshot_name(index))
+                self._last_eval_timesteps = self.model.num_timesteps
+                return {"training_time_s": training_s, "env_steps": env_steps}
             if isinstance(self.eval_env, VecEnv):
-                results = self.eval_env.env_method("run_episodes", policy, seeds, indices=[0])[
-                    0
-                ]
+                results = self.eval_env.env_method("run_episodes", policy, seeds, indices=[0])[0]
             else:
                 results = self.eval_env.run_episodes(policy, seeds)
             duration = self.clock.wall_s - wall_start
-        counters = self.counters
-        row = {
-            "training_time_s": training_s,
-            "env_steps": counters.env_steps if counters else self.model.num_timesteps,
-            "agent_steps": int(self.model.num_timesteps),
-            "episodes": counters.episodes if counters else int(self.model._episode_num),
-            "mean_episode_reward": float(np.mean([r["reward"] for r in results])),
-            "finish_rate": float(np.mean([r["finished"] for r in results])),
-            "collision_rate": float(np.mean([r["collision"] for r in results])),
-            "wall_time_s": wall_start,
-            "eval_duration_s": duration,
-        }
+        row = evaluation_row(
+            results,
+            training_time_s=training_s,
+            env_steps=env_steps,
+            agent_steps=int(self.model.num_timesteps),
+            episodes=episodes,
+            wall_time_s=wall_start,
+            eval_duration_s=duration,
+        )
         self.log.append(row)
         self.last_results = results
         self._last_eval_timesteps = self.model.num_timesteps

@@ -53,6 +53,8 @@ DqnActivation = Literal["leaky_relu", "relu"]
 DQN_ACTIVATIONS: tuple[str, ...] = ("leaky_relu", "relu")
 WeightInit = Literal["xavier_normal", "torch_default"]
 WEIGHT_INITS: tuple[str, ...] = ("xavier_normal", "torch_default")
+EvaluationMode = Literal["snapshots", "inline"]
+EVALUATION_MODES: tuple[str, ...] = ("snapshots", "inline")
 EvalSeeds = Literal["per_evaluation", "same", "fresh"]
 EVAL_SEEDS: tuple[str, ...] = ("per_evaluation", "same", "fresh")
 
@@ -162,6 +164,11 @@ class DqnSettings(_Serialisable):
     every run and agent, so curves compare policies rather than draws and no policy is tuned to
     ten lucky episodes) [ours]; "same" (``eval_seed + k`` at every evaluation); "fresh" (seeds
     drawn from the run's seed: other episodes in every run; the authors' protocol)."""
+    evaluation: EvaluationMode = "snapshots"
+    """How the evaluations are run: "snapshots" (at each point the trainer writes a small
+    snapshot of the greedy policy and goes on; the episodes run after training, or alongside in
+    other processes, so the curve does not depend on how long they take) or "inline" (training
+    pauses while a worker process runs them). The rows are the same either way."""
     checkpoint_every_s: float | None = 30.0
     """Seconds of training time between checkpoints (model, replay buffer, counters); None writes
     only the final one."""
@@ -203,6 +210,7 @@ class DqnSettings(_Serialisable):
         check_choice(self, "activation", DQN_ACTIVATIONS)
         check_choice(self, "weight_init", WEIGHT_INITS)
         check_choice(self, "eval_seeds", EVAL_SEEDS)
+        check_choice(self, "evaluation", EVALUATION_MODES)
         if (self.budget_s is None) == (self.budget_steps is None):
             raise ValueError(
                 f"{type(self).__name__}.budget_s = {self.budget_s!r}, budget_steps = "

@@ -1,4 +1,11 @@
-"""Evaluation episodes of a policy, in this process or in a worker process.
+"""Evaluation episodes of a policy, in this process or in worker processes; policy snapshots.
+
+Two ways to evaluate a training run (paper IV-C: greedy episodes at fixed points of training
+time): inline, pausing training while a worker runs the episodes; or from snapshots, where the
+trainer only writes a small :class:`PolicySnapshot` at each point and goes on, and
+:func:`evaluate_snapshot_files` runs the episodes later or alongside, in as many processes as
+there are cores. The rows are the same either way; with snapshots the curve does not depend on
+how long evaluation takes.
 
 libsumo runs one simulation per process, so an evaluation env beside a training env lives in a
 worker process: an SB3 :class:`~stable_baselines3.common.vec_env.SubprocVecEnv` with one env
@@ -17,9 +24,15 @@ worker imports the main module: a script that trains must keep its top-level cod
 
 from __future__ import annotations
 
+import json
+import multiprocessing
+import os
 import sys
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+import time
+import zipfile
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -27,12 +40,19 @@ import numpy as np
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
 from sumo_merge import run_episode
+from sumo_merge.files import atomic_write_stream
+
+from .networks import GreedyQPolicy, NumpyMlp
 
 __all__ = [
     "DEFAULT_START_METHOD",
     "EpisodeRunner",
     "Policy",
     "PolicyFactory",
+    "PolicySnapshot",
+    "evaluate_snapshot_files",
+    "evaluation_row",
+    "evaluation_seeds",
     "make_eval_worker",
     "run_policy_episodes",
 ]
@@ -122,3 +142,171 @@ def run_policy_episodes(
         return worker.env_method("run_episodes", policy, list(seeds), indices=[0])[0]
     finally:
         worker.close()
+
+
+# ------------------------------------------------------------------------------- snapshots
+SNAPSHOT_FORMAT_VERSION = 1
+"""Version of the snapshot file format; :meth:`PolicySnapshot.load` refuses other versions."""
+
+
+@dataclass(frozen=True)
+class PolicySnapshot:
+    """The greedy policy of a training run at one point of its training time, to evaluate later.
+
+    What an evaluation row needs besides the episodes' results: the point's index in the
+    evaluation schedule, the training time, env steps, agent steps and training episodes at that
+    instant, the run's wall time, and the reset seeds of the episodes to run. Saved as one
+    ``.npz`` file (the weights as arrays, the rest as a JSON string; loaded without pickle).
+    """
+
+    index: int
+    training_time_s: float
+    env_steps: int
+    agent_steps: int
+    episodes: int
+    wall_time_s: float
+    seeds: tuple[int, ...]
+    policy: GreedyQPolicy
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the snapshot atomically to ``path`` (a ``.npz`` file)."""
+        arrays: dict[str, np.ndarray] = {}
+        kinds = []
+        for i, (kind, params) in enumerate(self.policy.q_net.layers):
+            kinds.append([kind, [float(p) for p in params] if kind == "leaky_relu" else []])
+            if kind == "linear":
+                arrays[f"w{i}"], arrays[f"b{i}"] = params
+        meta = {
+            "format_version": SNAPSHOT_FORMAT_VERSION,
+            "layers": kinds,
+            **{f.name: getattr(self, f.name) for f in fields(self) if f.name != "policy"},
+        }
+        meta["seeds"] = list(self.seeds)
+        arrays["meta"] = np.array(json.dumps(meta))
+        return atomic_write_stream(path, lambda f: np.savez(f, **arrays))
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> PolicySnapshot:
+        """Read a snapshot; ``ValueError`` naming the file if it is not one of this format."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                meta = json.loads(str(data["meta"]))
+                if meta.get("format_version") != SNAPSHOT_FORMAT_VERSION:
+                    raise ValueError(f"format_version {meta.get('format_version')!r}")
+                layers: list[tuple[str, tuple[Any, ...]]] = []
+                for i, (kind, params) in enumerate(meta["layers"]):
+                    if kind == "linear":
+                        layers.append((kind, (data[f"w{i}"], data[f"b{i}"])))
+                    elif kind == "leaky_relu":
+                        layers.append((kind, (np.float32(params[0]),)))
+                    else:
+                        layers.append((kind, ()))
+        except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as exc:
+            raise ValueError(f"{path}: not a policy snapshot ({exc})") from exc
+        values = {f.name: meta[f.name] for f in fields(cls) if f.name != "policy"}
+        values["seeds"] = tuple(int(s) for s in values["seeds"])
+        return cls(**values, policy=GreedyQPolicy(NumpyMlp(layers)))
+
+
+def evaluation_seeds(
+    mode: str, first_seed: int, episodes: int, index: int, run_seed: int
+) -> list[int]:
+    """Reset seeds of the episodes of evaluation ``index`` of a run.
+
+    ``"per_evaluation"``: ``first_seed + index * episodes + k`` (new episodes at every point, the
+    same for every run and agent); ``"same"``: ``first_seed + k``; ``"fresh"``: drawn from
+    ``(run_seed, index)``, other episodes in every run.
+    """
+    if mode == "same":
+        return [first_seed + k for k in range(episodes)]
+    if mode == "per_evaluation":
+        return [first_seed + index * episodes + k for k in range(episodes)]
+    if mode == "fresh":
+        rng = np.random.default_rng([run_seed, index, FRESH_SEED_TAG])
+        return [int(s) for s in rng.integers(first_seed, 2**31 - 1, size=episodes)]
+    raise ValueError(f"seeds = {mode!r}: expected 'per_evaluation', 'same' or 'fresh'")
+
+
+FRESH_SEED_TAG = 0xF2E5
+"""Mixed into the generator of "fresh" evaluation seeds, apart from every other stream."""
+
+
+def evaluation_row(
+    results: Sequence[dict[str, Any]],
+    *,
+    training_time_s: float,
+    env_steps: int,
+    agent_steps: int,
+    episodes: int,
+    wall_time_s: float,
+    eval_duration_s: float,
+) -> dict[str, Any]:
+    """One ``eval.csv`` row (:data:`agents.records.EVAL_COLUMNS`) from the episodes' results."""
+    return {
+        "training_time_s": float(training_time_s),
+        "env_steps": int(env_steps),
+        "agent_steps": int(agent_steps),
+        "episodes": int(episodes),
+        "mean_episode_reward": float(np.mean([r["reward"] for r in results])),
+        "finish_rate": float(np.mean([r["finished"] for r in results])),
+        "collision_rate": float(np.mean([r["collision"] for r in results])),
+        "wall_time_s": float(wall_time_s),
+        "eval_duration_s": float(eval_duration_s),
+    }
+
+
+def _snapshot_row(runner: EpisodeRunner, path: Path) -> dict[str, Any]:
+    snapshot = PolicySnapshot.load(path)
+    start = time.perf_counter()
+    results = runner.run_episodes(snapshot.policy, snapshot.seeds)
+    return evaluation_row(
+        results,
+        training_time_s=snapshot.training_time_s,
+        env_steps=snapshot.env_steps,
+        agent_steps=snapshot.agent_steps,
+        episodes=snapshot.episodes,
+        wall_time_s=snapshot.wall_time_s,
+        eval_duration_s=time.perf_counter() - start,
+    )
+
+
+_WORKER_RUNNER: EpisodeRunner | None = None
+
+
+def _init_snapshot_worker(factory: _RunnerFactory) -> None:
+    global _WORKER_RUNNER
+    _WORKER_RUNNER = factory()
+
+
+def _worker_snapshot_row(path: Path) -> dict[str, Any]:
+    assert _WORKER_RUNNER is not None, "snapshot worker not initialised"
+    return _snapshot_row(_WORKER_RUNNER, path)
+
+
+def evaluate_snapshot_files(
+    env_fn: Callable[[], gym.Env],
+    paths: Sequence[Path],
+    *,
+    workers: int = 1,
+    start_method: str | None = None,
+) -> Iterator[dict[str, Any]]:
+    """The evaluation rows of ``paths``' snapshots, in their order.
+
+    ``workers`` 1 with ``start_method`` None runs the episodes in this process (which must not
+    hold a live SumoMergeEnv); otherwise ``workers`` processes, each with its own env, evaluate
+    snapshots in parallel (the rows still come in order). Each snapshot's episodes are reset
+    with its own seeds, so the rows do not depend on how many workers ran them.
+    """
+    if workers == 1 and start_method is None:
+        runner = EpisodeRunner(env_fn())
+        try:
+            for path in paths:
+                yield _snapshot_row(runner, path)
+        finally:
+            runner.close()
+        return
+    context = multiprocessing.get_context(start_method or DEFAULT_START_METHOD)
+    with context.Pool(
+        workers, initializer=_init_snapshot_worker, initargs=(_RunnerFactory(env_fn),)
+    ) as pool:
+        yield from pool.imap(_worker_snapshot_row, list(paths))

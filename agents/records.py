@@ -45,6 +45,7 @@ __all__ = [
     "EVAL_FILE",
     "MODEL_FILE",
     "SKILL_SET_DIR",
+    "SNAPSHOT_DIR",
     "TENSORBOARD_DIR",
     "TRAINING_LOG_COLUMNS",
     "TRAINING_LOG_DISCARDED_FILE",
@@ -52,12 +53,15 @@ __all__ = [
     "CsvLog",
     "agent_config_from_record",
     "check_same_settings",
+    "exclusive_lock",
     "jsonable",
     "read_json",
     "read_run_record",
     "run_folder",
     "run_scenario",
     "settings_differences",
+    "snapshot_name",
+    "snapshot_paths",
     "versions",
     "write_json",
 ]
@@ -79,6 +83,12 @@ TRAINING_LOG_FILE = "training_log.csv"
 """Per-episode log of a DIAYN run (:data:`TRAINING_LOG_COLUMNS`)."""
 TRAINING_LOG_DISCARDED_FILE = "training_log.discarded.csv"
 """DIAYN rows written after the last checkpoint of a killed run."""
+SNAPSHOT_DIR = "snapshots"
+"""Sub-folder of a DQN run with its policy snapshots (one per evaluation point)."""
+SNAPSHOTS_DISCARDED_DIR = "snapshots.discarded"
+"""Snapshots taken after the last checkpoint of a killed run, moved aside when it resumes."""
+EVAL_LOCK_FILE = ".eval.lock"
+"""Held by the one process evaluating a run folder's snapshots."""
 SKILL_SET_DIR = "skill_set"
 """Sub-folder of a DIAYN run with the trained :class:`agents.skills.SkillSet`."""
 
@@ -119,6 +129,16 @@ _DISTRIBUTIONS = ("sumo-merge", "stable-baselines3", "torch", "gymnasium", "nump
 """Distributions whose versions a run records."""
 _PATH_FIELDS = ("skill_set", "net_file", "vtype_file")
 """Record fields holding paths: compared as resolved paths, so ``./x`` equals ``x``."""
+
+
+def snapshot_name(index: int) -> str:
+    """File name of the snapshot of evaluation ``index``: sorting the names sorts the indices."""
+    return f"snapshot_{int(index):07d}.npz"
+
+
+def snapshot_paths(folder: str | os.PathLike[str]) -> list[Path]:
+    """The snapshot files of a run folder, in evaluation order."""
+    return sorted((Path(folder) / SNAPSHOT_DIR).glob("snapshot_*.npz"))
 
 
 # ----------------------------------------------------------------------------------- JSON
@@ -213,20 +233,7 @@ def run_folder(
     if resume and not path.is_dir():
         raise FileNotFoundError(no_run)
     path.mkdir(parents=True, exist_ok=True)
-    with open(path / LOCK_FILE, "a+", encoding="utf-8") as lock:
-        try:
-            fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            lock.seek(0)
-            holder = lock.read().strip() or "unknown"
-            raise FileExistsError(
-                f"{path} is being written by another process (pid {holder}): one writer per run "
-                "folder; wait for it or choose another output folder"
-            ) from None
-        lock.seek(0)
-        lock.truncate()
-        lock.write(f"{os.getpid()}\n")
-        lock.flush()
+    with exclusive_lock(path / LOCK_FILE, str(path)):
         present = [name for name in markers if (path / name).exists()]
         if resume and not present:
             raise FileNotFoundError(no_run)
@@ -235,8 +242,29 @@ def run_folder(
                 f"{path} already holds a run ({', '.join(present)}): pass resume=True (--resume) "
                 "to continue it, or choose another output folder"
             )
+        yield path
+
+
+@contextlib.contextmanager
+def exclusive_lock(lock_path: Path, what: str) -> Iterator[None]:
+    """Hold ``lock_path`` (an exclusive ``flock``, the holder's pid written in it) for the block;
+    ``FileExistsError`` naming ``what`` and the holder if another process holds it."""
+    with open(lock_path, "a+", encoding="utf-8") as lock:
         try:
-            yield path
+            fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.seek(0)
+            holder = lock.read().strip() or "unknown"
+            raise FileExistsError(
+                f"{what} is being written by another process (pid {holder}): one writer per run "
+                "folder; wait for it or choose another output folder"
+            ) from None
+        lock.seek(0)
+        lock.truncate()
+        lock.write(f"{os.getpid()}\n")
+        lock.flush()
+        try:
+            yield
         finally:
             fcntl.flock(lock.fileno(), fcntl.LOCK_UN)
 

@@ -63,7 +63,13 @@ from .clock import TrainingClock, TrainingCounters
 from .config import AGENTS, DiaynConfig, DqnConfig, DqnSettings, HrlConfig
 from .diayn import DIAYN, DiaynEpisodeLog, build_diayn, make_skill_vec_env, skill_set_from_model
 from .dqn import BudgetDQN, build_dqn, make_flat_env
-from .evaluation import DEFAULT_START_METHOD, make_eval_worker, run_policy_episodes
+from .evaluation import (
+    DEFAULT_START_METHOD,
+    PolicySnapshot,
+    evaluate_snapshot_files,
+    make_eval_worker,
+    run_policy_episodes,
+)
 from .hierarchical import SkillSetLike, make_hrl_env
 from .networks import GreedyQPolicy
 from .records import (
@@ -72,8 +78,11 @@ from .records import (
     EVAL_COLUMNS,
     EVAL_DISCARDED_FILE,
     EVAL_FILE,
+    EVAL_LOCK_FILE,
     MODEL_FILE,
     SKILL_SET_DIR,
+    SNAPSHOT_DIR,
+    SNAPSHOTS_DISCARDED_DIR,
     TENSORBOARD_DIR,
     TRAINING_LOG_COLUMNS,
     TRAINING_LOG_DISCARDED_FILE,
@@ -81,10 +90,12 @@ from .records import (
     CsvLog,
     agent_config_from_record,
     check_same_settings,
+    exclusive_lock,
     read_json,
     read_run_record,
     run_folder,
     run_scenario,
+    snapshot_paths,
     versions,
     write_json,
 )
@@ -95,6 +106,7 @@ __all__ = [
     "SKILL_RUN_FILES",
     "agent_env_fn",
     "evaluate",
+    "evaluate_snapshots",
     "train_dqn",
     "train_hrl",
     "train_skills",
@@ -148,6 +160,7 @@ def _train_dqn_learner(
     progress_bar: bool,
     callbacks: Sequence[BaseCallback],
     eval_start_method: str,
+    evaluate_now: bool = True,
 ) -> Path:
     """Train a DQN on ``env_fn()`` within ``config``'s budget; the machinery of both DQN agents.
 
@@ -160,7 +173,7 @@ def _train_dqn_learner(
     """
     _check_scenario(scenario)
     with run_folder(out_dir, DQN_RUN_FILES, resume=resume) as out:
-        return _train_dqn_into(
+        model_file = _train_dqn_into(
             out,
             config,
             scenario,
@@ -170,6 +183,76 @@ def _train_dqn_learner(
             callbacks=callbacks,
             eval_start_method=eval_start_method,
         )
+    if config.evaluation == "snapshots" and evaluate_now:
+        evaluate_snapshots(out, env_fn=env_fn)
+    return model_file
+
+
+def _discard_snapshots(out: Path, from_index: int) -> int:
+    """Move the snapshots of evaluations ``from_index`` on (a discarded model's) aside; returns
+    how many are kept."""
+    kept = 0
+    for path in snapshot_paths(out):
+        if PolicySnapshot.load(path).index >= from_index:
+            aside = out / SNAPSHOTS_DISCARDED_DIR / path.name
+            aside.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(path, aside)
+        else:
+            kept += 1
+    return kept
+
+
+def evaluate_snapshots(
+    run_dir: str | os.PathLike[str],
+    *,
+    workers: int = 1,
+    start_method: str | None = None,
+    limit: int | None = None,
+    env_fn: Callable[[], gym.Env] | None = None,
+) -> int:
+    """Evaluate the run's snapshots that have no ``eval.csv`` row yet, appending their rows.
+
+    Rows are appended in snapshot order as they are measured, so a killed evaluation resumes
+    where it stopped. The env is the run's (its ``config.json``: scenario, actions or skill set).
+    One evaluator per run folder at a time (a lock). ``workers`` > 1 (or a ``start_method``)
+    evaluates in worker processes; the rows do not depend on the number of workers.
+
+    Parameters
+    ----------
+    run_dir
+        A folder of :func:`train_dqn` / :func:`train_hrl` with snapshots.
+    workers, start_method
+        See :func:`agents.evaluation.evaluate_snapshot_files`.
+    limit
+        Evaluate at most this many snapshots now (None: all pending).
+    env_fn
+        The evaluation env's factory; None builds the run's from its ``config.json``.
+
+    Returns
+    -------
+    int
+        How many rows were appended.
+    """
+    folder = Path(run_dir)
+    record = read_run_record(folder)
+    if not record:
+        raise FileNotFoundError(f"{folder}: no {CONFIG_FILE} (not a run of train_dqn/train_hrl)")
+    if env_fn is None:
+        config = agent_config_from_record(record, folder / CONFIG_FILE)
+        env_fn = agent_env_fn(config, run_scenario(folder))
+    with exclusive_lock(folder / EVAL_LOCK_FILE, f"{folder}'s evaluation"):
+        log = CsvLog(folder / EVAL_FILE, EVAL_COLUMNS)
+        pending = snapshot_paths(folder)[log.n_rows :]
+        if limit is not None:
+            pending = pending[:limit]
+        if not pending:
+            return 0
+        rows = evaluate_snapshot_files(env_fn, pending, workers=workers, start_method=start_method)
+        written = 0
+        for row in rows:
+            log.append(row)
+            written += 1
+        return written
 
 
 def _train_dqn_into(
@@ -193,12 +276,14 @@ def _train_dqn_into(
             return model_file  # the JSON is written after the zip: the run is complete
     torch.set_num_threads(config.torch_threads)
     log = CsvLog(out / EVAL_FILE, EVAL_COLUMNS)
+    snapshots = config.evaluation == "snapshots"
     train_env = env_fn()  # bad scenario files or skill sets fail here, before any worker starts
     eval_env = None
     try:
-        eval_env = make_eval_worker(
-            env_fn, start_method=eval_start_method, torch_threads=config.torch_threads
-        )
+        if not snapshots:
+            eval_env = make_eval_worker(
+                env_fn, start_method=eval_start_method, torch_threads=config.torch_threads
+            )
         resumed = checkpoint.is_file()
         if resumed:
             model, state = load_checkpoint(checkpoint, train_env, model_class=BudgetDQN)
@@ -209,7 +294,11 @@ def _train_dqn_into(
             counters = TrainingCounters(int(run["env_steps"]), int(run["episodes"]))
             eval_index = int(run["eval_next_index"])
             checkpoint_index = int(run["checkpoint_next_index"])
-            log.truncate(int(run["eval_rows"]), out / EVAL_DISCARDED_FILE)
+            if snapshots:  # snapshots (and their rows) taken after the checkpoint are discarded
+                kept = _discard_snapshots(out, eval_index)
+                log.truncate(kept, out / EVAL_DISCARDED_FILE)
+            else:
+                log.truncate(int(run["eval_rows"]), out / EVAL_DISCARDED_FILE)
             model.tensorboard_log = str(out / TENSORBOARD_DIR)
             model.set_random_seed(_session_seed(config.seed, session))
             if run.get("complete"):
@@ -218,6 +307,7 @@ def _train_dqn_into(
                 return model_file
         else:
             log.truncate(0, out / EVAL_DISCARDED_FILE)  # rows of a run killed before a checkpoint
+            _discard_snapshots(out, 0)
             clock = TrainingClock()
             session, counters, eval_index, checkpoint_index = 0, TrainingCounters(), 0, 1
             model = build_dqn(
@@ -242,6 +332,7 @@ def _train_dqn_into(
             next_index=eval_index,
             seeds=config.eval_seeds,
             run_seed=config.seed,
+            snapshot_dir=out / SNAPSHOT_DIR if snapshots else None,
         )
 
         def save(complete: bool) -> dict[str, Any]:
@@ -250,7 +341,7 @@ def _train_dqn_into(
                 "env_steps": counters.env_steps,
                 "episodes": counters.episodes,
                 "eval_next_index": evaluation.next_index,
-                "eval_rows": log.n_rows,
+                "eval_rows": None if snapshots else log.n_rows,
                 "checkpoint_next_index": checkpointer.next_index,
                 "complete": complete,
             }

@@ -225,23 +225,17 @@ CHILD = textwrap.dedent(
     from sumo_merge import ScenarioConfig
 
     config = DqnConfig(budget_s=None, budget_steps=3000, buffer_size=20_000,
-                       checkpoint_every_s=0.3, eval_every_s=0.1, eval_episodes=1)
+                       checkpoint_every_s=0.3, eval_every_s=0.1, eval_episodes=1,
+                       evaluation=sys.argv[2])
     train_dqn(config, ScenarioConfig(), sys.argv[1])
     """
 )
 
 
-def test_killed_run_resumes_its_step_count_and_rows(tmp_path):
-    out = tmp_path / "run"
-    config = DqnConfig(
-        budget_s=None,
-        budget_steps=3000,
-        buffer_size=20_000,
-        checkpoint_every_s=0.3,
-        eval_every_s=0.1,
-        eval_episodes=1,
+def _kill_at_first_checkpoint(out, evaluation: str) -> None:
+    child = subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(out), evaluation], stderr=subprocess.DEVNULL
     )
-    child = subprocess.Popen([sys.executable, "-c", CHILD, str(out)], stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 40
         while not (out / "checkpoint.json").is_file():
@@ -252,6 +246,22 @@ def test_killed_run_resumes_its_step_count_and_rows(tmp_path):
     finally:
         child.kill()
         child.wait()
+
+
+KILLED_CONFIG = {
+    "budget_s": None,
+    "budget_steps": 3000,
+    "buffer_size": 20_000,
+    "checkpoint_every_s": 0.3,
+    "eval_every_s": 0.1,
+    "eval_episodes": 1,
+}
+
+
+def test_killed_run_resumes_its_step_count_and_rows(tmp_path):
+    out = tmp_path / "run"
+    config = DqnConfig(**KILLED_CONFIG, evaluation="inline")
+    _kill_at_first_checkpoint(out, "inline")
     state = json.loads((out / "checkpoint.json").read_text())
     assert not state["run"]["complete"]
     at_checkpoint = state["num_timesteps"]
@@ -288,3 +298,25 @@ def test_killed_run_resumes_its_step_count_and_rows(tmp_path):
     df = evaluate(model_path, ScenarioConfig(), episodes=2, seed=40, kind="dqn")
     assert list(df.columns) == list(EPISODE_COLUMNS) and df["seed"].tolist() == [40, 41]
     assert os.path.getsize(model_path) > 0
+
+
+def test_killed_snapshot_run_resumes_and_evaluates_every_kept_snapshot(tmp_path):
+    """Snapshots after the checkpoint belong to a lost model: moved aside; every kept snapshot
+    and every new one gets exactly one row, in order."""
+    out = tmp_path / "run"
+    config = DqnConfig(**KILLED_CONFIG, evaluation="snapshots")
+    _kill_at_first_checkpoint(out, "snapshots")
+    state = json.loads((out / "checkpoint.json").read_text())
+    assert state["run"]["eval_rows"] is None and not (out / "eval.csv").exists()
+    before = sorted(p.name for p in (out / "snapshots").iterdir())
+    assert before  # snapshots written during training, no episode run yet
+    train_dqn(config, ScenarioConfig(), out, resume=True)
+    kept = [n for n in before if int(n[9:16]) < state["run"]["eval_next_index"]]
+    after = sorted(p.name for p in (out / "snapshots").iterdir())
+    assert after[: len(kept)] == kept and len(after) > len(kept)
+    aside = sorted(p.name for p in (out / "snapshots.discarded").glob("*.npz"))
+    assert aside == sorted(set(before) - set(kept))
+    rows = pd.read_csv(out / "eval.csv")
+    assert len(rows) == len(after)
+    assert rows["training_time_s"].is_monotonic_increasing
+    assert rows["agent_steps"].is_monotonic_increasing and rows["agent_steps"].iloc[-1] == 3000
