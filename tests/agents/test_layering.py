@@ -4,6 +4,7 @@ neither torch nor stable-baselines3."""
 
 from __future__ import annotations
 
+import argparse
 import ast
 import subprocess
 import sys
@@ -93,25 +94,14 @@ def test_the_config_module_is_torch_free():
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 
 
-@pytest.mark.parametrize(
-    "argv",
-    [
-        ["--help"],
-        *(
-            [command, "--help"]
-            for command in (
-                "quickstart",
-                "demo",
-                "train-skills",
-                "train-dqn",
-                "train-hrl",
-                "fig5",
-                "evaluate",
-                "rollout",
-            )
-        ),
-    ],
-)
+def _subcommands() -> list[str]:
+    from agents.cli import build_parser
+
+    (action,) = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    return sorted(action.choices)
+
+
+@pytest.mark.parametrize("argv", [["--help"], *([c, "--help"] for c in _subcommands())])
 def test_help_imports_neither_torch_nor_sb3(argv):
     code = (
         "import sys\n"
