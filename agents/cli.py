@@ -264,7 +264,8 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
         hrl = HrlConfig(skill_set="-", budget_s=args.hrl_budget_s, seed=args.seed)
     except ValueError as exc:
         raise OptionError(f"--hrl-budget-s: {exc}") from exc
-    from .train import evaluate, train_hrl, train_skills
+    from .diagnostics import evaluate
+    from .train import train_hrl, train_skills
 
     out = args.out_dir
     if out is None:  # a fresh folder per run, so that the README's command can be run again
@@ -345,8 +346,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     _check_tables(args, tables, (SCENARIO_TABLE,))
     from sumo_merge import export_trajectories
 
+    from .diagnostics import evaluate
     from .records import run_scenario
-    from .train import evaluate
 
     if not args.model.is_file():
         raise FileNotFoundError(f"no model at {args.model}")

@@ -1,5 +1,8 @@
-"""What trained agents do: seeded roll-outs of skills and saved agents, with FCD files and pictures.
+"""What trained agents do: evaluations of saved agents and snapshots, seeded roll-outs of skills
+and agents with FCD files and pictures.
 
+* :func:`evaluate`: greedy episodes of a saved DQN agent, with the settings of its run.
+* :func:`evaluate_snapshots`: a training run's curve, from the policy snapshots it left.
 * :func:`skill_diagnostics`: every skill of a skill set on the same seeded episodes; a per-skill
   summary (merge, collision and finish rates, merge position, speed, discriminator accuracy) and a
   time-space picture of each skill (the paper's Fig. 3 and 4).
@@ -11,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -19,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from sumo_merge import (
+    EPISODE_COLUMNS,
     ScenarioConfig,
     SumoMergeEnv,
     load_geometry,
@@ -29,9 +34,14 @@ from sumo_merge import (
 from sumo_merge.files import atomic_write
 from sumo_merge.validation import is_int
 
-from .records import read_run_record, run_scenario
+from .config import AGENTS, DqnConfig, HrlConfig
+from .dqn import BudgetDQN
+from .evaluation import evaluate_pending_snapshots, run_policy_episodes
+from .hierarchical import SkillSetLike
+from .networks import GreedyQPolicy
+from .records import CONFIG_FILE, agent_config_from_record, read_run_record, run_scenario
 from .skill_set import SkillSet
-from .train import evaluate
+from .train import agent_env_fn
 
 __all__ = [
     "DIAGNOSTICS_SEED",
@@ -40,6 +50,8 @@ __all__ = [
     "SKILLS_FCD_FILE",
     "SKILLS_SUMMARY_COLUMNS",
     "SKILLS_SUMMARY_FILE",
+    "evaluate",
+    "evaluate_snapshots",
     "rollout",
     "skill_diagnostics",
 ]
@@ -69,6 +81,138 @@ SKILLS_SUMMARY_COLUMNS = (
 """Columns of ``skills_summary.csv``, in order."""
 
 
+# ------------------------------------------------------------------------- saved agents
+def evaluate(
+    model_path: str | os.PathLike[str],
+    scenario: ScenarioConfig | None,
+    episodes: int,
+    seed: int,
+    kind: str | None = None,
+    *,
+    action_variant: str | None = None,
+    skill_set: SkillSetLike | str | os.PathLike[str] | None = None,
+    steps_per_skill: int | None = None,
+    start_method: str | None = None,
+) -> pd.DataFrame:
+    """Greedy (epsilon 0) episodes of a saved flat or high-level DQN.
+
+    What the env needs and the model does not hold (the scenario; the flat DQN's action variant;
+    the high level's skill set and steps per skill) comes from the run's ``config.json`` next to
+    the model unless given here.
+
+    Parameters
+    ----------
+    model_path
+        A ``model.zip`` (or checkpoint) of :func:`train_dqn` / :func:`train_hrl`.
+    scenario
+        The evaluation scenario; None: the run's recorded one.
+    episodes
+        Number of episodes; episode k is reset with seed ``seed + k``.
+    seed
+        Seed of the first episode.
+    kind
+        ``"dqn"`` (flat) or ``"hrl"`` (high level); None: the run's recorded kind. A kind that
+        contradicts the record is an error.
+    action_variant, skill_set, steps_per_skill
+        Overrides of the values in ``config.json``.
+    start_method
+        None: run the env in this process (which must not hold a live SumoMergeEnv); else a
+        worker process with this start method.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per episode, columns :data:`sumo_merge.EPISODE_COLUMNS`.
+    """
+    if kind is not None and kind not in AGENTS:
+        raise ValueError(f"kind = {kind!r}: expected 'dqn' or 'hrl'")
+    if not is_int(episodes) or episodes < 1:
+        raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
+    model_path = Path(model_path)
+    if not model_path.is_file():
+        raise FileNotFoundError(f"no model at {model_path}")
+    folder = model_path.parent
+    record = read_run_record(folder)
+    recorded_kind = record.get("kind")
+    if kind is not None and recorded_kind is not None and kind != recorded_kind:
+        raise ValueError(
+            f"{model_path}: {folder / CONFIG_FILE} records a {recorded_kind!r} run, not {kind!r}"
+        )
+    kind = kind or recorded_kind
+    if kind is None:
+        raise ValueError(
+            f"{model_path}: no {CONFIG_FILE} beside it: give the kind ('dqn' or 'hrl')"
+        )
+    skills_object = (
+        None if skill_set is None or isinstance(skill_set, str | os.PathLike) else skill_set
+    )
+    if record:
+        config = agent_config_from_record(record, folder / CONFIG_FILE)
+    elif kind == "hrl" and skill_set is None:
+        raise ValueError(
+            f"{model_path}: no {CONFIG_FILE} beside it names a skill set: give one (--skill-set)"
+        )
+    elif kind == "hrl":
+        config = HrlConfig(skill_set="(given)", budget_steps=1, budget_s=None)
+    else:
+        config = DqnConfig()
+    overrides: dict[str, Any] = {}
+    if action_variant is not None and kind == "dqn":
+        overrides["action_variant"] = action_variant
+    if skill_set is not None and skills_object is None and kind == "hrl":
+        overrides["skill_set"] = os.fspath(skill_set)
+    if steps_per_skill is not None and kind == "hrl":
+        overrides["steps_per_skill"] = steps_per_skill
+    config = dataclasses.replace(config, **overrides)
+    if isinstance(config, HrlConfig) and skills_object is None:
+        SkillSet.check_folder(config.skill_set, what=f"the skill set of {model_path}")
+    if scenario is None:
+        scenario = run_scenario(folder)
+    model = BudgetDQN.load_for_inference(model_path)
+    env_fn = agent_env_fn(config, scenario, skills_object)
+    probe = env_fn()  # SUMO starts at reset: building the env only checks its spaces
+    try:
+        if probe.action_space != model.action_space or (
+            probe.observation_space.shape != model.observation_space.shape
+        ):
+            raise ValueError(
+                f"{model_path}: the model acts in {model.action_space} on observations "
+                f"{model.observation_space.shape}, the {kind!r} env in {probe.action_space} on "
+                f"{probe.observation_space.shape}: a model of another kind or skill set?"
+            )
+    finally:
+        probe.close()
+    policy = GreedyQPolicy.from_model(model)
+    seeds = [int(seed) + k for k in range(episodes)]
+    results = run_policy_episodes(env_fn, policy, seeds, start_method=start_method)
+    return pd.DataFrame(results, columns=list(EPISODE_COLUMNS))
+
+
+def evaluate_snapshots(
+    run_dir: str | os.PathLike[str],
+    *,
+    workers: int = 1,
+    start_method: str | None = None,
+    limit: int | None = None,
+) -> int:
+    """Evaluate a training run's snapshots that have no ``eval.csv`` row yet, on the run's env
+    (its ``config.json``: scenario, actions or skill set); see
+    :func:`agents.evaluation.evaluate_pending_snapshots` (resumable, one evaluator per run) and
+    :func:`agents.evaluation.evaluate_snapshot_files` (``workers``, ``start_method``). Returns
+    how many rows were appended.
+    """
+    folder = Path(run_dir)
+    record = read_run_record(folder)
+    if not record:
+        raise FileNotFoundError(f"{folder}: no {CONFIG_FILE} (not a run of train_dqn/train_hrl)")
+    config = agent_config_from_record(record, folder / CONFIG_FILE)
+    env_fn = agent_env_fn(config, run_scenario(folder))
+    return evaluate_pending_snapshots(
+        folder, env_fn, workers=workers, start_method=start_method, limit=limit
+    )
+
+
+# ------------------------------------------------------------------------------ skills
 def _write_csv(df: pd.DataFrame, path: Path) -> Path:
     return atomic_write(path, lambda tmp: df.to_csv(tmp, index=False))
 

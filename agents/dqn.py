@@ -196,7 +196,9 @@ class BudgetDQN(DQN):
         try:
             model = cls.load(path, device="cpu")
         except Exception as exc:  # SB3 raises many kinds for a broken or foreign zip
-            raise ValueError(f"{path}: not a saved DQN model ({type(exc).__name__}: {exc})") from exc
+            raise ValueError(
+                f"{path}: not a saved DQN model ({type(exc).__name__}: {exc})"
+            ) from exc
         if not isinstance(getattr(getattr(model, "policy", None), "q_net", None), torch.nn.Module):
             raise ValueError(f"{path}: not a saved DQN model (no Q network)")
         return model

@@ -43,6 +43,15 @@ from sumo_merge import run_episode
 from sumo_merge.files import atomic_write_stream
 
 from .networks import GreedyQPolicy, NumpyMlp
+from .records import (
+    EVAL_COLUMNS,
+    EVAL_FILE,
+    EVAL_LOCK_FILE,
+    SNAPSHOTS_DISCARDED_DIR,
+    CsvLog,
+    exclusive_lock,
+    snapshot_paths,
+)
 
 __all__ = [
     "DEFAULT_START_METHOD",
@@ -50,6 +59,8 @@ __all__ = [
     "Policy",
     "PolicyFactory",
     "PolicySnapshot",
+    "discard_snapshots",
+    "evaluate_pending_snapshots",
     "evaluate_snapshot_files",
     "evaluation_row",
     "evaluation_seeds",
@@ -310,3 +321,48 @@ def evaluate_snapshot_files(
         workers, initializer=_init_snapshot_worker, initargs=(_RunnerFactory(env_fn),)
     ) as pool:
         yield from pool.imap(_worker_snapshot_row, list(paths))
+
+
+def evaluate_pending_snapshots(
+    folder: str | os.PathLike[str],
+    env_fn: Callable[[], gym.Env],
+    *,
+    workers: int = 1,
+    start_method: str | None = None,
+    limit: int | None = None,
+) -> int:
+    """Evaluate a run folder's snapshots that have no ``eval.csv`` row yet, appending their rows.
+
+    Rows are appended in snapshot order as they are measured, so a killed evaluation resumes
+    where it stopped; one evaluator per run folder at a time (a lock). ``limit``: at most this
+    many snapshots now. Returns how many rows were appended.
+    """
+    folder = Path(folder)
+    with exclusive_lock(folder / EVAL_LOCK_FILE, f"{folder}'s evaluation"):
+        log = CsvLog(folder / EVAL_FILE, EVAL_COLUMNS)
+        pending = snapshot_paths(folder)[log.n_rows :]
+        if limit is not None:
+            pending = pending[:limit]
+        written = 0
+        if pending:
+            rows = evaluate_snapshot_files(
+                env_fn, pending, workers=workers, start_method=start_method
+            )
+            for row in rows:
+                log.append(row)
+                written += 1
+        return written
+
+
+def discard_snapshots(folder: str | os.PathLike[str], from_index: int) -> int:
+    """Move the snapshots of evaluations ``from_index`` on (a lost model's, when a killed run
+    resumes from its checkpoint) to ``snapshots.discarded/``; returns how many are kept."""
+    kept = 0
+    for path in snapshot_paths(folder):
+        if PolicySnapshot.load(path).index >= from_index:
+            aside = Path(folder) / SNAPSHOTS_DISCARDED_DIR / path.name
+            aside.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(path, aside)
+        else:
+            kept += 1
+    return kept

@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import logging
 import math
+import multiprocessing
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -70,6 +71,8 @@ from sumo_merge.files import atomic_write
 from sumo_merge.validation import is_real
 
 from .config import DqnSettings, Fig5Config
+from .diagnostics import evaluate_snapshots
+from .evaluation import DEFAULT_START_METHOD
 from .records import (
     CONFIG_FILE,
     EVAL_COLUMNS,
@@ -168,6 +171,16 @@ def _check_finished_run(folder: Path, expected: Mapping[str, Any]) -> None:
         )
 
 
+def _join(process: multiprocessing.process.BaseProcess | None) -> None:
+    """Wait for a background evaluation; its failure is the experiment's."""
+    if process is not None:
+        process.join()
+        if process.exitcode != 0:
+            raise RuntimeError(
+                f"the background snapshot evaluation failed (exit code {process.exitcode})"
+            )
+
+
 def run_fig5(
     config: Fig5Config,
     scenario: ScenarioConfig,
@@ -175,6 +188,7 @@ def run_fig5(
     *,
     resume: bool = False,
     progress_bar: bool = False,
+    background_evaluation: bool = True,
 ) -> Path:
     """Run the Fig. 5 experiment: train every (seed, agent) run, then summarise and plot.
 
@@ -197,6 +211,10 @@ def run_fig5(
         are skipped either way; runs not started yet start.
     progress_bar
         Show each run's training-time progress bar.
+    background_evaluation
+        With snapshot evaluation, evaluate each run's snapshots in another process while the
+        next run trains (one evaluator at a time: one core trains, the other evaluates); False
+        evaluates each run right after its training.
 
     Returns
     -------
@@ -229,6 +247,11 @@ def run_fig5(
             _check_finished_run(folder, _run_record(run_config, agent, scenario))
 
     write_json(out / FIG5_CONFIG_FILE, {"config": config.to_dict(), "scenario": scenario.to_dict()})
+    background = background_evaluation and any(
+        config.run_config(a, 0).evaluation == "snapshots" for a in config.agents
+    )
+    context = multiprocessing.get_context(DEFAULT_START_METHOD)
+    evaluator: multiprocessing.process.BaseProcess | None = None
     for index, (agent, seed, folder, run_config) in enumerate(plan, start=1):
         tag = f"[{index}/{len(plan)}] {agent} seed {seed}"
         if (folder / MODEL_FILE).is_file():
@@ -237,7 +260,21 @@ def run_fig5(
         started = any((folder / name).exists() for name in DQN_RUN_FILES)
         log.info("%s: training %g s into %s", tag, run_config.budget_s, folder)
         train = train_hrl if agent == "hrl" else train_dqn
-        train(run_config, scenario, folder, resume=resume and started, progress_bar=progress_bar)
+        train(
+            run_config,
+            scenario,
+            folder,
+            resume=resume and started,
+            progress_bar=progress_bar,
+            evaluate_now=not background,
+        )
+        if background:  # evaluate this run on the other core while the next one trains
+            _join(evaluator)
+            evaluator = context.Process(target=evaluate_snapshots, args=(folder,))
+            evaluator.start()
+    _join(evaluator)
+    for _, _, folder, _ in plan:  # runs whose evaluation a killed experiment left unfinished
+        evaluate_snapshots(folder)
 
     summary = summarise_fig5(out, config)
     return plot_fig5(summary, out / FIG5_PLOT_FILE, running_average_s=config.running_average_s)

@@ -138,7 +138,9 @@ def dqn_policy_kwargs(
     """
     arch = hidden_layers(DQN_HIDDEN_LAYERS) if net_arch is None else [int(u) for u in net_arch]
     if activation not in DQN_ACTIVATIONS:
-        raise ValueError(f"unknown activation {activation!r}: expected one of {sorted(DQN_ACTIVATIONS)}")
+        raise ValueError(
+            f"unknown activation {activation!r}: expected one of {sorted(DQN_ACTIVATIONS)}"
+        )
     return {"net_arch": arch, "activation_fn": DQN_ACTIVATIONS[activation]}
 
 

@@ -32,7 +32,6 @@ Output folder of :func:`train_skills`
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -42,11 +41,10 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import pandas as pd
 import torch
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
-from sumo_merge import EPISODE_COLUMNS, ScenarioConfig, SumoMergeEnv
+from sumo_merge import ScenarioConfig, SumoMergeEnv
 from sumo_merge.files import atomic_write_stream
 from sumo_merge.validation import is_int
 
@@ -60,42 +58,33 @@ from .callbacks import (
 )
 from .checkpoints import load_checkpoint, save_checkpoint
 from .clock import TrainingClock, TrainingCounters
-from .config import AGENTS, DiaynConfig, DqnConfig, DqnSettings, HrlConfig
+from .config import DiaynConfig, DqnConfig, DqnSettings, HrlConfig
 from .diayn import DIAYN, DiaynEpisodeLog, build_diayn, make_skill_vec_env, skill_set_from_model
 from .dqn import BudgetDQN, build_dqn, make_flat_env
 from .evaluation import (
     DEFAULT_START_METHOD,
-    PolicySnapshot,
-    evaluate_snapshot_files,
+    discard_snapshots,
+    evaluate_pending_snapshots,
     make_eval_worker,
-    run_policy_episodes,
 )
 from .hierarchical import SkillSetLike, make_hrl_env
-from .networks import GreedyQPolicy
 from .records import (
     CHECKPOINT_FILE,
     CONFIG_FILE,
     EVAL_COLUMNS,
     EVAL_DISCARDED_FILE,
     EVAL_FILE,
-    EVAL_LOCK_FILE,
     MODEL_FILE,
     SKILL_SET_DIR,
     SNAPSHOT_DIR,
-    SNAPSHOTS_DISCARDED_DIR,
     TENSORBOARD_DIR,
     TRAINING_LOG_COLUMNS,
     TRAINING_LOG_DISCARDED_FILE,
     TRAINING_LOG_FILE,
     CsvLog,
-    agent_config_from_record,
     check_same_settings,
-    exclusive_lock,
     read_json,
-    read_run_record,
     run_folder,
-    run_scenario,
-    snapshot_paths,
     versions,
     write_json,
 )
@@ -105,8 +94,6 @@ __all__ = [
     "DQN_RUN_FILES",
     "SKILL_RUN_FILES",
     "agent_env_fn",
-    "evaluate",
-    "evaluate_snapshots",
     "train_dqn",
     "train_hrl",
     "train_skills",
@@ -184,75 +171,8 @@ def _train_dqn_learner(
             eval_start_method=eval_start_method,
         )
     if config.evaluation == "snapshots" and evaluate_now:
-        evaluate_snapshots(out, env_fn=env_fn)
+        evaluate_pending_snapshots(out, env_fn)
     return model_file
-
-
-def _discard_snapshots(out: Path, from_index: int) -> int:
-    """Move the snapshots of evaluations ``from_index`` on (a discarded model's) aside; returns
-    how many are kept."""
-    kept = 0
-    for path in snapshot_paths(out):
-        if PolicySnapshot.load(path).index >= from_index:
-            aside = out / SNAPSHOTS_DISCARDED_DIR / path.name
-            aside.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(path, aside)
-        else:
-            kept += 1
-    return kept
-
-
-def evaluate_snapshots(
-    run_dir: str | os.PathLike[str],
-    *,
-    workers: int = 1,
-    start_method: str | None = None,
-    limit: int | None = None,
-    env_fn: Callable[[], gym.Env] | None = None,
-) -> int:
-    """Evaluate the run's snapshots that have no ``eval.csv`` row yet, appending their rows.
-
-    Rows are appended in snapshot order as they are measured, so a killed evaluation resumes
-    where it stopped. The env is the run's (its ``config.json``: scenario, actions or skill set).
-    One evaluator per run folder at a time (a lock). ``workers`` > 1 (or a ``start_method``)
-    evaluates in worker processes; the rows do not depend on the number of workers.
-
-    Parameters
-    ----------
-    run_dir
-        A folder of :func:`train_dqn` / :func:`train_hrl` with snapshots.
-    workers, start_method
-        See :func:`agents.evaluation.evaluate_snapshot_files`.
-    limit
-        Evaluate at most this many snapshots now (None: all pending).
-    env_fn
-        The evaluation env's factory; None builds the run's from its ``config.json``.
-
-    Returns
-    -------
-    int
-        How many rows were appended.
-    """
-    folder = Path(run_dir)
-    record = read_run_record(folder)
-    if not record:
-        raise FileNotFoundError(f"{folder}: no {CONFIG_FILE} (not a run of train_dqn/train_hrl)")
-    if env_fn is None:
-        config = agent_config_from_record(record, folder / CONFIG_FILE)
-        env_fn = agent_env_fn(config, run_scenario(folder))
-    with exclusive_lock(folder / EVAL_LOCK_FILE, f"{folder}'s evaluation"):
-        log = CsvLog(folder / EVAL_FILE, EVAL_COLUMNS)
-        pending = snapshot_paths(folder)[log.n_rows :]
-        if limit is not None:
-            pending = pending[:limit]
-        if not pending:
-            return 0
-        rows = evaluate_snapshot_files(env_fn, pending, workers=workers, start_method=start_method)
-        written = 0
-        for row in rows:
-            log.append(row)
-            written += 1
-        return written
 
 
 def _train_dqn_into(
@@ -295,7 +215,7 @@ def _train_dqn_into(
             eval_index = int(run["eval_next_index"])
             checkpoint_index = int(run["checkpoint_next_index"])
             if snapshots:  # snapshots (and their rows) taken after the checkpoint are discarded
-                kept = _discard_snapshots(out, eval_index)
+                kept = discard_snapshots(out, eval_index)
                 log.truncate(kept, out / EVAL_DISCARDED_FILE)
             else:
                 log.truncate(int(run["eval_rows"]), out / EVAL_DISCARDED_FILE)
@@ -307,7 +227,7 @@ def _train_dqn_into(
                 return model_file
         else:
             log.truncate(0, out / EVAL_DISCARDED_FILE)  # rows of a run killed before a checkpoint
-            _discard_snapshots(out, 0)
+            discard_snapshots(out, 0)
             clock = TrainingClock()
             session, counters, eval_index, checkpoint_index = 0, TrainingCounters(), 0, 1
             model = build_dqn(
@@ -394,6 +314,7 @@ def train_dqn(
     *,
     callbacks: Sequence[BaseCallback] = (),
     eval_start_method: str = DEFAULT_START_METHOD,
+    evaluate_now: bool = True,
 ) -> Path:
     """Train the flat low-level DQN baseline on ``DiscreteActions(SumoMergeEnv(scenario))``.
 
@@ -413,6 +334,9 @@ def train_dqn(
         Extra SB3 callbacks, called after the built-in ones.
     eval_start_method
         Start method of the evaluation worker process.
+    evaluate_now
+        With snapshot evaluation: evaluate the snapshots before returning (False leaves them to
+        :func:`evaluate_snapshots`, e.g. in another process while the next run trains).
 
     Returns
     -------
@@ -430,6 +354,7 @@ def train_dqn(
         progress_bar=progress_bar,
         callbacks=callbacks,
         eval_start_method=eval_start_method,
+        evaluate_now=evaluate_now,
     )
 
 
@@ -443,6 +368,7 @@ def train_hrl(
     skill_set: SkillSetLike | None = None,
     callbacks: Sequence[BaseCallback] = (),
     eval_start_method: str = DEFAULT_START_METHOD,
+    evaluate_now: bool = True,
 ) -> Path:
     """Train the high-level DQN over ``config.skill_set``'s skills (the machinery of train_dqn).
 
@@ -465,113 +391,8 @@ def train_hrl(
         progress_bar=progress_bar,
         callbacks=callbacks,
         eval_start_method=eval_start_method,
+        evaluate_now=evaluate_now,
     )
-
-
-def evaluate(
-    model_path: str | os.PathLike[str],
-    scenario: ScenarioConfig | None,
-    episodes: int,
-    seed: int,
-    kind: str | None = None,
-    *,
-    action_variant: str | None = None,
-    skill_set: SkillSetLike | str | os.PathLike[str] | None = None,
-    steps_per_skill: int | None = None,
-    start_method: str | None = None,
-) -> pd.DataFrame:
-    """Greedy (epsilon 0) episodes of a saved flat or high-level DQN.
-
-    What the env needs and the model does not hold (the scenario; the flat DQN's action variant;
-    the high level's skill set and steps per skill) comes from the run's ``config.json`` next to
-    the model unless given here.
-
-    Parameters
-    ----------
-    model_path
-        A ``model.zip`` (or checkpoint) of :func:`train_dqn` / :func:`train_hrl`.
-    scenario
-        The evaluation scenario; None: the run's recorded one.
-    episodes
-        Number of episodes; episode k is reset with seed ``seed + k``.
-    seed
-        Seed of the first episode.
-    kind
-        ``"dqn"`` (flat) or ``"hrl"`` (high level); None: the run's recorded kind. A kind that
-        contradicts the record is an error.
-    action_variant, skill_set, steps_per_skill
-        Overrides of the values in ``config.json``.
-    start_method
-        None: run the env in this process (which must not hold a live SumoMergeEnv); else a
-        worker process with this start method.
-
-    Returns
-    -------
-    pandas.DataFrame
-        One row per episode, columns :data:`sumo_merge.EPISODE_COLUMNS`.
-    """
-    if kind is not None and kind not in AGENTS:
-        raise ValueError(f"kind = {kind!r}: expected 'dqn' or 'hrl'")
-    if not is_int(episodes) or episodes < 1:
-        raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
-    model_path = Path(model_path)
-    if not model_path.is_file():
-        raise FileNotFoundError(f"no model at {model_path}")
-    folder = model_path.parent
-    record = read_run_record(folder)
-    recorded_kind = record.get("kind")
-    if kind is not None and recorded_kind is not None and kind != recorded_kind:
-        raise ValueError(
-            f"{model_path}: {folder / CONFIG_FILE} records a {recorded_kind!r} run, not {kind!r}"
-        )
-    kind = kind or recorded_kind
-    if kind is None:
-        raise ValueError(
-            f"{model_path}: no {CONFIG_FILE} beside it: give the kind ('dqn' or 'hrl')"
-        )
-    skills_object = (
-        None if skill_set is None or isinstance(skill_set, str | os.PathLike) else skill_set
-    )
-    if record:
-        config = agent_config_from_record(record, folder / CONFIG_FILE)
-    elif kind == "hrl" and skill_set is None:
-        raise ValueError(
-            f"{model_path}: no {CONFIG_FILE} beside it names a skill set: give one (--skill-set)"
-        )
-    elif kind == "hrl":
-        config = HrlConfig(skill_set="(given)", budget_steps=1, budget_s=None)
-    else:
-        config = DqnConfig()
-    overrides: dict[str, Any] = {}
-    if action_variant is not None and kind == "dqn":
-        overrides["action_variant"] = action_variant
-    if skill_set is not None and skills_object is None and kind == "hrl":
-        overrides["skill_set"] = os.fspath(skill_set)
-    if steps_per_skill is not None and kind == "hrl":
-        overrides["steps_per_skill"] = steps_per_skill
-    config = dataclasses.replace(config, **overrides)
-    if isinstance(config, HrlConfig) and skills_object is None:
-        SkillSet.check_folder(config.skill_set, what=f"the skill set of {model_path}")
-    if scenario is None:
-        scenario = run_scenario(folder)
-    model = BudgetDQN.load_for_inference(model_path)
-    env_fn = agent_env_fn(config, scenario, skills_object)
-    probe = env_fn()  # SUMO starts at reset: building the env only checks its spaces
-    try:
-        if probe.action_space != model.action_space or (
-            probe.observation_space.shape != model.observation_space.shape
-        ):
-            raise ValueError(
-                f"{model_path}: the model acts in {model.action_space} on observations "
-                f"{model.observation_space.shape}, the {kind!r} env in {probe.action_space} on "
-                f"{probe.observation_space.shape}: a model of another kind or skill set?"
-            )
-    finally:
-        probe.close()
-    policy = GreedyQPolicy.from_model(model)
-    seeds = [int(seed) + k for k in range(episodes)]
-    results = run_policy_episodes(env_fn, policy, seeds, start_method=start_method)
-    return pd.DataFrame(results, columns=list(EPISODE_COLUMNS))
 
 
 # ------------------------------------------------------------------------------ skills agent

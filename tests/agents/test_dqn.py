@@ -23,9 +23,10 @@ from stable_baselines3.common.logger import configure
 from agents.callbacks import TimeBudgetCallback, TrainingTracker
 from agents.clock import TrainingClock, TrainingCounters
 from agents.config import DqnConfig, HrlConfig, apply_profiles
+from agents.diagnostics import evaluate
 from agents.dqn import LEARNING_NOT_STARTED, BudgetDQN, build_dqn, make_flat_env
 from agents.networks import GreedyQPolicy
-from agents.train import evaluate, train_dqn
+from agents.train import train_dqn
 from sumo_merge import EPISODE_COLUMNS, ScenarioConfig
 from tests.conftest import Advance, FakeTime
 

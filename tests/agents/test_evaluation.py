@@ -10,11 +10,12 @@ import pandas as pd
 import pytest
 
 from agents.config import DqnConfig
+from agents.diagnostics import evaluate_snapshots
 from agents.dqn import build_dqn, make_flat_env
 from agents.evaluation import PolicySnapshot
 from agents.networks import GreedyQPolicy
 from agents.records import EVAL_COLUMNS, CsvLog, snapshot_paths
-from agents.train import evaluate_snapshots, train_dqn
+from agents.train import train_dqn
 from sumo_merge import ScenarioConfig
 
 pytestmark = pytest.mark.sumo

@@ -16,10 +16,11 @@ import pytest
 
 import sumo_merge
 from agents.config import HrlConfig
+from agents.diagnostics import evaluate
 from agents.hierarchical import SkillOptions, make_hrl_env
 from agents.networks import build_actor
 from agents.skill_set import SkillSet
-from agents.train import evaluate, train_hrl
+from agents.train import train_hrl
 from sumo_merge import BinnedObservation, ScenarioConfig, SumoMergeEnv
 
 pytestmark = pytest.mark.sumo
