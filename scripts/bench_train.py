@@ -34,6 +34,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -48,7 +49,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 import sumo_merge
 from agents.config import DiaynConfig, DqnConfig
 from agents.dqn import build_dqn, make_flat_env
+from agents.evaluation import PolicySnapshot, evaluate_snapshot_files
 from agents.hierarchical import make_hrl_env
+from agents.networks import GreedyQPolicy
 from agents.records import TRAINING_LOG_FILE
 from agents.train import train_skills
 from sumo_merge import ScenarioConfig
@@ -422,6 +425,38 @@ class TorchActingSkills:
         return self.skill_set.act_batch_torch(obs[None], np.array([skill]), eps)[0]
 
 
+# ------------------------------------------------------------------------------ 4. snapshots
+def bench_snapshots(writes: int, seed: int, work_dir: Path) -> dict[str, Any]:
+    """Cost of one policy snapshot (write, paper-sized Q network) against the 1 % of 0.2 s
+    target, and the time to evaluate one snapshot of 10 greedy episodes (an untrained policy)."""
+    env = make_flat_env(ScenarioConfig())
+    try:
+        model = build_dqn(env, paper_dqn_config(writes, seed))
+    finally:
+        env.close()
+    folder = work_dir / "snapshots"
+    folder.mkdir(parents=True, exist_ok=True)
+    times = []
+    for i in range(writes):
+        start = time.perf_counter()
+        snapshot = PolicySnapshot(
+            i, 0.0, 0, 0, 0, 0.0, tuple(range(10_000, 10_010)), GreedyQPolicy.from_model(model)
+        )
+        snapshot.save(folder / f"snapshot_{i:07d}.npz")
+        times.append(time.perf_counter() - start)
+    paths = sorted(folder.glob("*.npz"))[:5]
+    start = time.perf_counter()
+    rows = list(evaluate_snapshot_files(partial(make_flat_env, ScenarioConfig()), paths))
+    per_snapshot = (time.perf_counter() - start) / len(rows)
+    write_s = float(np.median(times))
+    return {
+        "write_median_s": write_s,
+        "write_share_of_0_2_s": write_s / 0.2,
+        "file_bytes": (folder / "snapshot_0000000.npz").stat().st_size,
+        "evaluate_10_episodes_s": per_snapshot,
+    }
+
+
 # ------------------------------------------------------------------------------------- main
 QUICK = {
     "dqn_steps": 2_000,
@@ -458,7 +493,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quick", action="store_true", help="tiny budgets (about a minute)")
-    parser.add_argument("--skip", choices=("dqn", "diayn", "hrl"), action="append", default=[])
+    parser.add_argument(
+        "--skip", choices=("dqn", "diayn", "hrl", "snapshots"), action="append", default=[]
+    )
     args = parser.parse_args(argv)
     if args.quick:
         for key, value in QUICK.items():
@@ -490,6 +527,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             )
         if "hrl" not in args.skip:
             result["hrl"] = bench_hrl(args.hrl_decisions, args.hrl_skill_steps, args.seed, work_dir)
+        if "snapshots" not in args.skip:
+            result["snapshots"] = bench_snapshots(50, args.seed, work_dir)
     met: dict[str, bool] = {}
     if "dqn" in result:
         met["dqn_sumo_to_cartpole_ratio"] = (
@@ -503,6 +542,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             row["meets_30_min"] and row["keeps_authors_samples_per_transition"]
             for row in result["diayn"]["variants"]
         )
+    if "snapshots" in result:
+        met["snapshot_write_1_percent_of_0_2_s"] = (
+            result["snapshots"]["write_share_of_0_2_s"] <= 0.01
+        )
+    if "hrl" in result:
+        met["hrl_2x_torch_skills"] = result["hrl"]["speedup_over_torch_skills"] >= 2.0
     result["targets_met"] = met
     result["bench_wall_s"] = time.perf_counter() - wall0
     return result
