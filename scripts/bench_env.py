@@ -2,8 +2,8 @@
 
     python scripts/bench_env.py [--steps 20000] [--rounds 3] [--resets 20000]
 
-Prints JSON: env steps/s with random actions (paper and dense presets, the env itself and through
-``gymnasium.make``), steps/s of a bare libsumo loop (per-car getPosition/getSpeed + setSpeed, no
+Prints JSON: env steps/s with random actions (paper and dense presets and the authors' scenario
+profile, the env itself and through ``gymnasium.make``), steps/s of a bare libsumo loop (per-car getPosition/getSpeed + setSpeed, no
 Python logic, the same vehicles, re-inserted as often as the env resets), their ratio, reset time
 and RSS growth over ``--resets`` resets. Rounds alternate bare loop and env; the median is kept.
 """
@@ -150,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
 
-    bare, paper, paper_make, dense, ep_len = [], [], [], [], []
+    bare, paper, paper_make, dense, authors, ep_len = [], [], [], [], [], []
     for r in range(args.rounds):
         env = SumoMergeEnv(ScenarioConfig(traffic="paper"))
         sps, mean_len = env_loop(env, args.steps, args.seed + r)
@@ -165,6 +165,9 @@ def main(argv: list[str] | None = None) -> int:
         env = SumoMergeEnv(ScenarioConfig(traffic="dense"))
         dense.append(env_loop(env, args.steps, args.seed + r)[0])
         env.close()
+        env = SumoMergeEnv(ScenarioConfig.from_profile("authors"))
+        authors.append(env_loop(env, args.steps, args.seed + r)[0])
+        env.close()
     soak = reset_soak(args.resets, args.seed)
     med = statistics.median
     result = {
@@ -175,6 +178,7 @@ def main(argv: list[str] | None = None) -> int:
         "env_paper_steps_per_s": med(paper),
         "env_paper_gym_make_steps_per_s": med(paper_make),
         "env_dense_steps_per_s": med(dense),
+        "env_authors_steps_per_s": med(authors),
         "bare_libsumo_steps_per_s": med(bare),
         "ratio_env_paper_to_bare": med(p / b for p, b in zip(paper, bare, strict=True)),
         "paper_mean_episode_steps": med(ep_len),

@@ -7,7 +7,14 @@ from importlib.metadata import PackageNotFoundError, version
 
 from gymnasium.envs.registration import register, registry
 
-from .config import DriverParams, RewardWeights, ScenarioConfig, load_profile, profile_names
+from .config import (
+    DriverParams,
+    RewardWeights,
+    ScenarioConfig,
+    load_profile,
+    profile_names,
+    scenario_profile_names,
+)
 from .driver_model import DriverAction
 from .env import InitialState, SumoMergeEnv
 from .episodes import EPISODE_COLUMNS, EpisodeSummary, MergeTracker, run_episode
@@ -16,13 +23,16 @@ from .names import (
     ACTION_VARIANTS,
     EGO_ID,
     HIGHWAY_PREFIX,
+    REFERENCE_POLICIES,
     TRAFFIC_PRESETS,
     ActionVariant,
+    ReferencePolicy,
     SumoInterface,
     TrafficPreset,
 )
 from .network import RoadEdges, RoadGeometry, ScenarioError, load_geometry
-from .observation import OBSERVATION_NAMES
+from .observation import OBSERVATION_NAMES, RAW_OBSERVATION_NAMES
+from .policies import GapAcceptancePolicy, reference_policy, reference_rates
 from .validation import config_from_dict, config_to_dict
 from .wrappers import BinnedObservation, DiscreteActions
 
@@ -45,6 +55,8 @@ __all__ = [
     "EPISODE_COLUMNS",
     "HIGHWAY_PREFIX",
     "OBSERVATION_NAMES",
+    "RAW_OBSERVATION_NAMES",
+    "REFERENCE_POLICIES",
     "TRAFFIC_PRESETS",
     "ActionVariant",
     "BinnedObservation",
@@ -52,8 +64,10 @@ __all__ = [
     "DriverAction",
     "DriverParams",
     "EpisodeSummary",
+    "GapAcceptancePolicy",
     "InitialState",
     "MergeTracker",
+    "ReferencePolicy",
     "RewardWeights",
     "RoadEdges",
     "RoadGeometry",
@@ -71,5 +85,8 @@ __all__ = [
     "plot_time_space",
     "profile_names",
     "read_fcd",
+    "reference_policy",
+    "reference_rates",
     "run_episode",
+    "scenario_profile_names",
 ]

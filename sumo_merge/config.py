@@ -16,10 +16,22 @@ from typing import Any, ClassVar
 from sumo_net import DEFAULT_NET_FILE, DEFAULT_VTYPE_FILE
 
 from .names import (
+    ACCEL_CLIPS,
+    ACTION_SAMPLERS,
+    ACTION_SCALES,
     HEADWAY_SHAPES,
+    HIGHWAY_DRIVERS,
+    MERGE_RULES,
+    OBSERVATION_ENCODINGS,
     SUMO_INTERFACES,
     TRAFFIC_PRESETS,
+    AccelClip,
+    ActionSampler,
+    ActionScale,
     HeadwayShape,
+    HighwayDriver,
+    MergeRule,
+    ObservationEncoding,
     SumoInterface,
     TrafficPreset,
 )
@@ -42,6 +54,15 @@ NGSIM_MEAN_HEADWAY_M = 23.28
 
 PAPER_HIGHWAY_CARS = 5
 """Default number of highway cars of the "paper" traffic preset (``n`` of paper III-B)."""
+
+AUTHORS_COLUMN_SEED = 3
+"""Default ``column_seed`` of the "authors" traffic: their column after ``np.random.seed(3)``. The
+column of their Fig. 5 runs is unknowable (drawn unseeded at import); this one is the column under
+which the reference figures of their env were measured (a car behind the ego in 50 of 50
+episodes, median gaps 16.0 m in front and 0.73 m behind at 65 m), and a typical one (12 cars)."""
+
+COLUMN_SEED_LIMIT = 2**32
+"""numpy's legacy ``RandomState`` (the authors' ``np.random.seed``) takes seeds below this."""
 
 SUMO_SEED_LIMIT = 2**31
 """SUMO's ``--seed`` is a non-negative 32-bit signed integer: below this."""
@@ -118,13 +139,10 @@ class RewardWeights:
     """w_m: weight of m (closeness to the nominal speed)."""
     not_merged: float = 1.0
     """w_nm: weight of nm (-1 per step on the ramp)."""
-    headway_shape: HeadwayShape = "paper"
-    """"paper": h is linear between d_close and d_nom; "authors": 0 there (their code)."""
 
     def __post_init__(self) -> None:
         for name in ("collision", "headway", "speed", "not_merged"):
             check_real(self, name)
-        check_choice(self, "headway_shape", HEADWAY_SHAPES)
 
     @classmethod
     def from_toml(cls, path: str | Path) -> RewardWeights:
@@ -139,6 +157,11 @@ class RewardWeights:
         table = data.get("reward")
         if not isinstance(table, dict):
             raise ValueError(f"{path}: expected a [reward] table with the fields of RewardWeights")
+        if "headway_shape" in table:
+            raise ValueError(
+                f"{path} [reward]: headway_shape is a scenario switch now, not a weight: set "
+                "ScenarioConfig.headway_shape (--headway-shape) instead"
+            )
         return config_from_dict(cls, table, f"{path} [reward]")
 
 
@@ -164,17 +187,100 @@ def load_profile(name_or_path: str | Path) -> RewardWeights:
         return RewardWeights.from_toml(p)
 
 
+SCENARIO_PROFILE_KEY = "scenario_profile"
+"""Key of :meth:`ScenarioConfig.from_dict` naming a scenario profile to start from (the CLI's
+``--scenario-profile``); not a field: a config records the values, not where they came from."""
+
+
+def _read_toml(path: Path, what: str) -> dict[str, Any]:
+    if not path.is_file():
+        raise FileNotFoundError(f"{what} not found: {path}")
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML ({exc})") from exc
+
+
+def scenario_profile_names() -> list[str]:
+    """Names of the scenario profiles shipped in ``sumo_merge/scenarios`` ("authors", "paper")."""
+    folder = resources.files("sumo_merge.scenarios")
+    return sorted(
+        p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml")
+    )
+
+
+def scenario_profile(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
+    """The ``[scenario]`` table of a scenario profile and a label of its file (for messages).
+
+    A shipped profile by name (:func:`scenario_profile_names`) or any TOML file by path. The table
+    holds :class:`ScenarioConfig` fields, with ``[scenario.driver]`` (and ``[scenario.reward]``,
+    ``[scenario.edges]``) sub-tables; it is checked when a config is built from it.
+    """
+    candidate = Path(name_or_path)
+    if candidate.suffix == ".toml" or candidate.is_file():
+        data, label = _read_toml(candidate, "scenario profile"), str(candidate)
+    else:
+        names = scenario_profile_names()
+        if str(name_or_path) not in names:
+            raise ValueError(
+                f"unknown scenario profile {str(name_or_path)!r}: expected one of {names} or a "
+                ".toml path"
+            )
+        folder = resources.files("sumo_merge.scenarios")
+        with resources.as_file(folder / f"{name_or_path}.toml") as path:
+            data, label = _read_toml(path, "scenario profile"), f"scenario profile {name_or_path!r}"
+    table = data.get("scenario", {})
+    if not isinstance(table, dict):
+        raise ValueError(f"{label}: expected a [scenario] table with the fields of ScenarioConfig")
+    if SCENARIO_PROFILE_KEY in table:
+        raise ValueError(f"{label}: a scenario profile cannot name another one")
+    return table, label
+
+
 @dataclass(frozen=True)
 class ScenarioConfig:
-    """Everything that defines one SumoMerge scenario."""
+    """Everything that defines one SumoMerge scenario.
+
+    The switches ``traffic`` (preset "authors"), ``action_sampler``, ``action_scale``,
+    ``accel_clip``, ``highway_driver``, ``merge_rule``, ``observation`` and ``headway_shape`` each
+    replace one piece of the paper's text by what the authors' released code ran; the defaults are
+    the paper's. :meth:`from_profile` ``("authors")`` turns all of them on (with the constants of
+    their code); :class:`sumo_merge.SumoMergeEnv`'s docstring tabulates what each one does.
+    """
 
     dt_s: float = 0.1
     """Simulation step length (the authors' code; NGSIM's 10 Hz)."""
     traffic: TrafficPreset = "paper"
-    """"paper": n cars at 50 (i-1) + N(23.28, 1) m; "dense": the authors' code, road filled and
-    fed by inflow (``n_highway_cars`` is then unused)."""
+    """"paper": n cars at 50 (i-1) + N(23.28, 1) m, ego N(9.01, 1) m/s; "dense": the road filled at
+    NGSIM headways and fed by inflow, drawn afresh every episode; "authors": the authors' code (a
+    fixed column of positions from column_seed, a car always at -8.63..0 m, ego at 9 m/s)."""
     n_highway_cars: int = PAPER_HIGHWAY_CARS
     """Highway cars of the "paper" preset (cars placed beyond the road are not inserted)."""
+    column_seed: int | None = AUTHORS_COLUMN_SEED
+    """Traffic "authors": the column of base positions their code draws once at import after
+    np.random.seed(column_seed), reused by every episode; None draws a new column every episode."""
+    action_sampler: ActionSampler = "paper"
+    """Discrete actions' draws: "paper" (III-E); "authors": Exp of scale (not rate) 0.75,
+    Accelerate capped at 3, Hard-Accelerate max(2 + Exp, 4.5), Maintain clipped, Merge with
+    Maintain's acceleration."""
+    action_scale: ActionScale = "paper"
+    """Discrete actions' acceleration times 1 ("paper") or times a_max = 4.5 ("authors")."""
+    accel_clip: AccelClip = "paper"
+    """"paper": the ego's a is clipped to [-a_max, a_max]; "authors": applied unclipped, to the
+    position as v dt + a dt^2 / 2 (only the speed is clipped to [v_min, v_max])."""
+    highway_driver: HighwayDriver = "paper"
+    """Highway cars' Algorithm 1: "paper" (III-F: the paper's draws, leader within d_max);
+    "authors": their draws, a leader at any distance, the ego seen after its move, positions with
+    the unclipped acceleration."""
+    merge_rule: MergeRule = "paper"
+    """"paper": a merge request counts before the move, from the merge start (65 m); "authors":
+    after the move, once the ego is past the merge start plus half a car length (67.5 m)."""
+    observation: ObservationEncoding = "paper"
+    """"paper": the normalised 12 entries of III-D; "authors": raw metres and m/s in float16, slots
+    left lane then own lane, rear before front, empty slot (30 m, 0 m/s)."""
+    headway_shape: HeadwayShape = "paper"
+    """Reward's headway term h between d_close and d_nom: linear ("paper", III-G) or 0 ("authors",
+    their code)."""
     min_speed_mps: float = 3.0
     """v_min: every speed is clipped to [v_min, v_max]; 0 lets cars stop (authors: v_nom / 3)."""
     reward: RewardWeights = field(default_factory=RewardWeights)
@@ -208,10 +314,24 @@ class ScenarioConfig:
     }
     """The fields that hold a config dataclass of their own."""
 
+    _SWITCHES: ClassVar[dict[str, tuple[str, ...]]] = {
+        "action_sampler": ACTION_SAMPLERS,
+        "action_scale": ACTION_SCALES,
+        "accel_clip": ACCEL_CLIPS,
+        "highway_driver": HIGHWAY_DRIVERS,
+        "merge_rule": MERGE_RULES,
+        "observation": OBSERVATION_ENCODINGS,
+        "headway_shape": HEADWAY_SHAPES,
+    }
+    """The paper-or-authors switches besides ``traffic``, with their choices."""
+
     def __post_init__(self) -> None:
         check_real(self, "dt_s", 0.0, 10.0, low_open=True)
         check_choice(self, "traffic", TRAFFIC_PRESETS)
         check_int(self, "n_highway_cars", 0)
+        check_int(self, "column_seed", 0, COLUMN_SEED_LIMIT - 1, allow_none=True)
+        for name, choices in self._SWITCHES.items():
+            check_choice(self, name, choices)
         check_int(self, "fcd_precision", 0)
         for name, kind in self._NESTED.items():
             if not isinstance(getattr(self, name), kind):
@@ -248,10 +368,36 @@ class ScenarioConfig:
         ``reward`` may be a table of :class:`RewardWeights` fields or a profile name / path;
         ``driver`` and ``edges`` are tables. Unknown keys raise ``ValueError`` naming ``source``
         (``"<source>.driver"`` for a key of the driver table).
+
+        ``"scenario_profile": name_or_path`` (:data:`SCENARIO_PROFILE_KEY`) starts from that
+        scenario profile (:func:`scenario_profile`) instead of the defaults: the other keys
+        override its values, and a ``driver`` / ``reward`` / ``edges`` table overrides only the
+        keys it names (``{"scenario_profile": "authors", "traffic": "paper"}`` is the authors'
+        scenario with the paper's traffic).
         """
         if not isinstance(data, Mapping):
             return config_from_dict(cls, data, source)  # raises: not a mapping
         kwargs = dict(data)
+        profile = kwargs.pop(SCENARIO_PROFILE_KEY, None)
+        if profile is not None:
+            if not isinstance(profile, str | Path):
+                raise ValueError(
+                    f"{source}.{SCENARIO_PROFILE_KEY} = {profile!r}: expected a profile name or path"
+                )
+            base, label = scenario_profile(profile)
+            cls.from_dict(base, source=label)  # a bad profile names its own file
+            source = f"{source} (over {label})"
+            for name, value in base.items():
+                if name not in kwargs:
+                    kwargs[name] = value
+                elif isinstance(value, Mapping) and isinstance(kwargs[name], Mapping):
+                    kwargs[name] = {**value, **kwargs[name]}  # a nested table: key by key
+        legacy = kwargs.get("reward")
+        if isinstance(legacy, Mapping) and "headway_shape" in legacy:
+            # Records written while the headway shape was a field of RewardWeights.
+            legacy = dict(legacy)
+            kwargs.setdefault("headway_shape", legacy.pop("headway_shape"))
+            kwargs["reward"] = legacy
         for name, kind in cls._NESTED.items():
             value = kwargs.get(name)
             if name == "reward" and isinstance(value, str):
@@ -261,6 +407,12 @@ class ScenarioConfig:
             elif name in kwargs and not isinstance(value, kind):
                 raise ValueError(f"{source}.{name}: expected a table, got {value!r}")
         return config_from_dict(cls, kwargs, source)
+
+    @classmethod
+    def from_profile(cls, name_or_path: str | Path, **overrides: Any) -> ScenarioConfig:
+        """The scenario of a profile ("paper", "authors" or a TOML path), with ``overrides``
+        (field values; a ``driver`` dict overrides only its keys): see :meth:`from_dict`."""
+        return cls.from_dict({SCENARIO_PROFILE_KEY: name_or_path, **overrides}, source="scenario")
 
     @property
     def max_episode_steps(self) -> int:

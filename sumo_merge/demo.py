@@ -16,7 +16,7 @@ from .env import SumoMergeEnv
 from .episodes import run_episode
 from .fcd import export_trajectories, plot_time_space, read_fcd
 from .names import TRAFFIC_PRESETS
-from .policies import GapAcceptancePolicy
+from .policies import reference_policy
 
 FCD_FILE = "demo.fcd.xml"
 CSV_FILE = "demo_fcd.csv"
@@ -40,7 +40,7 @@ def run_demo(out_dir: Path, episodes: int, seed: int, scenario: ScenarioConfig) 
     out_dir.mkdir(parents=True, exist_ok=True)
     fcd_path = out_dir / FCD_FILE
     env = SumoMergeEnv(dataclasses.replace(scenario, fcd_path=fcd_path))
-    policy = GapAcceptancePolicy()
+    policy = reference_policy("gap_acceptance", env)
     rows = []
     try:
         for ep in range(episodes):

@@ -15,7 +15,7 @@ from enum import IntEnum
 import numpy as np
 
 from .config import DriverParams
-from .names import ACTION_VARIANTS, ActionVariant
+from .names import ACTION_SAMPLERS, HIGHWAY_DRIVERS, ActionSampler, HighwayDriver
 
 
 class DriverAction(IntEnum):
@@ -49,51 +49,93 @@ def truncated_laplace_from_uniform(u: float, scale: float, limit: float) -> floa
     return math.copysign(min(magnitude, limit), s)
 
 
+def clipped_laplace_from_uniform(u: float, scale: float, limit: float) -> float:
+    """Inverse CDF of Laplace(0, scale) at ``u`` in [0, 1), clipped to [-limit, limit] (the
+    authors' ``min(max(np.random.laplace(0, scale), -limit), limit)``: mass piles up at +-limit)."""
+    if u < 0.5:
+        return max(scale * math.log(2.0 * u), -limit) if u > 0.0 else -limit
+    return min(-scale * math.log(2.0 * (1.0 - u)), limit)
+
+
 def make_acceleration_sampler(
-    params: DriverParams, variant: ActionVariant = "paper"
+    params: DriverParams, sampler: ActionSampler = "paper"
 ) -> Callable[[int, float], float]:
     """``f(action, u)``: the acceleration (m/s^2) of ``action`` for the uniform draw ``u``.
 
-    The constants are bound once, for the environment's per-car loop.
-    ``variant="authors"`` reproduces the two defects of the discrete environment in the authors'
-    released code (not in the paper): Hard-Accelerate is max(2 + Exp, 4.5) and the result is
-    multiplied by a_max.
+    The constants are bound once, for the environment's per-car loop. With E an exponential draw
+    and the limits of :class:`~sumo_merge.config.DriverParams` (c = 0.25, m = 2, h = 3,
+    a_max = 4.5 m/s^2):
+
+    =================  ==================================  =====================================
+    action             ``sampler="paper"`` (paper III-E)   ``sampler="authors"`` (their code)
+    =================  ==================================  =====================================
+    E                  Exp of rate lambda = 0.75           Exp of *scale* 0.75 (numpy's argument)
+    Maintain           Laplace(0, 0.1) truncated to +-c    Laplace(0, 0.1) clipped to +-c
+    Accelerate         min(c + E, m)                       min(c + E, h)
+    Decelerate         max(-c - E, -m)                     max(-c - E, -m)
+    Hard-Accelerate    min(m + E, h)                       max(m + E, a_max): always >= a_max
+    Hard-Decelerate    max(-m - E, -a_max)                 max(-m - E, -a_max)
+    Merge              0                                   Maintain's draw
+    =================  ==================================  =====================================
+
+    The highway cars use the same table (they never Hard-Accelerate or Merge). The authors' env
+    also multiplies the ego's discrete accelerations by a_max: that is ``action_scale``, applied by
+    :class:`sumo_merge.DiscreteActions`, not here.
     """
-    if variant not in ACTION_VARIANTS:
+    if sampler not in ACTION_SAMPLERS:
         raise ValueError(
-            f"unknown action variant {variant!r}: expected one of {list(ACTION_VARIANTS)}"
+            f"unknown action sampler {sampler!r}: expected one of {list(ACTION_SAMPLERS)}"
         )
     b, c = params.maintain_laplace_scale_mps2, params.maintain_limit_mps2
     rate, moderate = params.exp_rate_per_mps2, params.moderate_limit_mps2
     hard, a_max = params.hard_accel_limit_mps2, params.max_accel_mps2
-    authors = variant == "authors"
-    scale = a_max if authors else 1.0
+
+    if sampler == "authors":
+        exp_scale = rate  # np.random.exponential(0.75): 0.75 is numpy's scale (mean), not a rate
+
+        def authors(action: int, u: float) -> float:
+            if action == 0 or action == 5:  # Maintain; Merge uses Maintain's draw
+                return clipped_laplace_from_uniform(u, b, c)
+            e = -math.log1p(-u) * exp_scale
+            if action == 1:  # Accelerate
+                return min(c + e, hard)
+            if action == 2:  # Decelerate
+                return max(-c - e, -moderate)
+            if action == 3:  # Hard-Accelerate
+                return max(moderate + e, a_max)
+            if action == 4:  # Hard-Decelerate
+                return max(-moderate - e, -a_max)
+            raise ValueError(
+                f"unknown driver action {action!r}: expected 0..5 ({list(DriverAction)})"
+            )
+
+        return authors
 
     def acceleration(action: int, u: float) -> float:
         if action == 0:  # Maintain
-            return truncated_laplace_from_uniform(u, b, c) * scale
+            return truncated_laplace_from_uniform(u, b, c)
         if action == 5:  # Merge
             return 0.0
         e = exponential_from_uniform(u, rate)
         if action == 1:  # Accelerate
-            return min(c + e, moderate) * scale
+            return min(c + e, moderate)
         if action == 2:  # Decelerate
-            return max(-c - e, -moderate) * scale
+            return max(-c - e, -moderate)
         if action == 3:  # Hard-Accelerate
-            return (max(moderate + e, a_max) if authors else min(moderate + e, hard)) * scale
+            return min(moderate + e, hard)
         if action == 4:  # Hard-Decelerate
-            return max(-moderate - e, -a_max) * scale
+            return max(-moderate - e, -a_max)
         raise ValueError(f"unknown driver action {action!r}: expected 0..5 ({list(DriverAction)})")
 
     return acceleration
 
 
 def acceleration_from_uniform(
-    action: int, u: float, params: DriverParams, variant: ActionVariant = "paper"
+    action: int, u: float, params: DriverParams, sampler: ActionSampler = "paper"
 ) -> float:
     """Acceleration (m/s^2) of ``action`` for the uniform draw ``u`` in [0, 1)
     (see :func:`make_acceleration_sampler`)."""
-    return make_acceleration_sampler(params, variant)(action, u)
+    return make_acceleration_sampler(params, sampler)(action, u)
 
 
 def lane_change_probability(action: int) -> float:
@@ -105,11 +147,11 @@ def sample_action(
     action: int,
     rng: np.random.Generator,
     params: DriverParams,
-    variant: ActionVariant = "paper",
+    sampler: ActionSampler = "paper",
 ) -> tuple[float, float]:
-    """Draw ``(a, l_p)`` for a discrete action with the injected generator."""
+    """Draw ``(a, l_p)`` for a discrete action with the injected generator (unscaled)."""
     return (
-        acceleration_from_uniform(action, float(rng.random()), params, variant),
+        acceleration_from_uniform(action, float(rng.random()), params, sampler),
         lane_change_probability(action),
     )
 
@@ -119,17 +161,52 @@ def time_to_collision_s(gap_m: float, rel_speed_mps: float, params: DriverParams
     return gap_m / -rel_speed_mps if rel_speed_mps < 0.0 else params.ttc_decelerate_s + 1.0
 
 
-def make_algorithm1(params: DriverParams) -> Callable[[float, float, float], DriverAction]:
+AUTHORS_TTC_EPS_S = 0.1
+"""The authors' level-0 code: TTC is d / max(closing speed, eps) (eps = 0.1 m/s), and TTC_d + eps
+when the leader is faster."""
+
+
+def make_algorithm1(
+    params: DriverParams, driver: HighwayDriver = "paper"
+) -> Callable[[float, float, float], DriverAction]:
     """``f(speed, front_gap, front_rel_speed)``: the paper's Algorithm 1 with its constants bound.
 
     ``front_gap`` (m) and ``front_rel_speed`` (v_front - v_self, m/s) are the observed front slot;
     with no vehicle within d_max they are d_max and the car's own speed (paper III-D).
+    ``driver="authors"`` is their level-0 code: TTC = gap / max(v_self - v_front, 0.1) unless the
+    leader is faster, and Accelerate only strictly below v_nom (it never differs from the paper's
+    choice except on ties of measure zero: both hard-brake within d_close anyway).
     """
+    if driver not in HIGHWAY_DRIVERS:
+        raise ValueError(
+            f"unknown highway driver {driver!r}: expected one of {list(HIGHWAY_DRIVERS)}"
+        )
     ttc_d, ttc_hd = params.ttc_decelerate_s, params.ttc_hard_decelerate_s
     d_close, v_nom = params.close_gap_m, params.nominal_speed_mps
     no_ttc = ttc_d + 1.0
     hard_dec, dec = DriverAction.HARD_DECELERATE, DriverAction.DECELERATE
     acc, maintain = DriverAction.ACCELERATE, DriverAction.MAINTAIN
+
+    if driver == "authors":
+        eps = AUTHORS_TTC_EPS_S
+        faster_ttc = ttc_d + eps
+
+        def authors(
+            speed_mps: float, front_gap_m: float, front_rel_speed_mps: float
+        ) -> DriverAction:
+            if front_rel_speed_mps > 0.0:
+                ttc = faster_ttc
+            else:
+                ttc = front_gap_m / max(-front_rel_speed_mps, eps)
+            if ttc <= ttc_hd or front_gap_m <= d_close:
+                return hard_dec
+            if ttc <= ttc_d:
+                return dec
+            if speed_mps < v_nom:
+                return acc
+            return maintain
+
+        return authors
 
     def decide(speed_mps: float, front_gap_m: float, front_rel_speed_mps: float) -> DriverAction:
         ttc = front_gap_m / -front_rel_speed_mps if front_rel_speed_mps < 0.0 else no_ttc
@@ -145,11 +222,15 @@ def make_algorithm1(params: DriverParams) -> Callable[[float, float, float], Dri
 
 
 def algorithm1(
-    speed_mps: float, front_gap_m: float, front_rel_speed_mps: float, params: DriverParams
+    speed_mps: float,
+    front_gap_m: float,
+    front_rel_speed_mps: float,
+    params: DriverParams,
+    driver: HighwayDriver = "paper",
 ) -> DriverAction:
     """The paper's Algorithm 1: the action of an environment car from its front observation
     (see :func:`make_algorithm1`)."""
-    return make_algorithm1(params)(speed_mps, front_gap_m, front_rel_speed_mps)
+    return make_algorithm1(params, driver)(speed_mps, front_gap_m, front_rel_speed_mps)
 
 
 class UniformStream:

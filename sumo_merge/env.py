@@ -14,7 +14,15 @@ from .config import NGSIM_MEAN_SPEED_MPS, ScenarioConfig
 from .driver_model import UniformStream, make_acceleration_sampler, make_algorithm1
 from .names import EGO_ID, HIGHWAY_PREFIX, LANE_ROLES, LaneRole
 from .network import RoadGeometry, load_geometry, load_vehicle_types
-from .observation import OBSERVATION_SIZE, ObservationScale, neighbours, normalise, slot
+from .observation import (
+    OBSERVATION_SIZE,
+    RAW_DTYPE,
+    ObservationScale,
+    neighbours,
+    normalise,
+    raw,
+    slot,
+)
 from .reward import reward_terms, total_reward
 from .sumo_backend import SumoBackend
 from .traffic import traffic_layout
@@ -28,25 +36,31 @@ EGO_START_X_M = 0.0
 """Where the ego starts an episode of the preset (front bumper, m from the road start)."""
 EGO_START_LANE: LaneRole = "ramp"
 """The lane the ego starts an episode of the preset on."""
+UPSTREAM_LIMIT_M = 30.0
+"""How far before the road start a highway car may start (front bumper, m). SUMO's road begins at
+0 m, so the env drives such a car itself (Algorithm 1 and the same kinematics) and hands it to SUMO
+in the step its front reaches the road; the authors' layout puts one at -8.63..0 m."""
 
 
 @dataclass(frozen=True)
 class InitialState:
     """A hand-built start: ``env.reset(options={"initial_state": InitialState(...)})``.
 
-    Replaces the preset's random draws for one episode (the dense inflow still runs). Positions
-    are front bumpers in metres from the road start; values off the road or speeds outside
-    [v_min, v_max] raise ``ValueError`` (nothing is clipped).
+    Replaces the preset's random draws for one episode (the inflow of "dense" and "authors" still
+    runs). Positions are front bumpers in metres from the road start; values off the road (for a
+    highway car: more than :data:`UPSTREAM_LIMIT_M` before it) or speeds outside [v_min, v_max]
+    raise ``ValueError`` (nothing is clipped).
     """
 
     ego_x_m: float = EGO_START_X_M
     ego_speed_mps: float = NGSIM_MEAN_SPEED_MPS
     ego_lane: LaneRole = EGO_START_LANE
     highway: tuple[tuple[float, float], ...] = ()
-    """(x_m, speed_mps) of each highway car."""
+    """(x_m, speed_mps) of each highway car (x from -UPSTREAM_LIMIT_M, before the road end)."""
 
     def check(self, geometry: RoadGeometry, v_min: float, v_max: float) -> None:
-        """Raise ``ValueError`` naming the field if the state does not fit the road."""
+        """Raise ``ValueError`` naming the field if the state does not fit the road (a highway
+        car may start up to :data:`UPSTREAM_LIMIT_M` before it)."""
         check_choice(self, "ego_lane", LANE_ROLES)
         end = geometry.ramp_end_m if self.ego_lane == "ramp" else geometry.road_length_m
         check_real(self, "ego_x_m", 0.0, end, high_open=True)
@@ -56,7 +70,9 @@ class InitialState:
                 raise ValueError(f"InitialState.highway[{i}] = {car!r}: expected (x_m, speed_mps)")
             x_m, speed_mps = car
             label = f"InitialState.highway[{i}]"
-            check_number(f"{label} x_m", x_m, 0.0, geometry.road_length_m, high_open=True)
+            check_number(
+                f"{label} x_m", x_m, -UPSTREAM_LIMIT_M, geometry.road_length_m, high_open=True
+            )
             check_number(f"{label} speed_mps", speed_mps, v_min, v_max)
 
 
@@ -73,11 +89,12 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Action Space
     ``Box([-a_max, -0.1], [a_max, 1.1], (2,), float32)``: acceleration a (m/s^2, a_max = 4.5) and
-    lane-change probability l_p. Values outside the box are clipped to it; NaN, inf or a shape
-    other than (2,) raise ``ValueError``. On the ramp at x >= merge start: l_p >= 1 merges,
-    0 < l_p < 1 merges with probability l_p, l_p <= 0 stays; elsewhere l_p is ignored. The new
-    speed is v + a dt clipped to [v_min, v_max]; the position advances by v dt + a' dt^2 / 2 with
-    the effective (clipped) acceleration a'.
+    lane-change probability l_p. Values outside the box are clipped to it (a is not, under
+    ``accel_clip="authors"``); NaN, inf or a shape other than (2,) raise ``ValueError``. On the
+    ramp at x >= merge start: l_p >= 1 merges, 0 < l_p < 1 merges with probability l_p, l_p <= 0
+    stays; elsewhere l_p is ignored. The new speed is v + a dt clipped to [v_min, v_max]; the
+    position advances by v dt + a' dt^2 / 2 with the effective (clipped) acceleration a'.
+    :class:`sumo_merge.DiscreteActions` gives the six discrete actions of the flat DQN.
 
     ## Observation Space
     ``Box(low, high, (12,), float32)``, entries as in :mod:`sumo_merge.observation`:
@@ -92,19 +109,73 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     10,11 rear-left            same (highway car behind, ramp only)
     ===  ====================  ======================================
 
+    With ``observation="authors"`` it is the authors' raw float16 layout instead
+    (``Box(..., float16)``, :data:`sumo_merge.observation.RAW_OBSERVATION_NAMES`).
+
     ## Rewards
     r = c w_c + h w_h + m w_m + nm w_nm (:mod:`sumo_merge.reward`); the unweighted terms are in
     ``info["reward_terms"]`` every step.
 
     ## Starting State
-    Ego on the ramp at 0 m with speed N(9.01, 1); highway traffic from the preset ("paper": n cars
-    at 50 (i-1) + N(23.28, 1) m with speeds N(9.01, 1); "dense": the authors' code). All speeds are
-    clipped to [v_min, v_max].
+    Ego on the ramp at 0 m with speed N(9.01, 1) (9 m/s exactly for "authors"); highway traffic
+    from the preset ("paper": n cars at 50 (i-1) + N(23.28, 1) m with speeds N(9.01, 1); "dense" and
+    "authors": the authors' code, see below). All speeds are clipped to [v_min, v_max].
 
     ## Episode End
     Terminated on a collision (the ego overlaps a car on its lane, a merge into an occupied spot
     included) or when the ego reaches the ramp end unmerged (c = -1), or when the ego's front
     passes the road end (finished). Truncated after ``max_episode_s`` of simulated time.
+
+    ## Scenario switches
+    Each field below of :class:`~sumo_merge.ScenarioConfig` replaces one piece of the paper's text
+    by what the authors' released code ran for Fig. 5 (their ``environments/`` package); the
+    default is the paper's everywhere, ``ScenarioConfig.from_profile("authors")`` turns all on.
+
+    ==================  ==============================  ==========================================
+    field               "paper" (default)               "authors" (their code)
+    ==================  ==============================  ==========================================
+    ``traffic``         n = 5 cars at 50 (i-1) +        (value "authors") a column of base
+                        N(23.28, 1) m, speeds N(9.01,   positions 0, then gaps N(23.28, 1) clipped
+                        1); ego N(9.01, 1) m/s; no      to +-3 m over the whole road, drawn once
+                        inflow (III-B)                  (``column_seed``: by default their column
+                                                        after np.random.seed(3)) and reused; every
+                                                        episode each car moved back by its own
+                                                        U[0, 8.63] m and given a speed
+                                                        clip(N(9, 1), 6, 12), so a car is always at
+                                                        -8.63..0 m (driven by the env until it
+                                                        reaches the road); ego at 9 m/s; inflow at
+                                                        0 m. "dense" is the same road without that
+                                                        car, drawn afresh every episode.
+    ``action_sampler``  the draws of III-E: Exp of      Exp of scale 0.75 (mean 0.75), Accelerate
+                        rate 0.75, Accelerate <= 2,     <= 3, Hard-Accelerate max(2 + Exp, 4.5),
+                        Hard-Accelerate <= 3, Maintain  Maintain clipped Laplace, Merge with
+                        truncated Laplace, Merge a = 0  Maintain's draw (discrete actions only)
+    ``action_scale``    discrete a as drawn             discrete a times a_max = 4.5: Maintain
+                                                        +-1.125, Accelerate <= 13.5, Hard-
+                                                        Accelerate >= 20.25, Decelerate >= -9,
+                                                        Hard-Decelerate -9..-20.25 m/s^2
+    ``accel_clip``      a clipped to [-a_max, a_max];   a applied unclipped: x += v dt +
+                        x advances with the effective   a dt^2 / 2 and v += a dt, only v clipped
+                        acceleration (SUMO ballistic)   to [v_min, v_max]
+    ``highway_driver``  Algorithm 1 with the draws of   their level-0 code: the "authors" draws,
+                        III-E, leader within d_max,     a leader at any distance, the ego seen
+                        the ego seen at its state at t  after its move (and a merge in this step),
+                                                        x with the unclipped acceleration
+    ``merge_rule``      request counts before the       counts after the move, if the ego is then
+                        move, from the merge start      past merge start + half its length
+                        (65 m)                          (67.5 m)
+    ``observation``     normalised 12 entries (III-D),  raw metres and m/s in float16: left lane
+                        float32                         then own lane, rear before front, gap
+                                                        first, front speeds v - v_front, empty
+                                                        slot (30 m, 0), merge flag on both lanes
+    ``headway_shape``   h linear between d_close and    h = 0 there (their linear part is
+                        d_nom (III-G)                   commented out)
+    ==================  ==============================  ==========================================
+
+    The "authors" profile also sets their constants (``driver``: v_nom = 9 m/s, d_close = 3.865 m,
+    d_nom = 23.28 m). What is not reproduced: their highway cars leave at 265.5 m, ours at the road
+    end (263 m), and their first entry gap carries over from the previous episode (here a fresh
+    draw of the same distribution).
 
     ## Arguments
     ``gymnasium.make("SumoMerge-v0", config=ScenarioConfig(...))`` or ``SumoMergeEnv(config)``.
@@ -128,8 +199,13 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self.vehicle_types = load_vehicle_types(config.vtype_file)
         p = config.driver
         self.scale = ObservationScale(config.min_speed_mps, p.max_speed_mps, p.observation_range_m)
-        low, high = self.scale.bounds()
-        self.observation_space = gym.spaces.Box(low, high, (OBSERVATION_SIZE,), np.float32)
+        self._raw_obs = config.observation == "authors"
+        if self._raw_obs:
+            low, high = self.scale.raw_bounds()
+            self.observation_space = gym.spaces.Box(low, high, (OBSERVATION_SIZE,), RAW_DTYPE)
+        else:
+            low, high = self.scale.bounds()
+            self.observation_space = gym.spaces.Box(low, high, (OBSERVATION_SIZE,), np.float32)
         self.action_space = gym.spaces.Box(
             np.array([-p.max_accel_mps2, LANE_CHANGE_PROB_RANGE[0]], dtype=np.float32),
             np.array([p.max_accel_mps2, LANE_CHANGE_PROB_RANGE[1]], dtype=np.float32),
@@ -147,9 +223,14 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._traffic = traffic_layout(config)
         # Constants of the hot loop, looked up once.
         self._driver = p
-        self._decide = make_algorithm1(p)
-        self._accelerate = make_acceleration_sampler(p)
+        hw_authors = config.highway_driver == "authors"
+        self._hw_authors = hw_authors
+        self._decide = make_algorithm1(p, config.highway_driver)
+        self._accelerate = make_acceleration_sampler(p, "authors" if hw_authors else "paper")
+        self._hw_range = math.inf if hw_authors else p.observation_range_m
+        self._free_accel = config.accel_clip == "authors"
         self._weights = config.reward
+        self._headway_shape = config.headway_shape
         self._dt = config.dt_s
         self._v_min, self._v_max = config.min_speed_mps, p.max_speed_mps
         self._d_max = p.observation_range_m
@@ -157,17 +238,24 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._len_hw = self.vehicle_types.highway_length_m
         self._len_ego = self.vehicle_types.ego_length_m
         self._merge_start = self.geometry.merge_start_m
+        self._merge_after_move = config.merge_rule == "authors"
+        self._merge_threshold = (
+            self._merge_start + 0.5 * self._len_ego if self._merge_after_move else self._merge_start
+        )
         self._ramp_end = self.geometry.ramp_end_m
         self._road_end = self.geometry.road_length_m
         self._max_steps = config.max_episode_steps
         self._inflow = self._traffic.has_inflow
+        self._inflow_after_move = self._traffic.inflow_after_move
         self._episode = -1
         self._live = False
         self._uniform: UniformStream | None = None
-        # Vehicle state, highway cars front-first.
+        # Vehicle state, highway cars front-first; the last _n_upstream of them are still before
+        # the road start (driven here, not in SUMO yet).
         self._hw_ids: list[str] = []
         self._hw_x: list[float] = []
         self._hw_v: list[float] = []
+        self._n_upstream = 0
         self._ego_x = 0.0
         self._ego_v = 0.0
         self._ego_on_ramp = True
@@ -189,6 +277,13 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         return self.geometry.merge_start_m
 
     @property
+    def merge_threshold_m(self) -> float:
+        """Where a merge request starts to count: the merge start ("paper" rule, ego at or past
+        it before the move) or the merge start plus half the ego's length ("authors" rule, ego
+        past it after the move)."""
+        return self._merge_threshold
+
+    @property
     def episode(self) -> int:
         """0-based number of the current episode since the env was built (-1 before reset)."""
         return self._episode
@@ -196,6 +291,12 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     @property
     def fcd_path(self) -> Path | None:
         return self._backend.fcd_path
+
+    @property
+    def highway_cars(self) -> tuple[tuple[float, float], ...]:
+        """(x_m, speed_mps) of the highway cars now, front first (front bumpers; cars still
+        before the road start included, with negative x)."""
+        return tuple(zip(self._hw_x, self._hw_v, strict=True))
 
     # ------------------------------------------------------------------ gym API
     def reset(
@@ -230,17 +331,23 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         backend.add(EGO_ID, types.ego_type, ego_role, ego_x, ego_v, self._episode)
         self._hw_ids = [f"{HIGHWAY_PREFIX}{i}" for i in range(len(cars))]
         self._next_car = len(cars)
-        for vid, (x, v) in zip(self._hw_ids, cars, strict=True):
+        upstream = [(vid, x, v) for vid, (x, v) in zip(self._hw_ids, cars, strict=True) if x < 0.0]
+        n_road = len(cars) - len(upstream)
+        for vid, (x, v) in zip(self._hw_ids[:n_road], cars, strict=False):
             backend.add(vid, types.highway_type, "highway", x, v, self._episode)
         backend.step((), ())  # inserts everybody at their exact position and speed
         (self._ego_x,), (self._ego_v,) = backend.read((EGO_ID,))
-        self._hw_x, self._hw_v = backend.read(self._hw_ids)
+        self._hw_x, self._hw_v = backend.read(self._hw_ids[:n_road] if upstream else self._hw_ids)
+        for _, x, v in upstream:
+            self._hw_x.append(x)
+            self._hw_v.append(v)
+        self._n_upstream = len(upstream)
         self._ego_on_ramp = ego_role == "ramp"
         self._steps = 0
         self._live = True
         obs, front_gap, _ = self._observe()
         terms = reward_terms(
-            False, front_gap, self._ego_v, self._ego_on_ramp, cfg.driver, cfg.reward
+            False, front_gap, self._ego_v, self._ego_on_ramp, cfg.driver, self._headway_shape
         )
         return obs, self._info(False, False, terms)
 
@@ -253,64 +360,130 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         uniform = self._uniform.draw
         backend = self._backend
 
-        # The ego's decision, from its state at t.
+        # The ego's move, from its state at t: x and v at t + dt.
         ex, ev = self._ego_x, self._ego_v
         on_ramp = self._ego_on_ramp
+        ev_free = ev + accel * dt
+        ev_new = min(max(ev_free, v_min), v_max)
+        ego_shift = 0.0  # authors' kinematics: the position takes the unclipped acceleration
+        if self._free_accel and ev_new != ev_free:
+            ego_shift = 0.5 * dt * (ev_free - ev_new)
+        ex_new = ex + 0.5 * (ev + ev_new) * dt + ego_shift
+
+        # The merge request: before the move from the merge start (paper), or after the move
+        # past the threshold (authors).
         merge = False
-        if on_ramp and ex >= self._merge_start:
-            if lane_p >= 1.0:
-                merge = True
-            elif lane_p > 0.0:
-                merge = uniform() < lane_p
-        ev_new = min(max(ev + accel * dt, v_min), v_max)
+        if on_ramp and lane_p > 0.0:
+            legal = (
+                ex_new > self._merge_threshold
+                if self._merge_after_move
+                else ex >= self._merge_start
+            )
+            if legal:
+                merge = lane_p >= 1.0 or uniform() < lane_p
 
         # Algorithm 1 for every highway car, front-first, from the state at t. A car's leader is
-        # the car before it, or the ego if the ego is on the highway between the two.
+        # the car before it, or the ego if the ego is on the highway between the two (the
+        # authors' cars see the ego after its move, and after a merge in this step).
         ids, xs, vs = self._hw_ids, self._hw_x, self._hw_v
-        d_max, len_hw = self._d_max, self._len_hw
-        ego_pending = not on_ramp
+        n_cars = len(ids)
+        d_max, len_hw, hw_range = self._d_max, self._len_hw, self._hw_range
+        hw_authors = self._hw_authors
+        if hw_authors:
+            ego_pending, ego_lead_x, ego_lead_v = not on_ramp or merge, ex_new, ev_new
+        else:
+            ego_pending, ego_lead_x, ego_lead_v = not on_ramp, ex, ev
         lead_x = lead_v = lead_len = math.nan
         has_lead = False
         decide, accelerate = self._decide, self._accelerate
         speeds = [ev_new]
-        for k in range(len(ids)):
+        shifts: dict[int, float] | None = None  # authors: extra displacement where a clip binds
+        for k in range(n_cars):
             x = xs[k]
             v = vs[k]
-            if ego_pending and ex >= x:
-                lead_x, lead_v, lead_len, has_lead = ex, ev, self._len_ego, True
+            if ego_pending and ego_lead_x >= x:
+                lead_x, lead_v, lead_len, has_lead = ego_lead_x, ego_lead_v, self._len_ego, True
                 ego_pending = False
             gap = lead_x - lead_len - x
-            if has_lead and gap < d_max:
+            if has_lead and gap < hw_range:
                 rel = lead_v - v
             else:
                 gap, rel = d_max, v
             a = accelerate(decide(v, gap, rel), uniform())
-            speeds.append(min(max(v + a * dt, v_min), v_max))
+            v_free = v + a * dt
+            v_new = min(max(v_free, v_min), v_max)
+            if hw_authors and v_new != v_free:
+                if shifts is None:
+                    shifts = {}
+                shifts[k] = 0.5 * dt * (v_free - v_new)
+            speeds.append(v_new)
             lead_x, lead_v, lead_len, has_lead = x, v, len_hw, True
+
+        # Cars before the road start move here; those reaching it enter SUMO in this step.
+        n_road = n_cars - self._n_upstream
+        entered: list[str] = []
+        upstream: list[tuple[str, float, float]] = []
+        if self._n_upstream:
+            highway_type = self.vehicle_types.highway_type
+            for k in range(n_road, n_cars):
+                v_new = speeds[k + 1]
+                x_next = xs[k] + 0.5 * (vs[k] + v_new) * dt + (shifts or {}).get(k, 0.0)
+                if x_next >= 0.0:
+                    backend.add(ids[k], highway_type, "highway", x_next, v_new, self._episode)
+                    entered.append(ids[k])
+                else:
+                    upstream.append((ids[k], x_next, v_new))
 
         # Inflow: a car enters at 0 m once the rearmost one is a fresh gap away.
         entering = None
-        if self._inflow and (not xs or xs[-1] >= self._entry_gap_m):
-            entering = self._add_entering_car()
+        if self._inflow:
+            if not xs:
+                due = True
+            elif self._inflow_after_move:
+                rear_next = xs[-1] + 0.5 * (vs[-1] + speeds[-1]) * dt
+                due = rear_next + (shifts or {}).get(n_cars - 1, 0.0) > self._entry_gap_m
+            else:
+                due = xs[-1] >= self._entry_gap_m
+            if due:
+                entering = self._add_entering_car()
 
         # One SUMO step.
         if merge:
-            backend.merge(EGO_ID, ex)
+            backend.merge(EGO_ID, self._on_lane(ex + ego_shift, self._road_end))
             self._ego_on_ramp = on_ramp = False
-        ids = [EGO_ID, *ids]
-        arrived = backend.step(ids, speeds)
+        elif ego_shift:
+            end = self._ramp_end if on_ramp else self._road_end
+            backend.move(
+                EGO_ID, "ramp" if on_ramp else "highway", self._on_lane(ex + ego_shift, end)
+            )
+        if shifts:
+            for k, shift in shifts.items():
+                if k < n_road:
+                    backend.move(ids[k], "highway", self._on_lane(xs[k] + shift, self._road_end))
+        if self._n_upstream:
+            ids = [EGO_ID, *ids[:n_road]]
+            arrived = backend.step(ids, speeds[: n_road + 1])
+        else:
+            ids = [EGO_ID, *ids]
+            arrived = backend.step(ids, speeds)
         finished_by_sumo = False
         if arrived:
             finished_by_sumo = EGO_ID in arrived
             ids = [vid for vid in ids if vid not in arrived]
+        ids += entered
         if entering is not None:
             ids.append(entering)
         xs, vs = backend.read(ids)
         if finished_by_sumo:  # SUMO removed the ego past the road end: its state is the command's
-            ego_x, ego_v = ex + 0.5 * (ev + ev_new) * dt, ev_new
+            ego_x, ego_v = ex_new, ev_new
         else:
             ego_x, ego_v = xs[0], vs[0]
             del ids[0], xs[0], vs[0]
+        for vid, x, v in upstream:
+            ids.append(vid)
+            xs.append(x)
+            vs.append(v)
+        self._n_upstream = len(upstream)
         if xs != sorted(xs, reverse=True):  # only after cars overlapped on the highway
             order = sorted(range(len(xs)), key=xs.__getitem__, reverse=True)
             ids, xs, vs = [ids[k] for k in order], [xs[k] for k in order], [vs[k] for k in order]
@@ -325,11 +498,17 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         terminated = collision or finished
         truncated = not terminated and self._steps >= self._max_steps
         weights = self._weights
-        terms = reward_terms(collision, front_gap, ego_v, on_ramp, p, weights)
+        terms = reward_terms(collision, front_gap, ego_v, on_ramp, p, self._headway_shape)
         reward = total_reward(terms, weights)
         if terminated or truncated:
             self._live = False
         return obs, reward, terminated, truncated, self._info(collision, finished, terms)
+
+    @staticmethod
+    def _on_lane(x_m: float, end_m: float) -> float:
+        """``x_m`` kept on a lane [0, end_m] for SUMO's moveTo (a move past the end is one past
+        it anyway: the step then carries the car beyond)."""
+        return min(max(x_m, 0.0), end_m)
 
     def _add_entering_car(self) -> str:
         """Queue the inflow's next car at 0 m; it enters in the coming SUMO step."""
@@ -377,8 +556,10 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         accel, lane_p = action.tolist()
         if not (math.isfinite(accel) and math.isfinite(lane_p)):
             raise ValueError(f"action must be finite, got {action!r}")
-        a_max = self._a_max
         lo, hi = LANE_CHANGE_PROB_RANGE
+        if self._free_accel:
+            return accel, min(max(lane_p, lo), hi)
+        a_max = self._a_max
         return min(max(accel, -a_max), a_max), min(max(lane_p, lo), hi)
 
     def _observe(self) -> tuple[np.ndarray, float, bool]:
@@ -401,7 +582,13 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             front = ahead_slot
             slots = (front, behind_slot, (v, d_max), (v, d_max))
-        values = normalise(v, on_ramp, on_ramp and x >= self._merge_start, slots, self.scale)
+        if self._raw_obs:
+            past = x > self._merge_threshold if self._merge_after_move else x >= self._merge_start
+            return raw(v, on_ramp, past, slots, d_max), front[1], overlap
+        legal = on_ramp and (
+            x > self._merge_threshold if self._merge_after_move else x >= self._merge_start
+        )
+        values = normalise(v, on_ramp, legal, slots, self.scale)
         return np.array(values, dtype=np.float32), front[1], overlap
 
     def _info(self, collision: bool, finished: bool, terms: dict[str, float]) -> dict[str, Any]:

@@ -22,20 +22,55 @@ LaneRole = Literal["ramp", "highway"]
 LANE_ROLES: tuple[str, ...] = ("ramp", "highway")
 """What a lane of the road is: part of the on-ramp or of the highway."""
 
-TrafficPreset = Literal["paper", "dense"]
-TRAFFIC_PRESETS: tuple[str, ...] = ("paper", "dense")
-"""Initial traffic and inflow (:mod:`sumo_merge.traffic`): "paper" (paper III-B) or "dense" (the
-authors' released code)."""
+TrafficPreset = Literal["paper", "dense", "authors"]
+TRAFFIC_PRESETS: tuple[str, ...] = ("paper", "dense", "authors")
+"""Initial traffic and inflow (:mod:`sumo_merge.traffic`): "paper" (paper III-B), "dense" (the road
+filled and fed at NGSIM headways, drawn afresh every episode) or "authors" (the authors' released
+code exactly: a fixed column of positions, a car beside or behind the ego, the ego at 9 m/s)."""
 
 ActionVariant = Literal["paper", "authors"]
 ACTION_VARIANTS: tuple[str, ...] = ("paper", "authors")
-"""Samplers of the discrete actions: "paper" (paper III-E) or "authors" (their released code, with
-its two defects; :func:`sumo_merge.driver_model.make_acceleration_sampler`)."""
+"""Shorthand of :class:`sumo_merge.DiscreteActions` for both its switches at once
+(``action_sampler`` and ``action_scale``): "paper" (paper III-E) or "authors" (their released code)."""
+
+# The scenario switches (fields of ScenarioConfig): each "paper" (the paper's text, the default) or
+# "authors" (what the authors' released code ran). SumoMergeEnv's docstring tabulates them.
+
+ActionSampler = Literal["paper", "authors"]
+ACTION_SAMPLERS: tuple[str, ...] = ("paper", "authors")
+"""Draws of the six discrete actions (:func:`sumo_merge.driver_model.make_acceleration_sampler`)."""
+
+ActionScale = Literal["paper", "authors"]
+ACTION_SCALES: tuple[str, ...] = ("paper", "authors")
+"""Factor on a discrete action's acceleration: "paper" 1, "authors" a_max (their env's x4.5)."""
+
+AccelClip = Literal["paper", "authors"]
+ACCEL_CLIPS: tuple[str, ...] = ("paper", "authors")
+"""The ego's acceleration: "paper" clipped to [-a_max, a_max], "authors" applied unclipped."""
+
+HighwayDriver = Literal["paper", "authors"]
+HIGHWAY_DRIVERS: tuple[str, ...] = ("paper", "authors")
+"""Algorithm 1 of the highway cars: "paper" (paper III-F) or "authors" (their level-0 code)."""
+
+MergeRule = Literal["paper", "authors"]
+MERGE_RULES: tuple[str, ...] = ("paper", "authors")
+"""When a merge request counts: "paper" (before the move, from the merge start) or "authors"
+(after the move, past the merge start plus half a car length)."""
+
+ObservationEncoding = Literal["paper", "authors"]
+OBSERVATION_ENCODINGS: tuple[str, ...] = ("paper", "authors")
+"""The ego's observation: "paper" (normalised, :mod:`sumo_merge.observation`) or "authors" (their
+raw float16 layout)."""
 
 HeadwayShape = Literal["paper", "authors"]
 HEADWAY_SHAPES: tuple[str, ...] = ("paper", "authors")
 """Headway term of the reward between d_close and d_nom: "paper" (linear, paper III-G) or
 "authors" (0, their released code)."""
+
+ReferencePolicy = Literal["random", "merge", "gap_acceptance"]
+REFERENCE_POLICIES: tuple[str, ...] = ("random", "merge", "gap_acceptance")
+"""Policies without learning (:mod:`sumo_merge.policies`): uniformly random actions, always Merge,
+and the scripted gap-acceptance driver."""
 
 SumoInterface = Literal["libsumo", "traci"]
 SUMO_INTERFACES: tuple[str, ...] = ("libsumo", "traci")

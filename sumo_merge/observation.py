@@ -22,6 +22,24 @@ A slot with no vehicle within d_max has relative speed v (the observer's own spe
 (paper text). For a ramp vehicle the end of the ramp is a vehicle with zero speed ahead of it. A
 vehicle beside the observer on the other lane has a negative gap, shown as 0 (a same-lane overlap
 ends the episode). "Ahead" means a front bumper at or past the observer's front bumper.
+
+The authors' code ran another layout, ``ScenarioConfig.observation = "authors"`` (their
+``observe``: normalisation and binning switched off), in float16, order :data:`RAW_OBSERVATION_NAMES`:
+
+====  ============================  ====================================================
+ 0    ``speed_mps``                 v
+ 1,2  ``on_highway``, ``on_ramp``   one-hot lane, as above
+ 3    ``past_merge_start``          1 past the merge rule's threshold, on either lane
+ 4,5  ``left_rear_gap_m``,          bumper gap (>= 0) and v_rear - v of the nearest car behind
+      ``left_rear_rel_speed_mps``   on the lane to the left (the highway, for a ramp vehicle)
+ 6,7  ``left_front_gap_m``,         gap and v - v_front (sign flipped) of the nearest car ahead
+      ``left_front_closing_mps``    on the lane to the left
+ 8,9  ``rear_gap_m``, ...           as 4, 5 on the own lane
+10,11 ``front_gap_m``, ...          as 6, 7 on the own lane (the ramp end: a car of speed 0)
+====  ============================  ====================================================
+
+There, an empty slot (nobody within d_max) is (d_max, 0), and a highway vehicle's left lane is
+empty.
 """
 
 from __future__ import annotations
@@ -52,6 +70,26 @@ REAL_ENTRIES: tuple[int, ...] = tuple(i for i in range(OBSERVATION_SIZE) if i no
 REL_SPEED_ENTRIES: tuple[int, ...] = (4, 6, 8, 10)
 GAP_ENTRIES: tuple[int, ...] = (5, 7, 9, 11)
 
+RAW_OBSERVATION_NAMES: tuple[str, ...] = (
+    "speed_mps",
+    "on_highway",
+    "on_ramp",
+    "past_merge_start",
+    "left_rear_gap_m",
+    "left_rear_rel_speed_mps",
+    "left_front_gap_m",
+    "left_front_closing_mps",
+    "rear_gap_m",
+    "rear_rel_speed_mps",
+    "front_gap_m",
+    "front_closing_mps",
+)
+"""The authors' raw layout (``observation = "authors"``), in order."""
+RAW_DTYPE = np.float16
+"""dtype of the authors' raw observation (their ``np.array(..., dtype=np.float16)``)."""
+RAW_GAP_ENTRIES: tuple[int, ...] = (4, 6, 8, 10)
+RAW_SPEED_ENTRIES: tuple[int, ...] = (5, 7, 9, 11)
+
 
 @dataclass(frozen=True)
 class ObservationScale:
@@ -74,6 +112,19 @@ class ObservationScale:
         for i in REL_SPEED_ENTRIES:
             low[i], high[i] = -rel, rel
         return low, high
+
+    def raw_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) of the authors' raw layout, in :data:`RAW_DTYPE`: speed [v_min, v_max],
+        gaps [0, d_max], relative speeds [-v_max, v_max] (rounding to float16 is monotone, so every
+        raw observation lies inside)."""
+        low = np.zeros(OBSERVATION_SIZE, dtype=np.float64)
+        high = np.ones(OBSERVATION_SIZE, dtype=np.float64)
+        low[0], high[0] = self.min_speed_mps, self.max_speed_mps
+        for i in RAW_GAP_ENTRIES:
+            high[i] = self.range_m
+        for i in RAW_SPEED_ENTRIES:
+            low[i], high[i] = -self.max_speed_mps, self.max_speed_mps
+        return low.astype(RAW_DTYPE), high.astype(RAW_DTYPE)
 
 
 def slot(
@@ -134,3 +185,55 @@ def neighbours(
             if -d < own_length_m:
                 overlap = True
     return ahead, behind, overlap
+
+
+def raw(
+    speed_mps: float,
+    on_ramp: bool,
+    past_merge_start: bool,
+    slots: tuple[
+        tuple[float, float], tuple[float, float], tuple[float, float], tuple[float, float]
+    ],
+    range_m: float,
+) -> np.ndarray:
+    """The authors' raw layout (:data:`RAW_OBSERVATION_NAMES`) from the same ``slots`` as
+    :func:`normalise` (front, rear, front-left, rear-left, each (v_other - v, gap) of
+    :func:`slot`)."""
+    front, rear, front_left, rear_left = slots
+    out = [
+        speed_mps,
+        0.0 if on_ramp else 1.0,
+        1.0 if on_ramp else 0.0,
+        1.0 if past_merge_start else 0.0,
+    ]
+    for (rel_speed, gap), sign in (
+        (rear_left, 1.0),
+        (front_left, -1.0),
+        (rear, 1.0),
+        (front, -1.0),
+    ):
+        if gap >= range_m:  # empty
+            out += (range_m, 0.0)
+        else:
+            out += (gap if gap > 0.0 else 0.0, sign * rel_speed)
+    return np.array(out, dtype=RAW_DTYPE)
+
+
+def normalised_from_raw(observation: np.ndarray, scale: ObservationScale) -> np.ndarray:
+    """The normalised 12 entries (float32) of an authors' raw observation, as far as it tells.
+
+    ``merge_legal`` becomes "on the ramp and past the merge start"; an empty raw slot (gap d_max)
+    the paper's (v, d_max). Values keep the float16 rounding of the raw layout.
+    """
+    r = np.asarray(observation, dtype=np.float64)
+    v, on_ramp = float(r[0]), r[2] > 0.5
+
+    def slot_of(gap_i: int, sign: float) -> tuple[float, float]:
+        gap = float(r[gap_i])
+        if gap >= scale.range_m:
+            return v, scale.range_m
+        return sign * float(r[gap_i + 1]), gap
+
+    slots = (slot_of(10, -1.0), slot_of(8, 1.0), slot_of(6, -1.0), slot_of(4, 1.0))
+    values = normalise(v, on_ramp, bool(on_ramp and r[3] > 0.5), slots, scale)
+    return np.array(values, dtype=np.float32)

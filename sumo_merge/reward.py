@@ -34,12 +34,13 @@ def reward_terms(
     speed_mps: float,
     on_ramp: bool,
     params: DriverParams,
-    weights: RewardWeights,
+    headway_shape: HeadwayShape = "paper",
 ) -> dict[str, float]:
-    """The four unweighted terms of one step, keyed as :data:`REWARD_TERMS`."""
+    """The four unweighted terms of one step, keyed as :data:`REWARD_TERMS`
+    (``headway_shape``: ``ScenarioConfig.headway_shape``)."""
     return {
         "collision": -1.0 if collided else 0.0,
-        "headway": headway_term(front_gap_m, params, weights.headway_shape),
+        "headway": headway_term(front_gap_m, params, headway_shape),
         "speed": speed_term(speed_mps, params),
         "not_merged": -1.0 if on_ramp else 0.0,
     }

@@ -262,7 +262,12 @@ class SumoBackend:
 
     def merge(self, vehicle_id: str, x_m: float) -> None:
         """Move a ramp vehicle to the highway lane beside it, now (before the next step)."""
-        seg = self.geometry.segment("highway", x_m)
+        self.move(vehicle_id, "highway", x_m)
+
+    def move(self, vehicle_id: str, role: LaneRole, x_m: float) -> None:
+        """Put a vehicle at road position ``x_m`` of the ramp or highway lane, now (before the
+        next step, which then moves it on by its commanded speed as usual)."""
+        seg = self.geometry.segment(role, x_m)
         self._sim.vehicle.moveTo(vehicle_id, seg.lane_id, x_m - seg.start_m)
 
     def step(self, vehicle_ids: Sequence[str], speeds_mps: Sequence[float]) -> tuple[str, ...]:

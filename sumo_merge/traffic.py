@@ -8,7 +8,8 @@ environment asks the layout and never tests the preset's name. A new preset is a
 :data:`sumo_merge.names.TRAFFIC_PRESETS`.
 
 The random draws happen in a fixed order (ego speed, highway cars, first entry gap; then, per
-entering car, its speed and the next gap), so a seeded episode is a function of its seed.
+entering car, its speed and the next gap), so a seeded episode is a function of its seed (and,
+for the "authors" preset, of ``ScenarioConfig.column_seed``).
 """
 
 from __future__ import annotations
@@ -16,11 +17,14 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from functools import cached_property, lru_cache
 from typing import ClassVar, Self
 
 import numpy as np
 
 from .config import (
+    AUTHORS_COLUMN_SEED,
+    COLUMN_SEED_LIMIT,
     NGSIM_MEAN_HEADWAY_M,
     NGSIM_MEAN_SPEED_MPS,
     PAPER_HIGHWAY_CARS,
@@ -48,6 +52,9 @@ class TrafficLayout(ABC):
     """The ``ScenarioConfig.traffic`` name of the layout."""
     has_inflow: ClassVar[bool] = False
     """Whether cars enter the highway at 0 m during the episode."""
+    inflow_after_move: ClassVar[bool] = False
+    """Whether the next car enters once the rearmost one is an entry gap from the road start after
+    this step's move (the authors' code) rather than before it."""
 
     def __init_subclass__(cls, *, preset: str | None = None, **kwargs: object) -> None:
         super().__init_subclass__(**kwargs)
@@ -185,8 +192,116 @@ class DenseTraffic(TrafficLayout, preset="dense"):
         return dense_speed(rng, min_speed_mps, max_speed_mps, self)
 
 
+@dataclass(frozen=True)
+class AuthorsTraffic(TrafficLayout, preset="authors"):
+    """The authors' released code exactly (their ``constants.py`` and ``init_cars``).
+
+    A column of base positions starts at 0 m and continues at successive gaps N(23.28, 1) clipped
+    to +-3 m while below the road end (12 positions on the 263 m road with probability ~0.98, else
+    11). Their code draws this column once, when ``constants.py`` is imported, and every episode of
+    the process reuses it; here it is the column of ``column_seed`` (:func:`authors_column`: the
+    very column their import draws after ``np.random.seed(column_seed)``), shared by every env of
+    the scenario as by every env of their process, or a new one every episode when ``column_seed``
+    is None. Every episode then moves each car back by its own U[0, 8.63] m and
+    draws its speed, N(9, 1) clipped to [6, 12] m/s, so the car of base position 0 always starts
+    at -8.63..0 m, beside or behind the ego (a car before the road start is driven by the env
+    until it reaches the road). The ego starts at exactly 9 m/s. Inflow as in "dense", but the
+    rearmost car's position after the step's move is what is compared with the entry gap.
+    """
+
+    has_inflow: ClassVar[bool] = True
+    inflow_after_move: ClassVar[bool] = True
+
+    column_seed: int | None = AUTHORS_COLUMN_SEED
+    """Seed of the column of base positions (``ScenarioConfig.column_seed``); None: every episode."""
+    gap_mean_m: float = NGSIM_MEAN_HEADWAY_M
+    """Mean distance of successive base positions (and of the inflow's entry gap)."""
+    gap_std_m: float = 1.0
+    gap_clip_m: float = 3.0
+    """Gaps are clipped to gap_mean_m +/- this."""
+    shift_max_m: float = 8.63
+    """Each car is moved back by its own U[0, shift_max_m] every episode."""
+    speed_mean_mps: float = 9.0
+    speed_std_mps: float = 1.0
+    speed_low_mps: float = 6.0
+    speed_high_mps: float = 12.0
+    ego_speed_mps: float = 9.0
+    """The ego's initial speed (their ``agent_inital_speed = v_nomm = 9``), clipped to
+    [v_min, v_max]."""
+
+    def __post_init__(self) -> None:
+        check_int(self, "column_seed", 0, COLUMN_SEED_LIMIT - 1, allow_none=True)
+        check_real(self, "gap_mean_m", 0.0, low_open=True)
+        check_real(self, "gap_clip_m", 0.0, self.gap_mean_m, high_open=True)
+        for name in ("gap_std_m", "shift_max_m", "speed_std_mps"):
+            check_real(self, name, 0.0)
+        for name in ("speed_mean_mps", "speed_low_mps", "speed_high_mps", "ego_speed_mps"):
+            check_real(self, name)
+        if self.speed_low_mps > self.speed_high_mps:
+            fail(self, "speed_low_mps", f"at most speed_high_mps = {self.speed_high_mps}")
+
+    @classmethod
+    def from_scenario(cls, scenario: ScenarioConfig) -> Self:
+        return cls(column_seed=scenario.column_seed)
+
+    @cached_property
+    def _dense(self) -> DenseTraffic:
+        """The same gap and speed draws, as :class:`DenseTraffic` parameters."""
+        return DenseTraffic(
+            gap_mean_m=self.gap_mean_m,
+            gap_std_m=self.gap_std_m,
+            gap_clip_m=self.gap_clip_m,
+            shift_max_m=self.shift_max_m,
+            speed_mean_mps=self.speed_mean_mps,
+            speed_std_mps=self.speed_std_mps,
+            speed_low_mps=self.speed_low_mps,
+            speed_high_mps=self.speed_high_mps,
+        )
+
+    def column(self, rng: np.random.Generator, road_length_m: float) -> tuple[float, ...]:
+        """The base positions of this episode: the fixed column of ``column_seed``, or a new one
+        drawn from ``rng`` when it is None."""
+        d = self._dense
+        if self.column_seed is None:
+            return column_positions(rng, road_length_m, d)
+        return authors_column(self.column_seed, road_length_m, d)
+
+    def initial_vehicles(
+        self,
+        rng: np.random.Generator,
+        road_length_m: float,
+        min_speed_mps: float,
+        max_speed_mps: float,
+    ) -> tuple[float, Cars]:
+        ego = float(min(max(self.ego_speed_mps, min_speed_mps), max_speed_mps))
+        return ego, self.highway_cars(rng, road_length_m, min_speed_mps, max_speed_mps)
+
+    def highway_cars(
+        self,
+        rng: np.random.Generator,
+        road_length_m: float,
+        min_speed_mps: float,
+        max_speed_mps: float,
+    ) -> Cars:
+        d = self._dense
+        cars = []
+        for base in self.column(rng, road_length_m):  # per car: its shift, then its speed
+            x = base - float(rng.uniform(0.0, d.shift_max_m))
+            cars.append((x, dense_speed(rng, min_speed_mps, max_speed_mps, d)))
+        return cars
+
+    def entry_gap(self, rng: np.random.Generator) -> float:
+        return dense_gap(rng, self._dense)
+
+    def entry_speed(
+        self, rng: np.random.Generator, min_speed_mps: float, max_speed_mps: float
+    ) -> float:
+        return dense_speed(rng, min_speed_mps, max_speed_mps, self._dense)
+
+
 PAPER = PaperTraffic()
 DENSE = DenseTraffic()
+AUTHORS = AuthorsTraffic()
 
 
 def traffic_layout(scenario: ScenarioConfig) -> TrafficLayout:
@@ -219,7 +334,7 @@ def paper_cars(
     ]
 
 
-def dense_gap(rng: np.random.Generator, d: DenseTraffic = DENSE) -> float:
+def dense_gap(rng: np.random.Generator | np.random.RandomState, d: DenseTraffic = DENSE) -> float:
     """A front-to-front gap: N(23.28, 1) m clipped to +/- 3 m."""
     g = rng.normal(d.gap_mean_m, d.gap_std_m)
     return float(min(max(g, d.gap_mean_m - d.gap_clip_m), d.gap_mean_m + d.gap_clip_m))
@@ -253,3 +368,24 @@ def dense_cars(
         if x >= 0.0:
             cars.append((x, dense_speed(rng, min_speed_mps, max_speed_mps, d)))
     return cars
+
+
+def column_positions(
+    rng: np.random.Generator | np.random.RandomState, road_length_m: float, d: DenseTraffic = DENSE
+) -> tuple[float, ...]:
+    """The authors' column of base positions: 0 m, then successive gaps of :func:`dense_gap`
+    while below ``road_length_m``."""
+    positions = []
+    x = 0.0
+    while x < road_length_m:
+        positions.append(x)
+        x += dense_gap(rng, d)
+    return tuple(positions)
+
+
+@lru_cache(maxsize=64)
+def authors_column(seed: int, road_length_m: float, d: DenseTraffic = DENSE) -> tuple[float, ...]:
+    """The fixed column of ``seed``, drawn once per seed and road: exactly the column the
+    authors' ``constants.py`` draws at import after ``np.random.seed(seed)`` (numpy's legacy
+    generator, ``RandomState(seed)``, whose normals their global ``np.random.normal`` returns)."""
+    return column_positions(np.random.RandomState(seed), road_length_m, d)

@@ -12,10 +12,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import RecordConstructorArgs
 
-from .driver_model import DriverAction, acceleration_from_uniform, lane_change_probability
-from .names import ACTION_VARIANTS, ActionVariant
+from .driver_model import DriverAction, lane_change_probability, make_acceleration_sampler
+from .names import ACTION_VARIANTS, ActionSampler, ActionVariant
 from .observation import REAL_ENTRIES
-from .validation import check_choice, check_int
+from .validation import check_choice, check_int, fail
 
 DEFAULT_BINS = 10
 """Bins per real-valued observation entry (paper III-D)."""
@@ -26,20 +26,39 @@ class DiscreteActions(gym.ActionWrapper, RecordConstructorArgs):
 
     ``Discrete(6)``: 0 Maintain, 1 Accelerate, 2 Decelerate, 3 Hard-Accelerate, 4 Hard-Decelerate,
     5 Merge. Each step draws the action's acceleration from its distribution with the env's
-    ``np_random`` (so a seeded reset fixes the draws). ``variant="authors"`` reproduces the two
-    defects of the discrete env in the authors' released code (not in the paper) so that their
-    effect can be measured.
+    ``np_random`` (so a seeded reset fixes the draws) and passes ``[a, l_p]`` to the env.
+
+    The draws follow the scenario's ``action_sampler`` and the acceleration is multiplied by a_max
+    when its ``action_scale`` is "authors" (their env's x4.5); ``variant`` ("paper" | "authors")
+    sets both at once instead. Nothing is clipped here: the env clips a to [-a_max, a_max] unless
+    its ``accel_clip`` is "authors", so ``variant="authors"`` needs that scenario (it raises
+    otherwise: their accelerations were never clipped, Hard-Accelerate gives >= 20.25 m/s^2).
     """
 
-    def __init__(self, env: gym.Env, variant: ActionVariant = "paper") -> None:
+    def __init__(self, env: gym.Env, variant: ActionVariant | None = None) -> None:
         RecordConstructorArgs.__init__(self, variant=variant)
         gym.ActionWrapper.__init__(self, env)
         self.variant = variant
-        check_choice(self, "variant", ACTION_VARIANTS)
+        scenario = env.unwrapped.config
+        if variant is None:
+            sampler, scale = scenario.action_sampler, scenario.action_scale
+        else:
+            check_choice(self, "variant", ACTION_VARIANTS)
+            sampler = scale = variant
+            if variant == "authors" and scenario.accel_clip != "authors":
+                fail(
+                    self,
+                    "variant",
+                    "'paper' on a scenario with accel_clip='paper' (the authors' accelerations "
+                    "are applied unclipped: build the env with ScenarioConfig(accel_clip='authors'),"
+                    " or leave variant=None and set the scenario's action_sampler/action_scale)",
+                )
+        self.sampler: ActionSampler = sampler
+        """The draws in use (``ScenarioConfig.action_sampler`` or the variant)."""
+        self.scale: float = scenario.driver.max_accel_mps2 if scale == "authors" else 1.0
+        """Factor on every drawn acceleration (a_max for the authors' scale, else 1)."""
         self.action_space = gym.spaces.Discrete(len(DriverAction))
-        self._params = env.unwrapped.config.driver
-        self._low = env.action_space.low.astype(np.float64)
-        self._high = env.action_space.high.astype(np.float64)
+        self._accelerate = make_acceleration_sampler(scenario.driver, sampler)
 
     def action(self, action: Any) -> np.ndarray:
         index = int(action)
@@ -47,10 +66,8 @@ class DiscreteActions(gym.ActionWrapper, RecordConstructorArgs):
             raise ValueError(
                 f"discrete action must be in 0..{len(DriverAction) - 1}, got {action!r}"
             )
-        u = float(self.np_random.random())
-        accel = acceleration_from_uniform(index, u, self._params, self.variant)
-        # The authors' variant scales beyond a_max; the env's box clips it, as theirs did.
-        return np.clip(np.array([accel, lane_change_probability(index)]), self._low, self._high)
+        accel = self._accelerate(index, float(self.np_random.random())) * self.scale
+        return np.array([accel, lane_change_probability(index)])
 
 
 class BinnedObservation(gym.ObservationWrapper, RecordConstructorArgs):
@@ -79,6 +96,6 @@ class BinnedObservation(gym.ObservationWrapper, RecordConstructorArgs):
         return np.clip(k, 0, self.n_bins - 1).astype(np.int64)
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        out = np.array(observation, dtype=np.float32, copy=True)
+        out = np.array(observation, dtype=self.observation_space.dtype, copy=True)
         out[self._idx] = self._low + (self.bin_indices(observation) + 0.5) * self._width
         return out

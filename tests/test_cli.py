@@ -41,7 +41,7 @@ def test_option_help_comes_from_the_field_docstrings(capsys):
     with pytest.raises(SystemExit):
         main(["train-dqn", "--help"])
     out = " ".join(capsys.readouterr().out.split())
-    assert "--budget-steps" in out and "--traffic {paper,dense}" in out
+    assert "--budget-steps" in out and "--traffic {paper,dense,authors}" in out
     assert "Simulation step length" in out  # ScenarioConfig.dt_s's docstring
 
 

@@ -1,5 +1,5 @@
-"""ScenarioConfig, DriverParams and RewardWeights: paper defaults, immutability, validation, and
-the driver profiles shipped as TOML files."""
+"""ScenarioConfig, DriverParams and RewardWeights: paper defaults, immutability, validation, the
+driver profiles and the scenario profiles shipped as TOML files."""
 
 from __future__ import annotations
 
@@ -10,14 +10,30 @@ from pathlib import Path
 
 import pytest
 
-from sumo_merge import DriverParams, RewardWeights, ScenarioConfig, load_profile, profile_names
+from sumo_merge import (
+    DriverParams,
+    RewardWeights,
+    ScenarioConfig,
+    load_profile,
+    profile_names,
+    scenario_profile_names,
+)
 from sumo_merge.config import NGSIM_MEAN_HEADWAY_M, NGSIM_MEAN_SPEED_MPS
 
 NAN = float("nan")
 INF = float("inf")
 WEIGHT_FIELDS = ("collision", "headway", "speed", "not_merged")
 DRIVER_FIELDS = tuple(f.name for f in dataclasses.fields(DriverParams))
-SHIPPED_PROFILES = {"default", "cautious", "hasty", "authors"}
+SHIPPED_PROFILES = {"default", "cautious", "hasty"}
+SWITCHES = (
+    "action_sampler",
+    "action_scale",
+    "accel_clip",
+    "highway_driver",
+    "merge_rule",
+    "observation",
+    "headway_shape",
+)
 
 
 # ---------------------------------------------------------------------------- defaults
@@ -46,7 +62,6 @@ def test_ngsim_constants() -> None:
 def test_reward_defaults_are_the_authors_weights() -> None:
     w = RewardWeights()
     assert (w.collision, w.headway, w.speed, w.not_merged) == (1000.0, 1.0, 1.0, 1.0)
-    assert w.headway_shape == "paper"
 
 
 def test_scenario_defaults() -> None:
@@ -58,6 +73,8 @@ def test_scenario_defaults() -> None:
     assert c.driver == DriverParams()
     assert c.reward == RewardWeights()
     assert c.sumo_seed is None
+    assert all(getattr(c, name) == "paper" for name in SWITCHES)
+    assert c.column_seed == 3  # the column of the reference figures in their env
 
 
 def test_max_episode_steps_rounds_to_nearest_step() -> None:
@@ -113,9 +130,18 @@ def test_nan_reward_weight(name: str) -> None:
         RewardWeights(**{name: NAN})
 
 
-def test_bad_headway_shape() -> None:
-    with pytest.raises(ValueError, match="headway_shape"):
-        RewardWeights(headway_shape="x")
+@pytest.mark.parametrize("name", SWITCHES)
+def test_bad_switch_value(name: str) -> None:
+    with pytest.raises(
+        ValueError, match=rf"ScenarioConfig\.{name} = 'x': expected one of \['paper', 'authors'\]"
+    ):
+        ScenarioConfig(**{name: "x"})
+
+
+@pytest.mark.parametrize("seed", [-1, 2**32, 1.5, True, "0"])
+def test_bad_column_seed(seed: object) -> None:
+    with pytest.raises(ValueError, match="column_seed"):
+        ScenarioConfig(column_seed=seed)
 
 
 @pytest.mark.parametrize("name", DRIVER_FIELDS)
@@ -165,7 +191,6 @@ def test_shipped_profiles_load() -> None:
         weights = load_profile(name)
         assert isinstance(weights, RewardWeights)
         assert all(math.isfinite(getattr(weights, f)) for f in WEIGHT_FIELDS)
-    assert load_profile("authors").headway_shape == "authors"
 
 
 def write_profile(path: Path, body: str) -> Path:
@@ -258,3 +283,65 @@ def test_scenario_from_dict_names_the_source_of_a_bad_value_or_table():
         ScenarioConfig.from_dict({"edges": 3})
     with pytest.raises(ValueError, match=r"^scenario: expected a mapping of fields, got list"):
         ScenarioConfig.from_dict([("dt_s", 0.1)])  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------------------- scenario profiles
+def test_scenario_profiles_shipped() -> None:
+    assert scenario_profile_names() == ["authors", "paper"]
+    assert ScenarioConfig.from_profile("paper") == ScenarioConfig()
+
+
+def test_authors_profile_turns_every_switch_on() -> None:
+    c = ScenarioConfig.from_profile("authors")
+    assert c.traffic == "authors"
+    assert all(getattr(c, name) == "authors" for name in SWITCHES)
+    # The constants of their code; the rest of the driver and the reward weights as default.
+    assert (c.driver.nominal_speed_mps, c.driver.close_gap_m, c.driver.nominal_gap_m) == (
+        9.0,
+        3.865,
+        23.28,
+    )
+    assert c.driver.ttc_decelerate_s == DriverParams().ttc_decelerate_s
+    assert c.reward == RewardWeights()
+    assert c.min_speed_mps == 3.0 and c.dt_s == 0.1 and c.max_episode_steps == 1000
+
+
+def test_profile_overrides_key_by_key() -> None:
+    c = ScenarioConfig.from_dict({"scenario_profile": "authors", "traffic": "paper"})
+    assert c.traffic == "paper" and c.observation == "authors"
+    c = ScenarioConfig.from_profile("authors", driver={"ttc_decelerate_s": 4.0}, reward="cautious")
+    assert c.driver.ttc_decelerate_s == 4.0 and c.driver.nominal_speed_mps == 9.0
+    assert c.reward == load_profile("cautious")
+    # The record holds values, not the profile: it rebuilds the same config.
+    assert "scenario_profile" not in c.to_dict()
+    assert ScenarioConfig.from_dict(json.loads(json.dumps(c.to_dict()))) == c
+
+
+def test_scenario_profile_by_path_and_errors(tmp_path: Path) -> None:
+    path = tmp_path / "mine.toml"
+    path.write_text('[scenario]\nmerge_rule = "authors"\n', encoding="utf-8")
+    assert ScenarioConfig.from_profile(path) == ScenarioConfig(merge_rule="authors")
+    with pytest.raises(ValueError, match=r"unknown scenario profile 'nope'.*'authors'"):
+        ScenarioConfig.from_profile("nope")
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[scenario]\nmerge_rule = "later"\n', encoding="utf-8")
+    with pytest.raises(ValueError, match=rf"^{bad}: ScenarioConfig\.merge_rule = 'later'"):
+        ScenarioConfig.from_profile(bad)
+    nested = tmp_path / "nested.toml"
+    nested.write_text('[scenario]\nscenario_profile = "paper"\n', encoding="utf-8")
+    with pytest.raises(ValueError, match="cannot name another"):
+        ScenarioConfig.from_profile(nested)
+    with pytest.raises(ValueError, match=r"over scenario profile 'authors'.*'speed_limit'"):
+        ScenarioConfig.from_profile("authors", speed_limit=3)
+
+
+def test_a_driver_profile_with_a_headway_shape_is_pointed_to_the_scenario(tmp_path: Path) -> None:
+    path = write_profile(tmp_path / "old.toml", 'collision = 10.0\nheadway_shape = "authors"')
+    with pytest.raises(ValueError, match=r"ScenarioConfig\.headway_shape"):
+        load_profile(path)
+
+
+def test_a_record_with_the_headway_shape_in_the_reward_table_still_loads() -> None:
+    old = {"reward": {"collision": 1000.0, "headway_shape": "authors"}}
+    c = ScenarioConfig.from_dict(old)
+    assert c.headway_shape == "authors" and c.reward == RewardWeights()

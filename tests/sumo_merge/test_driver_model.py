@@ -27,8 +27,8 @@ GRID = np.append(np.linspace(0.0, 1.0, 10001, endpoint=False), 1.0 - 1e-16)
 N_DRAWS = 100_000
 
 
-def accel(action: int, us, variant: str = "paper") -> np.ndarray:
-    return np.array([acceleration_from_uniform(action, float(u), P, variant) for u in us])
+def accel(action: int, us, sampler: str = "paper") -> np.ndarray:
+    return np.array([acceleration_from_uniform(action, float(u), P, sampler) for u in us])
 
 
 def test_paper_constants() -> None:
@@ -251,28 +251,70 @@ def test_accelerate_clip_probability() -> None:
     assert np.all(a[a < 2.0] >= 0.25)
 
 
-# ----------------------------------------------------------------------------- variants
+# ----------------------------------------------------------------------------- the authors' sampler
 
 
-def test_authors_hard_accelerate() -> None:
+def test_authors_hard_accelerate_is_at_least_a_max() -> None:
     a = accel(A.HARD_ACCELERATE, GRID, "authors")
-    expected = np.array([max(2.0 + exponential_from_uniform(float(u), RATE), 4.5) for u in GRID])
-    np.testing.assert_array_equal(a, expected * 4.5)
-    assert np.all(a >= 20.25)
-    assert a[0] == 20.25
+    expected = np.array([max(2.0 + 0.75 * -math.log1p(-float(u)), 4.5) for u in GRID])
+    np.testing.assert_array_equal(a, expected)
+    assert np.all(a >= 4.5)
+    assert a[0] == 4.5
+
+
+def test_authors_exponential_has_scale_not_rate() -> None:
+    # np.random.exponential(0.75): mean 0.75, so Accelerate = min(0.25 + E, 3) has mean ~1.0
+    draws = accel(A.ACCELERATE, np.random.default_rng(0).random(N_DRAWS), "authors")
+    assert draws.mean() == pytest.approx(0.25 + 0.75 * (1 - math.exp(-2.75 / 0.75)), abs=0.01)
+    assert draws.max() == 3.0  # the authors' cap; the paper's is 2
+    paper = accel(A.ACCELERATE, np.random.default_rng(0).random(N_DRAWS))
+    assert paper.max() == 2.0 and paper.mean() > draws.mean() + 0.2
 
 
 @pytest.mark.parametrize(
-    "action", [A.MAINTAIN, A.ACCELERATE, A.DECELERATE, A.HARD_DECELERATE, A.MERGE]
+    ("action", "low", "high"),
+    [(A.DECELERATE, -2.0, -0.25), (A.HARD_DECELERATE, -4.5, -2.0), (A.MAINTAIN, -0.25, 0.25)],
 )
-def test_authors_scales_other_actions(action: DriverAction) -> None:
-    np.testing.assert_array_equal(accel(action, GRID, "authors"), accel(action, GRID) * 4.5)
+def test_authors_other_actions_ranges(action: DriverAction, low: float, high: float) -> None:
+    a = accel(action, GRID, "authors")
+    assert a.min() == low and a.max() == high
+
+
+def test_authors_maintain_is_clipped_not_truncated() -> None:
+    # Clipping piles P(|L| > 0.25) = exp(-2.5) ~ 0.082 of the mass onto +-0.25.
+    draws = accel(A.MAINTAIN, np.random.default_rng(1).random(N_DRAWS), "authors")
+    assert np.mean(np.abs(draws) == 0.25) == pytest.approx(math.exp(-2.5), abs=0.005)
+    paper = accel(A.MAINTAIN, np.random.default_rng(1).random(N_DRAWS))
+    assert np.mean(np.abs(paper) == 0.25) < 0.001
+
+
+def test_authors_merge_uses_maintains_draw() -> None:
+    np.testing.assert_array_equal(
+        accel(A.MERGE, GRID, "authors"), accel(A.MAINTAIN, GRID, "authors")
+    )
+    assert np.all(accel(A.MERGE, GRID) == 0.0)
 
 
 @pytest.mark.parametrize("action", list(A))
-def test_unknown_variant_raises(action: DriverAction) -> None:
-    with pytest.raises(ValueError, match="variant"):
+def test_unknown_sampler_raises(action: DriverAction) -> None:
+    with pytest.raises(ValueError, match="sampler"):
         acceleration_from_uniform(action, 0.5, P, "nonsense")  # type: ignore[arg-type]
+
+
+# ----------------------------------------------------------------------------- the authors' driver
+
+
+def test_authors_algorithm1_ttc_with_eps_and_strict_nominal_speed() -> None:
+    # Equal speeds: their TTC is gap / 0.1, so it only matters inside d_close, where both brake.
+    assert algorithm1(9.0, 0.2, 0.0, P, "authors") == A.HARD_DECELERATE
+    assert algorithm1(9.0, 10.0, 0.0, P) == algorithm1(9.0, 10.0, 0.0, P, "authors")
+    # A faster leader: no TTC; then Accelerate only strictly below v_nom.
+    assert algorithm1(9.01, 10.0, 1.0, P, "authors") == A.MAINTAIN
+    assert algorithm1(9.01, 10.0, 1.0, P) == A.ACCELERATE
+    # Closing at 2 m/s from 9 m: TTC 4.5 s.
+    assert algorithm1(9.0, 9.0, -2.0, P, "authors") == A.DECELERATE
+    with pytest.raises(ValueError, match="highway driver"):
+        algorithm1(9.0, 9.0, -2.0, P, "nonsense")  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("action", [-1, 6, 42])
@@ -302,9 +344,9 @@ def test_sample_action_uses_injected_generator(action: DriverAction) -> None:
     assert lp == (1.0 if action is A.MERGE else 0.0)
 
 
-def test_sample_action_authors_variant() -> None:
+def test_sample_action_authors_sampler() -> None:
     a, lp = sample_action(A.HARD_ACCELERATE, np.random.default_rng(1), P, "authors")
-    assert a >= 20.25
+    assert a >= 4.5
     assert lp == 0.0
 
 

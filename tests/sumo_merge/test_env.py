@@ -66,7 +66,7 @@ def start(env: SumoMergeEnv, seed: int = 0, **state) -> tuple[np.ndarray, dict]:
 
 
 def binned_discrete(env: gym.Env) -> gym.Env:
-    return DiscreteActions(BinnedObservation(env, n_bins=5), variant="authors")
+    return DiscreteActions(BinnedObservation(env, n_bins=5))
 
 
 WRAPPERS = {
@@ -77,12 +77,15 @@ WRAPPERS = {
 }
 
 
+@pytest.mark.parametrize("profile", ["paper", "authors"])
 @pytest.mark.parametrize("made", [False, True], ids=["direct", "gym.make"])
 @pytest.mark.parametrize("wrapper", list(WRAPPERS))
-def test_check_env(wrapper, made):
-    """check_env passes on the raw env, each wrapper and the stack; with a spec (gym.make) it
-    also rebuilds the wrapped env from its spec."""
-    env = gym.make(sumo_merge.ENV_ID) if made else SumoMergeEnv()
+def test_check_env(wrapper, made, profile):
+    """check_env passes on the raw env, each wrapper and the stack, on the paper's and the
+    authors' scenario (float16 observations); with a spec (gym.make) it also rebuilds the wrapped
+    env from its spec."""
+    config = ScenarioConfig.from_profile(profile)
+    env = gym.make(sumo_merge.ENV_ID, config=config) if made else SumoMergeEnv(config)
     try:
         wrapped = WRAPPERS[wrapper](env)
         with warnings.catch_warnings():
@@ -105,8 +108,10 @@ def discrete_trace(env: gym.Env, seed: int, n_steps: int = 60) -> list:
 
 
 def test_wrapped_env_is_rebuilt_from_its_spec():
-    config = ScenarioConfig(traffic="dense", max_episode_s=20.0)
-    env = binned_discrete(gym.make(sumo_merge.ENV_ID, config=config))
+    config = ScenarioConfig(traffic="dense", max_episode_s=20.0, accel_clip="authors")
+    env = DiscreteActions(
+        BinnedObservation(gym.make(sumo_merge.ENV_ID, config=config), n_bins=5), "authors"
+    )
     names = [w.name for w in env.spec.additional_wrappers]
     assert names == ["BinnedObservation", "DiscreteActions"]
     assert [w.kwargs for w in env.spec.additional_wrappers] == [

@@ -65,7 +65,7 @@ def test_speed_term_is_continuous_at_v_nom() -> None:
 
 def test_reward_terms_collision_on_ramp() -> None:
     w = RewardWeights()
-    terms = reward_terms(True, 13.6, 4.505, True, P, w)
+    terms = reward_terms(True, 13.6, 4.505, True, P)
     assert tuple(terms) == REWARD_TERMS == ("collision", "headway", "speed", "not_merged")
     assert terms["collision"] == -1.0
     assert terms["headway"] == pytest.approx(-0.5, abs=1e-12)
@@ -75,21 +75,20 @@ def test_reward_terms_collision_on_ramp() -> None:
 
 
 def test_reward_terms_clean_step_on_highway() -> None:
-    terms = reward_terms(False, 30.0, 9.01, False, P, RewardWeights())
+    terms = reward_terms(False, 30.0, 9.01, False, P)
     assert terms == {"collision": 0.0, "headway": 0.0, "speed": 0.0, "not_merged": 0.0}
     assert total_reward(terms, RewardWeights()) == 0.0
 
 
 def test_reward_terms_follow_headway_shape() -> None:
-    terms = reward_terms(False, 13.6, 9.01, False, P, RewardWeights(headway_shape="authors"))
-    assert terms["headway"] == 0.0
-    terms = reward_terms(False, 3.0, 9.01, False, P, RewardWeights(headway_shape="authors"))
-    assert terms["headway"] == -1.0
+    assert reward_terms(False, 13.6, 9.01, False, P)["headway"] == pytest.approx(-0.5)
+    assert reward_terms(False, 13.6, 9.01, False, P, "authors")["headway"] == 0.0
+    assert reward_terms(False, 3.0, 9.01, False, P, "authors")["headway"] == -1.0
 
 
 def test_total_reward_with_custom_weights() -> None:
     w = RewardWeights(collision=10.0, headway=2.0, speed=3.0, not_merged=0.5)
-    terms = reward_terms(True, 13.6, 4.505, True, P, w)
+    terms = reward_terms(True, 13.6, 4.505, True, P)
     # -1 * 10 + (-0.5) * 2 + (-0.5) * 3 + (-1) * 0.5
     assert total_reward(terms, w) == pytest.approx(-13.0, abs=1e-9)
     hand = {"collision": -1.0, "headway": -0.25, "speed": -0.75, "not_merged": -1.0}

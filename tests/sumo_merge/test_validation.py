@@ -217,7 +217,11 @@ def test_every_config_of_the_package_validates_through_this_module() -> None:
     [
         ("ScenarioConfig", {"dt_s": 0.0}, "dt_s = 0.0: expected a finite number in (0, 10]"),
         ("ScenarioConfig", {"n_highway_cars": -1}, "n_highway_cars = -1: expected an integer >= 0"),
-        ("ScenarioConfig", {"traffic": "x"}, "traffic = 'x': expected one of ['paper', 'dense']"),
+        (
+            "ScenarioConfig",
+            {"traffic": "x"},
+            "traffic = 'x': expected one of ['paper', 'dense', 'authors']",
+        ),
         ("ScenarioConfig", {"gui": 1}, "gui = 1: expected True or False"),
         (
             "DriverParams",

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from types import SimpleNamespace
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
-from sumo_merge.config import DriverParams
+from sumo_merge.config import DriverParams, ScenarioConfig
 from sumo_merge.driver_model import DriverAction, acceleration_from_uniform
 from sumo_merge.observation import BINARY_ENTRIES, REAL_ENTRIES, ObservationScale
 from sumo_merge.wrappers import DEFAULT_BINS, BinnedObservation, DiscreteActions
@@ -20,14 +19,14 @@ LOW, HIGH = ObservationScale(3.0, 29.16, 30.0).bounds()
 class SpaceEnv(gym.Env):
     """Carries the observation and action spaces of SumoMergeEnv; returns a fixed observation."""
 
-    def __init__(self) -> None:
+    def __init__(self, **scenario: Any) -> None:
         self.observation_space = gym.spaces.Box(LOW, HIGH, dtype=np.float32)
         self.action_space = gym.spaces.Box(
             np.array([-4.5, -0.1], dtype=np.float32),
             np.array([4.5, 1.1], dtype=np.float32),
             dtype=np.float32,
         )
-        self.config = SimpleNamespace(driver=DriverParams())
+        self.config = ScenarioConfig(**scenario)
         self.next_obs = np.zeros(12, dtype=np.float32)
         self.last_action: Any = None
 
@@ -191,15 +190,47 @@ def test_discrete_actions_seeded_draws() -> None:
     assert float(w.action(int(DriverAction.DECELERATE))[0]) == pytest.approx(expected)
 
 
-def test_discrete_actions_authors_variant_clipped_to_box() -> None:
-    w = DiscreteActions(SpaceEnv(), variant="authors")
+AUTHORS_ACTIONS = {"action_sampler": "authors", "action_scale": "authors", "accel_clip": "authors"}
+
+
+@pytest.mark.parametrize(
+    "build",
+    [
+        lambda: DiscreteActions(SpaceEnv(accel_clip="authors"), variant="authors"),
+        lambda: DiscreteActions(SpaceEnv(**AUTHORS_ACTIONS)),
+    ],
+    ids=["variant", "scenario"],
+)
+def test_discrete_actions_authors_are_scaled_and_unclipped(build) -> None:
+    w = build()
+    assert (w.sampler, w.scale) == ("authors", 4.5)
     w.reset(seed=1)
-    for _ in range(50):
-        np.testing.assert_array_equal(w.action(int(DriverAction.HARD_ACCELERATE)), [4.5, 0.0])
-        a = w.action(int(DriverAction.HARD_DECELERATE))
-        assert a[0] == -4.5
-    w.step(int(DriverAction.MERGE))
-    np.testing.assert_array_equal(w.env.last_action, [0.0, 1.0])
+    hard = [w.action(int(DriverAction.HARD_ACCELERATE))[0] for _ in range(200)]
+    assert min(hard) >= 20.25 and max(hard) > 25.0  # max(2 + Exp, 4.5) * 4.5, not clipped
+    hard_dec = [w.action(int(DriverAction.HARD_DECELERATE))[0] for _ in range(200)]
+    assert -20.25 <= min(hard_dec) and max(hard_dec) <= -9.0
+    acc = [w.action(int(DriverAction.ACCELERATE))[0] for _ in range(2000)]
+    assert max(acc) == 13.5  # the authors' cap 3, times 4.5
+    merge = [w.action(int(DriverAction.MERGE)) for _ in range(200)]
+    assert all(m[1] == 1.0 and -1.125 <= m[0] <= 1.125 for m in merge)
+    assert any(m[0] != 0.0 for m in merge)  # Merge takes Maintain's draw
+
+
+def test_discrete_actions_scale_and_sampler_switch_separately() -> None:
+    scaled = DiscreteActions(SpaceEnv(action_scale="authors", accel_clip="authors"))
+    assert (scaled.sampler, scaled.scale) == ("paper", 4.5)
+    scaled.reset(seed=2)
+    hard = [scaled.action(int(DriverAction.HARD_ACCELERATE))[0] for _ in range(200)]
+    assert min(hard) >= 9.0 and max(hard) == 13.5  # min(2 + Exp, 3) * 4.5
+    drawn = DiscreteActions(SpaceEnv(action_sampler="authors"))
+    assert (drawn.sampler, drawn.scale) == ("authors", 1.0)
+
+
+def test_discrete_actions_authors_variant_needs_unclipped_accelerations() -> None:
+    with pytest.raises(ValueError, match="accel_clip='authors'"):
+        DiscreteActions(SpaceEnv(), variant="authors")
+    paper = DiscreteActions(SpaceEnv(**AUTHORS_ACTIONS), variant="paper")
+    assert (paper.sampler, paper.scale) == ("paper", 1.0)
 
 
 @pytest.mark.parametrize("action", [-1, 6])
