@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from sumo_merge import ScenarioConfig
+from sumo_merge.config import SCENARIO_PROFILE_KEY, scenario_profile_names
 
 from .cli_options import OptionError, add_dataclass_options, build, overrides, read_toml
 from .config import (
@@ -63,6 +64,12 @@ def _add_common(parser: argparse.ArgumentParser, out_default: str | None) -> Non
         default=None,
         help="driver profile (reward weights): a shipped name or a .toml path",
     )
+    parser.add_argument(
+        "--scenario-profile",
+        default=None,
+        help=f"start the scenario from a scenario profile ({', '.join(scenario_profile_names())}, "
+        "or a .toml path); the other scenario options override it; TOML: scenario_profile = ...",
+    )
     add_dataclass_options(parser, ScenarioConfig, skip=("fcd_path",))
 
 
@@ -71,6 +78,8 @@ def _scenario_overrides(args: argparse.Namespace, tables: dict[str, Any]) -> dic
     values = {**dict(tables.get(SCENARIO_TABLE, {})), **overrides(args, ScenarioConfig)}
     if args.profile is not None:
         values["reward"] = args.profile
+    if args.scenario_profile is not None:
+        values[SCENARIO_PROFILE_KEY] = args.scenario_profile
     return values
 
 
@@ -93,8 +102,12 @@ def _scenario(
 def _recorded_scenario(
     args: argparse.Namespace, tables: dict[str, Any], recorded: ScenarioConfig, what: str
 ) -> ScenarioConfig:
-    """The scenario a model or skill set was trained on, with the user's overrides reported."""
+    """The scenario a model or skill set was trained on, with the user's overrides reported (a
+    scenario profile replaces the recorded scenario)."""
     changed = _scenario_overrides(args, tables)
+    if SCENARIO_PROFILE_KEY in changed:
+        print(f"scenario: profile {changed[SCENARIO_PROFILE_KEY]!r}, not {what}'s")
+        return _scenario(args, tables)
     if changed:
         print(f"scenario: {what}'s, with {sorted(changed)} overridden")
     else:
@@ -252,18 +265,34 @@ def cmd_train_hrl(args: argparse.Namespace) -> int:
     return _train_dqn_agent(args, "hrl")
 
 
+QUICKSTART_TRAFFIC = "authors"
+"""The quickstart's traffic unless the user names a scenario: the authors' layout (a car always
+beside or behind the ego, inflow), with everything else as the paper writes it. On the paper's
+own preset a uniformly random policy finishes most episodes, so no agent can show learning."""
+
+
 def cmd_quickstart(args: argparse.Namespace) -> int:
-    """The main job on the default scenario: a small skill set, then the high-level DQN on it."""
+    """The main job: a small skill set, then the high-level DQN on it, against random driving.
+
+    Exit status 1 when the trained agent does not finish more of the test episodes than the
+    uniformly random policy does on the same episodes: such a quickstart has shown nothing.
+    """
     _check_count("--episodes", args.episodes)
     _check_count("--skill-steps", args.skill_steps)
     tables = read_toml(args.config)
     _check_tables(args, tables, (SCENARIO_TABLE,))
-    scenario = _scenario(args, tables)
+    named = _scenario_overrides(args, tables)
+    base = (
+        None if {"traffic", SCENARIO_PROFILE_KEY} & set(named) else {"traffic": QUICKSTART_TRAFFIC}
+    )
+    scenario = _scenario(args, tables, base)
     skill_config = DiaynConfig(seed=args.seed)
     try:
         hrl = HrlConfig(skill_set="-", budget_s=args.hrl_budget_s, seed=args.seed)
     except ValueError as exc:
         raise OptionError(f"--hrl-budget-s: {exc}") from exc
+    from sumo_merge import reference_rates
+
     from .diagnostics import evaluate
     from .train import train_hrl, train_skills
 
@@ -271,6 +300,7 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     if out is None:  # a fresh folder per run, so that the README's command can be run again
         stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d-%H%M%S")
         out = Path("runs/quickstart") / stamp
+    print(f"scenario: traffic {scenario.traffic!r}, actions {scenario.action_sampler!r}")
     print(f"[1/3] DIAYN skills: {args.skill_steps} env steps (the paper trains 10,000 episodes)")
     skill_set = train_skills(
         skill_config,
@@ -282,17 +312,28 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     print(f"[2/3] high-level DQN on {skill_set.n_skills} skills: {args.hrl_budget_s} s of training")
     hrl = dataclasses.replace(hrl, skill_set=str(skill_set.path))
     model_path = train_hrl(hrl, scenario, out / "hrl", progress_bar=args.progress)
-    print(f"[3/3] {args.episodes} greedy test episodes")
-    df = evaluate(
-        model_path, scenario, episodes=args.episodes, seed=hrl.eval_seed + 10_000, kind="hrl"
-    )
+    print(f"[3/3] {args.episodes} greedy test episodes, and random driving on the same ones")
+    seed = hrl.eval_seed + 10_000_000  # disjoint from every evaluation during training
+    df = evaluate(model_path, scenario, episodes=args.episodes, seed=seed, kind="hrl")
     df.to_csv(out / "quickstart_evaluation.csv", index=False)
+    random = reference_rates(scenario, "random", args.episodes, seed)
+    merge = reference_rates(scenario, "merge", args.episodes, seed)
+    finish = float(df["finished"].mean())
     print(
-        f"high-level DQN after {args.hrl_budget_s} s: finish rate {df['finished'].mean():.2f}, "
+        f"high-level DQN after {args.hrl_budget_s} s: finish rate {finish:.2f}, "
         f"collision rate {df['collision'].mean():.2f}, mean episodic reward "
         f"{df['reward'].mean():.1f} over {len(df)} episodes; results in {out}"
     )
-    return 0
+    for label, rates in (("uniform random", random), ("always-Merge", merge)):
+        print(
+            f"{label} on the same episodes: finish rate {rates['finish_rate']:.2f}, "
+            f"mean episodic reward {rates['mean_reward']:.1f}"
+        )
+    if finish > random["finish_rate"]:
+        print("the trained agent finishes more episodes than random driving")
+        return 0
+    print("FAILED: the trained agent does not finish more episodes than random driving")
+    return 1
 
 
 def _fig5_config(args: argparse.Namespace, tables: dict[str, Any]) -> Fig5Config:
@@ -370,6 +411,47 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         f"\n{len(df)} episodes: mean reward {df['reward'].mean():.1f}, finish rate "
         f"{df['finished'].mean():.2f}, collision rate {df['collision'].mean():.2f}; wrote {out}"
     )
+    if args.references:
+        _print_references(scenario, args.episodes, args.seed, discrete=kind_of(args) == "dqn")
+    return 0
+
+
+def kind_of(args: argparse.Namespace) -> str:
+    """The kind of the evaluated model: the flag, or its run's record."""
+    from .records import read_run_record
+
+    return args.kind or str(read_run_record(args.model.parent).get("kind", "dqn"))
+
+
+def _print_references(scenario: ScenarioConfig, episodes: int, seed: int, discrete: bool) -> None:
+    """Uniform random and always-Merge on the same episodes, with the agent's kind of actions."""
+    from sumo_merge import reference_rates
+
+    actions = "discrete" if discrete else "continuous"
+    for policy, label in (("random", "uniform random"), ("merge", "always-Merge")):
+        r = reference_rates(scenario, policy, episodes, seed, discrete=discrete)
+        print(
+            f"{label} ({actions} actions), same episodes: finish rate {r['finish_rate']:.2f}, "
+            f"collision rate {r['collision_rate']:.2f}, mean reward {r['mean_reward']:.1f}"
+        )
+
+
+def cmd_baselines(args: argparse.Namespace) -> int:
+    """The reference policies on a scenario: what an agent must beat."""
+    _check_count("--episodes", args.episodes)
+    tables = read_toml(args.config)
+    _check_tables(args, tables, (SCENARIO_TABLE,))
+    scenario = _scenario(args, tables)
+    from .diagnostics import baselines
+
+    table = baselines(scenario, args.episodes, args.seed, skill_set=args.skill_set)
+    args.out_dir.mkdir(parents=True, exist_ok=True)
+    out = args.out_dir / "baselines.csv"
+    from sumo_merge import export_trajectories
+
+    export_trajectories(table, out)  # atomic CSV write
+    print(table.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+    print(f"\n{args.episodes} episodes each (seeds {args.seed}..); wrote {out}")
     return 0
 
 
@@ -506,8 +588,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--action-variant", default=None, help="override the flat DQN's actions")
     p.add_argument("--skill-set", type=Path, default=None, help="override the HRL skill set")
     p.add_argument("--steps-per-skill", type=int, default=None, help="override (HRL)")
+    p.add_argument(
+        "--references",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="also run uniform random and always-Merge on the same episodes",
+    )
     _add_common(p, "runs/evaluation")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("baselines", help="reference policies on a scenario: what agents must beat")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seed", type=int, default=100_000, help="seed of the first episode")
+    p.add_argument("--skill-set", type=Path, default=None, help="also an untrained HRL over it")
+    _add_common(p, "runs/baselines")
+    p.set_defaults(func=cmd_baselines)
 
     p = sub.add_parser("rollout", help="roll out a saved agent or one skill: FCD + time-space PNG")
     p.add_argument("--model", type=Path, default=None, help="a saved model (model.zip)")

@@ -234,13 +234,15 @@ class DqnSettings(_Serialisable):
 class DqnConfig(DqnSettings):
     """The flat low-level DQN baseline: :class:`DqnSettings` plus its discrete actions."""
 
-    action_variant: ActionVariant = "paper"
-    """Discrete actions (``sumo_merge.DiscreteActions``): "paper", or "authors" to reproduce the
-    defects of the authors' env."""
+    action_variant: ActionVariant | None = None
+    """Discrete actions (``sumo_merge.DiscreteActions``): None follows the scenario's
+    ``action_sampler`` / ``action_scale``; "paper" or "authors" (the authors' env's defects,
+    exact: needs the scenario's ``accel_clip="authors"``) override them."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        check_choice(self, "action_variant", ACTION_VARIANTS)
+        if self.action_variant is not None:
+            check_choice(self, "action_variant", ACTION_VARIANTS)
 
 
 @dataclass(frozen=True)
@@ -336,8 +338,9 @@ class DiaynConfig(_Serialisable):
 
     n_skills: int = DEFAULT_N_SKILLS
     """Number of skills; p(z) is uniform over them (paper IV-A: 10)."""
-    n_bins: int = DEFAULT_BINS
-    """Bins per real-valued observation entry (paper III-D: 10)."""
+    n_bins: int | None = DEFAULT_BINS
+    """Bins per real-valued observation entry of the skills' view (paper III-D: 10); None: the
+    observation as the env gives it (the authors' runs had binning switched off)."""
     episodes: int = 10_000
     """Training budget in finished episodes (paper IV-B: 10,000)."""
     learning_rate: float = 5e-4
@@ -379,7 +382,6 @@ class DiaynConfig(_Serialisable):
     def __post_init__(self) -> None:
         for name, minimum in (
             ("n_skills", 2),
-            ("n_bins", 2),
             ("episodes", 1),
             ("batch_size", 1),
             ("buffer_size", 1),
@@ -392,6 +394,7 @@ class DiaynConfig(_Serialisable):
             ("checkpoint_every_episodes", 1),
         ):
             check_int(self, name, minimum)
+        check_int(self, "n_bins", 2, allow_none=True)
         for name in ("learning_rate", "tau"):
             check_real(self, name, 0.0, 1.0, low_open=True)
         check_real(self, "discriminator_lr", 0.0, 1.0, low_open=True, allow_none=True)

@@ -2,6 +2,8 @@
 and agents with FCD files and pictures.
 
 * :func:`evaluate`: greedy episodes of a saved DQN agent, with the settings of its run.
+* :func:`baselines`: the reference policies (random, always-Merge, gap acceptance, an untrained
+  network) on a scenario, on the same episodes as an agent's evaluation.
 * :func:`evaluate_snapshots`: a training run's curve, from the policy snapshots it left.
 * :func:`skill_diagnostics`: every skill of a skill set on the same seeded episodes; a per-skill
   summary (merge, collision and finish rates, merge position, speed, discriminator accuracy) and a
@@ -29,13 +31,14 @@ from sumo_merge import (
     load_geometry,
     plot_time_space,
     read_fcd,
+    reference_rates,
     run_episode,
 )
 from sumo_merge.files import atomic_write
 from sumo_merge.validation import is_int
 
 from .config import AGENTS, DqnConfig, HrlConfig
-from .dqn import BudgetDQN
+from .dqn import BudgetDQN, build_dqn
 from .evaluation import evaluate_pending_snapshots, run_policy_episodes
 from .hierarchical import SkillSetLike
 from .networks import GreedyQPolicy
@@ -44,12 +47,14 @@ from .skill_set import SkillSet
 from .train import agent_env_fn
 
 __all__ = [
+    "BASELINE_COLUMNS",
     "DIAGNOSTICS_SEED",
     "ROLLOUT_FCD_FILE",
     "SKILLS_EPISODES_FILE",
     "SKILLS_FCD_FILE",
     "SKILLS_SUMMARY_COLUMNS",
     "SKILLS_SUMMARY_FILE",
+    "baselines",
     "evaluate",
     "evaluate_snapshots",
     "rollout",
@@ -210,6 +215,83 @@ def evaluate_snapshots(
     return evaluate_pending_snapshots(
         folder, env_fn, workers=workers, start_method=start_method, limit=limit
     )
+
+
+BASELINE_COLUMNS = (
+    "policy",
+    "actions",
+    "episodes",
+    "finish_rate",
+    "collision_rate",
+    "truncation_rate",
+    "merge_rate",
+    "mean_reward",
+)
+"""Columns of :func:`baselines`' table."""
+
+
+def _summary(policy: str, actions: str, rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    n = len(rows)
+    return {
+        "policy": policy,
+        "actions": actions,
+        "episodes": n,
+        "finish_rate": sum(bool(r["finished"]) for r in rows) / n,
+        "collision_rate": sum(bool(r["collision"]) for r in rows) / n,
+        "truncation_rate": sum(bool(r["truncated"]) for r in rows) / n,
+        "merge_rate": sum(bool(r["merged"]) for r in rows) / n,
+        "mean_reward": float(np.mean([r["reward"] for r in rows])),
+    }
+
+
+def untrained_agent_rows(
+    config: DqnConfig | HrlConfig, scenario: ScenarioConfig, episodes: int, seed: int
+) -> list[dict[str, Any]]:
+    """Greedy episodes of an untrained Q network built as ``config`` builds it (its seed, its
+    initialisation): what the agent scores at training time 0 before any gradient step."""
+    env_fn = agent_env_fn(config, scenario)
+    env = env_fn()  # SUMO starts at reset: building the model only needs the spaces
+    try:
+        policy = GreedyQPolicy.from_model(build_dqn(env, config))
+    finally:
+        env.close()
+    seeds = [int(seed) + k for k in range(episodes)]
+    return run_policy_episodes(env_fn, policy, seeds)
+
+
+def baselines(
+    scenario: ScenarioConfig,
+    episodes: int,
+    seed: int,
+    *,
+    skill_set: str | os.PathLike[str] | None = None,
+) -> pd.DataFrame:
+    """The reference policies on ``scenario``, episode k reset with ``seed + k`` for every one.
+
+    Uniform random and always-Merge on the continuous env (the skills' actions) and on the flat
+    DQN's discrete env; the scripted gap-acceptance driver (continuous); an untrained flat DQN
+    (the paper's network, seed ``seed``); with ``skill_set``, an untrained high level over it.
+    Returns one row per policy, columns :data:`BASELINE_COLUMNS`.
+    """
+    rows = []
+    for policy, discrete in (
+        ("random", False),
+        ("random", True),
+        ("merge", False),
+        ("merge", True),
+        ("gap_acceptance", False),
+    ):
+        rates = reference_rates(scenario, policy, episodes, seed, discrete=discrete)
+        rows.append({c: rates[c] for c in BASELINE_COLUMNS if c in rates})
+        rows[-1].update(policy=policy, actions="discrete" if discrete else "continuous")
+    untrained = untrained_agent_rows(DqnConfig(seed=seed), scenario, episodes, seed)
+    rows.append(_summary("untrained flat DQN", "discrete", untrained))
+    if skill_set is not None:
+        hrl = HrlConfig(skill_set=os.fspath(skill_set), seed=seed)
+        rows.append(
+            _summary("untrained HRL", "skills", untrained_agent_rows(hrl, scenario, episodes, seed))
+        )
+    return pd.DataFrame(rows, columns=list(BASELINE_COLUMNS))
 
 
 # ------------------------------------------------------------------------------ skills

@@ -338,7 +338,8 @@ def make_skill_env(config: DiaynConfig, scenario: ScenarioConfig) -> SkillObserv
         lp_half_width=config.lp_noise_half_width,
         enabled=config.randomise,
     )
-    env = BinnedObservation(env, config.n_bins)
+    if config.n_bins is not None:
+        env = BinnedObservation(env, config.n_bins)
     return SkillObservation(env, config.n_skills)
 
 

@@ -66,7 +66,7 @@ LEARNING_NOT_STARTED = 2**62
 
 
 def make_flat_env(
-    scenario: ScenarioConfig | None = None, variant: ActionVariant = "paper"
+    scenario: ScenarioConfig | None = None, variant: ActionVariant | None = None
 ) -> gym.Env:
     """The flat DQN baseline's env: the paper's six discrete actions on SumoMergeEnv.
 
@@ -75,7 +75,8 @@ def make_flat_env(
     scenario
         The scenario; None is ``ScenarioConfig()``.
     variant
-        ``"paper"`` or ``"authors"`` (:class:`sumo_merge.DiscreteActions`).
+        None (the scenario's action switches), ``"paper"`` or ``"authors"``
+        (:class:`sumo_merge.DiscreteActions`).
 
     Returns
     -------

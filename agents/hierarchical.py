@@ -41,7 +41,7 @@ class SkillSetLike(Protocol):
     """What :class:`SkillOptions` needs of a skill set (:class:`agents.skills.SkillSet` has it)."""
 
     n_skills: int
-    n_bins: int
+    n_bins: int | None
 
     def act(
         self,
@@ -62,6 +62,10 @@ def load_skill_set(skill_set: SkillSetLike | str | os.PathLike[str]) -> SkillSet
             f"{type(skill_set).__name__}"
         )
     return skill_set
+
+
+def _as_is(observation: np.ndarray) -> np.ndarray:
+    return observation
 
 
 class SkillOptions(gym.Wrapper):
@@ -101,7 +105,14 @@ class SkillOptions(gym.Wrapper):
         self.deterministic_skills = bool(deterministic_skills)
         self.action_space = gym.spaces.Discrete(int(skill_set.n_skills))
         wrap = getattr(skill_set, "wrap_env", None)  # SkillSet checks the env's spaces
-        self._binner = wrap(env) if callable(wrap) else BinnedObservation(env, skill_set.n_bins)
+        if callable(wrap):
+            view = wrap(env)
+        elif skill_set.n_bins is None:
+            view = env
+        else:
+            view = BinnedObservation(env, skill_set.n_bins)
+        # The skills' view of an observation: binned, or as the env gives it.
+        self._skill_view = view.observation if isinstance(view, gym.ObservationWrapper) else _as_is
         self._obs: np.ndarray | None = None
         self._merges: MergeTracker | None = None
 
@@ -123,7 +134,7 @@ class SkillOptions(gym.Wrapper):
         if self._obs is None or self._merges is None:
             raise RuntimeError("SkillOptions.step called before reset()")
         rng = self.np_random
-        act, binned = self.skill_set.act, self._binner.observation
+        act, binned = self.skill_set.act, self._skill_view
         merges = self._merges
         merged_before = merges.merged
         total = 0.0

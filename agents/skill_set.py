@@ -94,7 +94,7 @@ class SkillSet:
         actor: Actor,
         *,
         n_skills: int,
-        n_bins: int,
+        n_bins: int | None,
         obs_dim: int,
         action_low: np.ndarray,
         action_high: np.ndarray,
@@ -104,7 +104,7 @@ class SkillSet:
     ) -> None:
         self.n_skills, self.n_bins, self.obs_dim = n_skills, n_bins, obs_dim
         check_int(self, "n_skills", 1)
-        check_int(self, "n_bins", 2)
+        check_int(self, "n_bins", 2, allow_none=True)
         check_int(self, "obs_dim", 1)
         self.action_low = np.asarray(action_low, dtype=np.float32).copy()
         self.action_high = np.asarray(action_high, dtype=np.float32).copy()
@@ -238,8 +238,9 @@ class SkillSet:
             raise ValueError(f"observations must have shape (n, {self.obs_dim}), got {obs.shape}")
         return torch.softmax(self.discriminator(torch.from_numpy(obs)), dim=1).numpy()
 
-    def wrap_env(self, env: gym.Env) -> sumo_merge.BinnedObservation:
-        """``BinnedObservation(env, n_bins)`` after checking the env's spaces fit the skills.
+    def wrap_env(self, env: gym.Env) -> gym.Env:
+        """``BinnedObservation(env, n_bins)`` (``env`` itself when ``n_bins`` is None) after
+        checking the env's spaces fit the skills.
 
         ``env`` is an unbinned SumoMergeEnv (or a wrapper of one that keeps its spaces).
         """
@@ -257,7 +258,7 @@ class SkillSet:
                 f"env action space {action_space} differs from the skills' box "
                 f"[{self.action_low}, {self.action_high}]"
             )
-        return sumo_merge.BinnedObservation(env, self.n_bins)
+        return env if self.n_bins is None else sumo_merge.BinnedObservation(env, self.n_bins)
 
     def scenario(self) -> sumo_merge.ScenarioConfig:
         """The scenario the skills were trained on (from the metadata)."""

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -13,7 +15,7 @@ import pandas as pd
 import pytest
 
 from agents.cli import build_parser, main
-from sumo_merge import read_fcd
+from sumo_merge import ScenarioConfig, read_fcd
 
 pytestmark = pytest.mark.sumo
 
@@ -25,6 +27,7 @@ SUBCOMMANDS = (
     "train-hrl",
     "fig5",
     "evaluate",
+    "baselines",
     "rollout",
 )
 
@@ -136,7 +139,10 @@ def test_evaluate_and_rollout_of_the_flat_dqn(dqn_dir, tmp_path, capsys):
         )
         == 0
     )
-    assert "scenario: the run's\n" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "scenario: the run's\n" in out
+    assert "uniform random (discrete actions), same episodes: finish rate" in out
+    assert "always-Merge (discrete actions), same episodes: finish rate" in out
     df = pd.read_csv(tmp_path / "ev" / "evaluation.csv")
     assert df["seed"].tolist() == [100_000, 100_001]
     assert (
@@ -200,16 +206,23 @@ def test_rollout_of_one_skill(skills_dir, tmp_path):
     assert pd.read_csv(tmp_path / "skills_summary.csv")["skill"].tolist() == [1]
 
 
-def test_quickstart_runs_the_main_job(tmp_path, capsys):
-    assert (
-        main(
-            ["quickstart", "--out-dir", str(tmp_path), "--skill-steps", "300"]
-            + ["--hrl-budget-s", "2", "--episodes", "2", "--no-progress"]
-        )
-        == 0
+def test_quickstart_runs_the_main_job_against_random_driving(tmp_path, capsys):
+    """At a tiny budget the agent may not beat random driving: the exit status says which."""
+    code = main(
+        ["quickstart", "--out-dir", str(tmp_path), "--skill-steps", "300"]
+        + ["--hrl-budget-s", "2", "--episodes", "3", "--no-progress"]
     )
-    assert "finish rate" in capsys.readouterr().out
-    assert len(pd.read_csv(tmp_path / "quickstart_evaluation.csv")) == 2
+    out = capsys.readouterr().out
+    assert "scenario: traffic 'authors', actions 'paper'" in out  # not the chance-solved preset
+    agent = float(re.search(r"high-level DQN after 2.0 s: finish rate ([0-9.]+)", out)[1])
+    random = float(re.search(r"uniform random on the same episodes: finish rate ([0-9.]+)", out)[1])
+    assert "always-Merge on the same episodes" in out
+    assert code == (0 if agent > random else 1)
+    assert ("FAILED" in out) == (code == 1)
+    evaluation = pd.read_csv(tmp_path / "quickstart_evaluation.csv")
+    assert len(evaluation) == 3 and evaluation["seed"].iloc[0] == 10_010_000
+    config = json.loads((tmp_path / "hrl" / "config.json").read_text())
+    assert config["scenario"]["traffic"] == "authors"
 
 
 def test_demo_subcommand(tmp_path):
@@ -246,6 +259,29 @@ def test_toml_config_with_command_line_overrides(tmp_path):
     # the profile flag wins over the file's reward
     _, scenario = parse_config(["train-dqn", "--config", str(cfg), "--profile", "hasty"])
     assert scenario.reward.not_merged == 3.0
+
+
+def test_scenario_profile_flag_starts_from_the_profile(tmp_path):
+    _, scenario = parse_config(["train-dqn", "--scenario-profile", "authors", "--traffic", "paper"])
+    authors = ScenarioConfig.from_profile("authors")
+    assert scenario.traffic == "paper" and authors.traffic == "authors"
+    assert scenario == dataclasses.replace(authors, traffic="paper")
+
+
+def test_baselines_subcommand(tmp_path, capsys):
+    assert main(["baselines", "--episodes", "2", "--out-dir", str(tmp_path)]) == 0
+    table = pd.read_csv(tmp_path / "baselines.csv")
+    assert table["policy"].tolist() == [
+        "random",
+        "random",
+        "merge",
+        "merge",
+        "gap_acceptance",
+        "untrained flat DQN",
+    ]
+    assert set(table["actions"]) == {"continuous", "discrete"}
+    assert table["finish_rate"].between(0, 1).all()
+    assert "untrained flat DQN" in capsys.readouterr().out
 
 
 def test_dqn_profiles_and_evaluation_protocols_sit_under_the_table_and_flags(tmp_path):

@@ -13,6 +13,7 @@ import pytest
 import torch
 from stable_baselines3.common.logger import configure
 
+import sumo_merge
 from agents.config import DiaynConfig
 from agents.diagnostics import SKILLS_SUMMARY_COLUMNS, SKILLS_SUMMARY_FILE, skill_diagnostics
 from agents.diayn import (
@@ -22,6 +23,7 @@ from agents.diayn import (
     make_skill_env,
     skill_set_from_model,
 )
+from agents.hierarchical import make_hrl_env
 from agents.networks import LEAKY_RELU_SLOPE, Discriminator
 from agents.records import SKILL_SET_DIR, TRAINING_LOG_COLUMNS, TRAINING_LOG_FILE
 from agents.skill_set import SkillSet
@@ -352,3 +354,22 @@ def test_killed_skill_training_resumes_from_its_checkpoint(tmp_path):
     assert discarded["episode"].tolist() == [999]
     assert skills.metadata["training"]["env_steps"] == 1400
     assert skills.metadata["training"]["resumed"] is True
+
+
+def test_skills_without_binning_on_the_authors_raw_observation(tmp_path):
+    """n_bins None: the skills see the env's observation as it is (the authors' float16 layout)."""
+    scenario = ScenarioConfig.from_profile("authors")
+    config = DiaynConfig(n_bins=None, learning_starts_steps=100, n_skills=3)
+    skills = train_skills(config, scenario, tmp_path, total_steps=300)
+    loaded = SkillSet.load(skills.path)
+    assert loaded.n_bins is None
+    base = sumo_merge.SumoMergeEnv(scenario)
+    assert loaded.wrap_env(base) is base
+    env = make_hrl_env(scenario, loaded)
+    try:
+        obs, _ = env.reset(seed=2)
+        assert obs.dtype == np.float16
+        _, _, _, _, info = env.step(1)
+        assert info["low_level_steps"] >= 1
+    finally:
+        env.close()
