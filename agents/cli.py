@@ -1,7 +1,7 @@
 """The ``sumo-merge`` command: parses options, then calls the importable training functions.
 
 Subcommands: ``quickstart`` (the main job), ``demo``, ``train-skills``, ``train-dqn``,
-``train-hrl``, ``fig5``, ``evaluate``, ``rollout``. Options come from the dataclass defaults, then
+``train-hrl``, ``fig5``, ``evaluate``, ``baselines``, ``rollout``. Options come from the dataclass defaults, then
 a TOML file (``--config run.toml`` with tables ``[scenario]``, ``[diayn]``, ``[dqn]``, ``[hrl]``,
 ``[fig5]``), then the command line. ``sumo-merge SUBCOMMAND --help`` lists every option with its
 meaning. Parsing imports neither torch nor stable-baselines3: each handler imports what it runs.
@@ -12,197 +12,50 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
-import os
 import sys
-import tempfile
 from pathlib import Path
-from typing import Any
 
 from sumo_merge import ScenarioConfig
-from sumo_merge.config import SCENARIO_PROFILE_KEY, scenario_profile_names
+from sumo_merge.config import SCENARIO_PROFILE_KEY
 
-from .cli_options import OptionError, add_dataclass_options, build, overrides, read_toml
+from .cli_options import (
+    SCENARIO_TABLE,
+    OptionError,
+    add_common_options,
+    add_dataclass_options,
+    add_profile_flags,
+    check_count,
+    check_out_dir,
+    check_tables,
+    config_fields,
+    fig5_from_options,
+    learner_from_options,
+    overrides,
+    read_toml,
+    recorded_scenario,
+    scenario_from_options,
+    scenario_overrides,
+)
 from .config import (
     AGENTS,
-    DQN_PROFILES,
-    EVAL_PROTOCOLS,
     DiaynConfig,
     DqnConfig,
     DqnSettings,
     Fig5Config,
     HrlConfig,
-    apply_profiles,
 )
 
-SCENARIO_TABLE = "scenario"
-PROFILE_KEYS = ("profile", "eval_protocol")
-"""TOML keys of a DQN table that name settings profiles (:func:`agents.config.apply_profiles`)."""
-PROFILE_FLAGS = (("dqn_profile", "profile"), ("eval_protocol", "eval_protocol"))
-BUDGETS = ("budget_s", "budget_steps")
-"""The two exclusive training budgets of the DQN learners: naming one switches the other off."""
 
-
-def _fields(cls: type) -> tuple[str, ...]:
-    return tuple(f.name for f in dataclasses.fields(cls))
-
-
-def _add_common(parser: argparse.ArgumentParser, out_default: str | None) -> None:
-    parser.add_argument(
-        "--config",
-        type=Path,
-        default=None,
-        help="TOML file with [scenario] and learner tables (overridden by flags)",
-    )
-    parser.add_argument(
-        "--out-dir",
-        type=Path,
-        default=None if out_default is None else Path(out_default),
-        help=f"output folder (default: {out_default or 'runs/quickstart/<UTC time>'})",
-    )
-    parser.add_argument(
-        "--profile",
-        default=None,
-        help="driver profile (reward weights): a shipped name or a .toml path",
-    )
-    parser.add_argument(
-        "--scenario-profile",
-        default=None,
-        help=f"start the scenario from a scenario profile ({', '.join(scenario_profile_names())}, "
-        "or a .toml path); the other scenario options override it; TOML: scenario_profile = ...",
-    )
-    add_dataclass_options(parser, ScenarioConfig, skip=("fcd_path",))
-
-
-def _scenario_overrides(args: argparse.Namespace, tables: dict[str, Any]) -> dict[str, Any]:
-    """The scenario values the TOML file and the flags set (over the defaults or a record)."""
-    values = {**dict(tables.get(SCENARIO_TABLE, {})), **overrides(args, ScenarioConfig)}
-    if args.profile is not None:
-        values["reward"] = args.profile
-    if args.scenario_profile is not None:
-        values[SCENARIO_PROFILE_KEY] = args.scenario_profile
-    return values
-
-
-def _scenario(
-    args: argparse.Namespace, tables: dict[str, Any], base: dict[str, Any] | None = None
-) -> ScenarioConfig:
-    """The scenario: ``base`` (defaults if None), then the TOML table, then the flags."""
-    source = f"{args.config} [{SCENARIO_TABLE}]" if args.config else "scenario options"
-    try:
-        scenario = ScenarioConfig.from_dict(
-            {**(base or {}), **_scenario_overrides(args, tables)}, source=source
-        )
-    except (TypeError, ValueError) as exc:
-        raise OptionError(str(exc) if source in str(exc) else f"{source}: {exc}") from exc
-    if scenario.gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise OptionError("--gui: sumo-gui needs a display, and DISPLAY is not set")
-    return scenario
-
-
-def _recorded_scenario(
-    args: argparse.Namespace, tables: dict[str, Any], recorded: ScenarioConfig, what: str
-) -> ScenarioConfig:
-    """The scenario a model or skill set was trained on, with the user's overrides reported (a
-    scenario profile replaces the recorded scenario)."""
-    changed = _scenario_overrides(args, tables)
-    if SCENARIO_PROFILE_KEY in changed:
-        print(f"scenario: profile {changed[SCENARIO_PROFILE_KEY]!r}, not {what}'s")
-        return _scenario(args, tables)
-    if changed:
-        print(f"scenario: {what}'s, with {sorted(changed)} overridden")
-    else:
-        print(f"scenario: {what}'s")
-    return _scenario(args, tables, recorded.to_dict())
-
-
-def _budget_table(cls: type, table: dict[str, Any], cli: dict[str, Any]) -> None:
-    """Naming one budget (flag or TOML) switches the other off, in place."""
-    if not all(b in _fields(cls) for b in BUDGETS):
-        return
-    for given, other in (BUDGETS, BUDGETS[::-1]):
-        if given in cli and other not in cli:
-            table.pop(other, None)
-            cli[other] = None
-        elif given in table and other not in table and other not in cli:
-            table[other] = None
-
-
-def _table(args: argparse.Namespace, tables: dict[str, Any], name: str) -> dict[str, Any]:
-    raw = tables.get(name, {})
-    if not isinstance(raw, dict):
-        raise OptionError(f"{args.config}: [{name}] must be a table")
-    return dict(raw)
-
-
-def _learner(
-    args: argparse.Namespace,
-    tables: dict[str, Any],
-    cls: type,
-    table_name: str,
-    cli: dict[str, Any] | None = None,
-) -> Any:
-    """``cls`` from the TOML table ``table_name`` and the flags (``cli``: those of ``cls``)."""
-    table = _table(args, tables, table_name)
-    source = f"{args.config} [{table_name}]" if args.config else f"{table_name} options"
-    cli = dict(overrides(args, cls) if cli is None else cli)
-    if issubclass(cls, DqnSettings):  # named profiles: under the TOML table and the flags
-        names = {k: table.pop(k) for k in PROFILE_KEYS if k in table}
-        names.update(
-            {key: getattr(args, flag) for flag, key in PROFILE_FLAGS if getattr(args, flag, None)}
-        )
-        try:
-            base = apply_profiles(cls, names)
-        except ValueError as exc:
-            raise OptionError(f"{source}: {exc}") from exc
-        _budget_table(cls, table, cli)
-        table = {**base, **table}
-    _budget_table(cls, table, cli)
-    return build(cls, table, cli, source)
-
-
-def _check_tables(
-    args: argparse.Namespace, tables: dict[str, Any], allowed: tuple[str, ...]
-) -> None:
-    unknown = sorted(set(tables) - set(allowed))
-    if unknown:
-        raise OptionError(f"{args.config}: unknown table(s) {unknown}; expected {list(allowed)}")
-
-
-def _check_out_dir(path: Path | None) -> None:
-    """Fail before any work when ``--out-dir`` cannot be written (a file in the way, no
-    permission, a read-only file system), with one line naming the folder."""
-    if path is None:
-        return
-    existing = path
-    while not existing.exists():
-        existing = existing.parent
-    if not existing.is_dir():
-        raise OptionError(f"--out-dir {path}: {existing} is a file, not a folder")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise OptionError(f"--out-dir {path}: {existing} is not writable")
-    try:
-        with tempfile.TemporaryFile(dir=existing):
-            pass
-    except OSError as exc:
-        raise OptionError(f"--out-dir {path}: cannot write in {existing} ({exc.strerror})") from exc
-
-
-def _check_count(name: str, value: int, minimum: int = 1) -> None:
-    if value < minimum:
-        raise OptionError(f"{name} = {value}: expected an integer >= {minimum}")
-
-
-# --------------------------------------------------------------------------- subcommands
 def cmd_demo(args: argparse.Namespace) -> int:
     from sumo_merge.demo import print_summary, run_demo
 
-    _check_count("--episodes", args.episodes)
+    check_count("--episodes", args.episodes)
     tables = read_toml(args.config)
-    _check_tables(args, tables, (SCENARIO_TABLE,))
+    check_tables(args, tables, (SCENARIO_TABLE,))
     flags = overrides(args, ScenarioConfig)
     if flags.get("gui") and "sumo_interface" not in flags:
         setattr(args, "ScenarioConfig.sumo_interface", "traci")  # sumo-gui runs over TraCI
-    scenario = _scenario(args, tables)
+    scenario = scenario_from_options(args, tables)
     rows = run_demo(args.out_dir, args.episodes, args.seed, scenario)
     print_summary(rows, args.out_dir)
     return 0
@@ -212,13 +65,13 @@ def cmd_train_skills(args: argparse.Namespace) -> int:
     from .diagnostics import skill_diagnostics
     from .train import train_skills
 
-    _check_count("--diagnostic-episodes", args.diagnostic_episodes)
+    check_count("--diagnostic-episodes", args.diagnostic_episodes)
     if args.total_steps is not None:
-        _check_count("--total-steps", args.total_steps)
+        check_count("--total-steps", args.total_steps)
     tables = read_toml(args.config)
-    _check_tables(args, tables, (SCENARIO_TABLE, "diayn"))
-    scenario = _scenario(args, tables)
-    config = _learner(args, tables, DiaynConfig, "diayn")
+    check_tables(args, tables, (SCENARIO_TABLE, "diayn"))
+    scenario = scenario_from_options(args, tables)
+    config = learner_from_options(args, tables, DiaynConfig, "diayn")
     skill_set = train_skills(
         config,
         scenario,
@@ -249,9 +102,9 @@ def _train_dqn_agent(args: argparse.Namespace, table: str) -> int:
         "hrl": (HrlConfig, train_hrl, "high-level DQN"),
     }[table]
     tables = read_toml(args.config)
-    _check_tables(args, tables, (SCENARIO_TABLE, table))
-    scenario = _scenario(args, tables)
-    config = _learner(args, tables, cls, table)
+    check_tables(args, tables, (SCENARIO_TABLE, table))
+    scenario = scenario_from_options(args, tables)
+    config = learner_from_options(args, tables, cls, table)
     out = train(config, scenario, args.out_dir, resume=args.resume, progress_bar=args.progress)
     print(f"{what} written to {out}")
     return 0
@@ -277,15 +130,15 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     Exit status 1 when the trained agent does not finish more of the test episodes than the
     uniformly random policy does on the same episodes: such a quickstart has shown nothing.
     """
-    _check_count("--episodes", args.episodes)
-    _check_count("--skill-steps", args.skill_steps)
+    check_count("--episodes", args.episodes)
+    check_count("--skill-steps", args.skill_steps)
     tables = read_toml(args.config)
-    _check_tables(args, tables, (SCENARIO_TABLE,))
-    named = _scenario_overrides(args, tables)
+    check_tables(args, tables, (SCENARIO_TABLE,))
+    named = scenario_overrides(args, tables)
     base = (
         None if {"traffic", SCENARIO_PROFILE_KEY} & set(named) else {"traffic": QUICKSTART_TRAFFIC}
     )
-    scenario = _scenario(args, tables, base)
+    scenario = scenario_from_options(args, tables, base)
     skill_config = DiaynConfig(seed=args.seed)
     try:
         hrl = HrlConfig(skill_set="-", budget_s=args.hrl_budget_s, seed=args.seed)
@@ -336,43 +189,14 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     return 1
 
 
-def _fig5_config(args: argparse.Namespace, tables: dict[str, Any]) -> Fig5Config:
-    """Fig5Config from ``[fig5]``, the ``[dqn]`` / ``[hrl]`` templates and the flags.
-
-    The shared DQN flags (``--budget-s``, ``--eval-every-s``, ...) apply to both templates;
-    ``--action-variant`` to the flat one, ``--skill-set`` and ``--steps-per-skill`` to the HRL one.
-    """
-    shared = overrides(args, DqnSettings)
-    fig5 = _table(args, tables, "fig5")
-    for name in ("seeds", "agents"):
-        if isinstance(fig5.get(name), list):
-            fig5[name] = tuple(fig5[name])
-    flags = overrides(args, Fig5Config)
-    if args.seeds is not None:
-        _check_count("--seeds", args.seeds)
-        flags["seeds"] = tuple(range(args.seeds))
-    if args.agents is not None:
-        flags["agents"] = tuple(args.agents)
-    agents = flags.get("agents", fig5.get("agents", AGENTS))
-    flags["dqn"] = _learner(
-        args, tables, DqnConfig, "dqn", {**shared, **overrides(args, DqnConfig)}
-    )
-    if "hrl" in agents:
-        flags["hrl"] = _learner(
-            args, tables, HrlConfig, "hrl", {**shared, **overrides(args, HrlConfig)}
-        )
-    source = f"{args.config} [fig5]" if args.config else "fig5 options"
-    return build(Fig5Config, fig5, flags, source)
-
-
 def cmd_fig5(args: argparse.Namespace) -> int:
     """The paper's Fig. 5: flat DQN vs skill-based HRL over seeds, mean +- SEM curves."""
     import logging
 
     tables = read_toml(args.config)
-    _check_tables(args, tables, (SCENARIO_TABLE, "fig5", "dqn", "hrl"))
-    scenario = _scenario(args, tables)
-    config = _fig5_config(args, tables)
+    check_tables(args, tables, (SCENARIO_TABLE, "fig5", "dqn", "hrl"))
+    scenario = scenario_from_options(args, tables)
+    config = fig5_from_options(args, tables)
     from .experiment import run_fig5
 
     logging.basicConfig(level=logging.INFO, format="%(message)s")  # one line per run
@@ -382,9 +206,9 @@ def cmd_fig5(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    _check_count("--episodes", args.episodes)
+    check_count("--episodes", args.episodes)
     tables = read_toml(args.config)
-    _check_tables(args, tables, (SCENARIO_TABLE,))
+    check_tables(args, tables, (SCENARIO_TABLE,))
     from sumo_merge import export_trajectories
 
     from .diagnostics import evaluate
@@ -392,7 +216,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     if not args.model.is_file():
         raise FileNotFoundError(f"no model at {args.model}")
-    scenario = _recorded_scenario(args, tables, run_scenario(args.model.parent), "the run")
+    scenario = recorded_scenario(args, tables, run_scenario(args.model.parent), "the run")
     out = args.out_dir / "evaluation.csv"
     args.out_dir.mkdir(parents=True, exist_ok=True)
     df = evaluate(
@@ -438,10 +262,10 @@ def _print_references(scenario: ScenarioConfig, episodes: int, seed: int, discre
 
 def cmd_baselines(args: argparse.Namespace) -> int:
     """The reference policies on a scenario: what an agent must beat."""
-    _check_count("--episodes", args.episodes)
+    check_count("--episodes", args.episodes)
     tables = read_toml(args.config)
-    _check_tables(args, tables, (SCENARIO_TABLE,))
-    scenario = _scenario(args, tables)
+    check_tables(args, tables, (SCENARIO_TABLE,))
+    scenario = scenario_from_options(args, tables)
     from .diagnostics import baselines
 
     table = baselines(scenario, args.episodes, args.seed, skill_set=args.skill_set)
@@ -456,9 +280,9 @@ def cmd_baselines(args: argparse.Namespace) -> int:
 
 
 def cmd_rollout(args: argparse.Namespace) -> int:
-    _check_count("--episodes", args.episodes)
+    check_count("--episodes", args.episodes)
     tables = read_toml(args.config)
-    _check_tables(args, tables, (SCENARIO_TABLE,))
+    check_tables(args, tables, (SCENARIO_TABLE,))
     from .diagnostics import rollout
     from .records import run_scenario
     from .skill_set import SkillSet
@@ -474,7 +298,7 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     else:
         recorded, what = SkillSet.load(args.skill_set).scenario(), "the skill set"
     summary = rollout(
-        _recorded_scenario(args, tables, recorded, what),
+        recorded_scenario(args, tables, recorded, what),
         args.out_dir,
         model=args.model,
         kind=args.kind,
@@ -489,23 +313,6 @@ def cmd_rollout(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------------- parser
-def _add_profile_flags(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--dqn-profile",
-        choices=sorted(DQN_PROFILES),
-        default=None,
-        help="named DQN settings under the TOML table and the flags: 'paper' (the defaults) or "
-        "'authors' (their stored models); TOML: profile = ...",
-    )
-    parser.add_argument(
-        "--eval-protocol",
-        choices=sorted(EVAL_PROTOCOLS),
-        default=None,
-        help="named budget and evaluation schedule: 'paper' (200 s, every 0.2 s) or 'authors' "
-        "(400 s, 10 fresh episodes every 4 s); TOML: eval_protocol = ...",
-    )
-
-
 def _add_training_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue the run in --out-dir")
     parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
@@ -516,13 +323,13 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND")
 
     p = sub.add_parser("demo", help="a scripted driver on the default scenario (FCD + PNG)")
-    _add_common(p, "outputs/demo")
+    add_common_options(p, "outputs/demo")
     p.add_argument("--episodes", type=int, default=5, help="number of episodes")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("train-skills", help="DIAYN skills (SAC) with diagnostics")
-    _add_common(p, "runs/skills")
+    add_common_options(p, "runs/skills")
     add_dataclass_options(p, DiaynConfig)
     p.add_argument(
         "--total-steps",
@@ -541,21 +348,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train_skills)
 
     p = sub.add_parser("train-dqn", help="the flat low-level DQN baseline")
-    _add_common(p, "runs/dqn")
+    add_common_options(p, "runs/dqn")
     add_dataclass_options(p, DqnConfig)
-    _add_profile_flags(p)
+    add_profile_flags(p)
     _add_training_flags(p)
     p.set_defaults(func=cmd_train_dqn)
 
     p = sub.add_parser("train-hrl", help="the skill-based high-level DQN (needs a skill set)")
-    _add_common(p, "runs/hrl")
+    add_common_options(p, "runs/hrl")
     add_dataclass_options(p, HrlConfig)
-    _add_profile_flags(p)
+    add_profile_flags(p)
     _add_training_flags(p)
     p.set_defaults(func=cmd_train_hrl)
 
     p = sub.add_parser("quickstart", help="the main job: small skill set, then the HRL agent")
-    _add_common(p, None)
+    add_common_options(p, None)
     p.add_argument("--skill-steps", type=int, default=10_000, help="DIAYN env steps")
     p.add_argument("--hrl-budget-s", type=float, default=30.0, help="HRL training seconds")
     p.add_argument("--episodes", type=int, default=20, help="greedy test episodes at the end")
@@ -564,12 +371,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_quickstart)
 
     p = sub.add_parser("fig5", help="the paper's Fig. 5: flat DQN vs HRL over seeds")
-    _add_common(p, "runs/fig5")
+    add_common_options(p, "runs/fig5")
     add_dataclass_options(p, Fig5Config)
     add_dataclass_options(p, DqnSettings)
-    add_dataclass_options(p, DqnConfig, skip=_fields(DqnSettings))
-    add_dataclass_options(p, HrlConfig, skip=_fields(DqnSettings))
-    _add_profile_flags(p)
+    add_dataclass_options(p, DqnConfig, skip=config_fields(DqnSettings))
+    add_dataclass_options(p, HrlConfig, skip=config_fields(DqnSettings))
+    add_profile_flags(p)
     p.add_argument("--seeds", type=int, default=None, help="run seeds 0..N-1 (default: 10)")
     p.add_argument(
         "--agents", nargs="+", choices=AGENTS, default=None, help="agents to train (default: both)"
@@ -594,14 +401,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=True,
         help="also run uniform random and always-Merge on the same episodes",
     )
-    _add_common(p, "runs/evaluation")
+    add_common_options(p, "runs/evaluation")
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("baselines", help="reference policies on a scenario: what agents must beat")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed", type=int, default=100_000, help="seed of the first episode")
     p.add_argument("--skill-set", type=Path, default=None, help="also an untrained HRL over it")
-    _add_common(p, "runs/baselines")
+    add_common_options(p, "runs/baselines")
     p.set_defaults(func=cmd_baselines)
 
     p = sub.add_parser("rollout", help="roll out a saved agent or one skill: FCD + time-space PNG")
@@ -611,7 +418,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--skill", type=int, default=None, help="with --skill-set: the skill to run")
     p.add_argument("--episodes", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
-    _add_common(p, "runs/rollout")
+    add_common_options(p, "runs/rollout")
     p.set_defaults(func=cmd_rollout)
     return parser
 
@@ -620,7 +427,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        _check_out_dir(args.out_dir)
+        check_out_dir(args.out_dir)
         return args.func(args)
     except (OptionError, FileNotFoundError, FileExistsError, ValueError) as exc:
         # Bad input (options, files, settings): every such error names what it is about.

@@ -1,8 +1,10 @@
-"""Command-line options from frozen dataclasses: TOML config files with command-line overrides.
+"""Command-line options from frozen dataclasses, and the configs the commands build from them.
 
-Precedence: the dataclass defaults, then the TOML file's table, then the command line. Every field
-of a config dataclass becomes a ``--field-name`` flag whose help is the field's docstring. Unknown
-TOML keys and bad values are errors naming the file, table, field and the expected value.
+Precedence: the dataclass defaults (or a named profile: a scenario profile, a DQN profile, an
+evaluation protocol), then the TOML file's table, then the command line. Every field of a config
+dataclass becomes a ``--field-name`` flag whose help is the field's docstring. Unknown TOML keys
+and bad values are errors naming the file, table, field and the expected value; output folders
+are checked before any work. Torch-free: ``sumo-merge --help`` never imports torch.
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ import ast
 import dataclasses
 import inspect
 import itertools
+import os
+import tempfile
 import textwrap
 import tomllib
 import types
@@ -20,7 +24,20 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
+from sumo_merge import ScenarioConfig
+from sumo_merge.config import SCENARIO_PROFILE_KEY, scenario_profile_names
 from sumo_merge.validation import config_from_dict
+
+from .config import (
+    AGENTS,
+    DQN_PROFILES,
+    EVAL_PROTOCOLS,
+    DqnConfig,
+    DqnSettings,
+    Fig5Config,
+    HrlConfig,
+    apply_profiles,
+)
 
 
 class OptionError(ValueError):
@@ -167,3 +184,209 @@ def build(cls: type, table: dict[str, Any], cli: dict[str, Any], source: str) ->
         raise OptionError(
             message if message.startswith(source) else f"{source}: {message}"
         ) from exc
+
+
+# ------------------------------------------------------------ configs of the commands
+SCENARIO_TABLE = "scenario"
+PROFILE_KEYS = ("profile", "eval_protocol")
+"""TOML keys of a DQN table that name settings profiles (:func:`agents.config.apply_profiles`)."""
+PROFILE_FLAGS = (("dqn_profile", "profile"), ("eval_protocol", "eval_protocol"))
+BUDGETS = ("budget_s", "budget_steps")
+"""The two exclusive training budgets of the DQN learners: naming one switches the other off."""
+
+
+def config_fields(cls: type) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(cls))
+
+
+def add_common_options(parser: argparse.ArgumentParser, out_default: str | None) -> None:
+    parser.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="TOML file with [scenario] and learner tables (overridden by flags)",
+    )
+    parser.add_argument(
+        "--out-dir",
+        type=Path,
+        default=None if out_default is None else Path(out_default),
+        help=f"output folder (default: {out_default or 'runs/quickstart/<UTC time>'})",
+    )
+    parser.add_argument(
+        "--profile",
+        default=None,
+        help="driver profile (reward weights): a shipped name or a .toml path",
+    )
+    parser.add_argument(
+        "--scenario-profile",
+        default=None,
+        help=f"start the scenario from a scenario profile ({', '.join(scenario_profile_names())}, "
+        "or a .toml path); the other scenario options override it; TOML: scenario_profile = ...",
+    )
+    add_dataclass_options(parser, ScenarioConfig, skip=("fcd_path",))
+
+
+def scenario_overrides(args: argparse.Namespace, tables: dict[str, Any]) -> dict[str, Any]:
+    """The scenario values the TOML file and the flags set (over the defaults or a record)."""
+    values = {**dict(tables.get(SCENARIO_TABLE, {})), **overrides(args, ScenarioConfig)}
+    if args.profile is not None:
+        values["reward"] = args.profile
+    if args.scenario_profile is not None:
+        values[SCENARIO_PROFILE_KEY] = args.scenario_profile
+    return values
+
+
+def scenario_from_options(
+    args: argparse.Namespace, tables: dict[str, Any], base: dict[str, Any] | None = None
+) -> ScenarioConfig:
+    """The scenario: ``base`` (defaults if None), then the TOML table, then the flags."""
+    source = f"{args.config} [{SCENARIO_TABLE}]" if args.config else "scenario options"
+    try:
+        scenario = ScenarioConfig.from_dict(
+            {**(base or {}), **scenario_overrides(args, tables)}, source=source
+        )
+    except (TypeError, ValueError) as exc:
+        raise OptionError(str(exc) if source in str(exc) else f"{source}: {exc}") from exc
+    if scenario.gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise OptionError("--gui: sumo-gui needs a display, and DISPLAY is not set")
+    return scenario
+
+
+def recorded_scenario(
+    args: argparse.Namespace, tables: dict[str, Any], recorded: ScenarioConfig, what: str
+) -> ScenarioConfig:
+    """The scenario a model or skill set was trained on, with the user's overrides reported (a
+    scenario profile replaces the recorded scenario)."""
+    changed = scenario_overrides(args, tables)
+    if SCENARIO_PROFILE_KEY in changed:
+        print(f"scenario: profile {changed[SCENARIO_PROFILE_KEY]!r}, not {what}'s")
+        return scenario_from_options(args, tables)
+    if changed:
+        print(f"scenario: {what}'s, with {sorted(changed)} overridden")
+    else:
+        print(f"scenario: {what}'s")
+    return scenario_from_options(args, tables, recorded.to_dict())
+
+
+def _budget_table(cls: type, table: dict[str, Any], cli: dict[str, Any]) -> None:
+    """Naming one budget (flag or TOML) switches the other off, in place."""
+    if not all(b in config_fields(cls) for b in BUDGETS):
+        return
+    for given, other in (BUDGETS, BUDGETS[::-1]):
+        if given in cli and other not in cli:
+            table.pop(other, None)
+            cli[other] = None
+        elif given in table and other not in table and other not in cli:
+            table[other] = None
+
+
+def _toml_table(args: argparse.Namespace, tables: dict[str, Any], name: str) -> dict[str, Any]:
+    raw = tables.get(name, {})
+    if not isinstance(raw, dict):
+        raise OptionError(f"{args.config}: [{name}] must be a table")
+    return dict(raw)
+
+
+def learner_from_options(
+    args: argparse.Namespace,
+    tables: dict[str, Any],
+    cls: type,
+    table_name: str,
+    cli: dict[str, Any] | None = None,
+) -> Any:
+    """``cls`` from the TOML table ``table_name`` and the flags (``cli``: those of ``cls``)."""
+    table = _toml_table(args, tables, table_name)
+    source = f"{args.config} [{table_name}]" if args.config else f"{table_name} options"
+    cli = dict(overrides(args, cls) if cli is None else cli)
+    if issubclass(cls, DqnSettings):  # named profiles: under the TOML table and the flags
+        names = {k: table.pop(k) for k in PROFILE_KEYS if k in table}
+        names.update(
+            {key: getattr(args, flag) for flag, key in PROFILE_FLAGS if getattr(args, flag, None)}
+        )
+        try:
+            base = apply_profiles(cls, names)
+        except ValueError as exc:
+            raise OptionError(f"{source}: {exc}") from exc
+        _budget_table(cls, table, cli)
+        table = {**base, **table}
+    _budget_table(cls, table, cli)
+    return build(cls, table, cli, source)
+
+
+def check_tables(
+    args: argparse.Namespace, tables: dict[str, Any], allowed: tuple[str, ...]
+) -> None:
+    unknown = sorted(set(tables) - set(allowed))
+    if unknown:
+        raise OptionError(f"{args.config}: unknown table(s) {unknown}; expected {list(allowed)}")
+
+
+def check_out_dir(path: Path | None) -> None:
+    """Fail before any work when ``--out-dir`` cannot be written (a file in the way, no
+    permission, a read-only file system), with one line naming the folder."""
+    if path is None:
+        return
+    existing = path
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OptionError(f"--out-dir {path}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise OptionError(f"--out-dir {path}: {existing} is not writable")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as exc:
+        raise OptionError(f"--out-dir {path}: cannot write in {existing} ({exc.strerror})") from exc
+
+
+def check_count(name: str, value: int, minimum: int = 1) -> None:
+    if value < minimum:
+        raise OptionError(f"{name} = {value}: expected an integer >= {minimum}")
+
+
+# --------------------------------------------------------------------------- subcommands
+def fig5_from_options(args: argparse.Namespace, tables: dict[str, Any]) -> Fig5Config:
+    """Fig5Config from ``[fig5]``, the ``[dqn]`` / ``[hrl]`` templates and the flags.
+
+    The shared DQN flags (``--budget-s``, ``--eval-every-s``, ...) apply to both templates;
+    ``--action-variant`` to the flat one, ``--skill-set`` and ``--steps-per-skill`` to the HRL one.
+    """
+    shared = overrides(args, DqnSettings)
+    fig5 = _toml_table(args, tables, "fig5")
+    for name in ("seeds", "agents"):
+        if isinstance(fig5.get(name), list):
+            fig5[name] = tuple(fig5[name])
+    flags = overrides(args, Fig5Config)
+    if args.seeds is not None:
+        check_count("--seeds", args.seeds)
+        flags["seeds"] = tuple(range(args.seeds))
+    if args.agents is not None:
+        flags["agents"] = tuple(args.agents)
+    agents = flags.get("agents", fig5.get("agents", AGENTS))
+    flags["dqn"] = learner_from_options(
+        args, tables, DqnConfig, "dqn", {**shared, **overrides(args, DqnConfig)}
+    )
+    if "hrl" in agents:
+        flags["hrl"] = learner_from_options(
+            args, tables, HrlConfig, "hrl", {**shared, **overrides(args, HrlConfig)}
+        )
+    source = f"{args.config} [fig5]" if args.config else "fig5 options"
+    return build(Fig5Config, fig5, flags, source)
+
+
+def add_profile_flags(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--dqn-profile",
+        choices=sorted(DQN_PROFILES),
+        default=None,
+        help="named DQN settings under the TOML table and the flags: 'paper' (the defaults) or "
+        "'authors' (their stored models); TOML: profile = ...",
+    )
+    parser.add_argument(
+        "--eval-protocol",
+        choices=sorted(EVAL_PROTOCOLS),
+        default=None,
+        help="named budget and evaluation schedule: 'paper' (200 s, every 0.2 s) or 'authors' "
+        "(400 s, 10 fresh episodes every 4 s); TOML: eval_protocol = ...",
+    )

@@ -235,13 +235,12 @@ def test_demo_subcommand(tmp_path):
 
 def parse_config(argv: list[str]):
     """The learner and scenario configs the CLI would build, without training."""
-    from agents.cli import _learner, _scenario
-    from agents.cli_options import read_toml
+    from agents.cli_options import learner_from_options, read_toml, scenario_from_options
     from agents.config import DqnConfig
 
     args = build_parser().parse_args(argv)
     tables = read_toml(args.config)
-    return _learner(args, tables, DqnConfig, "dqn"), _scenario(args, tables)
+    return learner_from_options(args, tables, DqnConfig, "dqn"), scenario_from_options(args, tables)
 
 
 def test_toml_config_with_command_line_overrides(tmp_path):
