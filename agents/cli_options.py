@@ -26,6 +26,7 @@ from typing import Any
 
 from sumo_merge import ScenarioConfig
 from sumo_merge.config import SCENARIO_PROFILE_KEY, scenario_profile_names
+from sumo_merge.sumo_backend import display_problem
 from sumo_merge.validation import config_from_dict
 
 from .config import (
@@ -247,8 +248,9 @@ def scenario_from_options(
         )
     except (TypeError, ValueError) as exc:
         raise OptionError(str(exc) if source in str(exc) else f"{source}: {exc}") from exc
-    if scenario.gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise OptionError("--gui: sumo-gui needs a display, and DISPLAY is not set")
+    problem = display_problem() if scenario.gui else None
+    if problem:
+        raise OptionError(f"--gui: {problem}")
     return scenario
 
 

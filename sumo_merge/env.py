@@ -181,7 +181,9 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     ``gymnasium.make("SumoMerge-v0", config=ScenarioConfig(...))`` or ``SumoMergeEnv(config)``.
     The network and vehicle types are read and checked in ``__init__``; SUMO starts at the first
     ``reset``. One live libsumo env per process (libsumo's limit; ``sumo_interface="traci"`` runs
-    SUMO over a socket instead, e.g. with ``gui=True``); ``close()`` is safe to call twice.
+    SUMO over a socket instead, e.g. with ``gui=True``); ``close()`` is safe to call twice, and an
+    env that is never closed is closed when it is garbage-collected or the interpreter exits, so
+    its FCD file is always complete (only a crash cuts it: ``read_fcd(path, partial=True)``).
 
     ## Info
     ``ego_x_m``, ``ego_speed_mps``, ``ego_lane`` ("ramp" | "highway"), ``merged``, ``collision``,
@@ -522,7 +524,8 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         return vid
 
     def close(self) -> None:
-        """End the SUMO simulation (writes the FCD file). Safe to call twice."""
+        """End the SUMO simulation (completes the FCD file). Safe to call twice; without it, SUMO
+        is closed when the env is garbage-collected or the interpreter exits."""
         self._live = False
         self._backend.close()
 

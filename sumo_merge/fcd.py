@@ -10,7 +10,8 @@ from the road start in metres.
 Functions
 ---------
 read_fcd
-    Parse an FCD file into a tidy :class:`pandas.DataFrame` (one row per vehicle and timestep).
+    Parse an FCD file into a tidy :class:`pandas.DataFrame` (one row per vehicle and timestep);
+    ``partial=True`` recovers the complete time steps of a file cut short by a crash.
 export_trajectories
     Write such a frame to CSV or Parquet, atomically.
 merge_events
@@ -22,14 +23,16 @@ plot_time_space
 from __future__ import annotations
 
 import os
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
+from xml.parsers import expat
 
 import numpy as np
 import pandas as pd
 import sumolib.miscutils
-import sumolib.xml
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -41,6 +44,7 @@ __all__ = [
     "COLUMN_DTYPES",
     "LANE_ROLES",
     "MERGE_EVENT_COLUMNS",
+    "TruncatedFcdWarning",
     "export_trajectories",
     "merge_events",
     "plot_time_space",
@@ -53,9 +57,21 @@ Dtype = str | np.dtype | pd.api.extensions.ExtensionDtype
 FCD_ROOT_TAG = "fcd-export"
 TIMESTEP_TAG = "timestep"
 VEHICLE_TAG = "vehicle"
-TIMESTEP_ATTRS = ("time",)
-#: Every attribute we may read from a ``<vehicle>``; any of them may be absent except ``id``.
-VEHICLE_ATTRS = ("id", "x", "y", "speed", "lane", "acceleration", "episode")
+
+#: expat errors that mean "the document stops too early", as in a file whose SUMO never closed
+#: it (killed): no closing root tag, or a cut tag or character. Any other error is malformed XML.
+TRUNCATION_ERRORS = frozenset(
+    expat.errors.codes[message]
+    for message in (
+        expat.errors.XML_ERROR_NO_ELEMENTS,
+        expat.errors.XML_ERROR_UNCLOSED_TOKEN,
+        expat.errors.XML_ERROR_PARTIAL_CHAR,
+        expat.errors.XML_ERROR_UNCLOSED_CDATA_SECTION,
+    )
+)
+UNFINISHED_UTF8 = "unexpected end of data"
+"""The reason of the UnicodeDecodeError of a text cut inside a multi-byte character."""
+NOT_CLOSED = "SUMO did not close it: was its run killed?"
 
 # --- vehicle and lane roles (vehicle ids and lane roles: sumo_merge.names) ----------------
 ROLE_EGO = "ego"
@@ -148,32 +164,162 @@ def _check_lane_roles(lane_roles: Mapping[str, str]) -> None:
         raise ValueError(f"lane_roles values must be one of {sorted(LANE_ROLES)}, got {bad}")
 
 
-def _root_tag(path: Path) -> str:
-    """Return the root element's tag (namespace stripped); raise ValueError on bad XML."""
-    with sumolib.miscutils.openz(str(path)) as stream:
-        try:
-            _, root = next(iter(ET.iterparse(stream, events=("start",))))
-        except ET.ParseError as err:
-            raise _fail(path, f"malformed XML: {err}") from err
-        except UnicodeDecodeError as err:
-            raise _fail(path, f"not UTF-8 text: {err}") from err
-        except StopIteration as err:  # pragma: no cover - iterparse raises ParseError first
-            raise _fail(path, "no XML root element") from err
-    return root.tag.rpartition("}")[2]
-
-
 def _empty_frame(columns: Mapping[str, Dtype]) -> pd.DataFrame:
     return pd.DataFrame({name: pd.Series([], dtype=dtype) for name, dtype in columns.items()})
 
 
+class TruncatedFcdWarning(UserWarning):
+    """:func:`read_fcd` with ``partial=True`` read a file that ends early and dropped its end."""
+
+
+@dataclass(slots=True)
+class _Progress:
+    """How far the parse of one file got: what a file that ends early still holds."""
+
+    root_tag: str | None = None
+    steps: int = 0
+    """Complete ``<timestep>`` elements read, empty ones included."""
+    last_time: str | None = None
+    """``time`` of the last complete one."""
+    open_step: ET.Element | None = None
+    """The ``<timestep>`` being read (its start tag is complete), None between time steps."""
+
+
+def _local_name(tag: str) -> str:
+    return tag.rpartition("}")[2]
+
+
+def _ends_early(err: Exception) -> bool:
+    """Whether a read error means the file stops too early (rather than holding bad XML)."""
+    if isinstance(err, EOFError):  # a gzipped file cut short
+        return True
+    if isinstance(err, UnicodeDecodeError):
+        return err.reason == UNFINISHED_UTF8
+    return isinstance(err, ET.ParseError) and err.code in TRUNCATION_ERRORS
+
+
+def _read_step(
+    step: ET.Element, rows: dict[str, list[object]], lane_roles: Mapping[str, str] | None
+) -> None:
+    """Append one row per ``<vehicle>`` child of a complete ``<timestep>`` (others ignored)."""
+    vehicles = [child for child in step if _local_name(child.tag) == VEHICLE_TAG]
+    if not vehicles:
+        return
+    time = step.get("time")
+    if time in (None, ""):
+        raise ValueError(f"<{TIMESTEP_TAG}> without a 'time' attribute")
+    time_s = float(time)
+    for veh in vehicles:
+        get = veh.get
+        vid = get("id")
+        if vid in (None, ""):
+            raise ValueError(f"<{VEHICLE_TAG}> without an 'id' at time {time_s}")
+        lane = get("lane")
+        rows["time_s"].append(time_s)
+        rows["vehicle_id"].append(vid)
+        rows["role"].append(_vehicle_role(vid))
+        rows["episode"].append(_int_or_na(get("episode")))
+        rows["lane_id"].append(_str_or_na(lane))
+        if lane_roles is not None:
+            rows[LANE_ROLE_COLUMN].append(_str_or_na(lane_roles.get(lane)))
+        rows["x_m"].append(_float_or_nan(get("x")))
+        rows["y_m"].append(_float_or_nan(get("y")))
+        rows["speed_mps"].append(_float_or_nan(get("speed")))
+        rows["acceleration_mps2"].append(_float_or_nan(get("acceleration")))
+
+
+def _parse(
+    path: Path,
+    rows: dict[str, list[object]],
+    lane_roles: Mapping[str, str] | None,
+    progress: _Progress,
+) -> None:
+    """Read every complete ``<timestep>`` child of the root into ``rows``, one at a time.
+
+    A time step's rows are appended only at its end tag, so a file that stops inside one leaves
+    ``rows`` holding exactly the complete steps; ``progress`` says how far it got. Each step is
+    dropped from the tree once read, so memory stays flat on long files.
+    """
+    with sumolib.miscutils.openz(str(path)) as stream:
+        depth = 0
+        root: ET.Element | None = None
+        for event, element in ET.iterparse(stream, events=("start", "end")):
+            if event == "start":
+                depth += 1
+                if depth == 1:
+                    root, progress.root_tag = element, _local_name(element.tag)
+                    if progress.root_tag != FCD_ROOT_TAG:
+                        raise ValueError(
+                            f"root element is <{progress.root_tag}>, expected <{FCD_ROOT_TAG}> "
+                            "(not an FCD file)"
+                        )
+                elif depth == 2 and _local_name(element.tag) == TIMESTEP_TAG:
+                    progress.open_step = element
+                continue
+            depth -= 1
+            if depth == 1 and element is progress.open_step:
+                _read_step(element, rows, lane_roles)
+                progress.steps += 1
+                progress.last_time = element.get("time")
+                progress.open_step = None
+                assert root is not None
+                root.clear()
+
+
+def _ended_early(path: Path, progress: _Progress, *, partial: bool) -> ValueError | None:
+    """The error for a file that ends early, or with ``partial`` None after a warning saying
+    what was dropped (still an error if not one time step is complete)."""
+    if progress.root_tag is None:
+        return _fail(
+            path, f"the file ends before its root element: it is empty or cut off ({NOT_CLOSED})"
+        )
+    step = progress.open_step
+    if step is not None:
+        where = f"inside the time step at t = {step.get('time')} s"
+    elif progress.steps:
+        where = f"after the time step at t = {progress.last_time} s"
+    else:
+        where = "after its root tag"
+    if progress.steps == 0:
+        return _fail(path, f"the file ends {where}, before any complete time step ({NOT_CLOSED})")
+    if not partial:
+        return _fail(
+            path,
+            f"the file ends {where} ({NOT_CLOSED}); read_fcd(path, partial=True) reads its "
+            f"{progress.steps} complete time steps",
+        )
+    if step is None:
+        dropped = "no vehicle (only the end of the file is missing)"
+    else:
+        n = sum(1 for child in step if _local_name(child.tag) == VEHICLE_TAG)
+        dropped = f"the unfinished time step at t = {step.get('time')} s ({n} vehicles read of it)"
+    warnings.warn(
+        f"{path}: the file ends {where} ({NOT_CLOSED}): read its {progress.steps} complete time "
+        f"steps, up to t = {progress.last_time} s, and dropped {dropped}",
+        TruncatedFcdWarning,
+        stacklevel=3,
+    )
+    return None
+
+
 def read_fcd(
-    path: str | os.PathLike[str], *, lane_roles: Mapping[str, str] | None = None
+    path: str | os.PathLike[str],
+    *,
+    lane_roles: Mapping[str, str] | None = None,
+    partial: bool = False,
 ) -> pd.DataFrame:
     """Read a SUMO FCD file into one row per vehicle and timestep.
 
-    Parsing uses :func:`sumolib.xml.parse` (a real XML parser, so attribute order does not matter,
-    empty ``<timestep/>`` elements simply contribute no rows, and malformed XML is detected).
-    Gzipped files are accepted as sumolib opens them transparently.
+    Parsing uses :func:`xml.etree.ElementTree.iterparse` (a real XML parser, so attribute order
+    does not matter, empty ``<timestep/>`` elements simply contribute no rows, and malformed XML
+    is detected), one time step at a time. Gzipped files are accepted (opened by sumolib).
+
+    A file that ends early is what a run that never closed SUMO leaves: a crash (``kill -9``),
+    since the env closes SUMO itself when it is garbage-collected or the interpreter exits. By
+    default such a file is an error, so that a cut-off trajectory is never analysed by mistake;
+    the error says how many time steps are complete. ``partial=True`` reads those complete time
+    steps and warns (:class:`TruncatedFcdWarning`) with what it dropped: the unfinished last time
+    step, if the file stops inside one.
 
     Parameters
     ----------
@@ -184,6 +330,9 @@ def read_fcd(
         column is added after ``lane_id``; lanes missing from the mapping (for example internal
         junction lanes ``:node_0_0``) get a missing value. When ``None`` the column is left out,
         so no lane ids are hard-coded here.
+    partial
+        Read the complete time steps of a file that ends early, with a warning, instead of
+        refusing it.
 
     Returns
     -------
@@ -193,52 +342,38 @@ def read_fcd(
         ``"other"``), ``episode`` (nullable ``Int64``, NA where the attribute is absent),
         ``lane_id`` (str), [``lane_role`` (str)], ``x_m``, ``y_m``, ``speed_mps``,
         ``acceleration_mps2`` (float, NaN where absent). Rows keep the file order (time, then
-        order inside the timestep). Only ``<vehicle>`` elements are read (persons are ignored).
-        A file without vehicles gives an empty frame with the same columns and dtypes.
+        order inside the timestep). Only ``<vehicle>`` elements of the ``<timestep>`` children of
+        the root are read (persons are ignored). A file without vehicles gives an empty frame with
+        the same columns and dtypes.
 
     Raises
     ------
     FileNotFoundError
         If ``path`` does not exist.
     ValueError
-        If the file is not well-formed XML, its root element is not ``fcd-export``, a
-        ``<vehicle>`` has no ``id``, a ``<timestep>`` has no ``time``, a value is not numeric, or
-        ``lane_roles`` holds a value other than ``"ramp"``/``"highway"``.
+        If the file is not well-formed XML, ends early (unless ``partial``; with ``partial``, if
+        it holds no complete time step), its root element is not ``fcd-export``, a ``<vehicle>``
+        has no ``id``, a ``<timestep>`` has no ``time``, a value is not numeric, or
+        ``lane_roles`` holds a value other than ``"ramp"``/``"highway"``. The message is one line
+        starting with the path.
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"FCD file not found (or not a regular file): {path}")
     if lane_roles is not None:
         _check_lane_roles(lane_roles)
-    root = _root_tag(path)
-    if root != FCD_ROOT_TAG:
-        raise _fail(path, f"root element is <{root}>, expected <{FCD_ROOT_TAG}> (not an FCD file)")
 
     rows: dict[str, list[object]] = {name: [] for name in COLUMN_DTYPES}
-    element_attrs = {TIMESTEP_TAG: TIMESTEP_ATTRS, VEHICLE_TAG: VEHICLE_ATTRS}
+    progress = _Progress()
     try:
-        for step in sumolib.xml.parse(str(path), TIMESTEP_TAG, element_attrs=element_attrs):
-            if not step.hasChild(VEHICLE_TAG):
-                continue
-            if step.time in (None, ""):
-                raise ValueError(f"<{TIMESTEP_TAG}> without a 'time' attribute")
-            time_s = float(step.time)
-            for veh in step.getChild(VEHICLE_TAG):
-                if veh.id in (None, ""):
-                    raise ValueError(f"<{VEHICLE_TAG}> without an 'id' at time {time_s}")
-                rows["time_s"].append(time_s)
-                rows["vehicle_id"].append(veh.id)
-                rows["role"].append(_vehicle_role(veh.id))
-                rows["episode"].append(_int_or_na(veh.episode))
-                rows["lane_id"].append(_str_or_na(veh.lane))
-                if lane_roles is not None:
-                    rows[LANE_ROLE_COLUMN].append(_str_or_na(lane_roles.get(veh.lane)))
-                rows["x_m"].append(_float_or_nan(veh.x))
-                rows["y_m"].append(_float_or_nan(veh.y))
-                rows["speed_mps"].append(_float_or_nan(veh.speed))
-                rows["acceleration_mps2"].append(_float_or_nan(veh.acceleration))
-    except ET.ParseError as err:
-        raise _fail(path, f"malformed XML: {err}") from err
+        _parse(path, rows, lane_roles, progress)
+    except (ET.ParseError, EOFError, UnicodeDecodeError) as err:
+        if not _ends_early(err):
+            what = "not UTF-8 text" if isinstance(err, UnicodeDecodeError) else "malformed XML"
+            raise _fail(path, f"{what}: {err}") from err
+        problem = _ended_early(path, progress, partial=partial)
+        if problem is not None:
+            raise problem from err
     except ValueError as err:
         raise _fail(path, str(err)) from err
 

@@ -11,11 +11,20 @@ change mode 0 with lane changes applied by ``moveTo`` before the step, so that t
 position after a step follow the paper's transition (``changeLane`` would only act after SUMO's
 move, which mishandles a merge in the last metre of the ramp). An episode is reset by removing and
 re-adding vehicles in the running simulation (much faster than ``load()``, which restarts SUMO).
+
+A started backend that is never closed is closed anyway, by a :func:`weakref.finalize` hook, when
+it is garbage-collected or the interpreter exits normally: SUMO writes its FCD file only up to its
+output buffer until it is closed, so without the hook the file would lack its last time steps and
+its closing tag. Only a crash (``kill -9``) leaves a truncated file (``read_fcd(partial=True)``).
 """
 
 from __future__ import annotations
 
+import gc
 import itertools
+import os
+import sys
+import weakref
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -29,7 +38,8 @@ from .network import RoadGeometry
 EPISODE_PARAM = "episode"
 """Generic vehicle parameter holding the 0-based episode counter (written to the FCD file)."""
 
-_live: SumoBackend | None = None
+_live: weakref.ref[SumoBackend] | None = None
+"""The live libsumo backend of this process, held weakly so that dropping it closes it."""
 _traci_labels = itertools.count()
 
 
@@ -81,6 +91,46 @@ def sumo_options(
     return opts
 
 
+def display_problem() -> str | None:
+    """Why ``sumo-gui`` cannot open a window here (no display), or None if it can.
+
+    Without a display sumo-gui dies at start while TraCI retries its connection dozens of times
+    before failing with a traceback, so a GUI run is refused at once instead (the CLI's ``--gui``
+    check says the same).
+    """
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return None
+    return "sumo-gui needs a display, and DISPLAY is not set"
+
+
+def _live_backend() -> SumoBackend | None:
+    return None if _live is None else _live()
+
+
+def _end_simulation(sim: Any, fcd_path: Path | None, owner_pid: int) -> None:
+    """Close a simulation and complete its FCD file: the work of :meth:`SumoBackend.close`.
+
+    Also the finalizer of a started backend (run when it is garbage-collected or at interpreter
+    exit), so it holds no reference to the backend. The header time is blanked as in every close,
+    so a file completed by the finalizer has the same bytes as one closed by hand. In a process
+    forked from the owner it does nothing: the simulation (or TraCI socket) is the parent's.
+    """
+    if os.getpid() != owner_pid:
+        return
+    sim.close()
+    if fcd_path is not None:
+        _blank_header_timestamp(fcd_path)
+
+
+def _end_unattended(sim: Any, fcd_path: Path | None, owner_pid: int) -> None:
+    """:func:`_end_simulation` as a finalizer: a failure (say, a TraCI SUMO that already died) is
+    one line on stderr, not a traceback at garbage collection or interpreter exit."""
+    try:
+        _end_simulation(sim, fcd_path, owner_pid)
+    except Exception as exc:
+        print(f"sumo_merge: closing an unclosed SUMO simulation failed: {exc}", file=sys.stderr)
+
+
 def _blank_header_timestamp(path: Path) -> None:
     """Overwrite the wall-clock time SUMO writes into an output's header comment, in place.
 
@@ -110,7 +160,9 @@ class SumoBackend:
     """A libsumo simulation of one road, with the vehicles the environment commands.
 
     Nothing is started in ``__init__``; :meth:`start` starts SUMO, :meth:`close` ends it and is
-    safe to call twice.
+    safe to call twice. A started backend that is never closed is closed when it is
+    garbage-collected or the interpreter exits (module docstring), so its FCD file is complete.
+    ``gui=True`` is refused in ``__init__`` when there is no display (:func:`display_problem`).
     """
 
     def __init__(
@@ -128,6 +180,8 @@ class SumoBackend:
             raise ValueError(f"interface = {interface!r}: expected one of {list(SUMO_INTERFACES)}")
         if gui and interface != "traci":
             raise ValueError("gui=True needs interface='traci' (libsumo has no GUI)")
+        if gui and (problem := display_problem()) is not None:
+            raise RuntimeError(f"gui=True: {problem}")
         self.interface = interface
         self.gui = gui
         self.geometry = geometry
@@ -140,6 +194,7 @@ class SumoBackend:
         self._present: set[str] = set()
         self._routes: dict[str, str] = {}
         self._sim: Any = None
+        self._finalizer: weakref.finalize | None = None
 
     def _bind(self, sim: Any) -> None:
         """Look the per-step calls up once (the step loop calls them per car)."""
@@ -162,7 +217,9 @@ class SumoBackend:
         global _live
         if self._running:
             raise RuntimeError("this SumoBackend is already running")
-        if self.interface == "libsumo" and _live is not None and _live is not self:
+        if self.interface == "libsumo" and _live_backend() not in (None, self):
+            gc.collect()  # an unreachable backend in a reference cycle: its finalizer closes it
+        if self.interface == "libsumo" and _live_backend() not in (None, self):
             raise RuntimeError(
                 "another SumoMerge simulation is live in this process: libsumo runs one simulation "
                 "per process and a second start would silently replace the first. Close the other "
@@ -178,7 +235,7 @@ class SumoBackend:
                 libsumo.start(cmd)
             except libsumo.TraCIException as exc:
                 raise RuntimeError(f"SUMO failed to start with {cmd}: {exc}") from exc
-            _live = self
+            _live = weakref.ref(self)
             self._bind(libsumo)
         else:
             import traci
@@ -192,6 +249,9 @@ class SumoBackend:
             except (traci.exceptions.TraCIException, traci.exceptions.FatalTraCIError) as exc:
                 raise RuntimeError(f"SUMO failed to start with {cmd}: {exc}") from exc
             self._bind(traci.getConnection(label))
+        self._finalizer = weakref.finalize(
+            self, _end_unattended, self._sim, self.fcd_path, os.getpid()
+        )
         self._running = True
         self.seed = seed
         self._present = set()
@@ -207,15 +267,13 @@ class SumoBackend:
         global _live
         if not self._running:
             return
-        try:
-            self._sim.close()
-        finally:
-            self._running = False
-            self._present = set()
-            if _live is self:
-                _live = None
-        if self.fcd_path is not None:
-            _blank_header_timestamp(self.fcd_path)
+        self._running = False
+        self._present = set()
+        if _live_backend() is self:
+            _live = None
+        hook = None if self._finalizer is None else self._finalizer.detach()
+        if hook is not None:  # the finalizer's work, done now, and never again at exit
+            _end_simulation(*hook[2])
 
     @property
     def time_s(self) -> float:

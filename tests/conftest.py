@@ -3,7 +3,8 @@
 Markers (``pytest -m "not sumo"`` runs the pure-Python tests only):
 
 * ``sumo``: the test starts a real SUMO simulation (libsumo, or sumo over TraCI). The marker is
-  enforced: in a test without it, starting SUMO in the test's process fails the test.
+  enforced: in a test without it, starting SUMO in the test's process fails the test. A test that
+  runs SUMO in a subprocess is marked by hand.
 * ``slow``: the test takes more than a few seconds (still run by CI).
 """
 
@@ -34,13 +35,18 @@ class FakeTime:
 @pytest.fixture(autouse=True)
 def _sumo_only_in_sumo_tests(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch):
     """A test that starts SUMO must say so (``@pytest.mark.sumo``): the marker stays honest."""
-    if request.node.get_closest_marker("sumo") is None and "sumo_merge" not in request.node.path.parts:
+    if request.node.get_closest_marker("sumo") is None:
+        import libsumo
+        import traci
+
         from sumo_merge import sumo_backend
 
-        def refuse(self, seed):
+        def refuse(*args, **kwargs):
             raise AssertionError(f"{request.node.nodeid} starts SUMO but is not marked 'sumo'")
 
         monkeypatch.setattr(sumo_backend.SumoBackend, "start", refuse)
+        monkeypatch.setattr(libsumo, "start", refuse)
+        monkeypatch.setattr(traci, "start", refuse)
 
 
 @pytest.fixture

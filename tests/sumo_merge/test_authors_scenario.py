@@ -109,6 +109,7 @@ def test_column_seed_none_draws_a_new_column_every_episode() -> None:
     assert len(firsts) == 50
 
 
+@pytest.mark.sumo
 def test_a_car_before_the_road_start_is_driven_until_it_enters_sumo(make_env, tmp_path):
     fcd = tmp_path / "up.fcd.xml"
     env = make_env(n_highway_cars=0, fcd_path=fcd)
@@ -131,6 +132,7 @@ def test_a_car_before_the_road_start_is_driven_until_it_enters_sumo(make_env, tm
     assert entered["x_m"].iloc[-1] == pytest.approx(xs[-1], abs=1e-3)
 
 
+@pytest.mark.sumo
 def test_authors_traffic_in_the_env(make_env):
     env = make_env(traffic="authors")
     for seed in range(20):
@@ -150,6 +152,7 @@ def test_authors_traffic_in_the_env(make_env):
 # --------------------------------------------------------------------------- actions and kinematics
 
 
+@pytest.mark.sumo
 def test_authors_hard_accelerate_is_applied_unclipped(make_env):
     env = make_env(accel_clip="authors")
     d = DiscreteActions(env, "authors")
@@ -164,6 +167,7 @@ def test_authors_hard_accelerate_is_applied_unclipped(make_env):
     assert clipped.scale == 1.0
 
 
+@pytest.mark.sumo
 @pytest.mark.parametrize(
     ("v0", "a", "v1", "dx"),
     [
@@ -180,6 +184,7 @@ def test_accel_clip_authors_moves_with_the_commanded_acceleration(make_env, v0, 
     assert info["ego_x_m"] == pytest.approx(100.0 + dx, abs=1e-9)
 
 
+@pytest.mark.sumo
 def test_accel_clip_paper_clips_and_uses_the_effective_acceleration(make_env):
     env = make_env(n_highway_cars=0)
     start(env, ego_lane="highway", ego_x_m=100.0, ego_speed_mps=29.0)
@@ -188,6 +193,7 @@ def test_accel_clip_paper_clips_and_uses_the_effective_acceleration(make_env):
     assert info["ego_x_m"] == pytest.approx(100.0 + 0.5 * (29.0 + V_MAX) * DT, abs=1e-9)
 
 
+@pytest.mark.sumo
 def test_accel_clip_authors_on_the_ramp_and_across_edges(make_env):
     env = make_env(n_highway_cars=0, accel_clip="authors")
     start(env, ego_x_m=64.95, ego_speed_mps=28.0)
@@ -199,6 +205,7 @@ def test_accel_clip_authors_on_the_ramp_and_across_edges(make_env):
 # --------------------------------------------------------------------------- highway_driver
 
 
+@pytest.mark.sumo
 def test_authors_highway_driver_sees_a_leader_beyond_d_max(make_env):
     # 35 m gap, closing at 9 m/s: TTC 3.9 s. The paper's car sees nobody within 30 m.
     state = {"ego_lane": "ramp", "ego_x_m": 0.0, "highway": ((100.0, 3.0), (60.0, 12.0))}
@@ -213,6 +220,7 @@ def test_authors_highway_driver_sees_a_leader_beyond_d_max(make_env):
     assert speeds["authors"] <= 12.0 - 0.25 * DT + 1e-9  # Decelerate
 
 
+@pytest.mark.sumo
 def test_authors_highway_driver_reacts_to_a_merge_in_the_same_step(make_env):
     state = {"ego_x_m": 100.0, "ego_speed_mps": 9.0, "highway": ((93.0, 12.0),)}
     speeds = {}
@@ -227,6 +235,7 @@ def test_authors_highway_driver_reacts_to_a_merge_in_the_same_step(make_env):
     assert speeds["authors"] <= 12.0 - 2.0 * DT + 1e-9  # Hard-Decelerate for the merged ego
 
 
+@pytest.mark.sumo
 def test_authors_highway_driver_moves_with_the_unclipped_acceleration(make_env):
     # At v_min behind a close leader: Hard-Decelerate, the speed stays at 3 m/s, but their car
     # still moves v dt + a dt^2 / 2 with a in [-4.5, -2].
@@ -243,6 +252,7 @@ def test_authors_highway_driver_moves_with_the_unclipped_acceleration(make_env):
     assert 0.3 - 0.5 * 4.5 * DT * DT - 1e-9 <= moved["authors"] <= 0.3 - 0.5 * 2.0 * DT * DT + 1e-9
 
 
+@pytest.mark.sumo
 def test_authors_highway_driver_uses_the_authors_draws(make_env):
     # A lone car at 5 m/s accelerates: the paper caps Accelerate at 2, their draws at 3 m/s^2.
     top = {}
@@ -264,6 +274,7 @@ def test_authors_highway_driver_uses_the_authors_draws(make_env):
 # --------------------------------------------------------------------------- merge_rule
 
 
+@pytest.mark.sumo
 @pytest.mark.parametrize(
     ("x0", "v0", "paper", "authors"),
     [
@@ -282,6 +293,7 @@ def test_merge_rule(make_env, x0, v0, paper, authors):
         env.close()
 
 
+@pytest.mark.sumo
 def test_authors_merge_flag_in_the_observation(make_env):
     env = make_env(n_highway_cars=0, merge_rule="authors")
     assert env.merge_threshold_m == 67.5
@@ -294,6 +306,7 @@ def test_authors_merge_flag_in_the_observation(make_env):
 # --------------------------------------------------------------------------- observation
 
 
+@pytest.mark.sumo
 def test_raw_observation_on_the_ramp(make_env):
     env = make_env(observation="authors", merge_rule="authors")
     assert env.observation_space.dtype == np.float16
@@ -309,6 +322,7 @@ def test_raw_observation_on_the_ramp(make_env):
     assert obs[RAW["speed_mps"]] == np.float16(9.01)
 
 
+@pytest.mark.sumo
 def test_raw_observation_on_the_highway(make_env):
     env = make_env(observation="authors")
     state = {
@@ -322,6 +336,7 @@ def test_raw_observation_on_the_highway(make_env):
     np.testing.assert_array_equal(obs, np.array(expected, dtype=np.float16))
 
 
+@pytest.mark.sumo
 def test_gap_acceptance_refuses_the_raw_layout_and_reads_it_through_reference_policy(make_env):
     env = make_env(observation="authors")
     state = {"ego_x_m": 100.0, "ego_speed_mps": 10.0, "highway": ((140.0, 8.0), (80.0, 11.0))}
@@ -336,6 +351,7 @@ def test_gap_acceptance_refuses_the_raw_layout_and_reads_it_through_reference_po
     np.testing.assert_array_equal(GapAcceptancePolicy()(paper_obs), action)
 
 
+@pytest.mark.sumo
 def test_normalised_from_raw_inverts_the_raw_layout(make_env):
     from sumo_merge.observation import normalised_from_raw
 
@@ -352,6 +368,7 @@ def test_normalised_from_raw_inverts_the_raw_layout(make_env):
 # --------------------------------------------------------------------------- headway_shape
 
 
+@pytest.mark.sumo
 def test_headway_shape_switch(make_env):
     state = {"ego_lane": "highway", "ego_x_m": 100.0, "ego_speed_mps": 9.0}
     terms = {}
@@ -367,6 +384,7 @@ def test_headway_shape_switch(make_env):
 # --------------------------------------------------------------------------- reference policies
 
 
+@pytest.mark.sumo
 def test_reference_rates_are_a_function_of_their_arguments():
     scenario = ScenarioConfig(max_episode_s=10.0)
     first = reference_rates(scenario, "random", 5, 3, discrete=True)
@@ -411,6 +429,7 @@ def test_reference_policies_draw_uniformly_and_merge(make_env):
 # --------------------------------------------------------------------------- validation figures
 
 
+@pytest.mark.sumo
 def test_validation_gaps_at_65_m_match_the_authors_env():
     script = load_script()
     authors = ScenarioConfig.from_profile("authors")
@@ -426,6 +445,7 @@ def test_validation_gaps_at_65_m_match_the_authors_env():
     assert abs(fresh["median_rear_gap_m"] - 0.62) <= 2.0
 
 
+@pytest.mark.sumo
 def test_validation_finish_rates_match_the_authors_env():
     authors = ScenarioConfig.from_profile("authors")
     assert reference_rates(authors, "random", 100, 0, discrete=True)["finish_rate"] <= 0.05

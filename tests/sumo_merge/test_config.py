@@ -14,11 +14,13 @@ from sumo_merge import (
     DriverParams,
     RewardWeights,
     ScenarioConfig,
+    SumoMergeEnv,
     load_profile,
     profile_names,
     scenario_profile_names,
 )
 from sumo_merge.config import NGSIM_MEAN_HEADWAY_M, NGSIM_MEAN_SPEED_MPS
+from sumo_merge.sumo_backend import display_problem
 
 NAN = float("nan")
 INF = float("inf")
@@ -272,6 +274,24 @@ def test_gui_needs_the_traci_interface():
     with pytest.raises(ValueError, match="sumo_interface"):
         ScenarioConfig(sumo_interface="socket")
     assert ScenarioConfig(sumo_interface="traci", gui=True).gui
+
+
+def test_a_gui_env_without_a_display_is_refused_at_once(monkeypatch):
+    """Not after sumo-gui's minute of failed starts: when the env is built, with one line."""
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    gui = ScenarioConfig(sumo_interface="traci", gui=True)
+    with pytest.raises(
+        RuntimeError, match=r"^gui=True: sumo-gui needs a display, and DISPLAY is not set$"
+    ):
+        SumoMergeEnv(gui)
+    assert display_problem() == "sumo-gui needs a display, and DISPLAY is not set"
+    SumoMergeEnv(ScenarioConfig(sumo_interface="traci")).close()  # no GUI, no display needed
+    for name, value in (("WAYLAND_DISPLAY", "wayland-0"), ("DISPLAY", ":0")):
+        with monkeypatch.context() as m:
+            m.setenv(name, value)
+            assert display_problem() is None
+            SumoMergeEnv(gui).close()  # SUMO starts only at reset
 
 
 def test_scenario_from_dict_names_the_source_of_a_bad_value_or_table():

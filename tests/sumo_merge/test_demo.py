@@ -7,6 +7,8 @@ import pytest
 from sumo_merge import ScenarioConfig, read_fcd
 from sumo_merge.demo import main, run_demo
 
+pytestmark = pytest.mark.sumo
+
 
 def test_demo_writes_fcd_csv_png_and_a_summary(tmp_path, capsys):
     assert main(["--out-dir", str(tmp_path), "--episodes", "2", "--seed", "3"]) == 0

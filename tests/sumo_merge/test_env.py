@@ -21,6 +21,8 @@ from sumo_merge import (
 )
 from sumo_merge.observation import OBSERVATION_NAMES
 
+pytestmark = pytest.mark.sumo  # every test here but one runs a real SUMO simulation
+
 IDX = {name: i for i, name in enumerate(OBSERVATION_NAMES)}
 DT = 0.1
 V_MIN, V_MAX = 3.0, 29.16

@@ -162,6 +162,7 @@ def hand_loop(env: gym.Env, policy, seed: int) -> tuple[float, int, float, dict]
             return total, steps, merge_x, info
 
 
+@pytest.mark.sumo
 @pytest.mark.parametrize("traffic", ["paper", "dense"])
 def test_real_env_matches_the_hand_written_loop(traffic: str) -> None:
     env = SumoMergeEnv(ScenarioConfig(traffic=traffic))
@@ -186,6 +187,7 @@ def test_real_env_matches_the_hand_written_loop(traffic: str) -> None:
         env.close()
 
 
+@pytest.mark.sumo
 def test_real_env_passes_reset_options() -> None:
     env = SumoMergeEnv(ScenarioConfig(n_highway_cars=0))
     start = InitialState(ego_lane="highway", ego_x_m=240.0, ego_speed_mps=20.0)

@@ -1,20 +1,31 @@
-"""Tests for sumo_merge.fcd: FCD parsing, trajectory export, merge events and the plot."""
+"""Tests for sumo_merge.fcd: FCD parsing, trajectory export, merge events and the plot; at the
+end (marked ``sumo``) FCD files written by real SUMO runs, closed, never closed, and killed."""
 
 from __future__ import annotations
 
+import gzip
+import os
+import signal
+import subprocess
+import sys
+import warnings
 from pathlib import Path
 
+import libsumo
 import numpy as np
 import pandas as pd
 import pytest
 
+from sumo_merge import ScenarioConfig, SumoMergeEnv
 from sumo_merge.fcd import (
     COLUMN_DTYPES,
+    TruncatedFcdWarning,
     export_trajectories,
     merge_events,
     plot_time_space,
     read_fcd,
 )
+from sumo_net import NET_DIR
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 STR = pd.Series([""]).dtype  # the installed pandas' default string dtype
@@ -267,10 +278,10 @@ def test_read_fcd_missing_file(tmp_path: Path) -> None:
     [
         (HEADER + '    <timestep time="0.00">\n' + FOOTER, "malformed XML"),
         (HEADER + '    <timestep time="0.00"><vehicle id="ego" x="1"></timestep>\n', "malformed"),
-        ("", "malformed XML"),
         ("this is not xml at all", "malformed XML"),
+        (HEADER + '    <timestep time="0.00">\n\x00\x00', "malformed XML"),
     ],
-    ids=["unclosed-timestep", "mismatched-tag", "empty-file", "plain-text"],
+    ids=["unclosed-timestep", "mismatched-tag", "plain-text", "garbage-at-the-end"],
 )
 def test_read_fcd_malformed_xml(tmp_path: Path, text: str, problem: str) -> None:
     path = write(tmp_path, "broken.xml", text)
@@ -310,6 +321,99 @@ def test_read_fcd_rejects_unknown_lane_role(tmp_path: Path) -> None:
     path = write(tmp_path, "fcd.xml", fcd_text([("0.00", [vehicle("ego", 1.0, 2.0, "merge_0")])]))
     with pytest.raises(ValueError, match="shoulder"):
         read_fcd(path, lane_roles={"merge_0": "shoulder"})
+
+
+# --------------------------------------------------------------------------- files that end early
+
+
+N_GZ_STEPS = 2000  # a gzipped file cut short loses its last block, so it needs a few
+
+
+def three_steps_text() -> str:
+    """Three complete time steps of two cars (the first empty) and the closing tag."""
+    return fcd_text(
+        [
+            ("0.00", []),
+            ("0.10", [vehicle("ego", 1.0, 9.0, "merge_0"), vehicle("hw.0", 9.0, 9.0, "merge_1")]),
+            ("0.20", [vehicle("ego", 2.0, 9.0, "merge_0"), vehicle("hw.0", 10.0, 9.0, "merge_1")]),
+        ]
+    )
+
+
+def cut_after(text: str, marker: str, extra: int = 0) -> str:
+    """``text`` up to the last ``marker`` and ``extra`` more characters (a crash's file)."""
+    return text[: text.rindex(marker) + extra]
+
+
+@pytest.mark.parametrize(
+    ("text", "kept", "dropped"),
+    [
+        (cut_after(three_steps_text(), FOOTER), 3, "no vehicle (only the end of the file"),
+        (cut_after(three_steps_text(), "    </timestep>", 5), 2, "t = 0.20 s (2 vehicles"),
+        (cut_after(three_steps_text(), '<vehicle id="hw.0" x="10', 12), 2, "(1 vehicles"),
+        (cut_after(three_steps_text(), '<timestep time="0.20', 5), 2, "no vehicle"),
+    ],
+    ids=["no-closing-tag", "before-an-end-tag", "inside-a-vehicle-tag", "inside-a-timestep-tag"],
+)
+def test_a_file_that_ends_early_is_refused_and_read_with_partial(
+    tmp_path: Path, text: str, kept: int, dropped: str
+) -> None:
+    path = write(tmp_path, "cut.xml", text)
+    with pytest.raises(
+        ValueError, match=rf"ends .*partial=True\) reads its {kept} complete"
+    ) as info:
+        read_fcd(path)
+    assert str(info.value).startswith(f"{path}: ") and "\n" not in str(info.value)
+
+    with pytest.warns(TruncatedFcdWarning) as caught:
+        df = read_fcd(path, lane_roles=LANE_ROLES, partial=True)
+    (message,) = [str(w.message) for w in caught]
+    assert message.startswith(f"{path}: the file ends ")
+    assert f"read its {kept} complete time steps" in message and dropped in message
+    whole = read_fcd(write(tmp_path, "whole.xml", three_steps_text()), lane_roles=LANE_ROLES)
+    expected = whole[whole["time_s"] <= 0.1 * (kept - 1) + 1e-9].reset_index(drop=True)
+    pd.testing.assert_frame_equal(df, expected)
+
+
+def test_a_whole_file_reads_without_a_warning_with_partial(tmp_path: Path) -> None:
+    path = write(tmp_path, "whole.xml", three_steps_text())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert len(read_fcd(path, partial=True)) == 4
+
+
+@pytest.mark.parametrize(
+    ("text", "problem"),
+    [
+        ("", "ends before its root element: it is empty or cut off"),
+        (HEADER[:200], "ends before its root element"),
+        (HEADER, "ends after its root tag, before any complete time step"),
+        (cut_after(fcd_text([("0.00", [vehicle("ego", 1.0, 9.0, "a")])]), "<veh"), "t = 0.00 s"),
+    ],
+    ids=["empty", "in-the-header", "after-the-root-tag", "inside-the-first-timestep"],
+)
+@pytest.mark.parametrize("partial", [False, True])
+def test_a_file_cut_before_any_complete_time_step_is_an_error(
+    tmp_path: Path, text: str, problem: str, partial: bool
+) -> None:
+    path = write(tmp_path, "cut.xml", text)
+    with pytest.raises(ValueError, match=problem) as info:
+        read_fcd(path, partial=partial)
+    assert str(info.value).startswith(f"{path}: ") and "killed" in str(info.value)
+
+
+def test_a_gzipped_file_that_ends_early(tmp_path: Path) -> None:
+    steps = [(f"{t / 10:.2f}", [vehicle("ego", t, 9.0, "merge_0")]) for t in range(N_GZ_STEPS)]
+    whole = write(tmp_path, "whole.xml", fcd_text(steps))
+    packed = gzip.compress(whole.read_bytes())
+    path = tmp_path / "cut.xml.gz"
+    path.write_bytes(packed[: len(packed) - 12])  # the gzip trailer and some data are missing
+    with pytest.raises(ValueError, match="partial=True"):
+        read_fcd(path)
+    with pytest.warns(TruncatedFcdWarning, match="complete time steps"):
+        df = read_fcd(path, partial=True)
+    assert 0 < len(df) < N_GZ_STEPS
+    pd.testing.assert_frame_equal(df, read_fcd(whole).iloc[: len(df)])
 
 
 # --------------------------------------------------------------------------- export
@@ -452,3 +556,165 @@ def test_plot_time_space_errors(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="empty"):
         plot_time_space(df.iloc[:0], tmp_path / "ts.png")
     assert not (tmp_path / "ts.png").exists()
+
+
+# --------------------------------------------------------------------------- real SUMO runs
+
+NET_FILE = NET_DIR / "merge.net.xml"
+VTYPES_FILE = NET_DIR / "vtypes.add.xml"
+STEP_LENGTH_S = 0.1
+N_STEPS = 20
+EPISODE = 0
+FCD_SPEED_DECIMALS_TOL = 0.005  # FCD writes speeds with two decimals
+VEHICLES = {  # id -> (vType, departLane, departPos m)
+    "ego": ("ego", "0", "5"),
+    "hw.0": ("highway", "1", "20"),
+}
+DEPART_SPEED_MPS = "9"
+RUN_STEPS = 300  # far more than SUMO's output buffer holds, so a killed run leaves whole steps
+RUN_SEED = 5
+SUBPROCESS_TIMEOUT_S = 120
+RUN_SCRIPT = """
+import sys, time
+import numpy as np
+from sumo_merge import ScenarioConfig, SumoMergeEnv
+fcd_path, steps, seed, ending = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+env = SumoMergeEnv(ScenarioConfig(fcd_path=fcd_path))
+env.reset(seed=seed)
+for _ in range(steps):
+    _, _, terminated, truncated, _ = env.step(np.array([0.5, 0.0], dtype=np.float32))
+    if terminated or truncated:
+        env.reset()
+if ending == "close":
+    env.close()
+elif ending == "hang":  # wait to be killed
+    print("ready", flush=True)
+    time.sleep(600)
+"""  # ending "exit": the interpreter exits with the env open
+
+
+def run_script(fcd_path: Path, ending: str) -> subprocess.Popen[str]:
+    """Start the script above: a seeded env writing ``fcd_path``, ending as ``ending`` says."""
+    argv = [sys.executable, "-c", RUN_SCRIPT, str(fcd_path), str(RUN_STEPS), str(RUN_SEED), ending]
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def finish(proc: subprocess.Popen[str]) -> None:
+    _, err = proc.communicate(timeout=SUBPROCESS_TIMEOUT_S)
+    assert proc.returncode == 0, err
+    assert "SUMO simulation failed" not in err and "Traceback" not in err, err
+
+
+@pytest.mark.sumo
+@pytest.mark.skipif(not NET_FILE.exists(), reason=f"{NET_FILE} not built yet")
+def test_read_fcd_from_libsumo_run(tmp_path: Path) -> None:
+    fcd_path = tmp_path / "fcd.xml"
+    libsumo.start(
+        [
+            "sumo",
+            "-n",
+            str(NET_FILE),
+            "-a",
+            str(VTYPES_FILE),
+            "--step-length",
+            str(STEP_LENGTH_S),
+            "--fcd-output",
+            str(fcd_path),
+            "--fcd-output.acceleration",
+            "true",
+            "--fcd-output.params",
+            "episode",
+            "--no-step-log",
+            "true",
+        ]
+    )
+    ego_speeds: list[float] = []
+    try:
+        libsumo.route.add("r_approach", ["approach", "merge", "exit"])
+        for vid, (vtype, lane, pos) in VEHICLES.items():
+            libsumo.vehicle.add(
+                vid,
+                "r_approach",
+                typeID=vtype,
+                depart="now",
+                departLane=lane,
+                departPos=pos,
+                departSpeed=DEPART_SPEED_MPS,
+            )
+            libsumo.vehicle.setParameter(vid, "episode", str(EPISODE))
+        for _ in range(N_STEPS):
+            libsumo.simulationStep()
+            ego_speeds.append(libsumo.vehicle.getSpeed("ego"))
+    finally:
+        libsumo.close()
+
+    df = read_fcd(fcd_path, lane_roles=LANE_ROLES)
+
+    assert len(df) == len(VEHICLES) * N_STEPS
+    assert df["time_s"].nunique() == N_STEPS
+    assert df.groupby("vehicle_id").size().to_dict() == dict.fromkeys(VEHICLES, N_STEPS)
+    assert str(df["episode"].dtype) == "Int64"
+    assert (df["episode"] == EPISODE).all()
+    assert df["acceleration_mps2"].notna().all()
+    ego = df[df["vehicle_id"] == "ego"]
+    assert (ego["role"] == "ego").all()
+    assert (df.loc[df["vehicle_id"] == "hw.0", "role"] == "highway").all()
+    assert (ego["lane_role"] == "ramp").all()
+    assert ego["speed_mps"].tolist() == pytest.approx(ego_speeds, abs=FCD_SPEED_DECIMALS_TOL)
+
+
+@pytest.mark.sumo
+def test_an_env_never_closed_leaves_the_same_fcd_bytes_as_a_closed_one(tmp_path: Path) -> None:
+    fcd_path = tmp_path / "run.fcd.xml"
+    finish(run_script(fcd_path, "close"))
+    closed = fcd_path.read_bytes()
+    fcd_path.unlink()
+    finish(run_script(fcd_path, "exit"))
+    assert fcd_path.read_bytes() == closed
+    assert read_fcd(fcd_path)["time_s"].nunique() > RUN_STEPS // 2
+
+
+@pytest.mark.sumo
+def test_a_garbage_collected_env_completes_its_fcd_file_and_frees_libsumo(tmp_path: Path) -> None:
+    fcd_path = tmp_path / "gc.fcd.xml"
+    env = SumoMergeEnv(ScenarioConfig(fcd_path=fcd_path))
+    env.reset(seed=RUN_SEED)
+    for _ in range(N_STEPS):
+        env.step(np.array([0.5, 0.0], dtype=np.float32))
+    del env
+    assert read_fcd(fcd_path)["time_s"].nunique() == N_STEPS + 1  # and the reset's step
+    other = SumoMergeEnv(ScenarioConfig())
+    other.reset(seed=0)  # libsumo is free again
+    other.close()
+    other.close()
+
+
+@pytest.mark.sumo
+def test_a_killed_run_leaves_an_fcd_file_whose_complete_time_steps_read_back(
+    tmp_path: Path,
+) -> None:
+    reference_path = tmp_path / "reference.fcd.xml"
+    finish(run_script(reference_path, "close"))
+    reference = read_fcd(reference_path)
+
+    fcd_path = tmp_path / "killed.fcd.xml"
+    proc = run_script(fcd_path, "hang")
+    try:
+        assert proc.stdout is not None
+        assert proc.stdout.readline() == "ready\n", proc.stderr.read() if proc.stderr else ""
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.communicate(timeout=SUBPROCESS_TIMEOUT_S)
+    assert proc.returncode == -signal.SIGKILL
+
+    with pytest.raises(ValueError, match=r"the file ends .*killed.*partial=True") as info:
+        read_fcd(fcd_path)
+    assert str(info.value).startswith(f"{fcd_path}: ")
+    with pytest.warns(TruncatedFcdWarning, match="complete time steps") as caught:
+        df = read_fcd(fcd_path, partial=True)
+    assert "complete time steps, up to t = " in str(caught[0].message)
+    n_times = df["time_s"].nunique()
+    assert 0 < n_times < reference["time_s"].nunique()
+    last = df["time_s"].max()
+    expected = reference[reference["time_s"] <= last].reset_index(drop=True)
+    pd.testing.assert_frame_equal(df, expected)

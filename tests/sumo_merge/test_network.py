@@ -208,6 +208,7 @@ def test_rebuild_matches_committed(net_src: Path) -> None:
     assert rebuilt.ramp == committed.ramp
 
 
+@pytest.mark.sumo
 def test_edited_ramp_end_moves_the_scenario(net_src: Path) -> None:
     move_node(net_src, "ramp_end", x=EDITED_RAMP_END_M)
     net_file = rebuild(net_src)

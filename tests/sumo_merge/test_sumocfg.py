@@ -61,6 +61,7 @@ def test_sumocfg_input_files_exist() -> None:
             assert (SUMOCFG.parent / file_name.strip()).is_file(), file_name
 
 
+@pytest.mark.sumo
 def test_sumo_runs_the_sumocfg(tmp_path: Path) -> None:
     proc = subprocess.run(
         [sumolib.checkBinary("sumo"), "-c", str(SUMOCFG), "--end", "2"],
