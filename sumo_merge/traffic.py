@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import lru_cache
 from typing import ClassVar, Self
 
 import numpy as np
@@ -193,7 +193,7 @@ class DenseTraffic(TrafficLayout, preset="dense"):
 
 
 @dataclass(frozen=True)
-class AuthorsTraffic(TrafficLayout, preset="authors"):
+class AuthorsTraffic(DenseTraffic, preset="authors"):
     """The authors' released code exactly (their ``constants.py`` and ``init_cars``).
 
     A column of base positions starts at 0 m and continues at successive gaps N(23.28, 1) clipped
@@ -209,62 +209,29 @@ class AuthorsTraffic(TrafficLayout, preset="authors"):
     rearmost car's position after the step's move is what is compared with the entry gap.
     """
 
-    has_inflow: ClassVar[bool] = True
     inflow_after_move: ClassVar[bool] = True
 
     column_seed: int | None = AUTHORS_COLUMN_SEED
     """Seed of the column of base positions (``ScenarioConfig.column_seed``); None: every episode."""
-    gap_mean_m: float = NGSIM_MEAN_HEADWAY_M
-    """Mean distance of successive base positions (and of the inflow's entry gap)."""
-    gap_std_m: float = 1.0
-    gap_clip_m: float = 3.0
-    """Gaps are clipped to gap_mean_m +/- this."""
-    shift_max_m: float = 8.63
-    """Each car is moved back by its own U[0, shift_max_m] every episode."""
-    speed_mean_mps: float = 9.0
-    speed_std_mps: float = 1.0
-    speed_low_mps: float = 6.0
-    speed_high_mps: float = 12.0
     ego_speed_mps: float = 9.0
     """The ego's initial speed (their ``agent_inital_speed = v_nomm = 9``), clipped to
     [v_min, v_max]."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()  # the gap and speed parameters, as "dense"
         check_int(self, "column_seed", 0, COLUMN_SEED_LIMIT - 1, allow_none=True)
-        check_real(self, "gap_mean_m", 0.0, low_open=True)
-        check_real(self, "gap_clip_m", 0.0, self.gap_mean_m, high_open=True)
-        for name in ("gap_std_m", "shift_max_m", "speed_std_mps"):
-            check_real(self, name, 0.0)
-        for name in ("speed_mean_mps", "speed_low_mps", "speed_high_mps", "ego_speed_mps"):
-            check_real(self, name)
-        if self.speed_low_mps > self.speed_high_mps:
-            fail(self, "speed_low_mps", f"at most speed_high_mps = {self.speed_high_mps}")
+        check_real(self, "ego_speed_mps")
 
     @classmethod
     def from_scenario(cls, scenario: ScenarioConfig) -> Self:
         return cls(column_seed=scenario.column_seed)
 
-    @cached_property
-    def _dense(self) -> DenseTraffic:
-        """The same gap and speed draws, as :class:`DenseTraffic` parameters."""
-        return DenseTraffic(
-            gap_mean_m=self.gap_mean_m,
-            gap_std_m=self.gap_std_m,
-            gap_clip_m=self.gap_clip_m,
-            shift_max_m=self.shift_max_m,
-            speed_mean_mps=self.speed_mean_mps,
-            speed_std_mps=self.speed_std_mps,
-            speed_low_mps=self.speed_low_mps,
-            speed_high_mps=self.speed_high_mps,
-        )
-
     def column(self, rng: np.random.Generator, road_length_m: float) -> tuple[float, ...]:
         """The base positions of this episode: the fixed column of ``column_seed``, or a new one
         drawn from ``rng`` when it is None."""
-        d = self._dense
         if self.column_seed is None:
-            return column_positions(rng, road_length_m, d)
-        return authors_column(self.column_seed, road_length_m, d)
+            return column_positions(rng, road_length_m, self)
+        return authors_column(self.column_seed, road_length_m, self)
 
     def initial_vehicles(
         self,
@@ -283,20 +250,11 @@ class AuthorsTraffic(TrafficLayout, preset="authors"):
         min_speed_mps: float,
         max_speed_mps: float,
     ) -> Cars:
-        d = self._dense
         cars = []
         for base in self.column(rng, road_length_m):  # per car: its shift, then its speed
-            x = base - float(rng.uniform(0.0, d.shift_max_m))
-            cars.append((x, dense_speed(rng, min_speed_mps, max_speed_mps, d)))
+            x = base - float(rng.uniform(0.0, self.shift_max_m))
+            cars.append((x, dense_speed(rng, min_speed_mps, max_speed_mps, self)))
         return cars
-
-    def entry_gap(self, rng: np.random.Generator) -> float:
-        return dense_gap(rng, self._dense)
-
-    def entry_speed(
-        self, rng: np.random.Generator, min_speed_mps: float, max_speed_mps: float
-    ) -> float:
-        return dense_speed(rng, min_speed_mps, max_speed_mps, self._dense)
 
 
 PAPER = PaperTraffic()
