@@ -15,6 +15,7 @@ import dataclasses
 import inspect
 import itertools
 import os
+import shutil
 import tempfile
 import textwrap
 import tomllib
@@ -26,7 +27,7 @@ from typing import Any
 
 from sumo_merge import ScenarioConfig
 from sumo_merge.config import SCENARIO_PROFILE_KEY, scenario_profile_names
-from sumo_merge.sumo_backend import display_problem
+from sumo_merge.sumo_backend import display_problem, sumo_binary
 from sumo_merge.validation import config_from_dict
 
 from .config import (
@@ -251,6 +252,11 @@ def scenario_from_options(
     problem = display_problem() if scenario.gui else None
     if problem:
         raise OptionError(f"--gui: {problem}")
+    if scenario.gui and shutil.which(sumo_binary(gui=True)) is None:
+        raise OptionError(
+            f"--gui: no sumo-gui binary at {sumo_binary(gui=True)} (install a SUMO with its GUI, "
+            "or set SUMO_HOME)"
+        )
     return scenario
 
 

@@ -234,6 +234,7 @@ def run_folder(
         raise FileNotFoundError(no_run)
     path.mkdir(parents=True, exist_ok=True)
     with exclusive_lock(path / LOCK_FILE, str(path)):
+        remove_leftover_temporaries(path)
         present = [name for name in markers if (path / name).exists()]
         if resume and not present:
             raise FileNotFoundError(no_run)
@@ -243,6 +244,20 @@ def run_folder(
                 "to continue it, or choose another output folder"
             )
         yield path
+
+
+def remove_leftover_temporaries(folder: Path) -> list[Path]:
+    """Delete the temporary files that atomic writes killed mid-write left in ``folder`` (and in
+    its snapshot folder); returns them. Only call it while holding the folder."""
+    leftovers = [
+        p
+        for where in (folder, folder / SNAPSHOT_DIR)
+        for p in where.glob(".*.tmp")
+        if p.is_file()
+    ]
+    for p in leftovers:
+        p.unlink(missing_ok=True)
+    return leftovers
 
 
 @contextlib.contextmanager

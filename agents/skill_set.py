@@ -412,9 +412,17 @@ def _load_weights(module: torch.nn.Module, path: Path) -> None:
         raise FileNotFoundError(f"skill-set weights file missing: {path}")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
-        module.load_state_dict(state)
-    except Exception as exc:  # torch raises many kinds for a broken or mismatched file
+    except Exception as exc:  # torch raises many kinds for a broken or foreign file
+        # Never pass on torch's advice to load with weights_only=False: that would run
+        # arbitrary code from the file.
         raise ValueError(
-            f"{path}: not the weights this skill set's metadata describes "
-            f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+            f"{path}: not the weights this skill set's metadata describes (not a readable "
+            f"tensors-only file: {type(exc).__name__})"
+        ) from None
+    try:
+        module.load_state_dict(state)
+    except Exception as exc:  # missing, unexpected or mis-shaped tensors
+        first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise ValueError(
+            f"{path}: not the weights this skill set's metadata describes ({first_line})"
         ) from exc

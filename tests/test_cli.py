@@ -456,3 +456,9 @@ def test_two_runs_into_one_folder_are_refused(tmp_path, capsys):
     finally:
         first.kill()
         first.wait()
+
+
+def test_gui_without_a_sumo_gui_binary_is_refused(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("DISPLAY", ":99")
+    monkeypatch.setattr("agents.cli_options.sumo_binary", lambda gui=False: "/nonexistent/sumo-gui")
+    _fails_with(["demo", "--gui", "--out-dir", str(tmp_path)], "no sumo-gui binary at", capsys)

@@ -101,7 +101,9 @@ def test_settings_differences_name_what_differs_and_ignore_operational_fields():
     base = _record(DqnConfig(), ScenarioConfig())
     assert settings_differences(base, base) == []
     assert settings_differences(base, _record(DqnConfig(torch_threads=2), ScenarioConfig())) == []
-    assert settings_differences(base, _record(DqnConfig(checkpoint_every_s=5), ScenarioConfig())) == []
+    assert (
+        settings_differences(base, _record(DqnConfig(checkpoint_every_s=5), ScenarioConfig())) == []
+    )
     assert settings_differences(base, _record(DqnConfig(batch_size=64), ScenarioConfig())) == [
         "config.batch_size: saved 512, now 64"
     ]
@@ -116,7 +118,10 @@ def test_json_records_are_strict_and_errors_name_the_file(tmp_path):
     doc = {"path": Path("a/b"), "tuple": (1, 2), "inf": math.inf, "np": np.float32(0.5)}
     write_json(tmp_path / "x.json", doc)
     assert read_json(tmp_path / "x.json") == {
-        "path": "a/b", "tuple": [1, 2], "inf": "inf", "np": 0.5
+        "path": "a/b",
+        "tuple": [1, 2],
+        "inf": "inf",
+        "np": 0.5,
     }
     with pytest.raises(TypeError, match="cannot store"):
         jsonable(object())
@@ -125,3 +130,18 @@ def test_json_records_are_strict_and_errors_name_the_file(tmp_path):
         read_run_record(tmp_path)
     assert read_run_record(tmp_path / "none") == {}
     assert {"python", "torch", "stable-baselines3", "sumo-merge"} <= set(versions())
+
+
+def test_leftovers_of_a_killed_atomic_write_are_removed_at_the_next_start(tmp_path):
+    folder = tmp_path / "run"
+    (folder / "snapshots").mkdir(parents=True)
+    leftovers = [
+        folder / ".model.zip.x1y2.tmp",
+        folder / "snapshots" / ".snapshot_0000003.npz.z.tmp",
+    ]
+    for path in leftovers:
+        path.write_bytes(b"half")
+    (folder / "eval.csv").write_text("a\n")
+    with run_folder(folder, ("eval.csv",), resume=True):
+        assert not any(path.exists() for path in leftovers)
+    assert (folder / "eval.csv").is_file()  # what is not a leftover stays

@@ -340,3 +340,15 @@ def test_skill_set_wraps_a_sumo_env_with_its_binning():
             skills.wrap_env(discrete)
     finally:
         discrete.close()
+
+
+class NotATensor:
+    """A Python object: what a tampered weights file could smuggle in."""
+
+
+def test_a_weights_file_needing_unpickling_is_refused_without_advice_to_unpickle(tmp_path):
+    folder = _random_skill_set().save(tmp_path / "skills")
+    torch.save({"latent_pi.0.weight": NotATensor()}, folder / "actor.pt")
+    with pytest.raises(ValueError, match=r"actor\.pt: not the weights") as info:
+        SkillSet.load(folder)
+    assert "weights_only" not in str(info.value) and info.value.__cause__ is None
