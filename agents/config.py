@@ -355,8 +355,9 @@ class DiaynConfig(_Serialisable):
     """Polyak coefficient of the target critics (authors' code)."""
     buffer_size: int = 10_000
     """Replay buffer capacity in transitions (paper IV-A)."""
-    train_freq_steps: int = 16
-    """Env steps (over all workers) between two training phases (authors' code)."""
+    train_freq: int = 16
+    """Env steps between two training phases, counted over all workers (authors' code: 16); SB3
+    counts per worker, so it gets train_freq // n_envs."""
     gradient_steps: int = 4
     """Gradient steps per training phase (authors' code)."""
     learning_starts_steps: int = 1_000
@@ -373,7 +374,7 @@ class DiaynConfig(_Serialisable):
     """Finished episodes between two checkpoints (model, discriminator, replay buffer) [ours]."""
     n_envs: int = 1
     """SUMO workers collecting experience in parallel (``SubprocVecEnv`` processes when > 1)
-    [ours]. ``train_freq_steps`` counts transitions over all workers, so it must be a multiple."""
+    [ours]. ``train_freq`` counts transitions over all workers, so it must be a multiple."""
     seed: int = 0
     """Seed of torch, numpy, the env and the wrappers (worker i gets seed + i)."""
     torch_threads: int = 1
@@ -385,7 +386,7 @@ class DiaynConfig(_Serialisable):
             ("episodes", 1),
             ("batch_size", 1),
             ("buffer_size", 1),
-            ("train_freq_steps", 1),
+            ("train_freq", 1),
             ("gradient_steps", 1),
             ("learning_starts_steps", 0),
             ("seed", 0),
@@ -402,10 +403,10 @@ class DiaynConfig(_Serialisable):
         for name in ("ent_coef", "accel_noise_std_mps2", "lp_noise_half_width"):
             check_real(self, name, 0.0)
         check_bool(self, "randomise")
-        if self.train_freq_steps % self.n_envs:
+        if self.train_freq % self.n_envs:
             fail(
                 self,
-                "train_freq_steps",
+                "train_freq",
                 f"a multiple of n_envs = {self.n_envs} (it counts transitions of all workers)",
             )
 

@@ -77,7 +77,7 @@ class DiaynVariant(NamedTuple):
 
     name: str
     n_envs: int
-    train_freq_steps: int
+    train_freq: int
     gradient_steps: int
     batch_size: int
     note: str
@@ -87,7 +87,7 @@ class DiaynVariant(NamedTuple):
     @property
     def samples_per_transition(self) -> float:
         """Replay samples per transition by the config's semantics (train_freq counts all workers)."""
-        return self.gradient_steps * self.batch_size / self.train_freq_steps
+        return self.gradient_steps * self.batch_size / self.train_freq
 
 
 DIAYN_VARIANTS: tuple[DiaynVariant, ...] = (
@@ -205,7 +205,7 @@ def diayn_config(variant: DiaynVariant, learning_starts: int, seed: int) -> Diay
     """The DIAYN defaults with the variant's workers, training frequency and gradient steps."""
     return DiaynConfig(
         n_envs=variant.n_envs,
-        train_freq_steps=variant.train_freq_steps,
+        train_freq=variant.train_freq,
         gradient_steps=variant.gradient_steps,
         batch_size=variant.batch_size,
         learning_starts_steps=learning_starts,
@@ -269,8 +269,8 @@ def bench_diayn_variant(
         "name": variant.name,
         "note": variant.note,
         "n_envs": variant.n_envs,
-        "train_freq_steps": variant.train_freq_steps,
-        "train_freq_per_worker": variant.train_freq_steps // variant.n_envs,
+        "train_freq": variant.train_freq,
+        "train_freq_per_worker": variant.train_freq // variant.n_envs,
         "gradient_steps": variant.gradient_steps,
         "batch_size": variant.batch_size,
         "samples_per_transition": variant.samples_per_transition,

@@ -91,7 +91,7 @@ def test_config_defaults_follow_the_paper_and_the_authors_code():
         0.1,
         0.005,
     )
-    assert (c.train_freq_steps, c.gradient_steps, c.randomise) == (16, 4, True)
+    assert (c.train_freq, c.gradient_steps, c.randomise) == (16, 4, True)
     assert c.discriminator_learning_rate == c.learning_rate
     assert DiaynConfig(discriminator_lr=1e-3).discriminator_learning_rate == 1e-3
 
@@ -312,7 +312,7 @@ def test_training_is_reproducible_from_the_seed(tmp_path):
 
 def test_train_skills_with_two_sumo_workers(tmp_path):
     """n_envs > 1 collects in SubprocVecEnv workers; the log has episodes of both."""
-    cfg = dataclasses.replace(TINY, n_envs=2, train_freq_steps=16)
+    cfg = dataclasses.replace(TINY, n_envs=2, train_freq=16)
     skill_set = train_skills(cfg, ScenarioConfig(), tmp_path, total_steps=2000)
     log = pd.read_csv(tmp_path / "training_log.csv")
     assert len(log) >= 2 and log["total_steps"].max() <= 2000
@@ -320,8 +320,8 @@ def test_train_skills_with_two_sumo_workers(tmp_path):
 
 
 def test_train_freq_must_be_a_multiple_of_the_workers():
-    with pytest.raises(ValueError, match="train_freq_steps"):
-        DiaynConfig(n_envs=3, train_freq_steps=16)
+    with pytest.raises(ValueError, match="train_freq"):
+        DiaynConfig(n_envs=3, train_freq=16)
 
 
 def test_killed_skill_training_resumes_from_its_checkpoint(tmp_path):
