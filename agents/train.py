@@ -1,30 +1,32 @@
-"""Every entry point of training and evaluation: the one module that knows every learner.
+"""Every entry point of training: the one module that knows every learner and its env.
 
 * :func:`train_dqn`: the flat low-level DQN baseline on the paper's six discrete actions.
 * :func:`train_hrl`: the skill-based high-level DQN over a frozen skill set.
 * :func:`train_skills`: DIAYN skills (SAC) for an episode or step budget.
-* :func:`evaluate`: greedy episodes of a saved DQN agent, with the settings of its run.
+* :func:`agent_env_fn`: the env factory of a DQN learner's config (also what evaluates it).
 
 Output folder of the DQN learners (:func:`train_dqn`, :func:`train_hrl`)
 -----------------------------------------------------------------------
 ``config.json`` (kind, config, scenario, seed, versions), ``eval.csv``
 (:data:`agents.records.EVAL_COLUMNS`), ``checkpoint.zip`` + ``checkpoint.json`` +
 ``checkpoint_replay_buffer_<steps>.pkl``, ``model.zip`` (final model), ``tb/`` (SB3's TensorBoard
-logs, with the evaluation rows as ``eval/*``). The evaluation env runs in a worker process
-(:mod:`agents.evaluation`); every ``eval_every_s`` of training time it runs ``eval_episodes``
-greedy episodes, episode k reset with seed ``eval_seed + k``: every evaluation sees the same
-episodes, so the curves compare policies, not draws.
+logs), ``snapshots/`` (with ``evaluation="snapshots"``, the default). Every ``eval_every_s`` of
+training time the greedy policy is evaluated on ``eval_episodes`` episodes (which ones:
+``eval_seeds``): from a snapshot written then and evaluated after training (or by
+:func:`agents.diagnostics.evaluate_snapshots` elsewhere), or inline by a worker process while
+training pauses (:mod:`agents.evaluation`).
 
 Resuming (``resume=True``) continues the step count, the training clock (so epsilon continues from
-the elapsed training time), the counters and the evaluation schedule; rows of ``eval.csv`` written
-after the checkpoint describe a discarded model and move to ``eval.discarded.csv``. The resumed
+the elapsed training time), the counters and the evaluation schedule; rows of ``eval.csv`` (and
+snapshots) made after the checkpoint describe a discarded model and move to
+``eval.discarded.csv`` (``snapshots.discarded/``). The resumed
 session reseeds SB3 and the env with a seed derived from (seed, session): the run is
 reproducible, but not identical to an uninterrupted one. A run killed before its first checkpoint
 starts again from scratch. ``resume`` on a folder holding no run is an error, in every trainer.
 
 Output folder of :func:`train_skills`
 -------------------------------------
-``skill_set/`` (the :class:`agents.skills.SkillSet`, with the discriminator), ``training_log.csv``
+``skill_set/`` (the :class:`agents.skill_set.SkillSet`, with the discriminator), ``training_log.csv``
 (one row per finished episode, :data:`agents.records.TRAINING_LOG_COLUMNS`), ``checkpoint.zip``
 (+ ``checkpoint.json`` and the replay buffer) every ``checkpoint_every_episodes`` and at the end.
 """
