@@ -258,7 +258,7 @@ class HrlConfig(DqnSettings):
     steps_per_skill: int = 16
     """Low-level steps a chosen skill drives before the high level decides again (paper IV-A)."""
     skill_set: str = field(kw_only=True)
-    """Folder of the frozen skill set (``agents.skills.SkillSet.save``); a path-like is stored as
+    """Folder of the frozen skill set (``agents.skill_set.SkillSet.save``); a path-like is stored as
     str."""
 
     def __post_init__(self) -> None:

@@ -38,7 +38,7 @@ __all__ = ["SkillOptions", "SkillSetLike", "load_skill_set", "make_hrl_env"]
 
 @runtime_checkable
 class SkillSetLike(Protocol):
-    """What :class:`SkillOptions` needs of a skill set (:class:`agents.skills.SkillSet` has it)."""
+    """What :class:`SkillOptions` needs of a skill set (:class:`agents.skill_set.SkillSet` has it)."""
 
     n_skills: int
     n_bins: int | None
@@ -53,7 +53,7 @@ class SkillSetLike(Protocol):
 
 
 def load_skill_set(skill_set: SkillSetLike | str | os.PathLike[str]) -> SkillSetLike:
-    """A skill set object as is, or ``agents.skills.SkillSet.load(path)`` for a path."""
+    """A skill set object as is, or ``agents.skill_set.SkillSet.load(path)`` for a path."""
     if isinstance(skill_set, str | os.PathLike):
         return SkillSet.load(Path(skill_set))
     if not isinstance(skill_set, SkillSetLike):
@@ -169,7 +169,7 @@ def make_hrl_env(
     scenario
         The scenario; None is ``ScenarioConfig()``.
     skill_set
-        A skill set, or the path of a saved :class:`agents.skills.SkillSet` (loaded here, so in
+        A skill set, or the path of a saved :class:`agents.skill_set.SkillSet` (loaded here, so in
         the evaluation worker too).
     steps_per_skill
         Low-level steps per skill decision.

@@ -90,7 +90,7 @@ SNAPSHOTS_DISCARDED_DIR = "snapshots.discarded"
 EVAL_LOCK_FILE = ".eval.lock"
 """Held by the one process evaluating a run folder's snapshots."""
 SKILL_SET_DIR = "skill_set"
-"""Sub-folder of a DIAYN run with the trained :class:`agents.skills.SkillSet`."""
+"""Sub-folder of a DIAYN run with the trained :class:`agents.skill_set.SkillSet`."""
 
 EVAL_COLUMNS: tuple[str, ...] = (
     "training_time_s",
