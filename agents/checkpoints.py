@@ -90,6 +90,7 @@ def load_checkpoint(
     *,
     model_class: type[BaseAlgorithm],
     time_fn: Callable[[], float] = time.perf_counter,
+    wall_fn: Callable[[], float] | None = None,
     device: str = "cpu",
 ) -> tuple[BaseAlgorithm, dict[str, Any]]:
     """Load a :func:`save_checkpoint` checkpoint to continue training.
@@ -102,8 +103,9 @@ def load_checkpoint(
         The training env to attach (SB3 wraps it as at construction); None for prediction only.
     model_class
         The SB3 class saved (:class:`agents.dqn.BudgetDQN`, :class:`agents.diayn.DIAYN`).
-    time_fn
-        Time source of the restored clock.
+    time_fn, wall_fn
+        Time sources of the restored clock's training time and wall time (see
+        :class:`agents.clock.TrainingClock`).
     device
         Torch device.
 
@@ -140,6 +142,8 @@ def load_checkpoint(
             ) from exc
     clock_state = state.get("clock")
     model.training_clock = (
-        TrainingClock.from_state(clock_state, time_fn) if clock_state else TrainingClock(time_fn)
+        TrainingClock.from_state(clock_state, time_fn, wall_fn)
+        if clock_state
+        else TrainingClock(time_fn, wall_fn=wall_fn)
     )
     return model, state

@@ -200,7 +200,15 @@ def cmd_fig5(args: argparse.Namespace) -> int:
     from .experiment import run_fig5
 
     logging.basicConfig(level=logging.INFO, format="%(message)s")  # one line per run
-    png = run_fig5(config, scenario, args.out_dir, resume=args.resume, progress_bar=args.progress)
+    check_count("--workers", args.workers)
+    png = run_fig5(
+        config,
+        scenario,
+        args.out_dir,
+        resume=args.resume,
+        progress_bar=args.progress,
+        workers=args.workers,
+    )
     print(f"Fig. 5 written to {png} (curves in {png.parent / 'fig5_summary.csv'})")
     return 0
 
@@ -382,6 +390,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--agents", nargs="+", choices=AGENTS, default=None, help="agents to train (default: both)"
     )
     p.add_argument("--resume", action="store_true", help="continue unfinished runs")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="runs trained at once, one process each (default 1: one after another, each run's "
+        "evaluation overlapping the next run's training); with more workers than cores use "
+        "--training-clock process_cpu",
+    )
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=False)
     p.set_defaults(func=cmd_fig5)
 

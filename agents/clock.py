@@ -17,7 +17,14 @@ from dataclasses import dataclass
 
 from sumo_merge.validation import is_real
 
-__all__ = ["TrainingClock", "TrainingCounters", "due", "next_index"]
+__all__ = [
+    "CLOCK_TIME_FNS",
+    "TrainingClock",
+    "TrainingCounters",
+    "clock_time_fn",
+    "due",
+    "next_index",
+]
 
 SCHEDULE_TOLERANCE_S = 1e-9
 """Tolerance of schedule comparisons (0.6 s is "3 x 0.2 s" although 3 * 0.2 > 0.6 in floats)."""
@@ -33,9 +40,12 @@ class TrainingClock:
     Parameters
     ----------
     time_fn
-        Monotonic seconds; inject a fake for tests.
+        Monotonic seconds that training time is measured in: wall time (``time.perf_counter``,
+        the default) or the process's CPU time (``time.process_time``); inject a fake for tests.
     training_time_s, wall_time_s
         Seconds already used by earlier sessions of the run.
+    wall_fn
+        Monotonic wall seconds of :attr:`wall_s`; None: ``time_fn``.
     """
 
     def __init__(
@@ -44,11 +54,13 @@ class TrainingClock:
         *,
         training_time_s: float = 0.0,
         wall_time_s: float = 0.0,
+        wall_fn: Callable[[], float] | None = None,
     ) -> None:
         for name, value in (("training_time_s", training_time_s), ("wall_time_s", wall_time_s)):
             if not (is_real(value) and value >= 0):
                 raise ValueError(f"TrainingClock {name} = {value!r}: expected a number >= 0")
         self._time = time_fn
+        self._wall = time_fn if wall_fn is None else wall_fn
         self._training_s = float(training_time_s)
         self._wall_s = float(wall_time_s)
         self._started_at: float | None = None
@@ -68,8 +80,8 @@ class TrainingClock:
         """Start both clocks; raises ``RuntimeError`` if already started."""
         if self.started:
             raise RuntimeError("TrainingClock already started")
-        now = self._time()
-        self._started_at = self._running_since = now
+        self._started_at = self._wall()
+        self._running_since = self._time()
 
     def pause(self) -> None:
         """Stop training time (evaluation, checkpoint, end of ``learn``); wall time goes on."""
@@ -110,7 +122,7 @@ class TrainingClock:
         """Seconds of wall time since the run started (earlier sessions included)."""
         if self._started_at is None:
             return self._wall_s
-        return self._wall_s + (self._time() - self._started_at)
+        return self._wall_s + (self._wall() - self._started_at)
 
     def state_dict(self) -> dict[str, float]:
         """``{"training_time_s", "wall_time_s"}``, to continue the run with :meth:`from_state`."""
@@ -118,14 +130,39 @@ class TrainingClock:
 
     @classmethod
     def from_state(
-        cls, state: Mapping[str, float], time_fn: Callable[[], float] = time.perf_counter
+        cls,
+        state: Mapping[str, float],
+        time_fn: Callable[[], float] = time.perf_counter,
+        wall_fn: Callable[[], float] | None = None,
     ) -> TrainingClock:
         """A new (not started) clock continuing from :meth:`state_dict`'s output."""
         return cls(
             time_fn,
             training_time_s=float(state["training_time_s"]),
             wall_time_s=float(state["wall_time_s"]),
+            wall_fn=wall_fn,
         )
+
+    @classmethod
+    def measuring(cls, kind: str) -> TrainingClock:
+        """A new clock whose training time is ``kind`` (:data:`CLOCK_KINDS`) and whose wall time
+        is wall time."""
+        return cls(clock_time_fn(kind), wall_fn=time.perf_counter)
+
+
+CLOCK_TIME_FNS: Mapping[str, Callable[[], float]] = {
+    "wall": time.perf_counter,
+    "process_cpu": time.process_time,
+}
+"""What training time can be measured in: wall time (the paper's "training time", minus
+evaluation) or the training process's CPU time (immune to other processes on the machine)."""
+
+
+def clock_time_fn(kind: str) -> Callable[[], float]:
+    """The time source of a clock kind; ``ValueError`` naming the choices for another."""
+    if kind not in CLOCK_TIME_FNS:
+        raise ValueError(f"clock {kind!r}: expected one of {sorted(CLOCK_TIME_FNS)}")
+    return CLOCK_TIME_FNS[kind]
 
 
 @dataclass

@@ -53,6 +53,8 @@ DqnActivation = Literal["leaky_relu", "relu"]
 DQN_ACTIVATIONS: tuple[str, ...] = ("leaky_relu", "relu")
 WeightInit = Literal["xavier_normal", "torch_default"]
 WEIGHT_INITS: tuple[str, ...] = ("xavier_normal", "torch_default")
+ClockKind = Literal["wall", "process_cpu"]
+CLOCK_KINDS: tuple[str, ...] = ("wall", "process_cpu")
 EvaluationMode = Literal["snapshots", "inline"]
 EVALUATION_MODES: tuple[str, ...] = ("snapshots", "inline")
 EvalSeeds = Literal["per_evaluation", "same", "fresh"]
@@ -169,6 +171,11 @@ class DqnSettings(_Serialisable):
     snapshot of the greedy policy and goes on; the episodes run after training, or alongside in
     other processes, so the curve does not depend on how long they take) or "inline" (training
     pauses while a worker process runs them). The rows are the same either way."""
+    training_clock: ClockKind = "wall"
+    """What the budget and the evaluation schedule count: "wall" (wall time minus evaluations
+    and checkpoints: the paper's training time, IV-B) or "process_cpu" (the training process's
+    CPU time, SUMO included: libsumo runs in-process), which other processes on the machine do
+    not bend, so runs trained side by side get the same budget."""
     checkpoint_every_s: float | None = 30.0
     """Seconds of training time between checkpoints (model, replay buffer, counters); None writes
     only the final one."""
@@ -211,6 +218,7 @@ class DqnSettings(_Serialisable):
         check_choice(self, "weight_init", WEIGHT_INITS)
         check_choice(self, "eval_seeds", EVAL_SEEDS)
         check_choice(self, "evaluation", EVALUATION_MODES)
+        check_choice(self, "training_clock", CLOCK_KINDS)
         if (self.budget_s is None) == (self.budget_steps is None):
             raise ValueError(
                 f"{type(self).__name__}.budget_s = {self.budget_s!r}, budget_steps = "

@@ -60,6 +60,7 @@ import math
 import multiprocessing
 import os
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -171,6 +172,27 @@ def _check_finished_run(folder: Path, expected: Mapping[str, Any]) -> None:
         )
 
 
+def _train_run(
+    agent: str,
+    run_config: DqnSettings,
+    scenario: ScenarioConfig,
+    folder: Path,
+    resume: bool,
+    evaluate_now: bool,
+    progress_bar: bool = False,
+) -> Path:
+    """Train one run of the experiment (in this process or a pool worker)."""
+    train = train_hrl if agent == "hrl" else train_dqn
+    return train(
+        run_config,
+        scenario,
+        folder,
+        resume=resume,
+        progress_bar=progress_bar,
+        evaluate_now=evaluate_now,
+    )
+
+
 def _join(process: multiprocessing.process.BaseProcess | None) -> None:
     """Wait for a background evaluation; its failure is the experiment's."""
     if process is not None:
@@ -189,6 +211,7 @@ def run_fig5(
     resume: bool = False,
     progress_bar: bool = False,
     background_evaluation: bool = True,
+    workers: int = 1,
 ) -> Path:
     """Run the Fig. 5 experiment: train every (seed, agent) run, then summarise and plot.
 
@@ -215,6 +238,11 @@ def run_fig5(
         With snapshot evaluation, evaluate each run's snapshots in another process while the
         next run trains (one evaluator at a time: one core trains, the other evaluates); False
         evaluates each run right after its training.
+    workers
+        Runs trained at once, each in its own process (which then evaluates its snapshots); 1
+        trains them one after the other in this process (the evaluation of one run overlapping
+        the training of the next). More workers than cores bend a wall-clock time axis: use
+        the templates' ``training_clock="process_cpu"`` then.
 
     Returns
     -------
@@ -232,6 +260,8 @@ def run_fig5(
     """
     if not isinstance(config, Fig5Config):
         raise TypeError(f"config must be a Fig5Config, got {type(config).__name__}")
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        raise ValueError(f"workers = {workers!r}: expected an integer >= 1")
     if not isinstance(scenario, ScenarioConfig):
         raise TypeError(f"scenario must be a ScenarioConfig, got {type(scenario).__name__}")
     if "hrl" in config.agents:
@@ -247,31 +277,38 @@ def run_fig5(
             _check_finished_run(folder, _run_record(run_config, agent, scenario))
 
     write_json(out / FIG5_CONFIG_FILE, {"config": config.to_dict(), "scenario": scenario.to_dict()})
-    background = background_evaluation and any(
-        config.run_config(a, 0).evaluation == "snapshots" for a in config.agents
-    )
-    context = multiprocessing.get_context(DEFAULT_START_METHOD)
-    evaluator: multiprocessing.process.BaseProcess | None = None
+    todo = []
     for index, (agent, seed, folder, run_config) in enumerate(plan, start=1):
         tag = f"[{index}/{len(plan)}] {agent} seed {seed}"
         if (folder / MODEL_FILE).is_file():
             log.info("%s: finished run in %s, skipped", tag, folder)
             continue
         started = any((folder / name).exists() for name in DQN_RUN_FILES)
-        log.info("%s: training %g s into %s", tag, run_config.budget_s, folder)
-        train = train_hrl if agent == "hrl" else train_dqn
-        train(
-            run_config,
-            scenario,
-            folder,
-            resume=resume and started,
-            progress_bar=progress_bar,
-            evaluate_now=not background,
+        todo.append((tag, agent, run_config, folder, resume and started))
+    context = multiprocessing.get_context(DEFAULT_START_METHOD)
+    evaluator: multiprocessing.process.BaseProcess | None = None
+    if workers > 1:  # whole runs in parallel processes, each evaluating its own snapshots
+        with ProcessPoolExecutor(workers, mp_context=context, max_tasks_per_child=1) as pool:
+            futures = {
+                pool.submit(_train_run, agent, run_config, scenario, folder, again, True): tag
+                for tag, agent, run_config, folder, again in todo
+            }
+            for tag, *_ in todo:
+                log.info("%s: queued for %d workers", tag, workers)
+            for future in as_completed(futures):
+                future.result()  # a failed run fails the experiment
+                log.info("%s: finished", futures[future])
+    else:
+        background = background_evaluation and any(
+            config.run_config(a, 0).evaluation == "snapshots" for a in config.agents
         )
-        if background:  # evaluate this run on the other core while the next one trains
-            _join(evaluator)
-            evaluator = context.Process(target=evaluate_snapshots, args=(folder,))
-            evaluator.start()
+        for tag, agent, run_config, folder, again in todo:
+            log.info("%s: training %g s into %s", tag, run_config.budget_s, folder)
+            _train_run(agent, run_config, scenario, folder, again, not background, progress_bar)
+            if background:  # evaluate this run on the other core while the next one trains
+                _join(evaluator)
+                evaluator = context.Process(target=evaluate_snapshots, args=(folder,))
+                evaluator.start()
     _join(evaluator)
     for _, _, folder, _ in plan:  # runs whose evaluation a killed experiment left unfinished
         evaluate_snapshots(folder)

@@ -59,7 +59,7 @@ from .callbacks import (
     TrainingTracker,
 )
 from .checkpoints import load_checkpoint, save_checkpoint
-from .clock import TrainingClock, TrainingCounters
+from .clock import TrainingClock, TrainingCounters, clock_time_fn
 from .config import DiaynConfig, DqnConfig, DqnSettings, HrlConfig
 from .diayn import DIAYN, DiaynEpisodeLog, build_diayn, make_skill_vec_env, skill_set_from_model
 from .dqn import BudgetDQN, build_dqn, make_flat_env
@@ -208,7 +208,13 @@ def _train_dqn_into(
             )
         resumed = checkpoint.is_file()
         if resumed:
-            model, state = load_checkpoint(checkpoint, train_env, model_class=BudgetDQN)
+            model, state = load_checkpoint(
+                checkpoint,
+                train_env,
+                model_class=BudgetDQN,
+                time_fn=clock_time_fn(config.training_clock),
+                wall_fn=time.perf_counter,
+            )
             check_same_settings(out, state, now)
             run = state["run"]
             clock = model.training_clock
@@ -230,7 +236,7 @@ def _train_dqn_into(
         else:
             log.truncate(0, out / EVAL_DISCARDED_FILE)  # rows of a run killed before a checkpoint
             discard_snapshots(out, 0)
-            clock = TrainingClock()
+            clock = TrainingClock.measuring(config.training_clock)
             session, counters, eval_index, checkpoint_index = 0, TrainingCounters(), 0, 1
             model = build_dqn(
                 train_env, config, tensorboard_log=str(out / TENSORBOARD_DIR), clock=clock

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from agents.clock import TrainingClock, due, next_index
@@ -40,3 +42,22 @@ def test_schedule_points_tolerate_float_sums():
     assert not due(0.59, 3, 0.2)
     assert next_index(0.6, 0.2, 3) == 4
     assert next_index(1.05, 0.2, 3) == 6  # a slow step skips the points it jumped over
+
+
+def test_training_time_and_wall_time_can_come_from_different_sources():
+    """A CPU-time clock (parallel runs on one machine) still reports the run's wall time."""
+    cpu, wall = FakeTime(), FakeTime()
+    clock = TrainingClock(cpu, wall_fn=wall)
+    clock.start()
+    cpu.advance(1.0)
+    wall.advance(3.0)
+    assert (clock.elapsed_s, clock.wall_s) == (1.0, 3.0)
+    restored = TrainingClock.from_state(clock.state_dict(), cpu, wall)
+    restored.start()
+    cpu.advance(0.5)
+    wall.advance(2.0)
+    assert (restored.elapsed_s, restored.wall_s) == (1.5, 5.0)
+    assert TrainingClock.measuring("process_cpu")._time is time.process_time
+    assert TrainingClock.measuring("wall")._time is time.perf_counter
+    with pytest.raises(ValueError, match="clock 'gpu': expected one of"):
+        TrainingClock.measuring("gpu")

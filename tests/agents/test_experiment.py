@@ -299,3 +299,34 @@ def test_run_fig5_end_to_end(tmp_path):
         run_fig5(other, ScenarioConfig(), out)
     with pytest.raises(ValueError, match=r"scenario\.n_highway_cars: saved 5, now 3"):
         run_fig5(config, ScenarioConfig(n_highway_cars=3), out)
+
+
+@pytest.mark.sumo
+def test_runs_in_parallel_workers_fill_the_same_layout(tmp_path):
+    """--workers 2: two runs at once, each in its own process, on the CPU-time clock."""
+    skills = train_skills(
+        DiaynConfig(learning_starts_steps=100, n_skills=3),
+        ScenarioConfig(),
+        tmp_path / "skills",
+        total_steps=300,
+    )
+    config = fig5_config(
+        str(skills.path),
+        {"seeds": (0,)},
+        budget_s=1.0,
+        eval_every_s=0.5,
+        eval_episodes=1,
+        training_clock="process_cpu",
+    )
+    out = tmp_path / "fig5"
+    run_fig5(config, ScenarioConfig(), out, workers=2)
+    for agent in ("dqn", "hrl"):
+        run = out / agent / "seed_0"
+        rows = pd.read_csv(run / "eval.csv")
+        assert len(rows) == len(list((run / "snapshots").glob("*.npz"))) >= 2
+        assert rows["training_time_s"].iloc[-1] >= 1.0
+        record = json.loads((run / "config.json").read_text())
+        assert record["config"]["training_clock"] == "process_cpu"
+    assert (out / "fig5.png").is_file()
+    with pytest.raises(ValueError, match="workers = 0"):
+        run_fig5(config, ScenarioConfig(), out, workers=0)
