@@ -3,7 +3,7 @@
 Modules, each importing only those listed before it (``tests/agents/test_layering.py``):
 ``config`` (every learner's settings, torch-free) -> ``records`` (run-folder files) -> ``clock``
 -> ``networks`` -> ``evaluation`` -> ``checkpoints`` -> ``callbacks`` -> ``dqn`` -> ``skills`` ->
-``skill_set`` -> ``diayn`` -> ``hierarchical`` -> ``train`` (every entry point) ->
-``diagnostics`` -> ``experiment`` -> ``cli_options`` -> ``cli`` (the ``sumo-merge`` command).
+``skill_set`` -> ``diayn`` -> ``hierarchical`` -> ``train`` (every trainer) -> ``diagnostics``
+-> ``curves`` -> ``experiment`` -> ``cli_options`` -> ``cli`` (the ``sumo-merge`` command).
 Importing the package imports none of them.
 """

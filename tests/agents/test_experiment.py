@@ -14,14 +14,14 @@ import pandas as pd
 import pytest
 
 from agents.config import DiaynConfig, DqnConfig, Fig5Config, HrlConfig
-from agents.experiment import (
+from agents.curves import (
     MILESTONE_COLUMNS,
     SUMMARY_COLUMNS,
     plot_fig5,
-    run_fig5,
     running_average,
     summarise_fig5,
 )
+from agents.experiment import run_fig5
 from agents.records import EVAL_COLUMNS
 from agents.train import train_skills
 from sumo_merge import ScenarioConfig

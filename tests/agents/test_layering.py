@@ -29,8 +29,9 @@ LAYERS: tuple[str, ...] = (
     "diayn",  # DIAYN(SAC) with the sample-time pseudo-reward
     "hierarchical",  # SkillOptions: 16 low-level steps a decision
     "train",  # train_dqn / train_hrl / train_skills / evaluate
-    "diagnostics",  # skill diagnostics and roll-outs
-    "experiment",  # Fig. 5: runs, summaries, figure
+    "diagnostics",  # evaluations of saved agents and snapshots, baselines, roll-outs
+    "curves",  # Fig. 5's curves: running averages, mean +- SEM, milestones, the figure
+    "experiment",  # Fig. 5: the runs
     "cli_options",  # dataclass -> argparse / TOML
     "cli",  # the sumo-merge command
 )

@@ -1,0 +1,347 @@
+"""Fig. 5's curves from the runs' ``eval.csv`` files: running averages, mean +- SEM over seeds on
+one time grid, the milestones beside the authors' numbers, and the figure (paper IV-C).
+
+Aggregation (:func:`summarise_fig5`): the running average is applied to each run's own
+evaluation times first; each run is then resampled onto the grid ``0, grid_step_s, ...,
+budget_s`` by step interpolation: the value at grid time t is that of the run's last evaluation
+at or before t (never a value measured later). An evaluation scheduled at k x ``eval_every_s``
+happens at the first env step at or after that time, a few milliseconds late, so on a grid equal
+to the schedule a point shows the previous evaluation: a lag of at most one evaluation period,
+conservative. Grid times before a run's first evaluation (only t = 0) take the first evaluation;
+grid times after its last evaluation (an unfinished run) are NaN for that run, and ``n_runs``
+counts the runs measured at each time. Error of the mean: ``std(ddof=1) / sqrt(n)`` over the runs
+(NaN for one run).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from sumo_merge.files import atomic_write
+from sumo_merge.validation import is_real
+
+from .config import Fig5Config
+from .records import EVAL_COLUMNS, EVAL_FILE
+
+__all__ = [
+    "AGENT_LABELS",
+    "AUTHORS_FINISH_RATE",
+    "FIG5_CONFIG_FILE",
+    "FIG5_MILESTONES_FILE",
+    "FIG5_PLOT_FILE",
+    "FIG5_SUMMARY_FILE",
+    "MILESTONES_S",
+    "MILESTONE_COLUMNS",
+    "SUMMARY_COLUMNS",
+    "plot_fig5",
+    "run_dir",
+    "running_average",
+    "summarise_fig5",
+]
+
+AGENT_LABELS: Mapping[str, str] = {"dqn": "flat DQN (baseline)", "hrl": "HRL (skills)"}
+"""Legend labels of the agents."""
+
+FIG5_CONFIG_FILE = "fig5_config.json"
+FIG5_SUMMARY_FILE = "fig5_summary.csv"
+FIG5_MILESTONES_FILE = "fig5_milestones.csv"
+FIG5_PLOT_FILE = "fig5.png"
+
+MILESTONES_S: tuple[float, ...] = (40.0, 100.0, 200.0)
+"""Training times (s) at which the authors' stored results are compared."""
+AUTHORS_FINISH_RATE: Mapping[str, Mapping[float, float]] = {
+    "hrl": {40.0: 0.80, 100.0: 0.93, 200.0: 0.99},
+    "dqn": {40.0: 0.21, 100.0: 0.41, 200.0: 0.72},
+}
+"""The authors' stored results (their env and machine, 10 runs each): finish rate
+at 40 / 100 / 200 s of training, HRL with randomised skills and the flat DQN."""
+
+SUMMARY_COLUMNS: tuple[str, ...] = (
+    "agent",
+    "training_time_s",
+    "n_runs",
+    "reward_mean",
+    "reward_sem",
+    "finish_rate_mean",
+    "finish_rate_sem",
+)
+"""Columns of ``fig5_summary.csv``: per agent and grid time, the runs measured there and the mean
+and error of the mean over them of the running-averaged mean episodic reward and finish rate."""
+MILESTONE_COLUMNS: tuple[str, ...] = (
+    "agent",
+    "training_time_s",
+    "n_runs",
+    "finish_rate_mean",
+    "finish_rate_sem",
+    "authors_finish_rate",
+)
+"""Columns of ``fig5_milestones.csv``: the summary's finish rate (running-averaged, mean and SEM
+over the runs) at each of :data:`MILESTONES_S` (NaN beyond the runs' training time) next to the
+authors' number for that agent."""
+
+_GRID_DECIMALS = 9
+"""Grid times are rounded to this many decimals (0.6, not 0.6000000000000001)."""
+
+
+def run_dir(out_dir: str | os.PathLike[str], agent: str, seed: int) -> Path:
+    """The folder of one run: ``out_dir/<agent>/seed_<seed>``."""
+    return Path(out_dir) / agent / f"seed_{int(seed)}"
+
+
+# --------------------------------------------------------------------------------- aggregation
+def running_average(
+    times_s: Sequence[float] | np.ndarray,
+    values: Sequence[float] | np.ndarray,
+    window_s: float,
+) -> np.ndarray:
+    """Trailing running average over a time window (paper IV-C: "the last 15 seconds").
+
+    Point i gets the mean of the values whose time lies in ``(times_s[i] - window_s,
+    times_s[i]]``: the lower bound is exclusive, the upper inclusive (points at the same time as
+    point i count, the point itself always does). Bounds are compared exactly, without a
+    tolerance. Early points average over what exists since the start (fewer points).
+
+    Parameters
+    ----------
+    times_s
+        Non-decreasing times (s), finite.
+    values
+        One value per time.
+    window_s
+        Window length (s), > 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        float64 array of the same length as ``values``.
+    """
+    t = np.asarray(times_s, dtype=float)
+    v = np.asarray(values, dtype=float)
+    if t.ndim != 1 or v.shape != t.shape:
+        raise ValueError(
+            f"times_s and values must be 1-d of the same length, got shapes {t.shape} and {v.shape}"
+        )
+    if not (is_real(window_s) and window_s > 0):
+        raise ValueError(f"window_s = {window_s!r}: expected a finite number > 0")
+    if not np.all(np.isfinite(t)):
+        raise ValueError("times_s must be finite")
+    if np.any(np.diff(t) < 0):
+        raise ValueError("times_s must be non-decreasing")
+    lo = np.searchsorted(t, t - window_s, side="right")  # first index with time > t_i - window
+    hi = np.searchsorted(t, t, side="right")  # one past the last index with time <= t_i
+    return np.array([v[a:b].mean() for a, b in zip(lo, hi, strict=True)], dtype=float)
+
+
+def _grid(budget_s: float, step_s: float) -> np.ndarray:
+    n = math.floor(budget_s / step_s + 1e-9)
+    return np.round(np.arange(n + 1, dtype=float) * step_s, _GRID_DECIMALS)
+
+
+def _step_resample(times_s: np.ndarray, values: np.ndarray, grid_s: np.ndarray) -> np.ndarray:
+    """Value of the last time at or before each grid time; the first value before the first time;
+    NaN after the last time."""
+    index = np.searchsorted(times_s, grid_s, side="right") - 1
+    out = values[np.clip(index, 0, len(values) - 1)].astype(float)
+    out[grid_s > times_s[-1]] = np.nan
+    return out
+
+
+def _read_eval(path: Path) -> pd.DataFrame:
+    df = pd.read_csv(path)
+    missing = [c for c in ("training_time_s", "mean_episode_reward", "finish_rate") if c not in df]
+    if missing:
+        raise ValueError(f"{path}: missing column(s) {missing} (expected {list(EVAL_COLUMNS)})")
+    return df.sort_values("training_time_s", kind="stable").reset_index(drop=True)
+
+
+def _mean_sem(stack: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per column of a (runs x times) array with NaN gaps: count, mean, std(ddof=1)/sqrt(n)."""
+    ok = ~np.isnan(stack)
+    n = ok.sum(axis=0)
+    total = np.where(ok, stack, 0.0).sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(n > 0, total / np.maximum(n, 1), np.nan)
+        dev2 = np.where(ok, (stack - mean) ** 2, 0.0).sum(axis=0)
+        sem = np.where(n > 1, np.sqrt(dev2 / np.maximum(n - 1, 1)) / np.sqrt(n), np.nan)
+    return n, mean, sem
+
+
+def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> pd.DataFrame:
+    """Aggregate the runs of the experiment into the curves of Fig. 5 and write the tables.
+
+    For each agent of ``config.agents`` and seed of ``config.seeds`` with a non-empty
+    ``out_dir/<agent>/seed_<k>/eval.csv``: the running average (:func:`running_average`,
+    ``config.running_average_s``) of ``mean_episode_reward`` and ``finish_rate`` at the run's
+    evaluation times, step-resampled onto ``0, grid_step_s, ..., budget_s`` (see the module
+    docstring); then per agent and grid time the number of runs measured there, the mean and the
+    error of the mean (``std(ddof=1) / sqrt(n)``, NaN for n = 1) over those runs. Runs without an
+    ``eval.csv`` are left out (a partial experiment can be summarised).
+
+    Writes ``out_dir/fig5_summary.csv`` (:data:`SUMMARY_COLUMNS`) and
+    ``out_dir/fig5_milestones.csv`` (:data:`MILESTONE_COLUMNS`: the same statistics of the finish
+    rate at exactly 40, 100 and 200 s, by the same step rule, NaN beyond the runs' last
+    evaluation, with the authors' numbers), both atomically.
+
+    Parameters
+    ----------
+    out_dir
+        The experiment's folder (:func:`run_fig5`).
+    config
+        The experiment (agents, seeds, budget, window, grid).
+
+    Returns
+    -------
+    pandas.DataFrame
+        The summary, columns :data:`SUMMARY_COLUMNS`, sorted by agent (in ``config.agents``
+        order) and time.
+
+    Raises
+    ------
+    FileNotFoundError
+        If no run has evaluation rows.
+    """
+    out = Path(out_dir)
+    grid = _grid(config.budget_s, config.resolved_grid_step_s)
+    milestones = np.asarray(MILESTONES_S, dtype=float)
+    frames, milestone_rows = [], []
+    for agent in config.agents:
+        curves: dict[str, list[np.ndarray]] = {"reward": [], "finish_rate": []}
+        at_milestones: list[np.ndarray] = []
+        for seed in config.seeds:
+            path = run_dir(out, agent, seed) / EVAL_FILE
+            if not path.is_file() or path.stat().st_size == 0:
+                continue
+            df = _read_eval(path)
+            if df.empty:
+                continue
+            t = df["training_time_s"].to_numpy(dtype=float)
+            reward = running_average(t, df["mean_episode_reward"], config.running_average_s)
+            finish = running_average(t, df["finish_rate"], config.running_average_s)
+            curves["reward"].append(_step_resample(t, reward, grid))
+            curves["finish_rate"].append(_step_resample(t, finish, grid))
+            at_milestones.append(_step_resample(t, finish, milestones))
+        if not at_milestones:
+            continue
+        n, reward_mean, reward_sem = _mean_sem(np.vstack(curves["reward"]))
+        _, finish_mean, finish_sem = _mean_sem(np.vstack(curves["finish_rate"]))
+        frames.append(
+            pd.DataFrame(
+                {
+                    "agent": agent,
+                    "training_time_s": grid,
+                    "n_runs": n,
+                    "reward_mean": reward_mean,
+                    "reward_sem": reward_sem,
+                    "finish_rate_mean": finish_mean,
+                    "finish_rate_sem": finish_sem,
+                }
+            )
+        )
+        m_n, m_mean, m_sem = _mean_sem(np.vstack(at_milestones))
+        for k, time_s in enumerate(MILESTONES_S):
+            milestone_rows.append(
+                {
+                    "agent": agent,
+                    "training_time_s": time_s,
+                    "n_runs": int(m_n[k]),
+                    "finish_rate_mean": m_mean[k],
+                    "finish_rate_sem": m_sem[k],
+                    "authors_finish_rate": AUTHORS_FINISH_RATE[agent][time_s],
+                }
+            )
+    if not frames:
+        raise FileNotFoundError(
+            f"no evaluation rows under {out} for agents {list(config.agents)} and seeds "
+            f"{list(config.seeds)} (expected <agent>/seed_<k>/{EVAL_FILE})"
+        )
+    summary = pd.concat(frames, ignore_index=True)[list(SUMMARY_COLUMNS)]
+    milestone_df = pd.DataFrame(milestone_rows, columns=list(MILESTONE_COLUMNS))
+    atomic_write(out / FIG5_SUMMARY_FILE, lambda tmp: summary.to_csv(tmp, index=False))
+    atomic_write(out / FIG5_MILESTONES_FILE, lambda tmp: milestone_df.to_csv(tmp, index=False))
+    return summary
+
+
+# ------------------------------------------------------------------------------------ plotting
+FIGURE_SIZE_IN = (8.0, 7.0)
+FIGURE_DPI = 120
+BAND_ALPHA = 0.25
+GRID_ALPHA = 0.3
+AGENT_COLORS: Mapping[str, str] = {"hrl": "tab:blue", "dqn": "tab:orange"}
+
+
+def plot_fig5(
+    summary: pd.DataFrame,
+    path: str | os.PathLike[str],
+    *,
+    running_average_s: float | None = None,
+    title: str | None = None,
+) -> Path:
+    """Draw Fig. 5: average episodic reward and finish rate vs training time, both agents.
+
+    One line per agent (the mean over runs) with a shaded band of mean +- error of the mean; the
+    legend gives the number of runs. PNG, drawn on a matplotlib ``Figure`` (Agg, no pyplot
+    state) and written atomically.
+
+    Parameters
+    ----------
+    summary
+        :func:`summarise_fig5`'s frame (columns :data:`SUMMARY_COLUMNS`).
+    path
+        PNG destination.
+    running_average_s
+        The running-average window, for the axis labels (None: not mentioned).
+    title
+        Figure title (default: the paper's caption).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    missing = [c for c in SUMMARY_COLUMNS if c not in summary.columns]
+    if missing:
+        raise ValueError(f"summary lacks column(s) {missing} (expected {list(SUMMARY_COLUMNS)})")
+    if summary.empty:
+        raise ValueError("summary is empty: nothing to plot")
+    fig = Figure(figsize=FIGURE_SIZE_IN, dpi=FIGURE_DPI)
+    FigureCanvasAgg(fig)
+    ax_reward, ax_finish = fig.subplots(2, 1, sharex=True)
+    order = [a for a in ("hrl", "dqn") if a in set(summary["agent"])]
+    order += [a for a in dict.fromkeys(summary["agent"]) if a not in order]
+    for agent in order:
+        rows = summary[summary["agent"] == agent].sort_values("training_time_s")
+        t = rows["training_time_s"].to_numpy(dtype=float)
+        n_max = int(rows["n_runs"].max())
+        color = AGENT_COLORS.get(agent)
+        label = f"{AGENT_LABELS.get(agent, agent)}, {n_max} run{'s' if n_max != 1 else ''}"
+        for ax, stat in ((ax_reward, "reward"), (ax_finish, "finish_rate")):
+            mean = rows[f"{stat}_mean"].to_numpy(dtype=float)
+            sem = np.nan_to_num(rows[f"{stat}_sem"].to_numpy(dtype=float), nan=0.0)
+            (line,) = ax.plot(t, mean, color=color, linewidth=1.5, label=label)
+            ax.fill_between(
+                t, mean - sem, mean + sem, color=line.get_color(), alpha=BAND_ALPHA, linewidth=0
+            )
+    suffix = f"\n(running mean over {running_average_s:g} s)" if running_average_s else ""
+    ax_reward.set_ylabel(f"average episodic reward [-]{suffix}")
+    ax_finish.set_ylabel(f"finish rate [-]{suffix}")
+    ax_finish.set_ylim(-0.02, 1.02)
+    ax_finish.set_xlabel("training time [s]")
+    for ax in (ax_reward, ax_finish):
+        ax.grid(True, alpha=GRID_ALPHA)
+        ax.legend(loc="best", fontsize=8)
+    ax_reward.set_title(
+        title
+        if title is not None
+        else "HRL and baseline reward and finish rate vs training time (mean ± SEM)"
+    )
+    fig.tight_layout()
+    return atomic_write(Path(path), lambda tmp: fig.savefig(tmp, format="png"))
