@@ -243,16 +243,21 @@ def test_script_is_an_alias_of_the_fig5_subcommand(tmp_path, capsys):
 
 
 # --------------------------------------------------------------------------------- end to end
-@pytest.mark.sumo
-def test_run_fig5_end_to_end(tmp_path):
-    skills = train_skills(
+@pytest.fixture(scope="module")
+def tiny_skills(tmp_path_factory):
+    """A 3-skill set trained for 300 env steps: enough for the high level to run on."""
+    return train_skills(
         DiaynConfig(learning_starts_steps=100, n_skills=3),
         ScenarioConfig(),
-        tmp_path / "skills",
+        tmp_path_factory.mktemp("skills"),
         total_steps=300,
     )
+
+
+@pytest.mark.sumo
+def test_run_fig5_end_to_end(tmp_path, tiny_skills):
     config = fig5_config(
-        str(skills.path), {"seeds": (0, 1)}, budget_s=1.5, eval_every_s=0.5, eval_episodes=1
+        str(tiny_skills.path), {"seeds": (0, 1)}, budget_s=1.5, eval_every_s=0.5, eval_episodes=1
     )
     out = tmp_path / "fig5"
     figure = run_fig5(config, ScenarioConfig(), out)
@@ -302,16 +307,10 @@ def test_run_fig5_end_to_end(tmp_path):
 
 
 @pytest.mark.sumo
-def test_runs_in_parallel_workers_fill_the_same_layout(tmp_path):
+def test_runs_in_parallel_workers_fill_the_same_layout(tmp_path, tiny_skills):
     """--workers 2: two runs at once, each in its own process, on the CPU-time clock."""
-    skills = train_skills(
-        DiaynConfig(learning_starts_steps=100, n_skills=3),
-        ScenarioConfig(),
-        tmp_path / "skills",
-        total_steps=300,
-    )
     config = fig5_config(
-        str(skills.path),
+        str(tiny_skills.path),
         {"seeds": (0,)},
         budget_s=1.0,
         eval_every_s=0.5,
