@@ -372,6 +372,9 @@ class DiaynConfig(_Serialisable):
     """Env steps of uniformly random actions before training starts [ours]."""
     discriminator_lr: float | None = None
     """Adam learning rate of the discriminator; ``None``: the same as ``learning_rate`` [ours]."""
+    fused_adam: bool = True
+    """Adam's fused kernel for the actor, critics and discriminator: the same update to float
+    rounding with fewer Python-level operations per gradient step [ours]."""
     randomise: bool = True
     """Controlled randomisation of the executed action during training (paper IV-B)."""
     accel_noise_std_mps2: float = DEFAULT_ACCEL_NOISE_STD_MPS2
@@ -411,6 +414,7 @@ class DiaynConfig(_Serialisable):
         for name in ("ent_coef", "accel_noise_std_mps2", "lp_noise_half_width"):
             check_real(self, name, 0.0)
         check_bool(self, "randomise")
+        check_bool(self, "fused_adam")
         if self.train_freq % self.n_envs:
             fail(
                 self,

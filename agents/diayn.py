@@ -141,6 +141,8 @@ class DIAYN(SAC):
         Adam learning rate of q_phi; ``None``: the SAC ``learning_rate`` (a float).
     discriminator_net_arch
         Hidden layers of q_phi.
+    discriminator_fused_adam
+        q_phi's Adam with torch's fused kernel (see :attr:`DiaynConfig.fused_adam`).
     **kwargs
         Passed to ``SAC``; ``replay_buffer_class`` defaults to :class:`DiaynReplayBuffer`.
     """
@@ -152,6 +154,7 @@ class DIAYN(SAC):
         n_skills: int | None = None,
         discriminator_lr: float | None = None,
         discriminator_net_arch: Sequence[int] = DISCRIMINATOR_NET_ARCH,
+        discriminator_fused_adam: bool = False,
         **kwargs: Any,
     ) -> None:
         buffer_class = kwargs.setdefault("replay_buffer_class", DiaynReplayBuffer)
@@ -162,6 +165,7 @@ class DIAYN(SAC):
         self.n_skills = n_skills
         self.discriminator_lr = discriminator_lr
         self.discriminator_net_arch = tuple(discriminator_net_arch)
+        self.discriminator_fused_adam = bool(discriminator_fused_adam)
         self._discriminator_training = False
         self._discriminator_stats: list[tuple[float, float]] = []
         self._acting_actor: NumpySkillActor | None = None
@@ -195,7 +199,11 @@ class DIAYN(SAC):
         self.discriminator = Discriminator(self.obs_dim, n_skills, self.discriminator_net_arch).to(
             self.device
         )
-        self.discriminator_optimizer = torch.optim.Adam(self.discriminator.parameters(), lr=lr)
+        self.discriminator_optimizer = torch.optim.Adam(
+            self.discriminator.parameters(),
+            lr=lr,
+            fused=getattr(self, "discriminator_fused_adam", False) or None,
+        )
         self._log_p_z = -math.log(n_skills)
         self.replay_buffer.relabel = self.relabel
 
@@ -367,7 +375,8 @@ def build_diayn(config: DiaynConfig, env: gym.Env | VecEnv, verbose: int = 0) ->
         train_freq=(config.train_freq // config.n_envs, "step"),
         gradient_steps=config.gradient_steps,
         ent_coef=config.ent_coef,
-        policy_kwargs=sac_policy_kwargs(),
+        policy_kwargs=sac_policy_kwargs(config.fused_adam),
+        discriminator_fused_adam=config.fused_adam,
         seed=config.seed,
         device=DEVICE,
         verbose=verbose,

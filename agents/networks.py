@@ -105,17 +105,26 @@ def hidden_layers(n_layers: int) -> list[int]:
     return [HIDDEN_UNITS] * n_layers
 
 
-def sac_policy_kwargs() -> dict[str, Any]:
+def sac_policy_kwargs(fused_adam: bool = False) -> dict[str, Any]:
     """SB3 ``policy_kwargs`` of the skills agent: actor and critics with 2 x 64 leaky-ReLU layers.
+
+    ``fused_adam`` gives their Adam optimisers torch's fused kernel: the same update to float
+    rounding, in fewer Python-level operations per step.
 
     Returns
     -------
     dict
-        ``dict(net_arch=dict(pi=[64, 64], qf=[64, 64]), activation_fn=LeakyReLU001)``; a fresh
-        dict on every call, so callers may modify it.
+        ``dict(net_arch=dict(pi=[64, 64], qf=[64, 64]), activation_fn=LeakyReLU001)`` (plus
+        ``optimizer_kwargs``); a fresh dict on every call, so callers may modify it.
     """
     layers = hidden_layers(SAC_HIDDEN_LAYERS)
-    return {"net_arch": {"pi": list(layers), "qf": list(layers)}, "activation_fn": LeakyReLU001}
+    kwargs: dict[str, Any] = {
+        "net_arch": {"pi": list(layers), "qf": list(layers)},
+        "activation_fn": LeakyReLU001,
+    }
+    if fused_adam:
+        kwargs["optimizer_kwargs"] = {"fused": True}
+    return kwargs
 
 
 DQN_ACTIVATIONS: dict[str, type[torch.nn.Module]] = {

@@ -373,3 +373,29 @@ def test_skills_without_binning_on_the_authors_raw_observation(tmp_path):
         assert info["low_level_steps"] >= 1
     finally:
         env.close()
+
+
+def test_fused_adam_gives_the_same_updates_to_float_rounding():
+    """DiaynConfig.fused_adam changes how Adam runs, not what SAC and q_phi learn."""
+    params = {}
+    for fused in (False, True):
+        env = make_skill_env(TINY, ScenarioConfig())
+        try:
+            model = build_diayn(dataclasses.replace(TINY, fused_adam=fused), env)
+            model.set_logger(configure(None, []))
+            _fill(model, 300, reward=0.0)
+            np.random.seed(0)  # noqa: NPY002 (SB3 samples batch indices from this generator)
+            torch.manual_seed(0)
+            model.train(gradient_steps=5, batch_size=BATCH)
+            params[fused] = [
+                p.detach().clone()
+                for net in (model.actor, model.critic, model.discriminator)
+                for p in net.parameters()
+            ]
+            assert model.discriminator_optimizer.param_groups[0]["fused"] is (
+                True if fused else None
+            )
+        finally:
+            env.close()
+    for unfused, fused in zip(params[False], params[True], strict=True):
+        torch.testing.assert_close(fused, unfused, rtol=1e-5, atol=1e-6)
