@@ -4,7 +4,8 @@
 
 Prints JSON: env steps/s with random actions (paper and dense presets and the authors' scenario
 profile, the env itself and through ``gymnasium.make``), steps/s of a bare libsumo loop (per-car getPosition/getSpeed + setSpeed, no
-Python logic, the same vehicles, re-inserted as often as the env resets), their ratio, reset time
+Python logic, the same vehicles, re-inserted as often as the env resets), their ratio, the same
+loop and ratio with libsumo's C functions called directly (as the env does), reset time
 and RSS growth over ``--resets`` resets. Rounds alternate bare loop and env; the median is kept.
 """
 
@@ -37,9 +38,9 @@ TARGETS = {
 }
 
 
-def bare_loop(steps: int, episode_steps: int, seed: int) -> float:
+def bare_loop(steps: int, episode_steps: int, seed: int, direct: bool = False) -> float:
     """Steps/s of libsumo alone: the ego and the paper preset's highway cars, per-car getters +
-    setSpeed."""
+    setSpeed. ``direct``: call libsumo's C functions, not its Python wrappers (as the env does)."""
     cfg = ScenarioConfig()
     geometry = load_geometry(cfg.net_file)
     cmd = ["sumo", "-n", str(cfg.net_file), "-a", str(cfg.vtype_file)]
@@ -86,6 +87,15 @@ def bare_loop(steps: int, episode_steps: int, seed: int) -> float:
         libsumo.simulation.getArrivedNumber,
         libsumo.simulation.getArrivedIDList,
     )
+    if direct:
+        c = libsumo._libsumo
+        get_position, get_speed, set_speed = (
+            c.vehicle_getPosition,
+            c.vehicle_getSpeed,
+            c.vehicle_setSpeed,
+        )
+        step = c.simulation_step
+        arrived_number, arrived_ids = c.simulation_getArrivedNumber, c.simulation_getArrivedIDList
     insert()
     t0 = time.perf_counter()
     for k in range(steps):
@@ -150,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
 
-    bare, paper, paper_make, dense, authors, ep_len = [], [], [], [], [], []
+    bare, bare_c, paper, paper_make, dense, authors, ep_len = [], [], [], [], [], [], []
     for r in range(args.rounds):
         env = SumoMergeEnv(ScenarioConfig(traffic="paper"))
         sps, mean_len = env_loop(env, args.steps, args.seed + r)
@@ -159,6 +169,7 @@ def main(argv: list[str] | None = None) -> int:
         ep_len.append(mean_len)
         # The bare loop re-inserts its cars as often as the env reset in this round.
         bare.append(bare_loop(args.steps, max(2, round(mean_len)), args.seed + r))
+        bare_c.append(bare_loop(args.steps, max(2, round(mean_len)), args.seed + r, direct=True))
         env = gym.make(sumo_merge.ENV_ID)
         paper_make.append(env_loop(env, args.steps, args.seed + r)[0])
         env.close()
@@ -181,6 +192,8 @@ def main(argv: list[str] | None = None) -> int:
         "env_authors_steps_per_s": med(authors),
         "bare_libsumo_steps_per_s": med(bare),
         "ratio_env_paper_to_bare": med(p / b for p, b in zip(paper, bare, strict=True)),
+        "bare_libsumo_c_calls_steps_per_s": med(bare_c),
+        "ratio_env_paper_to_bare_c_calls": med(p / b for p, b in zip(paper, bare_c, strict=True)),
         "paper_mean_episode_steps": med(ep_len),
         "reset_ms_mean": soak["reset_ms_mean"],
         "reset_ms_p95": soak["reset_ms_p95"],

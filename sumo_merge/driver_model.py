@@ -92,10 +92,11 @@ def make_acceleration_sampler(
 
     if sampler == "authors":
         exp_scale = rate  # np.random.exponential(0.75): 0.75 is numpy's scale (mean), not a rate
+        clipped_laplace = clipped_laplace_from_uniform
 
         def authors(action: int, u: float) -> float:
             if action == 0 or action == 5:  # Maintain; Merge uses Maintain's draw
-                return clipped_laplace_from_uniform(u, b, c)
+                return clipped_laplace(u, b, c)
             e = -math.log1p(-u) * exp_scale
             if action == 1:  # Accelerate
                 return min(c + e, hard)
@@ -111,20 +112,32 @@ def make_acceleration_sampler(
 
         return authors
 
+    # truncated_laplace_from_uniform(u, b, c) and exponential_from_uniform(u, rate), inlined for
+    # the per-car loop (the same operations in the same order, so the same floats).
+    mass = -math.expm1(-c / b)
+    log1p, copysign = math.log1p, math.copysign
+
     def acceleration(action: int, u: float) -> float:
         if action == 0:  # Maintain
-            return truncated_laplace_from_uniform(u, b, c)
+            s = 2.0 * u - 1.0
+            magnitude = -b * log1p(-abs(s) * mass)
+            return copysign(c if c < magnitude else magnitude, s)
         if action == 5:  # Merge
             return 0.0
-        e = exponential_from_uniform(u, rate)
+        e = -log1p(-u) / rate
+        # min(a, limit) and max(a, -limit) as conditionals (no builtin calls, the same result)
         if action == 1:  # Accelerate
-            return min(c + e, moderate)
+            a = c + e
+            return moderate if moderate < a else a
         if action == 2:  # Decelerate
-            return max(-c - e, -moderate)
+            a = -c - e
+            return -moderate if -moderate > a else a
         if action == 3:  # Hard-Accelerate
-            return min(moderate + e, hard)
+            a = moderate + e
+            return hard if hard < a else a
         if action == 4:  # Hard-Decelerate
-            return max(-moderate - e, -a_max)
+            a = -moderate - e
+            return -a_max if -a_max > a else a
         raise ValueError(f"unknown driver action {action!r}: expected 0..5 ({list(DriverAction)})")
 
     return acceleration
@@ -219,6 +232,77 @@ def make_algorithm1(
         return maintain
 
     return decide
+
+
+def make_highway_driver(
+    params: DriverParams, driver: HighwayDriver = "paper"
+) -> Callable[[float, float, float, float], float]:
+    """``f(speed, front_gap, front_rel_speed, u)``: a highway car's acceleration (m/s^2) in one
+    call, ``accelerate(decide(speed, front_gap, front_rel_speed), u)`` with ``decide`` =
+    :func:`make_algorithm1` and ``accelerate`` = :func:`make_acceleration_sampler` (sampler
+    "paper" for driver "paper", "authors" for "authors", as the environment pairs them).
+
+    The environment's per-car loop: both functions inlined (the same operations in the same
+    order, so the same floats; ``tests/sumo_merge/test_driver_model.py`` compares them), which
+    saves a call and the action dispatch per car and step.
+    """
+    if driver not in HIGHWAY_DRIVERS:
+        raise ValueError(
+            f"unknown highway driver {driver!r}: expected one of {list(HIGHWAY_DRIVERS)}"
+        )
+    ttc_d, ttc_hd = params.ttc_decelerate_s, params.ttc_hard_decelerate_s
+    d_close, v_nom = params.close_gap_m, params.nominal_speed_mps
+    b, c = params.maintain_laplace_scale_mps2, params.maintain_limit_mps2
+    rate, moderate = params.exp_rate_per_mps2, params.moderate_limit_mps2
+    hard, a_max = params.hard_accel_limit_mps2, params.max_accel_mps2
+    log1p = math.log1p
+
+    if driver == "authors":
+        eps = AUTHORS_TTC_EPS_S
+        faster_ttc = ttc_d + eps
+        exp_scale = rate
+        clipped_laplace = clipped_laplace_from_uniform
+
+        def authors(
+            speed_mps: float, front_gap_m: float, front_rel_speed_mps: float, u: float
+        ) -> float:
+            if front_rel_speed_mps > 0.0:
+                ttc = faster_ttc
+            else:
+                ttc = front_gap_m / max(-front_rel_speed_mps, eps)
+            if ttc <= ttc_hd or front_gap_m <= d_close:  # Hard-Decelerate
+                a = -moderate - -log1p(-u) * exp_scale
+                return -a_max if -a_max > a else a
+            if ttc <= ttc_d:  # Decelerate
+                a = -c - -log1p(-u) * exp_scale
+                return -moderate if -moderate > a else a
+            if speed_mps < v_nom:  # Accelerate
+                a = c + -log1p(-u) * exp_scale
+                return hard if hard < a else a
+            return clipped_laplace(u, b, c)  # Maintain
+
+        return authors
+
+    no_ttc = ttc_d + 1.0
+    mass = -math.expm1(-c / b)
+    copysign = math.copysign
+
+    def paper(speed_mps: float, front_gap_m: float, front_rel_speed_mps: float, u: float) -> float:
+        ttc = front_gap_m / -front_rel_speed_mps if front_rel_speed_mps < 0.0 else no_ttc
+        if ttc <= ttc_hd or front_gap_m <= d_close:  # Hard-Decelerate
+            a = -moderate - -log1p(-u) / rate
+            return -a_max if -a_max > a else a
+        if ttc <= ttc_d:  # Decelerate
+            a = -c - -log1p(-u) / rate
+            return -moderate if -moderate > a else a
+        if speed_mps <= v_nom:  # Accelerate
+            a = c + -log1p(-u) / rate
+            return moderate if moderate < a else a
+        s = 2.0 * u - 1.0  # Maintain
+        magnitude = -b * log1p(-abs(s) * mass)
+        return copysign(c if c < magnitude else magnitude, s)
+
+    return paper
 
 
 def algorithm1(

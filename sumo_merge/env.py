@@ -11,19 +11,19 @@ import gymnasium as gym
 import numpy as np
 
 from .config import NGSIM_MEAN_SPEED_MPS, ScenarioConfig
-from .driver_model import UniformStream, make_acceleration_sampler, make_algorithm1
+from .driver_model import UniformStream, make_highway_driver
 from .names import EGO_ID, HIGHWAY_PREFIX, LANE_ROLES, LaneRole
 from .network import RoadGeometry, load_geometry, load_vehicle_types
 from .observation import (
     OBSERVATION_SIZE,
     RAW_DTYPE,
     ObservationScale,
+    make_normaliser,
     neighbours,
-    normalise,
     raw,
     slot,
 )
-from .reward import reward_terms, total_reward
+from .reward import make_reward
 from .sumo_backend import SumoBackend
 from .traffic import traffic_layout
 from .validation import check_choice, check_number, check_real
@@ -227,12 +227,12 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._driver = p
         hw_authors = config.highway_driver == "authors"
         self._hw_authors = hw_authors
-        self._decide = make_algorithm1(p, config.highway_driver)
-        self._accelerate = make_acceleration_sampler(p, "authors" if hw_authors else "paper")
+        # Algorithm 1 and the draw of its action's acceleration (sampler "authors" with it).
+        self._drive = make_highway_driver(p, config.highway_driver)
         self._hw_range = math.inf if hw_authors else p.observation_range_m
         self._free_accel = config.accel_clip == "authors"
-        self._weights = config.reward
-        self._headway_shape = config.headway_shape
+        self._normalise = make_normaliser(self.scale)
+        self._reward = make_reward(p, config.reward, config.headway_shape)
         self._dt = config.dt_s
         self._v_min, self._v_max = config.min_speed_mps, p.max_speed_mps
         self._d_max = p.observation_range_m
@@ -348,16 +348,13 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._steps = 0
         self._live = True
         obs, front_gap, _ = self._observe()
-        terms = reward_terms(
-            False, front_gap, self._ego_v, self._ego_on_ramp, cfg.driver, self._headway_shape
-        )
+        terms, _ = self._reward(False, front_gap, self._ego_v, self._ego_on_ramp)
         return obs, self._info(False, False, terms)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if not self._live:
             raise RuntimeError("SumoMergeEnv.step called before reset() or after the episode ended")
         accel, lane_p = self._action_values(action)
-        p = self._driver
         dt, v_min, v_max = self._dt, self._v_min, self._v_max
         uniform = self._uniform.draw
         backend = self._backend
@@ -366,7 +363,7 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         ex, ev = self._ego_x, self._ego_v
         on_ramp = self._ego_on_ramp
         ev_free = ev + accel * dt
-        ev_new = min(max(ev_free, v_min), v_max)
+        ev_new = v_min if ev_free < v_min else v_max if ev_free > v_max else ev_free
         ego_shift = 0.0  # authors' kinematics: the position takes the unclipped acceleration
         if self._free_accel and ev_new != ev_free:
             ego_shift = 0.5 * dt * (ev_free - ev_new)
@@ -397,12 +394,11 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             ego_pending, ego_lead_x, ego_lead_v = not on_ramp, ex, ev
         lead_x = lead_v = lead_len = math.nan
         has_lead = False
-        decide, accelerate = self._decide, self._accelerate
+        drive = self._drive
         speeds = [ev_new]
+        add_speed = speeds.append
         shifts: dict[int, float] | None = None  # authors: extra displacement where a clip binds
-        for k in range(n_cars):
-            x = xs[k]
-            v = vs[k]
+        for k, (x, v) in enumerate(zip(xs, vs, strict=True)):
             if ego_pending and ego_lead_x >= x:
                 lead_x, lead_v, lead_len, has_lead = ego_lead_x, ego_lead_v, self._len_ego, True
                 ego_pending = False
@@ -411,14 +407,14 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
                 rel = lead_v - v
             else:
                 gap, rel = d_max, v
-            a = accelerate(decide(v, gap, rel), uniform())
-            v_free = v + a * dt
-            v_new = min(max(v_free, v_min), v_max)
+            v_free = v + drive(v, gap, rel, uniform()) * dt
+            # min(max(v_free, v_min), v_max), without the two calls
+            v_new = v_min if v_free < v_min else v_max if v_free > v_max else v_free
             if hw_authors and v_new != v_free:
                 if shifts is None:
                     shifts = {}
                 shifts[k] = 0.5 * dt * (v_free - v_new)
-            speeds.append(v_new)
+            add_speed(v_new)
             lead_x, lead_v, lead_len, has_lead = x, v, len_hw, True
 
         # Cars before the road start move here; those reaching it enter SUMO in this step.
@@ -499,9 +495,7 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         finished = not collision and (finished_by_sumo or ego_x >= self._road_end)
         terminated = collision or finished
         truncated = not terminated and self._steps >= self._max_steps
-        weights = self._weights
-        terms = reward_terms(collision, front_gap, ego_v, on_ramp, p, self._headway_shape)
-        reward = total_reward(terms, weights)
+        terms, reward = self._reward(collision, front_gap, ego_v, on_ramp)
         if terminated or truncated:
             self._live = False
         return obs, reward, terminated, truncated, self._info(collision, finished, terms)
@@ -560,10 +554,12 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         if not (math.isfinite(accel) and math.isfinite(lane_p)):
             raise ValueError(f"action must be finite, got {action!r}")
         lo, hi = LANE_CHANGE_PROB_RANGE
+        # min(max(value, low), high), without the calls
+        lane_p = lo if lane_p < lo else hi if lane_p > hi else lane_p
         if self._free_accel:
-            return accel, min(max(lane_p, lo), hi)
+            return accel, lane_p
         a_max = self._a_max
-        return min(max(accel, -a_max), a_max), min(max(lane_p, lo), hi)
+        return -a_max if accel < -a_max else a_max if accel > a_max else accel, lane_p
 
     def _observe(self) -> tuple[np.ndarray, float, bool]:
         """The ego's observation, its raw front gap (capped at d_max) and whether it overlaps."""
@@ -591,8 +587,8 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         legal = on_ramp and (
             x > self._merge_threshold if self._merge_after_move else x >= self._merge_start
         )
-        values = normalise(v, on_ramp, legal, slots, self.scale)
-        return np.array(values, dtype=np.float32), front[1], overlap
+        values = self._normalise(v, on_ramp, legal, *slots)
+        return np.array(values, np.float32), front[1], overlap
 
     def _info(self, collision: bool, finished: bool, terms: dict[str, float]) -> dict[str, Any]:
         return {

@@ -44,6 +44,7 @@ empty.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -146,18 +147,46 @@ def normalise(
     scale: ObservationScale,
 ) -> list[float]:
     """The 12 entries from the raw values; ``slots`` = front, rear, front-left, rear-left."""
+    return make_normaliser(scale)(speed_mps, on_ramp, merge_legal, *slots)
+
+
+def make_normaliser(scale: ObservationScale) -> Callable[..., list[float]]:
+    """:func:`normalise` with the constants of ``scale`` bound and the slots as four arguments
+    (front, rear, front-left, rear-left), for the environment's step."""
     span = scale.speed_span_mps
+    v_min = scale.min_speed_mps
     d_max = scale.range_m
-    out = [
-        (speed_mps - scale.min_speed_mps) / span,
-        0.0 if on_ramp else 1.0,
-        1.0 if on_ramp else 0.0,
-        1.0 if merge_legal else 0.0,
-    ]
-    for rel_speed, gap in slots:
-        out.append(rel_speed / span)
-        out.append(0.0 if gap <= 0.0 else 1.0 if gap >= d_max else gap / d_max)
-    return out
+
+    def normaliser(
+        speed_mps: float,
+        on_ramp: bool,
+        merge_legal: bool,
+        front: tuple[float, float],
+        rear: tuple[float, float],
+        front_left: tuple[float, float],
+        rear_left: tuple[float, float],
+    ) -> list[float]:
+        # gap entries: 0 at or below 0, 1 from d_max on, gap / d_max between
+        f_rel, f_gap = front
+        r_rel, r_gap = rear
+        fl_rel, fl_gap = front_left
+        rl_rel, rl_gap = rear_left
+        return [
+            (speed_mps - v_min) / span,
+            0.0 if on_ramp else 1.0,
+            1.0 if on_ramp else 0.0,
+            1.0 if merge_legal else 0.0,
+            f_rel / span,
+            0.0 if f_gap <= 0.0 else 1.0 if f_gap >= d_max else f_gap / d_max,
+            r_rel / span,
+            0.0 if r_gap <= 0.0 else 1.0 if r_gap >= d_max else r_gap / d_max,
+            fl_rel / span,
+            0.0 if fl_gap <= 0.0 else 1.0 if fl_gap >= d_max else fl_gap / d_max,
+            rl_rel / span,
+            0.0 if rl_gap <= 0.0 else 1.0 if rl_gap >= d_max else rl_gap / d_max,
+        ]
+
+    return normaliser
 
 
 def neighbours(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from .config import DriverParams, RewardWeights
 from .names import HeadwayShape
 
@@ -54,3 +56,35 @@ def total_reward(terms: dict[str, float], weights: RewardWeights) -> float:
         + terms["speed"] * weights.speed
         + terms["not_merged"] * weights.not_merged
     )
+
+
+def make_reward(
+    params: DriverParams, weights: RewardWeights, headway_shape: HeadwayShape = "paper"
+) -> Callable[[bool, float, float, bool], tuple[dict[str, float], float]]:
+    """``f(collided, front_gap_m, speed_mps, on_ramp)``: (:func:`reward_terms`,
+    :func:`total_reward`) of one step with the constants bound, for the environment's step (the
+    same operations, so the same floats)."""
+    d_close, d_nom = params.close_gap_m, params.nominal_gap_m
+    v_nom, v_max = params.nominal_speed_mps, params.max_speed_mps
+    linear = headway_shape == "paper"
+    w_c, w_h, w_m, w_nm = weights.collision, weights.headway, weights.speed, weights.not_merged
+
+    def reward(
+        collided: bool, front_gap_m: float, speed_mps: float, on_ramp: bool
+    ) -> tuple[dict[str, float], float]:
+        c = -1.0 if collided else 0.0
+        if front_gap_m < d_close:
+            h = -1.0
+        elif front_gap_m < d_nom:
+            h = (front_gap_m - d_nom) / (d_nom - d_close) if linear else 0.0
+        else:
+            h = 0.0
+        if speed_mps <= v_nom:
+            m = (speed_mps - v_nom) / v_nom
+        else:
+            m = (v_nom - speed_mps) / (v_max - v_nom)
+        nm = -1.0 if on_ramp else 0.0
+        terms = {"collision": c, "headway": h, "speed": m, "not_merged": nm}
+        return terms, c * w_c + h * w_h + m * w_m + nm * w_nm
+
+    return reward

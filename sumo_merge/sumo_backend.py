@@ -206,6 +206,17 @@ class SumoBackend:
         self._sim_step = sim.simulationStep
         self._arrived_number = sim.simulation.getArrivedNumber
         self._arrived_ids = sim.simulation.getArrivedIDList
+        if sim is libsumo and hasattr(libsumo, "_libsumo"):
+            # libsumo's Python API is SWIG's shadow layer: every call above is a Python function
+            # that only forwards to the C one (and simulationStep also runs TraCI step listeners,
+            # of which this package adds none). The per-car calls bind the C functions themselves.
+            c = libsumo._libsumo
+            self._set_speed = c.vehicle_setSpeed
+            self._get_position = c.vehicle_getPosition
+            self._get_speed = c.vehicle_getSpeed
+            self._sim_step = c.simulation_step
+            self._arrived_number = c.simulation_getArrivedNumber
+            self._arrived_ids = c.simulation_getArrivedIDList
 
     @property
     def running(self) -> bool:
@@ -330,9 +341,9 @@ class SumoBackend:
 
     def step(self, vehicle_ids: Sequence[str], speeds_mps: Sequence[float]) -> tuple[str, ...]:
         """Command the speeds, advance one step; return the ids that left the road in it."""
-        set_speed = self._set_speed
-        for vid, speed in zip(vehicle_ids, speeds_mps, strict=True):
-            set_speed(vid, speed)
+        if len(vehicle_ids) != len(speeds_mps):
+            raise ValueError(f"{len(vehicle_ids)} vehicle ids but {len(speeds_mps)} speeds")
+        list(map(self._set_speed, vehicle_ids, speeds_mps))
         self._sim_step()
         if self._arrived_number():
             arrived = self._arrived_ids()
@@ -342,9 +353,8 @@ class SumoBackend:
 
     def read(self, vehicle_ids: Sequence[str]) -> tuple[list[float], list[float]]:
         """Road positions (front bumper, m) and speeds (m/s) of the vehicles, as SUMO has them."""
-        get_position = self._get_position
-        get_speed = self._get_speed
-        return [get_position(v)[0] for v in vehicle_ids], [get_speed(v) for v in vehicle_ids]
+        xs = [x for x, _ in map(self._get_position, vehicle_ids)]
+        return xs, list(map(self._get_speed, vehicle_ids))
 
 
 def sumo_binary(gui: bool = False) -> str:

@@ -15,6 +15,9 @@ from sumo_merge.driver_model import (
     algorithm1,
     exponential_from_uniform,
     lane_change_probability,
+    make_acceleration_sampler,
+    make_algorithm1,
+    make_highway_driver,
     sample_action,
     time_to_collision_s,
     truncated_laplace_from_uniform,
@@ -370,3 +373,24 @@ def test_uniform_stream_values_in_unit_interval() -> None:
 def test_uniform_stream_rejects_bad_block_size(block_size: int) -> None:
     with pytest.raises(ValueError, match="block_size"):
         UniformStream(np.random.default_rng(0), block_size=block_size)
+
+
+@pytest.mark.parametrize("driver", ["paper", "authors"])
+def test_highway_driver_is_algorithm1_then_its_draw(driver) -> None:
+    """make_highway_driver inlines Algorithm 1 and the sampler: the same floats, bit for bit."""
+    params = DriverParams()
+    decide = make_algorithm1(params, driver)
+    accelerate = make_acceleration_sampler(params, driver)
+    drive = make_highway_driver(params, driver)
+    rng = np.random.default_rng(5)
+    for _ in range(20_000):
+        v = float(rng.uniform(0.0, 15.0))
+        gap = float(rng.choice([rng.uniform(-2.0, 40.0), params.close_gap_m, 30.0]))
+        rel = float(rng.choice([rng.uniform(-12.0, 12.0), 0.0, v]))
+        u = float(rng.choice([rng.random(), 0.0, 0.5]))
+        assert drive(v, gap, rel, u) == accelerate(decide(v, gap, rel), u)
+        assert math.copysign(1.0, drive(v, gap, rel, u)) == math.copysign(
+            1.0, accelerate(decide(v, gap, rel), u)
+        )
+    with pytest.raises(ValueError, match="unknown highway driver"):
+        make_highway_driver(params, "nobody")

@@ -8,6 +8,7 @@ from sumo_merge.config import DriverParams, RewardWeights
 from sumo_merge.reward import (
     REWARD_TERMS,
     headway_term,
+    make_reward,
     reward_terms,
     speed_term,
     total_reward,
@@ -94,3 +95,20 @@ def test_total_reward_with_custom_weights() -> None:
     hand = {"collision": -1.0, "headway": -0.25, "speed": -0.75, "not_merged": -1.0}
     w2 = RewardWeights(collision=7.0, headway=-2.0, speed=0.0, not_merged=4.0)
     assert total_reward(hand, w2) == -7.0 + 0.5 + 0.0 - 4.0
+
+
+@pytest.mark.parametrize("shape", ["paper", "authors"])
+def test_make_reward_is_reward_terms_and_total_reward(shape) -> None:
+    """The env's bound reward gives the same terms and the same float as the two functions."""
+    params = DriverParams()
+    weights = RewardWeights(collision=7.0, headway=-2.0, speed=0.3, not_merged=4.0)
+    reward = make_reward(params, weights, shape)
+    for collided in (False, True):
+        for on_ramp in (False, True):
+            for gap in (-1.0, 0.0, 2.0, params.close_gap_m, 10.0, params.nominal_gap_m, 29.9, 30.0):
+                for v in (0.0, 3.3, params.nominal_speed_mps, 11.7, params.max_speed_mps):
+                    terms = reward_terms(collided, gap, v, on_ramp, params, shape)
+                    assert reward(collided, gap, v, on_ramp) == (
+                        terms,
+                        total_reward(terms, weights),
+                    )
