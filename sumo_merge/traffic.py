@@ -81,10 +81,17 @@ class TrafficLayout(ABC):
         min_speed_mps: float,
         max_speed_mps: float,
     ) -> tuple[float, Cars]:
-        """The ego's initial speed (the paper's, :func:`ego_speed`, for every preset so far) and
-        the highway cars of a new episode (rearmost first), drawn in this order."""
-        ego = ego_speed(rng, min_speed_mps, max_speed_mps)
+        """The ego's initial speed (:meth:`ego_speed`) and the highway cars of a new episode
+        (rearmost first), drawn in this order."""
+        ego = self.ego_speed(rng, min_speed_mps, max_speed_mps)
         return ego, self.highway_cars(rng, road_length_m, min_speed_mps, max_speed_mps)
+
+    def ego_speed(
+        self, rng: np.random.Generator, min_speed_mps: float, max_speed_mps: float
+    ) -> float:
+        """The ego's initial speed: the paper's draw (:func:`ego_speed`) unless a preset says
+        otherwise."""
+        return ego_speed(rng, min_speed_mps, max_speed_mps)
 
     @abstractmethod
     def highway_cars(
@@ -233,15 +240,10 @@ class AuthorsTraffic(DenseTraffic, preset="authors"):
             return column_positions(rng, road_length_m, self)
         return authors_column(self.column_seed, road_length_m, self)
 
-    def initial_vehicles(
-        self,
-        rng: np.random.Generator,
-        road_length_m: float,
-        min_speed_mps: float,
-        max_speed_mps: float,
-    ) -> tuple[float, Cars]:
-        ego = float(min(max(self.ego_speed_mps, min_speed_mps), max_speed_mps))
-        return ego, self.highway_cars(rng, road_length_m, min_speed_mps, max_speed_mps)
+    def ego_speed(
+        self, rng: np.random.Generator, min_speed_mps: float, max_speed_mps: float
+    ) -> float:
+        return float(min(max(self.ego_speed_mps, min_speed_mps), max_speed_mps))  # no draw
 
     def highway_cars(
         self,
