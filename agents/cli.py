@@ -189,26 +189,50 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     return 1
 
 
+FIG5_OUT_DIR = Path("runs/fig5")
+"""Where ``fig5`` writes without ``--out-dir``: ``runs/fig5/<spec name>/`` for a spec."""
+
+
 def cmd_fig5(args: argparse.Namespace) -> int:
-    """The paper's Fig. 5: flat DQN vs skill-based HRL over seeds, mean +- SEM curves."""
+    """The paper's Fig. 5: flat DQN vs skill-based HRL over seeds, mean +- SEM curves.
+
+    An experiment spec (a TOML file with ``[scenario]``, ``[dqn]``, ``[hrl]`` and ``[fig5]``
+    tables, as ``--config``) names everything a run needs; its results go to
+    ``runs/fig5/<spec name>/`` unless ``--out-dir`` says otherwise.
+    """
     import logging
 
+    if args.spec is not None and args.config is not None:
+        raise OptionError("fig5: give an experiment spec or --config, not both")
+    if args.spec is not None:
+        args.config = args.spec
+    if args.out_dir is None:
+        args.out_dir = FIG5_OUT_DIR / (args.spec.stem if args.spec is not None else "")
+        check_out_dir(args.out_dir)
+    check_count("--workers", args.workers)
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE, "fig5", "dqn", "hrl"))
     scenario = scenario_from_options(args, tables)
     config = fig5_from_options(args, tables)
-    from .experiment import run_fig5
+    if args.summarise_only:
+        from .curves import FIG5_PLOT_FILE, plot_fig5, summarise_fig5
 
-    logging.basicConfig(level=logging.INFO, format="%(message)s")  # one line per run
-    check_count("--workers", args.workers)
-    png = run_fig5(
-        config,
-        scenario,
-        args.out_dir,
-        resume=args.resume,
-        progress_bar=args.progress,
-        workers=args.workers,
-    )
+        summary = summarise_fig5(args.out_dir, config)
+        png = plot_fig5(
+            summary, args.out_dir / FIG5_PLOT_FILE, running_average_s=config.running_average_s
+        )
+    else:
+        from .experiment import run_fig5
+
+        logging.basicConfig(level=logging.INFO, format="%(message)s")  # one line per run
+        png = run_fig5(
+            config,
+            scenario,
+            args.out_dir,
+            resume=args.resume,
+            progress_bar=args.progress,
+            workers=args.workers,
+        )
     print(f"Fig. 5 written to {png} (curves in {png.parent / 'fig5_summary.csv'})")
     return 0
 
@@ -370,7 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train_hrl)
 
     p = sub.add_parser("quickstart", help="the main job: small skill set, then the HRL agent")
-    add_common_options(p, None)
+    add_common_options(p, None, "runs/quickstart/<UTC time>")
     p.add_argument("--skill-steps", type=int, default=10_000, help="DIAYN env steps")
     p.add_argument("--hrl-budget-s", type=float, default=30.0, help="HRL training seconds")
     p.add_argument("--episodes", type=int, default=20, help="greedy test episodes at the end")
@@ -379,7 +403,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_quickstart)
 
     p = sub.add_parser("fig5", help="the paper's Fig. 5: flat DQN vs HRL over seeds")
-    add_common_options(p, "runs/fig5")
+    p.add_argument(
+        "spec",
+        nargs="?",
+        type=Path,
+        default=None,
+        help="an experiment spec: a TOML file with [scenario], [dqn], [hrl] and [fig5] tables "
+        "(as --config); results in runs/fig5/<its name>/ unless --out-dir is given",
+    )
+    add_common_options(p, None, "runs/fig5, or runs/fig5/<spec name> for a spec")
     add_dataclass_options(p, Fig5Config)
     add_dataclass_options(p, DqnSettings)
     add_dataclass_options(p, DqnConfig, skip=config_fields(DqnSettings))
@@ -390,6 +422,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--agents", nargs="+", choices=AGENTS, default=None, help="agents to train (default: both)"
     )
     p.add_argument("--resume", action="store_true", help="continue unfinished runs")
+    p.add_argument(
+        "--summarise-only",
+        action="store_true",
+        help="train nothing: rebuild the tables and the figure from the runs' eval.csv files",
+    )
     p.add_argument(
         "--workers",
         type=int,

@@ -201,7 +201,9 @@ def config_fields(cls: type) -> tuple[str, ...]:
     return tuple(f.name for f in dataclasses.fields(cls))
 
 
-def add_common_options(parser: argparse.ArgumentParser, out_default: str | None) -> None:
+def add_common_options(
+    parser: argparse.ArgumentParser, out_default: str | None, out_help: str | None = None
+) -> None:
     parser.add_argument(
         "--config",
         type=Path,
@@ -212,7 +214,7 @@ def add_common_options(parser: argparse.ArgumentParser, out_default: str | None)
         "--out-dir",
         type=Path,
         default=None if out_default is None else Path(out_default),
-        help=f"output folder (default: {out_default or 'runs/quickstart/<UTC time>'})",
+        help=f"output folder (default: {out_help or out_default})",
     )
     parser.add_argument(
         "--profile",

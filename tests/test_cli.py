@@ -462,3 +462,70 @@ def test_gui_without_a_sumo_gui_binary_is_refused(tmp_path, capsys, monkeypatch)
     monkeypatch.setenv("DISPLAY", ":99")
     monkeypatch.setattr("agents.cli_options.sumo_binary", lambda gui=False: "/nonexistent/sumo-gui")
     _fails_with(["demo", "--gui", "--out-dir", str(tmp_path)], "no sumo-gui binary at", capsys)
+
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+
+
+@pytest.mark.parametrize("spec", sorted(EXPERIMENTS.glob("*.toml")), ids=lambda p: p.stem)
+def test_every_shipped_experiment_spec_builds_its_configs(spec):
+    """The specs parse into a scenario and a Fig5Config (no training: their skill sets are not
+    shipped yet, and run_fig5 refuses a missing one)."""
+    from agents.cli_options import fig5_from_options, read_toml, scenario_from_options
+
+    args = build_parser().parse_args(["fig5", str(spec)])
+    args.config = args.spec
+    tables = read_toml(args.config)
+    scenario = scenario_from_options(args, tables)
+    config = fig5_from_options(args, tables)
+    assert config.seeds and set(config.agents) <= {"dqn", "hrl"}
+    if spec.stem.startswith(("r1", "r3", "r4")):
+        assert scenario.traffic == "authors" and scenario.merge_rule == "authors"
+        paper_dqn = spec.stem == "r3-paper-dqn"
+        expected = (64, 64, 64) if paper_dqn else (128, 128, 64)
+        assert config.template(config.agents[-1]).net_arch == expected
+    if spec.stem.startswith("r2"):
+        assert scenario == ScenarioConfig(traffic="authors")
+        assert (config.dqn.eval_every_s, config.dqn.budget_s) == (0.2, 200.0)
+
+
+def test_a_spec_with_a_missing_skill_set_stops_at_once(tmp_path, capsys):
+    spec = EXPERIMENTS / "r2-paper-on-authors-traffic.toml"
+    _fails_with(
+        ["fig5", str(spec), "--out-dir", str(tmp_path)],
+        "Fig5Config.hrl.skill_set = 'agents/skill_sets/paper-randomised': no such skill-set folder",
+        capsys,
+    )
+    assert not any(tmp_path.iterdir())
+
+
+def test_summarise_only_rebuilds_the_tables_from_the_runs(tmp_path, capsys):
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(
+        "[dqn]\nbudget_s = 2.0\neval_every_s = 1.0\n[hrl]\nbudget_s = 2.0\neval_every_s = 1.0\n"
+        'skill_set = "none"\n[fig5]\nseeds = [0]\nrunning_average_s = 1.0\n'
+    )
+    for agent in ("dqn", "hrl"):
+        run = tmp_path / "out" / agent / "seed_0"
+        run.mkdir(parents=True)
+        pd.DataFrame(
+            {
+                "training_time_s": [0.0, 1.0, 2.0],
+                "env_steps": [0, 10, 20],
+                "agent_steps": [0, 10, 20],
+                "episodes": [0, 1, 2],
+                "mean_episode_reward": [-10.0, -5.0, -1.0],
+                "finish_rate": [0.0, 0.5, 1.0],
+                "collision_rate": [1.0, 0.5, 0.0],
+                "wall_time_s": [0.0, 1.0, 2.0],
+                "eval_duration_s": [0.1, 0.1, 0.1],
+            }
+        ).to_csv(run / "eval.csv", index=False)
+    argv = ["fig5", str(spec), "--summarise-only", "--out-dir", str(tmp_path / "out")]
+    assert main(argv) == 0
+    first = (tmp_path / "out" / "fig5_summary.csv").read_bytes()
+    assert main(argv) == 0
+    assert (tmp_path / "out" / "fig5_summary.csv").read_bytes() == first  # byte for byte
+    assert (tmp_path / "out" / "fig5.png").is_file()
+    summary = pd.read_csv(tmp_path / "out" / "fig5_summary.csv")
+    assert set(summary["agent"]) == {"dqn", "hrl"} and summary["n_runs"].max() == 1
