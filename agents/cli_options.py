@@ -317,10 +317,10 @@ def learner_from_options(
             base = apply_profiles(cls, names)
         except ValueError as exc:
             raise OptionError(f"{source}: {exc}") from exc
-        _budget_table(cls, table, cli)
-        table = {**base, **table}
-    _budget_table(cls, table, cli)
-    return build(cls, table, cli, source)
+    else:
+        base = {}
+    _budget_table(cls, table, cli)  # before the profile: a budget the user names wins
+    return build(cls, {**base, **table}, cli, source)
 
 
 def check_tables(

@@ -40,7 +40,6 @@ __all__ = [
     "EVAL_PROTOCOLS",
     "OPERATIONAL_FIELDS",
     "Agent",
-    "BudgetKind",
     "DiaynConfig",
     "DqnConfig",
     "DqnSettings",
@@ -63,7 +62,6 @@ EVAL_SEEDS: tuple[str, ...] = ("per_evaluation", "same", "fresh")
 Agent = Literal["dqn", "hrl"]
 AGENTS: tuple[str, ...] = ("dqn", "hrl")
 """The DQN learners: the flat low-level baseline and the skill-based high level (paper IV-A)."""
-BudgetKind = Literal["time", "steps"]
 
 DEFAULT_N_SKILLS = 10
 """Number of skills (paper IV-A)."""
@@ -232,10 +230,6 @@ class DqnSettings(_Serialisable):
         check_int(self, "seed", 0)
         check_int(self, "torch_threads", 1)
 
-    @property
-    def budget_kind(self) -> BudgetKind:
-        """``"time"`` if ``budget_s`` is set, else ``"steps"``."""
-        return "time" if self.budget_s is not None else "steps"
 
 
 @dataclass(frozen=True)

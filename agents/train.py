@@ -153,25 +153,33 @@ def _train_dqn_learner(
 ) -> Path:
     """Train a DQN on ``env_fn()`` within ``config``'s budget; the machinery of both DQN agents.
 
-    Holds the run folder (one writer), builds the training env (which checks the scenario's
-    files) before it starts the evaluation worker with ``env_fn``, seeds SB3 (numpy, torch,
+    Builds the training env (which checks the scenario's files) before it holds the run folder
+    (one writer) and starts any evaluation worker with ``env_fn``, seeds SB3 (numpy, torch,
     action space, the env's first reset) with ``config.seed``, sets
     ``torch.set_num_threads(config.torch_threads)``, trains with :class:`TrainingTracker`,
     :class:`PeriodicEvaluation`, :class:`PeriodicCheckpoint` and the budget callback, then writes
     the final checkpoint and ``model.zip``.
     """
-    _check_scenario(scenario)
-    with run_folder(out_dir, DQN_RUN_FILES, resume=resume) as out:
-        model_file = _train_dqn_into(
-            out,
-            config,
-            scenario,
-            env_fn,
-            resume=resume,
-            progress_bar=progress_bar,
-            callbacks=callbacks,
-            eval_start_method=eval_start_method,
-        )
+    if not isinstance(scenario, ScenarioConfig):
+        raise TypeError(f"scenario must be a ScenarioConfig, got {type(scenario).__name__}")
+    # Building the env reads the scenario's files and the skill set (SUMO starts at its first
+    # reset): bad input fails here, before any folder, process or model is made.
+    train_env = env_fn()
+    try:
+        with run_folder(out_dir, DQN_RUN_FILES, resume=resume) as out:
+            model_file = _train_dqn_into(
+                out,
+                config,
+                scenario,
+                env_fn,
+                train_env,
+                resume=resume,
+                progress_bar=progress_bar,
+                callbacks=callbacks,
+                eval_start_method=eval_start_method,
+            )
+    finally:
+        train_env.close()
     if config.evaluation == "snapshots" and evaluate_now:
         evaluate_pending_snapshots(out, env_fn)
     return model_file
@@ -182,6 +190,7 @@ def _train_dqn_into(
     config: DqnSettings,
     scenario: ScenarioConfig,
     env_fn: Callable[[], gym.Env],
+    train_env: gym.Env,
     *,
     resume: bool,
     progress_bar: bool,
@@ -199,7 +208,6 @@ def _train_dqn_into(
     torch.set_num_threads(config.torch_threads)
     log = CsvLog(out / EVAL_FILE, EVAL_COLUMNS)
     snapshots = config.evaluation == "snapshots"
-    train_env = env_fn()  # bad scenario files or skill sets fail here, before any worker starts
     eval_env = None
     try:
         if not snapshots:
@@ -310,7 +318,6 @@ def _train_dqn_into(
         if eval_env is not None:
             with contextlib.suppress(Exception):
                 eval_env.close()
-        train_env.close()
 
 
 def train_dqn(

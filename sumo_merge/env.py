@@ -581,13 +581,10 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             front = ahead_slot
             slots = (front, behind_slot, (v, d_max), (v, d_max))
+        past = x > self._merge_threshold if self._merge_after_move else x >= self._merge_start
         if self._raw_obs:
-            past = x > self._merge_threshold if self._merge_after_move else x >= self._merge_start
             return raw(v, on_ramp, past, slots, d_max), front[1], overlap
-        legal = on_ramp and (
-            x > self._merge_threshold if self._merge_after_move else x >= self._merge_start
-        )
-        values = self._normalise(v, on_ramp, legal, *slots)
+        values = self._normalise(v, on_ramp, on_ramp and past, *slots)
         return np.array(values, np.float32), front[1], overlap
 
     def _info(self, collision: bool, finished: bool, terms: dict[str, float]) -> dict[str, Any]:

@@ -6,16 +6,13 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
 from sumo_merge import (
     DiscreteActions,
     GapAcceptancePolicy,
-    InitialState,
     ScenarioConfig,
-    SumoMergeEnv,
     read_fcd,
     reference_policy,
     reference_rates,
@@ -23,6 +20,7 @@ from sumo_merge import (
 from sumo_merge.driver_model import DriverAction
 from sumo_merge.observation import OBSERVATION_NAMES, RAW_OBSERVATION_NAMES, ObservationScale
 from sumo_merge.traffic import AUTHORS, authors_column, traffic_layout
+from tests.sumo_merge.conftest import act, start
 
 REPO = Path(__file__).resolve().parents[2]
 DT = 0.1
@@ -40,29 +38,6 @@ def load_script():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
-
-
-@pytest.fixture
-def make_env():
-    """Build envs that are closed after the test (one live libsumo simulation per process)."""
-    envs: list[SumoMergeEnv] = []
-
-    def factory(config: ScenarioConfig | None = None, **kwargs) -> SumoMergeEnv:
-        env = SumoMergeEnv(config if config is not None else ScenarioConfig(**kwargs))
-        envs.append(env)
-        return env
-
-    yield factory
-    for env in envs:
-        env.close()
-
-
-def act(a: float = 0.0, lane_p: float = 0.0) -> np.ndarray:
-    return np.array([a, lane_p], dtype=np.float32)
-
-
-def start(env: gym.Env, seed: int = 0, **state):
-    return env.reset(seed=seed, options={"initial_state": InitialState(**state)})
 
 
 # --------------------------------------------------------------------------- traffic = "authors"

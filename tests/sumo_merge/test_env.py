@@ -20,6 +20,7 @@ from sumo_merge import (
     read_fcd,
 )
 from sumo_merge.observation import OBSERVATION_NAMES
+from tests.sumo_merge.conftest import act, start
 
 pytestmark = pytest.mark.sumo  # every test here but one runs a real SUMO simulation
 
@@ -39,29 +40,6 @@ INFO_KEYS = {
     "sim_time_s",
     "reward_terms",
 }
-
-
-@pytest.fixture
-def make_env():
-    """Build envs that are closed after the test (one live libsumo simulation per process)."""
-    envs: list[gym.Env] = []
-
-    def factory(**kwargs) -> SumoMergeEnv:
-        env = SumoMergeEnv(ScenarioConfig(**kwargs))
-        envs.append(env)
-        return env
-
-    yield factory
-    for env in envs:
-        env.close()
-
-
-def act(a: float = 0.0, lane_p: float = 0.0) -> np.ndarray:
-    return np.array([a, lane_p], dtype=np.float32)
-
-
-def start(env: SumoMergeEnv, seed: int = 0, **state) -> tuple[np.ndarray, dict]:
-    return env.reset(seed=seed, options={"initial_state": InitialState(**state)})
 
 
 # --------------------------------------------------------------------------- API
