@@ -23,6 +23,7 @@ from .cli_options import (
     OptionError,
     add_common_options,
     add_dataclass_options,
+    add_diayn_profile_flag,
     add_profile_flags,
     check_count,
     check_out_dir,
@@ -118,28 +119,34 @@ def cmd_train_hrl(args: argparse.Namespace) -> int:
     return _train_dqn_agent(args, "hrl")
 
 
+QUICKSTART_SKILL_SET: str | None = None
+"""The quickstart's shipped skill set (the scenario is the one it was trained on); None: a small
+set of :data:`QUICKSTART_SKILL_STEPS` is trained first."""
+QUICKSTART_SKILL_STEPS = 10_000
+"""DIAYN env steps of the quickstart's own small skill set."""
 QUICKSTART_TRAFFIC = "authors"
-"""The quickstart's traffic unless the user names a scenario: the authors' layout (a car always
-beside or behind the ego, inflow), with everything else as the paper writes it. On the paper's
-own preset a uniformly random policy finishes most episodes, so no agent can show learning."""
+"""The quickstart's traffic when it trains a fresh skill set (``--skill-steps``) and the user
+names no scenario: the authors' layout (a car always beside or behind the ego, inflow), with
+everything else as the paper writes it. On the paper's own preset a uniformly random policy
+finishes most episodes, so no agent can show learning."""
 
 
 def cmd_quickstart(args: argparse.Namespace) -> int:
-    """The main job: a small skill set, then the high-level DQN on it, against random driving.
+    """The main job: the high-level DQN on a shipped skill set, against random driving.
 
+    With ``--skill-steps N`` a small skill set of N env steps is trained first instead.
     Exit status 1 when the trained agent does not finish more of the test episodes than the
     uniformly random policy does on the same episodes: such a quickstart has shown nothing.
     """
     check_count("--episodes", args.episodes)
-    check_count("--skill-steps", args.skill_steps)
+    if args.skill_steps is not None:
+        check_count("--skill-steps", args.skill_steps)
+        if args.skill_set is not None:
+            raise OptionError("quickstart: give --skill-set or --skill-steps, not both")
+    elif args.skill_set is None and QUICKSTART_SKILL_SET is None:
+        args.skill_steps = QUICKSTART_SKILL_STEPS
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE,))
-    named = scenario_overrides(args, tables)
-    base = (
-        None if {"traffic", SCENARIO_PROFILE_KEY} & set(named) else {"traffic": QUICKSTART_TRAFFIC}
-    )
-    scenario = scenario_from_options(args, tables, base)
-    skill_config = DiaynConfig(seed=args.seed)
     try:
         hrl = HrlConfig(skill_set="-", budget_s=args.hrl_budget_s, seed=args.seed)
     except ValueError as exc:
@@ -147,23 +154,42 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     from sumo_merge import reference_rates
 
     from .diagnostics import evaluate
+    from .skill_set import SkillSet
     from .train import train_hrl, train_skills
 
     out = args.out_dir
     if out is None:  # a fresh folder per run, so that the README's command can be run again
         stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d-%H%M%S")
         out = Path("runs/quickstart") / stamp
+    if args.skill_steps is None:
+        name = args.skill_set or QUICKSTART_SKILL_SET
+        try:
+            skill_set = SkillSet.load(name)
+        except (FileNotFoundError, ValueError) as exc:
+            raise OptionError(f"--skill-set {exc}") from exc
+        scenario = recorded_scenario(args, tables, skill_set.scenario(), "the skill set")
+        print(f"[1/3] skills: {name!r} ({skill_set.n_skills} skills, trained beforehand)")
+        skill_path = name
+    else:
+        named = scenario_overrides(args, tables)
+        base = (
+            None
+            if {"traffic", SCENARIO_PROFILE_KEY} & set(named)
+            else {"traffic": QUICKSTART_TRAFFIC}
+        )
+        scenario = scenario_from_options(args, tables, base)
+        print(f"[1/3] DIAYN skills: {args.skill_steps} env steps (the paper: 10,000 episodes)")
+        skill_set = train_skills(
+            DiaynConfig(seed=args.seed),
+            scenario,
+            out / "skills",
+            total_steps=args.skill_steps,
+            progress_bar=args.progress,
+        )
+        skill_path = str(skill_set.path)
     print(f"scenario: traffic {scenario.traffic!r}, actions {scenario.action_sampler!r}")
-    print(f"[1/3] DIAYN skills: {args.skill_steps} env steps (the paper trains 10,000 episodes)")
-    skill_set = train_skills(
-        skill_config,
-        scenario,
-        out / "skills",
-        total_steps=args.skill_steps,
-        progress_bar=args.progress,
-    )
     print(f"[2/3] high-level DQN on {skill_set.n_skills} skills: {args.hrl_budget_s} s of training")
-    hrl = dataclasses.replace(hrl, skill_set=str(skill_set.path))
+    hrl = dataclasses.replace(hrl, skill_set=skill_path)
     model_path = train_hrl(hrl, scenario, out / "hrl", progress_bar=args.progress)
     print(f"[3/3] {args.episodes} greedy test episodes, and random driving on the same ones")
     seed = hrl.eval_seed + 10_000_000  # disjoint from every evaluation during training
@@ -376,6 +402,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="roll out every skill afterwards: summary CSV and time-space PNGs",
     )
     p.add_argument("--diagnostic-episodes", type=int, default=3, help="roll-outs per skill")
+    add_diayn_profile_flag(p)
     _add_training_flags(p)
     p.set_defaults(func=cmd_train_skills)
 
@@ -395,7 +422,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("quickstart", help="the main job: small skill set, then the HRL agent")
     add_common_options(p, None, "runs/quickstart/<UTC time>")
-    p.add_argument("--skill-steps", type=int, default=10_000, help="DIAYN env steps")
+    p.add_argument(
+        "--skill-set",
+        default=None,
+        help="a shipped skill set's name or a skill-set folder (default: "
+        + (QUICKSTART_SKILL_SET or f"train one of {QUICKSTART_SKILL_STEPS} env steps")
+        + ")",
+    )
+    p.add_argument(
+        "--skill-steps",
+        type=int,
+        default=None,
+        help="train a fresh skill set of this many DIAYN env steps instead of --skill-set",
+    )
     p.add_argument("--hrl-budget-s", type=float, default=30.0, help="HRL training seconds")
     p.add_argument("--episodes", type=int, default=20, help="greedy test episodes at the end")
     p.add_argument("--seed", type=int, default=0)

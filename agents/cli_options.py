@@ -32,12 +32,15 @@ from sumo_merge.validation import config_from_dict
 
 from .config import (
     AGENTS,
+    DIAYN_PROFILES,
     DQN_PROFILES,
     EVAL_PROTOCOLS,
+    DiaynConfig,
     DqnConfig,
     DqnSettings,
     Fig5Config,
     HrlConfig,
+    apply_diayn_profile,
     apply_profiles,
 )
 
@@ -317,6 +320,14 @@ def learner_from_options(
             base = apply_profiles(cls, names)
         except ValueError as exc:
             raise OptionError(f"{source}: {exc}") from exc
+    elif issubclass(cls, DiaynConfig):
+        names = {"profile": table.pop("profile")} if "profile" in table else {}
+        if getattr(args, "diayn_profile", None):
+            names["profile"] = args.diayn_profile
+        try:
+            base = apply_diayn_profile(names)
+        except ValueError as exc:
+            raise OptionError(f"{source}: {exc}") from exc
     else:
         base = {}
     _budget_table(cls, table, cli)  # before the profile: a budget the user names wins
@@ -399,4 +410,14 @@ def add_profile_flags(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="named budget and evaluation schedule: 'paper' (200 s, every 0.2 s) or 'authors' "
         "(400 s, 10 fresh episodes every 4 s); TOML: eval_protocol = ...",
+    )
+
+
+def add_diayn_profile_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--diayn-profile",
+        choices=sorted(DIAYN_PROFILES),
+        default=None,
+        help="named DIAYN settings under the TOML table and the flags: 'paper' (the defaults) or "
+        "'authors' (their DIAYNPyTorch code); TOML: profile = ...",
     )

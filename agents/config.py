@@ -36,6 +36,7 @@ __all__ = [
     "DEFAULT_ACCEL_NOISE_STD_MPS2",
     "DEFAULT_LP_NOISE_HALF_WIDTH",
     "DEFAULT_N_SKILLS",
+    "DIAYN_PROFILES",
     "DQN_PROFILES",
     "EVAL_PROTOCOLS",
     "OPERATIONAL_FIELDS",
@@ -45,6 +46,7 @@ __all__ = [
     "DqnSettings",
     "Fig5Config",
     "HrlConfig",
+    "apply_diayn_profile",
     "apply_profiles",
 ]
 
@@ -56,6 +58,10 @@ ClockKind = Literal["wall", "process_cpu"]
 CLOCK_KINDS: tuple[str, ...] = ("wall", "process_cpu")
 EvaluationMode = Literal["snapshots", "inline"]
 EVALUATION_MODES: tuple[str, ...] = ("snapshots", "inline")
+SkillWeightInit = Literal["xavier_normal", "he_normal"]
+SKILL_WEIGHT_INITS: tuple[str, ...] = ("xavier_normal", "he_normal")
+DiscriminatorInput = Literal["next_state", "state"]
+DISCRIMINATOR_INPUTS: tuple[str, ...] = ("next_state", "state")
 EvalSeeds = Literal["per_evaluation", "same", "fresh"]
 EVAL_SEEDS: tuple[str, ...] = ("per_evaluation", "same", "fresh")
 
@@ -231,7 +237,6 @@ class DqnSettings(_Serialisable):
         check_int(self, "torch_threads", 1)
 
 
-
 @dataclass(frozen=True)
 class DqnConfig(DqnSettings):
     """The flat low-level DQN baseline: :class:`DqnSettings` plus its discrete actions."""
@@ -373,8 +378,31 @@ class DiaynConfig(_Serialisable):
     """Controlled randomisation of the executed action during training (paper IV-B)."""
     accel_noise_std_mps2: float = DEFAULT_ACCEL_NOISE_STD_MPS2
     """Std of the acceleration noise of the controlled randomisation (paper IV-B: 1 m/s^2)."""
+    accel_noise_half_width_mps2: float | None = None
+    """When set, the acceleration noise is U(-w, w) of this half-width (m/s^2) instead of the
+    normal one (the authors' code: 0.9, their U(-0.2, 0.2) times their x4.5 scale)."""
     lp_noise_half_width: float = DEFAULT_LP_NOISE_HALF_WIDTH
-    """Half-width of the uniform l_p noise of the controlled randomisation (paper IV-B: 0.1)."""
+    """Half-width of the uniform l_p noise of the controlled randomisation (paper IV-B: 0.1;
+    the authors' code: 0.15)."""
+    clip_noisy_action: bool = True
+    """Clip the noisy action to the env's action box (the paper's reading); False passes it on
+    unclipped, as the authors' code does (the env still treats l_p as a probability, and clips
+    a unless the scenario's ``accel_clip`` is "authors")."""
+    store_executed_action: bool = False
+    """Store the executed (noisy) action in the replay buffer instead of the policy's; the
+    authors' env adds the noise in place, so their buffer holds the noisy action."""
+    random_warmup: bool = True
+    """Uniformly random actions during the first ``learning_starts_steps`` (SB3's warm-up);
+    False: the policy acts from the first step (the authors' code)."""
+    discriminator_input: DiscriminatorInput = "next_state"
+    """State the discriminator is trained on: "next_state" s' (the same state the pseudo-reward
+    reads, paper II-B) or "state" s (the authors' code trains on s, rewards with s')."""
+    activation: DqnActivation = "leaky_relu"
+    """Hidden activation of actor, critics and discriminator: "leaky_relu" (slope 0.01,
+    paper IV-A) or "relu" (the authors' code)."""
+    weight_init: SkillWeightInit = "xavier_normal"
+    """Initial weights: "xavier_normal" (gain 1, paper IV-A) or "he_normal" (the authors' code:
+    Kaiming normal hidden layers, Xavier uniform output layers); biases zero."""
     checkpoint_every_episodes: int = 200
     """Finished episodes between two checkpoints (model, discriminator, replay buffer) [ours]."""
     n_envs: int = 1
@@ -409,6 +437,12 @@ class DiaynConfig(_Serialisable):
             check_real(self, name, 0.0)
         check_bool(self, "randomise")
         check_bool(self, "fused_adam")
+        check_real(self, "accel_noise_half_width_mps2", 0.0, allow_none=True)
+        for name in ("clip_noisy_action", "store_executed_action", "random_warmup"):
+            check_bool(self, name)
+        check_choice(self, "discriminator_input", DISCRIMINATOR_INPUTS)
+        check_choice(self, "activation", DQN_ACTIVATIONS)
+        check_choice(self, "weight_init", SKILL_WEIGHT_INITS)
         if self.train_freq % self.n_envs:
             fail(
                 self,
@@ -420,6 +454,41 @@ class DiaynConfig(_Serialisable):
     def discriminator_learning_rate(self) -> float:
         """``discriminator_lr``, or ``learning_rate`` when it is ``None``."""
         return self.learning_rate if self.discriminator_lr is None else self.discriminator_lr
+
+
+DIAYN_PROFILES: Mapping[str, Mapping[str, Any]] = {
+    "paper": {},
+    "authors": {
+        "episodes": 5_000,
+        "n_bins": None,
+        "buffer_size": 1_000_000,
+        "learning_starts_steps": 256,
+        "random_warmup": False,
+        "accel_noise_half_width_mps2": 0.9,
+        "lp_noise_half_width": 0.15,
+        "clip_noisy_action": False,
+        "store_executed_action": True,
+        "discriminator_input": "state",
+        "activation": "relu",
+        "weight_init": "he_normal",
+    },
+}
+"""Named DIAYN settings: "paper" (IV-A, IV-B: the field defaults) and "authors" (their
+DIAYNPyTorch code and checkpoint metadata: 5,000 episodes, buffer 1e6, training from 256 stored
+transitions with the policy acting, uniform noise U(+-0.9) m/s^2 and U(+-0.15) unclipped and
+stored, the discriminator trained on s, ReLU, He-normal init, no observation binning)."""
+
+
+def apply_diayn_profile(values: Mapping[str, Any]) -> dict[str, Any]:
+    """``values`` with its ``profile`` name (:data:`DIAYN_PROFILES`) replaced by the settings it
+    stands for; explicit values win. An unknown name raises ``ValueError`` naming the choices."""
+    out = dict(values)
+    profile = out.pop("profile", None)
+    if profile is None:
+        return out
+    if profile not in DIAYN_PROFILES:
+        raise ValueError(f"profile = {profile!r}: expected one of {sorted(DIAYN_PROFILES)}")
+    return {**DIAYN_PROFILES[profile], **out}
 
 
 @dataclass(frozen=True)

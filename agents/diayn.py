@@ -51,12 +51,15 @@ from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv, VecNormalize
 from sumo_merge import BinnedObservation, ScenarioConfig, SumoMergeEnv
 from sumo_merge.validation import is_int
 
-from .config import DiaynConfig
+from .config import DISCRIMINATOR_INPUTS, DiaynConfig
 from .networks import (
     DISCRIMINATOR_NET_ARCH,
+    DQN_ACTIVATIONS,
     Discriminator,
+    LeakyReLU001,
     NumpySkillActor,
     SkillPolicy,
+    apply_he_init,
     apply_xavier_init,
     build_actor,
     sac_policy_kwargs,
@@ -155,6 +158,10 @@ class DIAYN(SAC):
         discriminator_lr: float | None = None,
         discriminator_net_arch: Sequence[int] = DISCRIMINATOR_NET_ARCH,
         discriminator_fused_adam: bool = False,
+        discriminator_activation: str = LeakyReLU001.__name__,
+        discriminator_input: str = "next_state",
+        random_warmup: bool = True,
+        store_executed_action: bool = False,
         **kwargs: Any,
     ) -> None:
         buffer_class = kwargs.setdefault("replay_buffer_class", DiaynReplayBuffer)
@@ -166,6 +173,15 @@ class DIAYN(SAC):
         self.discriminator_lr = discriminator_lr
         self.discriminator_net_arch = tuple(discriminator_net_arch)
         self.discriminator_fused_adam = bool(discriminator_fused_adam)
+        self.discriminator_activation = discriminator_activation
+        if discriminator_input not in DISCRIMINATOR_INPUTS:
+            raise ValueError(
+                f"DIAYN.discriminator_input = {discriminator_input!r}: expected one of "
+                f"{list(DISCRIMINATOR_INPUTS)}"
+            )
+        self.discriminator_input = discriminator_input
+        self.random_warmup = bool(random_warmup)
+        self.store_executed_action = bool(store_executed_action)
         self._discriminator_training = False
         self._discriminator_stats: list[tuple[float, float]] = []
         self._acting_actor: NumpySkillActor | None = None
@@ -196,9 +212,12 @@ class DIAYN(SAC):
             if not isinstance(self.learning_rate, float | int):
                 raise ValueError("DIAYN: give discriminator_lr when learning_rate is a schedule")
             lr = float(self.learning_rate)
-        self.discriminator = Discriminator(self.obs_dim, n_skills, self.discriminator_net_arch).to(
-            self.device
-        )
+        self.discriminator = Discriminator(
+            self.obs_dim,
+            n_skills,
+            self.discriminator_net_arch,
+            getattr(self, "discriminator_activation", LeakyReLU001.__name__),
+        ).to(self.device)
         self.discriminator_optimizer = torch.optim.Adam(
             self.discriminator.parameters(),
             lr=lr,
@@ -238,7 +257,8 @@ class DIAYN(SAC):
         re-copied after every training phase (the actor changes only there). The returned pair
         (executed action, buffer action) is built exactly as SB3 builds it.
         """
-        if self.num_timesteps < learning_starts or action_noise is not None:
+        warming_up = self.random_warmup and self.num_timesteps < learning_starts
+        if warming_up or action_noise is not None:
             return super()._sample_action(learning_starts, action_noise, n_envs)
         if self._acting_actor is None:
             self._acting_actor = NumpySkillActor.from_actor(self.actor)
@@ -249,6 +269,24 @@ class DIAYN(SAC):
         unscaled = np.clip(self.policy.unscale_action(squashed), low, high)  # as predict() does
         buffer_action = self.policy.scale_action(unscaled)
         return self.policy.unscale_action(buffer_action), buffer_action
+
+    def _store_transition(
+        self,
+        replay_buffer: ReplayBuffer,
+        buffer_action: np.ndarray,
+        new_obs: Any,
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        """SB3's storage; with ``store_executed_action`` the stored action is the one the env
+        executed (``info["executed_action"]`` of :class:`agents.skills.ActionNoise`, the noisy
+        action), scaled to the policy's [-1, 1] box like SB3's own (it may leave the box when
+        the noise is unclipped)."""
+        if self.store_executed_action:
+            executed = np.stack([np.asarray(info["executed_action"]) for info in infos])
+            buffer_action = self.policy.scale_action(executed.astype(np.float32))
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()
@@ -299,10 +337,16 @@ class DIAYN(SAC):
         return float(loss.detach()), accuracy
 
     def relabel(self, samples: ReplayBufferSamples) -> ReplayBufferSamples:
-        """The hook of :class:`DiaynReplayBuffer`: pseudo-rewards in, and q_phi trained in train()."""
+        """The hook of :class:`DiaynReplayBuffer`: pseudo-rewards in, and q_phi trained in train()
+        on s' (or on s with ``discriminator_input="state"``, as the authors' code does)."""
         rewards = self.pseudo_reward(samples.next_observations).reshape(-1, 1)
         if self._discriminator_training:
-            self._discriminator_stats.append(self.discriminator_step(samples.next_observations))
+            states = (
+                samples.observations
+                if getattr(self, "discriminator_input", "next_state") == "state"
+                else samples.next_observations
+            )
+            self._discriminator_stats.append(self.discriminator_step(states))
         return samples._replace(rewards=rewards.to(samples.rewards.dtype))
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
@@ -345,6 +389,8 @@ def make_skill_env(config: DiaynConfig, scenario: ScenarioConfig) -> SkillObserv
         accel_std_mps2=config.accel_noise_std_mps2,
         lp_half_width=config.lp_noise_half_width,
         enabled=config.randomise,
+        accel_half_width_mps2=config.accel_noise_half_width_mps2,
+        clip=config.clip_noisy_action,
     )
     if config.n_bins is not None:
         env = BinnedObservation(env, config.n_bins)
@@ -360,7 +406,8 @@ def make_skill_vec_env(config: DiaynConfig, scenario: ScenarioConfig) -> gym.Env
 
 
 def build_diayn(config: DiaynConfig, env: gym.Env | VecEnv, verbose: int = 0) -> DIAYN:
-    """The DIAYN model of ``config`` on ``env`` with :func:`sac_policy_kwargs` and Xavier init."""
+    """The DIAYN model of ``config`` on ``env`` with :func:`sac_policy_kwargs` and the config's
+    initialisation (Xavier normal, or the authors' He normal)."""
     model = DIAYN(
         DIAYN_POLICY,
         env,
@@ -375,13 +422,17 @@ def build_diayn(config: DiaynConfig, env: gym.Env | VecEnv, verbose: int = 0) ->
         train_freq=(config.train_freq // config.n_envs, "step"),
         gradient_steps=config.gradient_steps,
         ent_coef=config.ent_coef,
-        policy_kwargs=sac_policy_kwargs(config.fused_adam),
+        policy_kwargs=sac_policy_kwargs(config.fused_adam, config.activation),
         discriminator_fused_adam=config.fused_adam,
+        discriminator_activation=DQN_ACTIVATIONS[config.activation].__name__,
+        discriminator_input=config.discriminator_input,
+        random_warmup=config.random_warmup,
+        store_executed_action=config.store_executed_action,
         seed=config.seed,
         device=DEVICE,
         verbose=verbose,
     )
-    return apply_xavier_init(model)
+    return apply_he_init(model) if config.weight_init == "he_normal" else apply_xavier_init(model)
 
 
 def skill_set_from_model(
@@ -405,7 +456,9 @@ def skill_set_from_model(
         model.actor.activation_fn.__name__,
     )
     actor.load_state_dict(model.actor.state_dict())
-    discriminator = Discriminator(model.obs_dim, model.n_skills, model.discriminator_net_arch)
+    discriminator = Discriminator(
+        model.obs_dim, model.n_skills, model.discriminator_net_arch, model.discriminator_activation
+    )
     discriminator.load_state_dict(model.discriminator.state_dict())
     return SkillSet(
         actor,

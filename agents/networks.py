@@ -63,6 +63,7 @@ __all__ = [
     "QPolicy",
     "SkillPolicy",
     "activation_class",
+    "apply_he_init",
     "apply_xavier_init",
     "build_actor",
     "dqn_policy_kwargs",
@@ -105,11 +106,28 @@ def hidden_layers(n_layers: int) -> list[int]:
     return [HIDDEN_UNITS] * n_layers
 
 
-def sac_policy_kwargs(fused_adam: bool = False) -> dict[str, Any]:
-    """SB3 ``policy_kwargs`` of the skills agent: actor and critics with 2 x 64 leaky-ReLU layers.
+DQN_ACTIVATIONS: dict[str, type[torch.nn.Module]] = {
+    "leaky_relu": LeakyReLU001,
+    "relu": torch.nn.ReLU,
+}
+"""Hidden activations a config may name: the paper's leaky ReLU 0.01, or ReLU (SB3's default,
+what the authors' stored models and their DIAYN code use)."""
+
+
+def _named_activation(activation: str) -> type[torch.nn.Module]:
+    if activation not in DQN_ACTIVATIONS:
+        raise ValueError(
+            f"unknown activation {activation!r}: expected one of {sorted(DQN_ACTIVATIONS)}"
+        )
+    return DQN_ACTIVATIONS[activation]
+
+
+def sac_policy_kwargs(fused_adam: bool = False, activation: str = "leaky_relu") -> dict[str, Any]:
+    """SB3 ``policy_kwargs`` of the skills agent: actor and critics with 2 x 64 hidden layers.
 
     ``fused_adam`` gives their Adam optimisers torch's fused kernel: the same update to float
-    rounding, in fewer Python-level operations per step.
+    rounding, in fewer Python-level operations per step. ``activation`` names the hidden
+    activation (:data:`DQN_ACTIVATIONS`; paper IV-A: leaky ReLU 0.01).
 
     Returns
     -------
@@ -120,19 +138,11 @@ def sac_policy_kwargs(fused_adam: bool = False) -> dict[str, Any]:
     layers = hidden_layers(SAC_HIDDEN_LAYERS)
     kwargs: dict[str, Any] = {
         "net_arch": {"pi": list(layers), "qf": list(layers)},
-        "activation_fn": LeakyReLU001,
+        "activation_fn": _named_activation(activation),
     }
     if fused_adam:
         kwargs["optimizer_kwargs"] = {"fused": True}
     return kwargs
-
-
-DQN_ACTIVATIONS: dict[str, type[torch.nn.Module]] = {
-    "leaky_relu": LeakyReLU001,
-    "relu": torch.nn.ReLU,
-}
-"""Hidden activations a DQN config may name: the paper's leaky ReLU 0.01, or ReLU (SB3's default,
-what the authors' stored models use)."""
 
 
 def dqn_policy_kwargs(
@@ -146,11 +156,7 @@ def dqn_policy_kwargs(
         ``dict(net_arch=[...], activation_fn=...)``; a fresh dict on every call.
     """
     arch = hidden_layers(DQN_HIDDEN_LAYERS) if net_arch is None else [int(u) for u in net_arch]
-    if activation not in DQN_ACTIVATIONS:
-        raise ValueError(
-            f"unknown activation {activation!r}: expected one of {sorted(DQN_ACTIVATIONS)}"
-        )
-    return {"net_arch": arch, "activation_fn": DQN_ACTIVATIONS[activation]}
+    return {"net_arch": arch, "activation_fn": _named_activation(activation)}
 
 
 @torch.no_grad()
@@ -216,6 +222,45 @@ def apply_xavier_init(model: Any, gain: float = XAVIER_GAIN) -> Any:
     return model
 
 
+@torch.no_grad()
+def he_init_(layers: Sequence[torch.nn.Linear], outputs: Sequence[torch.nn.Linear]) -> None:
+    """The authors' DIAYN initialisation, in place: Kaiming (He) normal weights for the hidden
+    ``layers``, Xavier uniform for the ``outputs``, every bias zero."""
+    for layer in layers:
+        torch.nn.init.kaiming_normal_(layer.weight)
+    for layer in outputs:
+        torch.nn.init.xavier_uniform_(layer.weight)
+    for layer in (*layers, *outputs):
+        if layer.bias is not None:
+            torch.nn.init.zeros_(layer.bias)
+
+
+def _split_mlp(module: torch.nn.Module) -> tuple[list[torch.nn.Linear], list[torch.nn.Linear]]:
+    """(hidden Linears, [output Linear]) of a plain MLP stack: its last Linear is the output."""
+    linears = [m for m in module.modules() if isinstance(m, torch.nn.Linear)]
+    return linears[:-1], linears[-1:]
+
+
+@torch.no_grad()
+def apply_he_init(model: Any) -> Any:
+    """:func:`he_init_` on an SB3 SAC model (actor trunk hidden, ``mu`` and ``log_std`` outputs;
+    each critic's last layer an output) and its discriminator, if any; the target critics then
+    copy the critics. Returns ``model``."""
+    policy = model.policy
+    actor = policy.actor
+    he_init_(
+        [m for m in actor.latent_pi.modules() if isinstance(m, torch.nn.Linear)],
+        [actor.mu, actor.log_std],
+    )
+    for q_net in policy.critic.q_networks:
+        he_init_(*_split_mlp(q_net))
+    policy.critic_target.load_state_dict(policy.critic.state_dict())
+    discriminator = getattr(model, "discriminator", None)
+    if discriminator is not None:
+        he_init_(*_split_mlp(discriminator))
+    return model
+
+
 class _ModeCachingPolicy:
     """Mixin: ``set_training_mode`` returns at once when the mode is already set.
 
@@ -239,7 +284,10 @@ class QPolicy(_ModeCachingPolicy, DQNPolicy):
 
 
 # ------------------------------------------------------------------------------ skills agent
-ACTIVATIONS: dict[str, type[torch.nn.Module]] = {LeakyReLU001.__name__: LeakyReLU001}
+ACTIVATIONS: dict[str, type[torch.nn.Module]] = {
+    LeakyReLU001.__name__: LeakyReLU001,
+    torch.nn.ReLU.__name__: torch.nn.ReLU,
+}
 """Activations a saved skill set may name: the loader maps names to classes through this table,
 so nothing is imported or unpickled from the files."""
 DISCRIMINATOR_NET_ARCH = (HIDDEN_UNITS,) * SAC_HIDDEN_LAYERS
@@ -256,8 +304,8 @@ def activation_class(name: str) -> type[torch.nn.Module]:
 class Discriminator(torch.nn.Module):
     """q_phi(z | s): an MLP from the (binned) state to the logits of the skills.
 
-    ``obs_dim -> 64 -> 64 -> n_skills`` with leaky ReLU 0.01 and Xavier normal init (gain 1),
-    zero biases (paper IV-A).
+    ``obs_dim -> 64 -> 64 -> n_skills`` with leaky ReLU 0.01 (or the named ``activation``) and
+    Xavier normal init (gain 1), zero biases (paper IV-A).
 
     Parameters
     ----------
@@ -267,17 +315,26 @@ class Discriminator(torch.nn.Module):
         Number of skills (outputs).
     net_arch
         Hidden layer widths.
+    activation
+        Name of the hidden activation in :data:`ACTIVATIONS`.
     """
 
     def __init__(
-        self, obs_dim: int, n_skills: int, net_arch: Sequence[int] = DISCRIMINATOR_NET_ARCH
+        self,
+        obs_dim: int,
+        n_skills: int,
+        net_arch: Sequence[int] = DISCRIMINATOR_NET_ARCH,
+        activation: str = LeakyReLU001.__name__,
     ) -> None:
         super().__init__()
         self.obs_dim, self.n_skills, self.net_arch = int(obs_dim), int(n_skills), tuple(net_arch)
+        self.activation = activation
+        """Name of the hidden activation (:data:`ACTIVATIONS`)."""
+        activation_fn = activation_class(activation)
         layers: list[torch.nn.Module] = []
         width = self.obs_dim
         for hidden in self.net_arch:
-            layers += [torch.nn.Linear(width, int(hidden)), LeakyReLU001()]
+            layers += [torch.nn.Linear(width, int(hidden)), activation_fn()]
             width = int(hidden)
         layers.append(torch.nn.Linear(width, self.n_skills))
         self.net = torch.nn.Sequential(*layers)

@@ -250,10 +250,7 @@ def remove_leftover_temporaries(folder: Path) -> list[Path]:
     """Delete the temporary files that atomic writes killed mid-write left in ``folder`` (and in
     its snapshot folder); returns them. Only call it while holding the folder."""
     leftovers = [
-        p
-        for where in (folder, folder / SNAPSHOT_DIR)
-        for p in where.glob(".*.tmp")
-        if p.is_file()
+        p for where in (folder, folder / SNAPSHOT_DIR) for p in where.glob(".*.tmp") if p.is_file()
     ]
     for p in leftovers:
         p.unlink(missing_ok=True)

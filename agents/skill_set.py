@@ -22,6 +22,14 @@ File format of a saved :class:`SkillSet` (a directory)
 
 Every file is written to a temporary file in the same directory and moved into place with
 :func:`os.replace`.
+
+Shipped skill sets
+------------------
+``agents/skill_sets/<name>/`` holds a trained set as ``sumo-merge train-skills`` leaves it, less
+its checkpoint: ``skill_set/`` (the files above), ``training_log.csv`` and ``diagnostics/``.
+Wherever a skill set is asked for (:meth:`SkillSet.load`, ``--skill-set``, ``skill_set = ...`` in
+a TOML file) a shipped set's name, a skill-set folder or a ``train-skills`` output folder will do
+(:func:`resolve_skill_set`).
 """
 
 from __future__ import annotations
@@ -46,22 +54,65 @@ from .networks import (
     Discriminator,
     LeakyReLU001,
     NumpySkillActor,
-    activation_class,
     build_actor,
 )
-from .records import jsonable, read_json, versions
+from .records import SKILL_SET_DIR, jsonable, read_json, versions
 
-__all__ = ["SKILL_SET_FORMAT", "SKILL_SET_FORMAT_VERSION", "SkillSet"]
+__all__ = [
+    "SHIPPED_SKILL_SETS_DIR",
+    "SKILL_SET_FORMAT",
+    "SKILL_SET_FORMAT_VERSION",
+    "SkillSet",
+    "resolve_skill_set",
+    "shipped_skill_sets",
+]
 
 SKILL_SET_FORMAT = "sumo-merge-skill-set"
 """Value of the ``format`` key of ``skill_set.json``."""
 SKILL_SET_FORMAT_VERSION = 1
 """Version of the skill-set format; :meth:`SkillSet.load` refuses other versions."""
 METADATA_FILE = "skill_set.json"
+SHIPPED_SKILL_SETS_DIR = Path(__file__).resolve().parent / "skill_sets"
+"""Folder of the skill sets shipped with the package, one sub-folder per name."""
 ACTOR_FILE = "actor.pt"
 DISCRIMINATOR_FILE = "discriminator.pt"
 ACTOR_CLASS = f"{Actor.__module__}.{Actor.__qualname__}"
 """The actor is SB3's SAC actor; recorded in the metadata, never imported from it."""
+
+
+def shipped_skill_sets() -> list[str]:
+    """Names of the shipped skill sets (sorted)."""
+    if not SHIPPED_SKILL_SETS_DIR.is_dir():
+        return []
+    return sorted(
+        p.name
+        for p in SHIPPED_SKILL_SETS_DIR.iterdir()
+        if (p / SKILL_SET_DIR / METADATA_FILE).is_file()
+    )
+
+
+def resolve_skill_set(name_or_path: str | os.PathLike[str]) -> Path:
+    """The folder holding ``skill_set.json`` for a shipped set's name or a path.
+
+    A path is taken as given when it holds ``skill_set.json``, or its ``skill_set/`` sub-folder
+    when that does (a ``train-skills`` output folder, a shipped set's folder). A bare name (no
+    path separator) that is not an existing folder names a shipped set. ``FileNotFoundError``
+    otherwise, naming the value and the shipped names.
+    """
+    path = Path(name_or_path)
+    for folder in (path, path / SKILL_SET_DIR):
+        if (folder / METADATA_FILE).is_file():
+            return folder
+    text = os.fspath(name_or_path)
+    if len(path.parts) == 1 and not path.exists():
+        shipped = SHIPPED_SKILL_SETS_DIR / text / SKILL_SET_DIR
+        if (shipped / METADATA_FILE).is_file():
+            return shipped
+    names = ", ".join(shipped_skill_sets()) or "none"
+    raise FileNotFoundError(
+        f"{text!r}: no skill set of that name (shipped: {names}) and no folder holding "
+        f"{METADATA_FILE} (or {SKILL_SET_DIR}/{METADATA_FILE})"
+    )
 
 
 class SkillSet:
@@ -269,13 +320,12 @@ class SkillSet:
 
     # ------------------------------------------------------------------ persistence
     @staticmethod
-    def _network_metadata(net_arch: list[int], file: str) -> dict[str, Any]:
-        return {
-            "net_arch": list(net_arch),
-            "activation": LeakyReLU001.__name__,
-            "leaky_relu_slope": LEAKY_RELU_SLOPE,
-            "weights_file": file,
-        }
+    def _network_metadata(net_arch: list[int], activation: str, file: str) -> dict[str, Any]:
+        meta: dict[str, Any] = {"net_arch": list(net_arch), "activation": activation}
+        if activation == LeakyReLU001.__name__:
+            meta["leaky_relu_slope"] = LEAKY_RELU_SLOPE
+        meta["weights_file"] = file
+        return meta
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the set into directory ``path`` (created if needed); see the module docstring.
@@ -287,13 +337,17 @@ class SkillSet:
         """
         folder = Path(path)
         folder.mkdir(parents=True, exist_ok=True)
-        actor_meta = self._network_metadata(self.actor.net_arch, ACTOR_FILE)
+        actor_meta = self._network_metadata(
+            self.actor.net_arch, self.actor.activation_fn.__name__, ACTOR_FILE
+        )
         actor_meta["class"] = ACTOR_CLASS
         atomic_write(folder / ACTOR_FILE, lambda tmp: torch.save(self.actor.state_dict(), tmp))
         disc_meta = None
         if self.discriminator is not None:
             disc = self.discriminator
-            disc_meta = self._network_metadata(list(disc.net_arch), DISCRIMINATOR_FILE)
+            disc_meta = self._network_metadata(
+                list(disc.net_arch), disc.activation, DISCRIMINATOR_FILE
+            )
             disc_meta["class"] = f"{type(disc).__module__}.{type(disc).__qualname__}"
             atomic_write(
                 folder / DISCRIMINATOR_FILE, lambda tmp: torch.save(disc.state_dict(), tmp)
@@ -321,14 +375,16 @@ class SkillSet:
     @classmethod
     def check_folder(cls, path: str | os.PathLike[str], what: str = "skill set") -> None:
         """Raise (naming ``what`` and the folder) unless ``path`` holds a loadable skill set."""
-        folder = Path(path)
-        if not folder.is_dir():
-            raise FileNotFoundError(f"{what} = {os.fspath(path)!r}: no such skill-set folder")
-        cls.load(folder)
+        try:
+            cls.load(path)
+        except FileNotFoundError as exc:
+            raise FileNotFoundError(f"{what} = {exc}") from None
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], seed: int | None = None) -> SkillSet:
         """Rebuild a saved set: the actor from the metadata, weights with ``weights_only=True``.
+
+        ``path`` is a shipped set's name or a folder (:func:`resolve_skill_set`).
 
         Nothing is unpickled: the network classes are fixed (SB3's SAC ``Actor``, this project's
         :class:`agents.networks.Discriminator`) and the activation is looked up by name.
@@ -340,10 +396,8 @@ class SkillSet:
         ValueError
             If the metadata is not a skill set of this format version or the weights do not fit.
         """
-        folder = Path(path)
+        folder = resolve_skill_set(path)
         meta_path = folder / METADATA_FILE
-        if not meta_path.is_file():
-            raise FileNotFoundError(f"no skill set in {folder}: {METADATA_FILE} is missing")
         doc = read_json(meta_path)
         if not isinstance(doc, dict):
             raise ValueError(f"{meta_path}: not a {SKILL_SET_FORMAT} file")
@@ -365,8 +419,9 @@ class SkillSet:
             disc_meta = doc.get("discriminator")
             discriminator = None
             if disc_meta is not None:
-                activation_class(disc_meta["activation"])
-                discriminator = Discriminator(obs_dim, n_skills, tuple(disc_meta["net_arch"]))
+                discriminator = Discriminator(
+                    obs_dim, n_skills, tuple(disc_meta["net_arch"]), disc_meta["activation"]
+                )
                 disc_file = folder / disc_meta["weights_file"]
         except KeyError as exc:
             raise ValueError(f"{meta_path}: missing key {exc}") from exc

@@ -6,7 +6,8 @@ SkillObservation
     Draws a skill z ~ U{0..n_skills-1} at every reset and appends one-hot(z) to the observation
     (DIAYN's pi(a | s, z), paper II-B).
 ActionNoise
-    The paper's controlled randomisation (IV-B): a + N(0, 1), l_p + U(-0.1, 0.1), clipped.
+    The paper's controlled randomisation (IV-B): a + N(0, 1), l_p + U(-0.1, 0.1), clipped (or the
+    authors' uniform, unclipped variant).
 """
 
 from __future__ import annotations
@@ -132,21 +133,29 @@ class SkillObservation(gym.ObservationWrapper):
 class ActionNoise(gym.ActionWrapper):
     """Controlled randomisation of the executed action (paper IV-B), for skill training only.
 
-    The executed action is ``[a + N(0, accel_std_mps2), l_p + U(-lp_half_width, lp_half_width)]``
-    clipped to the env's action box. The draws come from the wrapper's own generator, reseeded
-    from ``(seed, NOISE_STREAM_TAG)`` by ``reset(seed=seed)`` (OS entropy if the first reset has
-    no seed). With ``enabled=False`` the action passes through unchanged.
+    The executed action is ``[a + noise_a, l_p + U(-lp_half_width, lp_half_width)]`` with
+    ``noise_a`` ~ N(0, accel_std_mps2) (the paper) or, when ``accel_half_width_mps2`` is set,
+    U(-accel_half_width_mps2, accel_half_width_mps2) (the authors' code), clipped to the env's
+    action box when ``clip`` (the paper's reading; the authors' code does not clip). The draws
+    come from the wrapper's own generator, reseeded from ``(seed, NOISE_STREAM_TAG)`` by
+    ``reset(seed=seed)`` (OS entropy if the first reset has no seed). With ``enabled=False`` the
+    action passes through unchanged. ``info["executed_action"]`` is the action the env received.
 
     Parameters
     ----------
     env
         Environment with a ``Box((2,))`` action space [a, l_p].
     accel_std_mps2
-        Standard deviation of the acceleration noise (m/s^2), >= 0.
+        Standard deviation of the normal acceleration noise (m/s^2), >= 0.
     lp_half_width
         Half-width of the uniform lane-change-probability noise, >= 0.
     enabled
         Switch; may be changed later through the attribute of the same name.
+    accel_half_width_mps2
+        Half-width (m/s^2) of a uniform acceleration noise used instead of the normal one, or
+        ``None``.
+    clip
+        Clip the noisy action to the action box.
     """
 
     def __init__(
@@ -155,6 +164,8 @@ class ActionNoise(gym.ActionWrapper):
         accel_std_mps2: float = DEFAULT_ACCEL_NOISE_STD_MPS2,
         lp_half_width: float = DEFAULT_LP_NOISE_HALF_WIDTH,
         enabled: bool = True,
+        accel_half_width_mps2: float | None = None,
+        clip: bool = True,
     ) -> None:
         super().__init__(env)
         space = env.action_space
@@ -163,9 +174,13 @@ class ActionNoise(gym.ActionWrapper):
         self.accel_std_mps2 = accel_std_mps2
         self.lp_half_width = lp_half_width
         self.enabled = enabled
+        self.accel_half_width_mps2 = accel_half_width_mps2
+        self.clip = clip
         check_real(self, "accel_std_mps2", 0.0)
         check_real(self, "lp_half_width", 0.0)
+        check_real(self, "accel_half_width_mps2", 0.0, allow_none=True)
         check_bool(self, "enabled")
+        check_bool(self, "clip")
         self.accel_std_mps2 = float(accel_std_mps2)
         self.lp_half_width = float(lp_half_width)
         self._low = space.low.astype(np.float64)
@@ -180,6 +195,12 @@ class ActionNoise(gym.ActionWrapper):
             self.noise_rng = _seeded_rng(seed, NOISE_STREAM_TAG)
         return self.env.reset(seed=seed, options=options)
 
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        executed = self.action(action)
+        obs, reward, terminated, truncated, info = self.env.step(executed)
+        info["executed_action"] = np.array(executed, dtype=np.float32)
+        return obs, reward, terminated, truncated, info
+
     def action(self, action: Any) -> Any:
         if not self.enabled:
             return action
@@ -189,10 +210,13 @@ class ActionNoise(gym.ActionWrapper):
         values = np.asarray(action, dtype=np.float64)
         if values.shape != (2,):
             raise ValueError(f"action must have shape (2,) = [a, l_p], got shape {values.shape}")
-        noise = np.array(
-            [
-                rng.normal(0.0, self.accel_std_mps2),
-                rng.uniform(-self.lp_half_width, self.lp_half_width),
-            ]
-        )
-        return np.clip(values + noise, self._low, self._high).astype(np.float32)
+        if self.accel_half_width_mps2 is None:
+            accel_noise = rng.normal(0.0, self.accel_std_mps2)
+        else:
+            half = float(self.accel_half_width_mps2)
+            accel_noise = rng.uniform(-half, half)
+        noise = np.array([accel_noise, rng.uniform(-self.lp_half_width, self.lp_half_width)])
+        noisy = values + noise
+        if self.clip:
+            noisy = np.clip(noisy, self._low, self._high)
+        return noisy.astype(np.float32)

@@ -483,7 +483,9 @@ def _train_skills_into(
     try:
         if checkpoint_path.is_file():  # only with resume (run_folder)
             model, state = load_checkpoint(checkpoint_path, env, model_class=DIAYN)
-            check_same_settings(out, state, run_doc)
+            # Fields added since the checkpoint was written take their defaults.
+            saved = {**state, "config": DiaynConfig.from_dict(state.get("config", {})).to_dict()}
+            check_same_settings(out, saved, run_doc)
             # Rows logged after the checkpoint belong to a discarded model.
             log_file.truncate(int(state["episodes"]), out / TRAINING_LOG_DISCARDED_FILE)
             model.set_random_seed(config.seed + int(state["episodes"]))

@@ -224,6 +224,24 @@ def test_quickstart_runs_the_main_job_against_random_driving(tmp_path, capsys):
     config = json.loads((tmp_path / "hrl" / "config.json").read_text())
     assert config["scenario"]["traffic"] == "authors"
 
+    # With a trained skill set only the high level is trained, on the skills' scenario.
+    again = tmp_path / "again"
+    skills = tmp_path / "skills"
+    code = main(
+        ["quickstart", "--out-dir", str(again), "--skill-set", str(skills)]
+        + ["--hrl-budget-s", "1", "--episodes", "2", "--no-progress"]
+    )
+    out = capsys.readouterr().out
+    assert f"[1/3] skills: '{skills}' (10 skills, trained beforehand)" in out
+    assert "scenario: the skill set's" in out
+    assert not (again / "skills").exists()
+    config = json.loads((again / "hrl" / "config.json").read_text())
+    assert config["config"]["skill_set"] == str(skills)
+    assert (
+        config["scenario"]
+        == json.loads((skills / "skill_set" / "skill_set.json").read_text())["scenario"]
+    )
+
 
 def test_demo_subcommand(tmp_path):
     assert main(["demo", "--out-dir", str(tmp_path), "--episodes", "1"]) == 0
@@ -380,10 +398,12 @@ def _fails_with(argv: list[str], message: str, capsys) -> str:
     [
         (["quickstart", "--episodes", "0"], "--episodes = 0: expected an integer >= 1"),
         (["quickstart", "--hrl-budget-s", "nan"], "--hrl-budget-s"),
+        (["quickstart", "--skill-set", "nope"], "--skill-set 'nope': no skill set of that name"),
+        (["quickstart", "--skill-set", "x", "--skill-steps", "5"], "not both"),
         (["train-skills", "--diagnostic-episodes", "0"], "--diagnostic-episodes = 0"),
         (["train-dqn", "--net-file", "missing.net.xml"], "missing.net.xml"),
         (["train-dqn", "--vtype-file", "missing.add.xml"], "missing.add.xml"),
-        (["train-hrl", "--skill-set", "."], "no skill set in"),
+        (["train-hrl", "--skill-set", "."], "'.': no skill set of that name"),
         (["demo", "--gui"], "--gui: sumo-gui needs a display"),
     ],
 )
@@ -490,13 +510,15 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
 
 
 def test_a_spec_with_a_missing_skill_set_stops_at_once(tmp_path, capsys):
-    spec = EXPERIMENTS / "r2-paper-on-authors-traffic.toml"
+    spec = tmp_path / "missing.toml"
+    spec.write_text('[hrl]\nskill_set = "no-such-set"\n')
+    out = tmp_path / "out"
     _fails_with(
-        ["fig5", str(spec), "--out-dir", str(tmp_path)],
-        "Fig5Config.hrl.skill_set = 'agents/skill_sets/paper-randomised': no such skill-set folder",
+        ["fig5", str(spec), "--out-dir", str(out)],
+        "Fig5Config.hrl.skill_set = 'no-such-set': no skill set of that name (shipped: ",
         capsys,
     )
-    assert not any(tmp_path.iterdir())
+    assert not out.exists() or not any(out.iterdir())
 
 
 def test_summarise_only_rebuilds_the_tables_from_the_runs(tmp_path, capsys):

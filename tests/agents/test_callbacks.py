@@ -94,8 +94,6 @@ def _train_with_evaluation(tmp_path, eval_worker, *, budget_s, extra=()):
     return model, clock, evaluation
 
 
-
-
 def test_rows_at_training_times_and_budget_stops(tmp_path, eval_worker):
     model, clock, evaluation = _train_with_evaluation(tmp_path, eval_worker, budget_s=6.0)
     # The budget counts training time only: 6 s / 0.25 s per step, although every evaluation
@@ -123,10 +121,6 @@ def test_csv_survives_an_exception_mid_training(tmp_path, eval_worker):
     with open(tmp_path / "eval.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert [float(r["training_time_s"]) for r in rows] == [0.0, 1.0, 2.0]
-
-
-
-
 
 
 def _evaluation(mode: str, run_seed: int = 0) -> PeriodicEvaluation:

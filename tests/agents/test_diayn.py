@@ -14,7 +14,7 @@ import torch
 from stable_baselines3.common.logger import configure
 
 import sumo_merge
-from agents.config import DiaynConfig
+from agents.config import DIAYN_PROFILES, DiaynConfig, apply_diayn_profile
 from agents.diagnostics import SKILLS_SUMMARY_COLUMNS, SKILLS_SUMMARY_FILE, skill_diagnostics
 from agents.diayn import (
     DIAYN,
@@ -108,6 +108,11 @@ def test_config_defaults_follow_the_paper_and_the_authors_code():
         ("batch_size", 2.5),
         ("randomise", 1),
         ("accel_noise_std_mps2", -0.1),
+        ("accel_noise_half_width_mps2", -0.5),
+        ("store_executed_action", "yes"),
+        ("discriminator_input", "obs"),
+        ("activation", "tanh"),
+        ("weight_init", "kaiming"),
         ("torch_threads", 0),
     ],
 )
@@ -399,3 +404,111 @@ def test_fused_adam_gives_the_same_updates_to_float_rounding():
             env.close()
     for unfused, fused in zip(params[False], params[True], strict=True):
         torch.testing.assert_close(fused, unfused, rtol=1e-5, atol=1e-6)
+
+
+# ------------------------------------------------------------------------ the authors' DIAYN
+AUTHORS = DiaynConfig(
+    **{
+        **apply_diayn_profile({"profile": "authors"}),
+        "learning_starts_steps": 100,
+        "batch_size": 64,
+    }
+)
+"""The authors' DIAYN profile, small enough for tests."""
+
+
+def test_authors_profile_names_their_code_and_explicit_values_win():
+    c = DiaynConfig(**apply_diayn_profile({"profile": "authors"}))
+    assert (c.episodes, c.buffer_size, c.n_bins, c.learning_starts_steps) == (
+        5_000,
+        1_000_000,
+        None,
+        256,
+    )
+    assert (c.accel_noise_half_width_mps2, c.lp_noise_half_width) == (0.9, 0.15)
+    assert not c.clip_noisy_action and c.store_executed_action and not c.random_warmup
+    assert (c.discriminator_input, c.activation, c.weight_init) == ("state", "relu", "he_normal")
+    assert apply_diayn_profile({"profile": "authors", "episodes": 7})["episodes"] == 7
+    assert apply_diayn_profile({"profile": "paper"}) == {} and DIAYN_PROFILES["paper"] == {}
+    with pytest.raises(ValueError, match="profile = 'nope': expected one of"):
+        apply_diayn_profile({"profile": "nope"})
+
+
+def test_authors_networks_use_relu_and_he_init(tmp_path):
+    scenario = ScenarioConfig.from_profile("authors")
+    env = make_skill_env(AUTHORS, scenario)
+    try:
+        model = build_diayn(AUTHORS, env)
+    finally:
+        env.close()
+    # The ReLU skill set saves, reloads and acts like the model.
+    saved = skill_set_from_model(model, AUTHORS, scenario).save(tmp_path / "set")
+    loaded = SkillSet.load(saved)
+    obs, states, z = _batch(BATCH)
+    expected, _ = model.predict(obs.numpy(), deterministic=True)
+    got = loaded.act_batch(states.numpy(), z.numpy(), deterministic=True)
+    np.testing.assert_allclose(got, expected, rtol=1e-6, atol=1e-6)  # a in m/s^2, up to 4.5
+    assert loaded.discriminator.activation == "ReLU"
+    for net in (model.actor, model.critic, model.discriminator):
+        acts = [type(m) for m in net.modules() if isinstance(m, torch.nn.ReLU | torch.nn.LeakyReLU)]
+        assert acts and set(acts) == {torch.nn.ReLU}
+    # He normal: hidden weights' std ~ sqrt(2 / fan_in); outputs Xavier uniform (bounded).
+    hidden = model.critic.q_networks[0][2].weight  # the 64 -> 64 layer
+    assert hidden.std().item() == pytest.approx(math.sqrt(2 / 64), rel=0.1)
+    out = model.critic.q_networks[0][-1].weight
+    assert out.abs().max().item() <= math.sqrt(6 / (64 + 1)) + 1e-6
+    assert all(
+        torch.count_nonzero(m.bias) == 0
+        for m in model.actor.modules()
+        if isinstance(m, torch.nn.Linear)
+    )
+    target = model.critic_target.state_dict()
+    assert all(torch.equal(v, target[k]) for k, v in model.critic.state_dict().items())
+
+
+def test_authors_collection_acts_with_the_policy_and_stores_the_noisy_action():
+    def collect(config: DiaynConfig) -> DIAYN:
+        env = make_skill_env(config, ScenarioConfig.from_profile("authors"))
+        try:
+            model = build_diayn(config, env)
+            model.learn(90)  # all before learning_starts (100)
+            return model
+        finally:
+            env.close()
+
+    model = collect(AUTHORS)
+    # The policy acted (through its numpy copy) although training had not started ...
+    assert model._acting_actor is not None
+    # ... and the stored actions are the noisy ones, unclipped: the policy's tanh actions lie in
+    # [-1, 1], the executed ones leave it by up to 0.9 / 4.5 = 0.2 (a) and 0.15 / 0.6 = 0.25 (l_p).
+    stored = model.replay_buffer.actions[: model.replay_buffer.pos, 0]
+    assert np.abs(stored).max() > 1.0
+    assert np.all(np.abs(stored[:, 0]) <= 1.2 + 1e-5)
+    assert np.all(np.abs(stored[:, 1]) <= 1.25 + 1e-5)
+    # Control: the paper's settings warm up with uniform actions and store the policy's.
+    paper = collect(dataclasses.replace(AUTHORS, random_warmup=True, store_executed_action=False))
+    assert paper._acting_actor is None
+    assert np.abs(paper.replay_buffer.actions[: paper.replay_buffer.pos]).max() <= 1.0
+
+
+def test_authors_discriminator_is_trained_on_s_not_on_s_prime(model):
+    _fill(model, N_TRANSITIONS, 0.0)
+    samples = model.replay_buffer.sample(BATCH)  # relabel outside train(): no discriminator step
+    inputs = []
+    original = model.discriminator_step
+
+    def spy(states):
+        inputs.append(states)
+        return original(states)
+
+    model.discriminator_step = spy
+    model._discriminator_training = True
+    try:
+        model.discriminator_input = "state"
+        model.relabel(samples)
+        model.discriminator_input = "next_state"
+        model.relabel(samples)
+    finally:
+        model._discriminator_training = False
+    assert torch.equal(inputs[0], samples.observations)
+    assert torch.equal(inputs[1], samples.next_observations)

@@ -85,7 +85,9 @@ def test_run_configs_are_the_templates_with_the_run_seed():
     dqn, hrl = c.run_config("dqn", 4), c.run_config("hrl", 4)
     assert type(dqn) is DqnConfig and type(hrl) is HrlConfig
     assert dqn == DqnConfig(budget_s=50.0, eval_every_s=0.5, eval_episodes=3, seed=4)
-    assert hrl == HrlConfig(skill_set="sk", budget_s=50.0, eval_every_s=0.5, eval_episodes=3, seed=4)
+    assert hrl == HrlConfig(
+        skill_set="sk", budget_s=50.0, eval_every_s=0.5, eval_episodes=3, seed=4
+    )
 
 
 # ---------------------------------------------------------------------------- running average

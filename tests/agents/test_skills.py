@@ -2,17 +2,20 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 
+import agents.skill_set
 import sumo_merge
 from agents.networks import Discriminator, build_actor, xavier_init_
-from agents.skill_set import SkillSet
+from agents.skill_set import SkillSet, resolve_skill_set, shipped_skill_sets
 from agents.skills import ActionNoise, SkillObservation
 
 N_SKILLS = 10
@@ -162,6 +165,26 @@ def test_action_noise_clips_to_the_box():
     assert 0 < np.mean(executed[:, 1] == high[1]) < 1
 
 
+def test_authors_action_noise_is_uniform_and_unclipped():
+    env = RecordingEnv()
+    noise = ActionNoise(RecordingEnv(), lp_half_width=0.15, accel_half_width_mps2=0.9, clip=False)
+    noise.reset(seed=2)
+    high = env.action_space.high
+    delta = _executed(noise, high.copy(), N_NOISE_DRAWS) - high.astype(np.float64)
+    for column, half in ((0, 0.9), (1, 0.15)):
+        values = delta[:, column]
+        assert values.min() >= -half - 1e-5 and values.max() <= half + 1e-5
+        assert values.max() > half - EDGE_TOL  # past the box's upper bound: not clipped
+        assert values.std() == pytest.approx(half / math.sqrt(3), rel=MOMENT_TOL)
+
+
+def test_action_noise_reports_the_executed_action():
+    noise = ActionNoise(RecordingEnv())
+    noise.reset(seed=0)
+    info = noise.step(np.zeros(2, np.float32))[4]
+    np.testing.assert_array_equal(info["executed_action"], noise.env.executed[-1])
+
+
 def test_disabled_action_noise_is_the_identity():
     noise = ActionNoise(RecordingEnv(), enabled=False)
     noise.reset(seed=0)
@@ -249,6 +272,66 @@ def test_skill_set_save_load_round_trip(tmp_path):
     assert loaded.metadata["training"] == {"episodes": 3}
     assert loaded.metadata["versions"]["sumo-merge"]
     assert loaded.path == folder
+
+
+def test_a_skill_set_is_found_by_shipped_name_by_folder_or_by_training_folder(
+    tmp_path, monkeypatch
+):
+    shipped = tmp_path / "shipped"
+    _random_skill_set(1).save(shipped / "demo-set" / "skill_set")
+    (shipped / "not-a-set").mkdir()
+    monkeypatch.setattr(agents.skill_set, "SHIPPED_SKILL_SETS_DIR", shipped)
+    monkeypatch.chdir(tmp_path)
+    assert shipped_skill_sets() == ["demo-set"]
+    assert resolve_skill_set("demo-set") == shipped / "demo-set" / "skill_set"
+    run = _random_skill_set(2).save(tmp_path / "run" / "skill_set").parent  # train-skills layout
+    assert resolve_skill_set(run) == run / "skill_set"
+    assert resolve_skill_set(run / "skill_set") == run / "skill_set"
+    obs, z = _inputs()
+    by_name = SkillSet.load("demo-set").act_batch(obs, z, True)
+    assert np.array_equal(by_name, _random_skill_set(1).act_batch(obs, z, True))
+    for missing in ("no-such-set", "not-a-set", str(tmp_path / "run" / "nothing")):
+        with pytest.raises(
+            FileNotFoundError, match=r"no skill set of that name \(shipped: demo-set\)"
+        ):
+            SkillSet.load(missing)
+    with pytest.raises(FileNotFoundError, match=r"HrlConfig\.skill_set = 'nope': no skill set"):
+        SkillSet.check_folder("nope", what="HrlConfig.skill_set")
+
+
+def test_ship_script_copies_a_finished_run_without_its_checkpoint(tmp_path, monkeypatch, capsys):
+    spec = importlib.util.spec_from_file_location(
+        "ship_skill_set", Path(__file__).parents[2] / "scripts/ship_skill_set.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    shipped = tmp_path / "shipped"
+    monkeypatch.setattr(agents.skill_set, "SHIPPED_SKILL_SETS_DIR", shipped)
+    monkeypatch.setattr(module, "SHIPPED_SKILL_SETS_DIR", shipped)
+    run = tmp_path / "run"
+    _random_skill_set(3).save(run / "skill_set")
+    (run / "training_log.csv").write_text("episode\n0\n")
+    (run / "checkpoint.zip").write_bytes(b"x")
+    (run / "diagnostics").mkdir()
+    for name in ("skills_summary.csv", "skill_00_time_space.png", "skills.fcd.xml"):
+        (run / "diagnostics" / name).write_text("x")
+    assert module.main([str(run), "demo"]) == 0
+    target = shipped / "demo"
+    assert sorted(p.relative_to(target).as_posix() for p in target.rglob("*") if p.is_file()) == [
+        "diagnostics/skill_00_time_space.png",
+        "diagnostics/skills_summary.csv",
+        "skill_set/actor.pt",
+        "skill_set/discriminator.pt",
+        "skill_set/skill_set.json",
+        "training_log.csv",
+    ]
+    obs, z = _inputs()
+    expected = _random_skill_set(3).act_batch(obs, z, True)
+    assert np.array_equal(SkillSet.load("demo").act_batch(obs, z, True), expected)
+    assert module.main([str(run), "demo"]) == 2  # no silent overwrite
+    assert "exists (use --replace)" in capsys.readouterr().err
+    assert module.main([str(tmp_path / "nothing"), "other"]) == 2
+    assert not (shipped / "other").exists()
 
 
 def test_skill_set_files_are_plain_weights_and_json(tmp_path):

@@ -1,0 +1,70 @@
+"""Copy a finished ``sumo-merge train-skills`` run into the package as a shipped skill set.
+
+python scripts/ship_skill_set.py runs/skills/authors-randomised authors-randomised
+
+Writes ``agents/skill_sets/<name>/``: ``skill_set/`` (weights and metadata), ``training_log.csv``
+and ``diagnostics/`` (the per-skill summary and episodes tables and one time-space picture per
+skill), so that ``--skill-set <name>`` finds it. The checkpoint, the replay buffer and the FCD
+file of the diagnostics stay behind. The run must be finished (its skill set saved) and the
+shipped folder must not exist yet (``--replace`` overwrites it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+from pathlib import Path
+
+from agents.diagnostics import SKILLS_SUMMARY_FILE
+from agents.records import SKILL_SET_DIR, TRAINING_LOG_FILE
+from agents.skill_set import SHIPPED_SKILL_SETS_DIR, SkillSet
+
+DIAGNOSTICS_DIR = "diagnostics"
+SHIPPED_DIAGNOSTICS = (SKILLS_SUMMARY_FILE, "skills_episodes.csv", "skill_*_time_space.png")
+"""What of the diagnostics folder is shipped (not the FCD file: it is rebuilt by a roll-out)."""
+
+
+def ship(run: Path, name: str, replace: bool = False) -> Path:
+    """Copy ``run`` (a finished train-skills folder) to the shipped skill set ``name``."""
+    skills = SkillSet.load(run / SKILL_SET_DIR)  # refuses anything but a complete skill set
+    if not (run / TRAINING_LOG_FILE).is_file():
+        raise FileNotFoundError(f"{run}: no {TRAINING_LOG_FILE}")
+    if len(Path(name).parts) != 1 or name in {".", ".."}:
+        raise ValueError(f"name {name!r}: expected a plain folder name")
+    target = SHIPPED_SKILL_SETS_DIR / name
+    if target.exists():
+        if not replace:
+            raise FileExistsError(f"{target} exists (use --replace)")
+        shutil.rmtree(target)
+    staging = target.with_name(f".{name}.tmp")
+    shutil.rmtree(staging, ignore_errors=True)
+    shutil.copytree(run / SKILL_SET_DIR, staging / SKILL_SET_DIR)
+    shutil.copy2(run / TRAINING_LOG_FILE, staging / TRAINING_LOG_FILE)
+    diagnostics = run / DIAGNOSTICS_DIR
+    if diagnostics.is_dir():
+        (staging / DIAGNOSTICS_DIR).mkdir()
+        for pattern in SHIPPED_DIAGNOSTICS:
+            for file in sorted(diagnostics.glob(pattern)):
+                shutil.copy2(file, staging / DIAGNOSTICS_DIR / file.name)
+    staging.rename(target)
+    print(f"{target}: {skills.n_skills} skills")
+    return target
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run", type=Path, help="a finished train-skills output folder")
+    parser.add_argument("name", help="name of the shipped set (agents/skill_sets/<name>)")
+    parser.add_argument("--replace", action="store_true", help="overwrite a shipped set")
+    args = parser.parse_args(argv)
+    try:
+        ship(args.run, args.name, args.replace)
+    except (FileNotFoundError, FileExistsError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
