@@ -224,9 +224,13 @@ def cmd_fig5(args: argparse.Namespace) -> int:
 
     An experiment spec (a TOML file with ``[scenario]``, ``[dqn]``, ``[hrl]`` and ``[fig5]``
     tables, as ``--config``) names everything a run needs; its results go to
-    ``runs/fig5/<spec name>/`` unless ``--out-dir`` says otherwise.
+    ``runs/fig5/<spec name>/`` unless ``--out-dir`` says otherwise. ``--workers`` trains in a
+    local process pool; ``--ray`` / ``--ray-address`` run the same runs as Ray tasks
+    (:mod:`agents.ray_backend`).
     """
     import logging
+
+    from .cli_options import fig5_ray_backend
 
     if args.spec is not None and args.config is not None:
         raise OptionError("fig5: give an experiment spec or --config, not both")
@@ -236,6 +240,14 @@ def cmd_fig5(args: argparse.Namespace) -> int:
         args.out_dir = FIG5_OUT_DIR / (args.spec.stem if args.spec is not None else "")
         check_out_dir(args.out_dir)
     check_count("--workers", args.workers)
+    ray = fig5_ray_backend(args)
+    if ray is not None and not args.summarise_only:
+        from .ray_backend import import_ray
+
+        try:
+            import_ray()
+        except ModuleNotFoundError as exc:
+            raise OptionError(f"{ray.flag}: {exc}") from None
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE, "fig5", "dqn", "hrl"))
     scenario = scenario_from_options(args, tables)
@@ -246,6 +258,13 @@ def cmd_fig5(args: argparse.Namespace) -> int:
         summary = summarise_fig5(args.out_dir, config)
         png = plot_fig5(
             summary, args.out_dir / FIG5_PLOT_FILE, running_average_s=config.running_average_s
+        )
+    elif ray is not None:
+        from .ray_backend import run_fig5_on_ray
+
+        logging.basicConfig(level=logging.INFO, format="%(message)s")  # one line per task
+        png = run_fig5_on_ray(
+            config, scenario, args.out_dir, address=ray.address, resume=args.resume
         )
     else:
         from .experiment import run_fig5
@@ -473,6 +492,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="runs trained at once, one process each (default 1: one after another, each run's "
         "evaluation overlapping the next run's training); with more workers than cores use "
         "--training-clock process_cpu",
+    )
+    p.add_argument(
+        "--ray",
+        action="store_true",
+        help="run on a new local Ray instance instead: every training run and every run's "
+        "snapshot evaluation is a one-CPU Ray task, as many at once as there are cores (needs "
+        "pip install -e '.[ray]')",
+    )
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDRESS",
+        help="as --ray, on a running Ray cluster: ray.init(address=ADDRESS), e.g. auto, "
+        "HOST:6379 or ray://HOST:10001; every node must see the out-dir, the skill set and this "
+        "working directory at the same paths (a shared file system)",
     )
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=False)
     p.set_defaults(func=cmd_fig5)

@@ -396,6 +396,44 @@ def fig5_from_options(args: argparse.Namespace, tables: dict[str, Any]) -> Fig5C
     return build(Fig5Config, fig5, flags, source)
 
 
+class RayBackend(typing.NamedTuple):
+    """The Ray backend the ``fig5`` flags ask for."""
+
+    flag: str
+    """The flag that asked for it, for error messages: ``--ray`` or ``--ray-address``."""
+    address: str | None
+    """``ray.init``'s address; None starts a new local Ray instance."""
+
+
+def fig5_ray_backend(args: argparse.Namespace) -> RayBackend | None:
+    """The Ray backend of ``--ray`` / ``--ray-address``, or None for the local one (``--workers``).
+
+    The flags exclude each other, and ``--workers`` (the local process pool) excludes both: Ray's
+    CPUs decide how many runs train at once.
+    """
+    if args.ray and args.ray_address is not None:
+        raise OptionError(
+            "--ray and --ray-address: give one (--ray starts a local Ray instance, "
+            "--ray-address connects to a running cluster)"
+        )
+    if args.ray_address is not None and not args.ray_address.strip():
+        raise OptionError(
+            f"--ray-address {args.ray_address!r}: expected a Ray cluster address "
+            "(auto, HOST:PORT or ray://HOST:PORT)"
+        )
+    if not args.ray and args.ray_address is None:
+        return None
+    backend = (
+        RayBackend("--ray", None) if args.ray else RayBackend("--ray-address", args.ray_address)
+    )
+    if args.workers != 1:
+        raise OptionError(
+            f"--workers {args.workers} with {backend.flag}: --workers sizes the local process "
+            "pool; on Ray, its CPUs decide how many runs train at once"
+        )
+    return backend
+
+
 def add_profile_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--dqn-profile",

@@ -27,6 +27,10 @@ Choices
   ``resume=True``, which continues it from its last checkpoint.
 * Each run is its agent's template (``Fig5Config.dqn`` / ``hrl``) with the run's seed; by
   default both templates hold the paper's DQN settings and evaluate on the same episodes.
+* What to train is decided once, by :func:`plan_fig5` (checks, skips, resumes), and the
+  summary is made once, by :func:`finish_fig5`; :func:`run_fig5` executes the plan's runs in
+  this process or a local process pool, :func:`agents.ray_backend.run_fig5_on_ray` as Ray
+  tasks. Either way the folders hold the same files.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ import multiprocessing
 import os
 from collections.abc import Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -49,12 +54,12 @@ from .records import CONFIG_FILE, MODEL_FILE, read_run_record, settings_differen
 from .skill_set import SkillSet
 from .train import DQN_RUN_FILES, train_dqn, train_hrl
 
-__all__ = ["run_fig5"]
+__all__ = ["Fig5Plan", "Fig5Run", "finish_fig5", "plan_fig5", "run_fig5"]
 
 log = logging.getLogger(__name__)
 
 
-# ------------------------------------------------------------------------------------ training
+# ------------------------------------------------------------------------------------ planning
 def _run_record(config: DqnSettings, agent: str, scenario: ScenarioConfig) -> dict[str, Any]:
     return {"kind": agent, "config": config.to_dict(), "scenario": scenario.to_dict()}
 
@@ -72,25 +77,122 @@ def _check_finished_run(folder: Path, expected: Mapping[str, Any]) -> None:
         )
 
 
-def _train_run(
-    agent: str,
-    run_config: DqnSettings,
+@dataclass(frozen=True)
+class Fig5Run:
+    """One (seed, agent) run of the experiment that still has to be trained (picklable: a
+    worker process or a Ray task gets a copy and calls :meth:`train`)."""
+
+    tag: str
+    """``"[i/n] <agent> seed <k>"``, for the log."""
+    agent: str
+    """``"dqn"`` or ``"hrl"``."""
+    config: DqnSettings
+    """The agent's template with the run's seed."""
+    scenario: ScenarioConfig
+    """The experiment's scenario."""
+    folder: Path
+    """The run folder, ``out_dir/<agent>/seed_<k>``."""
+    resume: bool
+    """Continue the unfinished run in ``folder`` from its checkpoint (``resume`` was asked for
+    and the folder holds a started run)."""
+
+    @property
+    def budget(self) -> str:
+        """The run's budget, for the log: ``"200 s"`` or ``"5000 steps"``."""
+        if self.config.budget_s is not None:
+            return f"{self.config.budget_s:g} s"
+        return f"{self.config.budget_steps} steps"
+
+    @property
+    def evaluates_snapshots(self) -> bool:
+        """Whether the run writes policy snapshots that need an evaluation afterwards."""
+        return self.config.evaluation == "snapshots"
+
+    def train(self, *, evaluate_now: bool, progress_bar: bool = False) -> Path:
+        """Train the run in this process (which must hold no live SumoMergeEnv) with
+        :func:`agents.train.train_dqn` / :func:`agents.train.train_hrl`; returns its
+        ``model.zip``. ``evaluate_now`` False leaves the snapshots unevaluated, for
+        :func:`agents.diagnostics.evaluate_snapshots` elsewhere."""
+        train = train_hrl if self.agent == "hrl" else train_dqn
+        return train(
+            self.config,
+            self.scenario,
+            self.folder,
+            resume=self.resume,
+            progress_bar=progress_bar,
+            evaluate_now=evaluate_now,
+        )
+
+
+@dataclass(frozen=True)
+class Fig5Plan:
+    """What :func:`plan_fig5` decided: every run's folder and the runs left to train."""
+
+    out_dir: Path
+    """The experiment's output folder."""
+    folders: tuple[Path, ...]
+    """Every run's folder, in run order (finished or not)."""
+    todo: tuple[Fig5Run, ...]
+    """The runs to train, in run order (finished runs are left out)."""
+
+
+def plan_fig5(
+    config: Fig5Config,
     scenario: ScenarioConfig,
-    folder: Path,
-    resume: bool,
-    evaluate_now: bool,
-    progress_bar: bool = False,
-) -> Path:
-    """Train one run of the experiment (in this process or a pool worker)."""
-    train = train_hrl if agent == "hrl" else train_dqn
-    return train(
-        run_config,
-        scenario,
-        folder,
-        resume=resume,
-        progress_bar=progress_bar,
-        evaluate_now=evaluate_now,
+    out_dir: str | os.PathLike[str],
+    *,
+    resume: bool = False,
+) -> Fig5Plan:
+    """Check the experiment, write ``fig5_config.json`` and list the runs left to train.
+
+    Every way of executing the runs starts from this plan, so skipping and resuming are the
+    same whatever trains the runs: a run whose ``model.zip`` exists is skipped, after checking that it was made with the
+    same settings (all of them are checked before anything is trained); an unfinished run
+    resumes when ``resume`` is True (otherwise its trainer refuses the folder).
+    """
+    if not isinstance(config, Fig5Config):
+        raise TypeError(f"config must be a Fig5Config, got {type(config).__name__}")
+    if not isinstance(scenario, ScenarioConfig):
+        raise TypeError(f"scenario must be a ScenarioConfig, got {type(scenario).__name__}")
+    if "hrl" in config.agents:
+        SkillSet.check_folder(config.template("hrl").skill_set, what="Fig5Config.hrl.skill_set")
+    out = Path(out_dir)
+    plan = [
+        (agent, seed, run_dir(out, agent, seed), config.run_config(agent, seed))
+        for seed in config.seeds
+        for agent in config.agents
+    ]
+    for agent, _, folder, run_config in plan:  # fail before training anything
+        if (folder / MODEL_FILE).is_file():
+            _check_finished_run(folder, _run_record(run_config, agent, scenario))
+
+    write_json(out / FIG5_CONFIG_FILE, {"config": config.to_dict(), "scenario": scenario.to_dict()})
+    todo = []
+    for index, (agent, seed, folder, run_config) in enumerate(plan, start=1):
+        tag = f"[{index}/{len(plan)}] {agent} seed {seed}"
+        if (folder / MODEL_FILE).is_file():
+            log.info("%s: finished run in %s, skipped", tag, folder)
+            continue
+        started = any((folder / name).exists() for name in DQN_RUN_FILES)
+        todo.append(Fig5Run(tag, agent, run_config, scenario, folder, resume and started))
+    return Fig5Plan(out, tuple(folder for _, _, folder, _ in plan), tuple(todo))
+
+
+def finish_fig5(config: Fig5Config, plan: Fig5Plan) -> Path:
+    """Evaluate the snapshots still unevaluated (in this process), write the summary tables and
+    the figure; returns the figure's path."""
+    for folder in plan.folders:  # runs whose evaluation a killed experiment left unfinished
+        evaluate_snapshots(folder)
+    summary = summarise_fig5(plan.out_dir, config)
+    return plot_fig5(
+        summary, plan.out_dir / FIG5_PLOT_FILE, running_average_s=config.running_average_s
     )
+
+
+# ----------------------------------------------------------------------------------- execution
+def _train_in_worker(run: Fig5Run) -> Path:
+    """A pool worker's job: train the run, then evaluate its snapshots in the same process."""
+    return run.train(evaluate_now=True)
 
 
 def _join(process: multiprocessing.process.BaseProcess | None) -> None:
@@ -101,6 +203,33 @@ def _join(process: multiprocessing.process.BaseProcess | None) -> None:
             raise RuntimeError(
                 f"the background snapshot evaluation failed (exit code {process.exitcode})"
             )
+
+
+def _train_in_pool(todo: tuple[Fig5Run, ...], workers: int) -> None:
+    """Whole runs in ``workers`` parallel processes, each evaluating its own snapshots."""
+    context = multiprocessing.get_context(DEFAULT_START_METHOD)
+    with ProcessPoolExecutor(workers, mp_context=context, max_tasks_per_child=1) as pool:
+        futures = {pool.submit(_train_in_worker, run): run.tag for run in todo}
+        for run in todo:
+            log.info("%s: queued for %d workers", run.tag, workers)
+        for future in as_completed(futures):
+            future.result()  # a failed run fails the experiment
+            log.info("%s: finished", futures[future])
+
+
+def _train_in_turn(todo: tuple[Fig5Run, ...], *, background: bool, progress_bar: bool) -> None:
+    """One run after another in this process; with ``background``, each run's snapshots are
+    evaluated in another process while the next run trains."""
+    context = multiprocessing.get_context(DEFAULT_START_METHOD)
+    evaluator: multiprocessing.process.BaseProcess | None = None
+    for run in todo:
+        log.info("%s: training %s into %s", run.tag, run.budget, run.folder)
+        run.train(evaluate_now=not background, progress_bar=progress_bar)
+        if background:  # evaluate this run on the other core while the next one trains
+            _join(evaluator)
+            evaluator = context.Process(target=evaluate_snapshots, args=(run.folder,))
+            evaluator.start()
+    _join(evaluator)
 
 
 def run_fig5(
@@ -119,7 +248,8 @@ def run_fig5(
     in parallel), each with :func:`agents.train.train_dqn` or :func:`agents.train.train_hrl` into
     ``out_dir/<agent>/seed_<k>/``. The caller must not hold a ``SumoMergeEnv`` open (libsumo runs
     one simulation per process), and a script calling this must keep its top-level code under
-    ``if __name__ == "__main__":`` (the evaluation workers use ``forkserver``).
+    ``if __name__ == "__main__":`` (the evaluation workers use ``forkserver``). The same runs as
+    Ray tasks: :func:`agents.ray_backend.run_fig5_on_ray`.
 
     Parameters
     ----------
@@ -162,56 +292,12 @@ def run_fig5(
         raise TypeError(f"config must be a Fig5Config, got {type(config).__name__}")
     if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
         raise ValueError(f"workers = {workers!r}: expected an integer >= 1")
-    if not isinstance(scenario, ScenarioConfig):
-        raise TypeError(f"scenario must be a ScenarioConfig, got {type(scenario).__name__}")
-    if "hrl" in config.agents:
-        SkillSet.check_folder(config.template("hrl").skill_set, what="Fig5Config.hrl.skill_set")
-    out = Path(out_dir)
-    plan = [
-        (agent, seed, run_dir(out, agent, seed), config.run_config(agent, seed))
-        for seed in config.seeds
-        for agent in config.agents
-    ]
-    for agent, _, folder, run_config in plan:  # fail before training anything
-        if (folder / MODEL_FILE).is_file():
-            _check_finished_run(folder, _run_record(run_config, agent, scenario))
-
-    write_json(out / FIG5_CONFIG_FILE, {"config": config.to_dict(), "scenario": scenario.to_dict()})
-    todo = []
-    for index, (agent, seed, folder, run_config) in enumerate(plan, start=1):
-        tag = f"[{index}/{len(plan)}] {agent} seed {seed}"
-        if (folder / MODEL_FILE).is_file():
-            log.info("%s: finished run in %s, skipped", tag, folder)
-            continue
-        started = any((folder / name).exists() for name in DQN_RUN_FILES)
-        todo.append((tag, agent, run_config, folder, resume and started))
-    context = multiprocessing.get_context(DEFAULT_START_METHOD)
-    evaluator: multiprocessing.process.BaseProcess | None = None
-    if workers > 1:  # whole runs in parallel processes, each evaluating its own snapshots
-        with ProcessPoolExecutor(workers, mp_context=context, max_tasks_per_child=1) as pool:
-            futures = {
-                pool.submit(_train_run, agent, run_config, scenario, folder, again, True): tag
-                for tag, agent, run_config, folder, again in todo
-            }
-            for tag, *_ in todo:
-                log.info("%s: queued for %d workers", tag, workers)
-            for future in as_completed(futures):
-                future.result()  # a failed run fails the experiment
-                log.info("%s: finished", futures[future])
+    plan = plan_fig5(config, scenario, out_dir, resume=resume)
+    if workers > 1:
+        _train_in_pool(plan.todo, workers)
     else:
         background = background_evaluation and any(
             config.run_config(a, 0).evaluation == "snapshots" for a in config.agents
         )
-        for tag, agent, run_config, folder, again in todo:
-            log.info("%s: training %g s into %s", tag, run_config.budget_s, folder)
-            _train_run(agent, run_config, scenario, folder, again, not background, progress_bar)
-            if background:  # evaluate this run on the other core while the next one trains
-                _join(evaluator)
-                evaluator = context.Process(target=evaluate_snapshots, args=(folder,))
-                evaluator.start()
-    _join(evaluator)
-    for _, _, folder, _ in plan:  # runs whose evaluation a killed experiment left unfinished
-        evaluate_snapshots(folder)
-
-    summary = summarise_fig5(out, config)
-    return plot_fig5(summary, out / FIG5_PLOT_FILE, running_average_s=config.running_average_s)
+        _train_in_turn(plan.todo, background=background, progress_bar=progress_bar)
+    return finish_fig5(config, plan)

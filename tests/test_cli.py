@@ -551,3 +551,24 @@ def test_summarise_only_rebuilds_the_tables_from_the_runs(tmp_path, capsys):
     assert (tmp_path / "out" / "fig5.png").is_file()
     summary = pd.read_csv(tmp_path / "out" / "fig5_summary.csv")
     assert set(summary["agent"]) == {"dqn", "hrl"} and summary["n_runs"].max() == 1
+
+
+# ------------------------------------------------------------------------------- fig5 on Ray
+def test_fig5_ray_flags_exclude_each_other_and_workers(tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = ["fig5", "--out-dir", str(out)]
+    _fails_with(
+        [*argv, "--ray", "--ray-address", "auto"], "--ray and --ray-address: give one", capsys
+    )
+    _fails_with([*argv, "--ray", "--workers", "2"], "--workers 2 with --ray:", capsys)
+    _fails_with([*argv, "--ray-address", " "], "--ray-address ' ': expected a Ray cluster", capsys)
+    assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.parametrize("flags", [["--ray"], ["--ray-address", "auto"]], ids=lambda f: f[0])
+def test_fig5_on_ray_without_ray_installed_is_one_line(flags, tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` fails as if it were missing
+    out = tmp_path / "out"
+    message = f"sumo-merge fig5: error: {flags[0]}: Ray is not installed (pip install -e '.[ray]')"
+    _fails_with(["fig5", *flags, "--out-dir", str(out)], message, capsys)
+    assert not out.exists() or not any(out.iterdir())

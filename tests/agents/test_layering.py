@@ -32,6 +32,7 @@ LAYERS: tuple[str, ...] = (
     "diagnostics",  # evaluations of saved agents and snapshots, baselines, roll-outs
     "curves",  # Fig. 5's curves: running averages, mean +- SEM, milestones, the figure
     "experiment",  # Fig. 5: the runs
+    "ray_backend",  # Fig. 5's runs as Ray tasks (imports ray lazily)
     "cli_options",  # dataclass -> argparse / TOML
     "cli",  # the sumo-merge command
 )
