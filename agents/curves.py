@@ -53,8 +53,9 @@ FIG5_SUMMARY_FILE = "fig5_summary.csv"
 FIG5_MILESTONES_FILE = "fig5_milestones.csv"
 FIG5_PLOT_FILE = "fig5.png"
 
-MILESTONES_S: tuple[float, ...] = (40.0, 100.0, 200.0)
-"""Training times (s) at which the authors' stored results are compared."""
+MILESTONES_S: tuple[float, ...] = (40.0, 100.0, 200.0, 400.0)
+"""Training times (s) of the milestone table: the three at which the authors' stored results are
+compared (:data:`AUTHORS_FINISH_RATE`), and the end of the authors' 400 s runs."""
 AUTHORS_FINISH_RATE: Mapping[str, Mapping[float, float]] = {
     "hrl": {40.0: 0.80, 100.0: 0.93, 200.0: 0.99},
     "dqn": {40.0: 0.21, 100.0: 0.41, 200.0: 0.72},
@@ -185,8 +186,8 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> pd.Da
 
     Writes ``out_dir/fig5_summary.csv`` (:data:`SUMMARY_COLUMNS`) and
     ``out_dir/fig5_milestones.csv`` (:data:`MILESTONE_COLUMNS`: the same statistics of the finish
-    rate at exactly 40, 100 and 200 s, by the same step rule, NaN beyond the runs' last
-    evaluation, with the authors' numbers), both atomically.
+    rate at exactly 40, 100, 200 and 400 s, by the same step rule, NaN beyond the runs' last
+    evaluation, with the authors' numbers where they give one), both atomically.
 
     Parameters
     ----------
@@ -252,7 +253,7 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> pd.Da
                     "n_runs": int(m_n[k]),
                     "finish_rate_mean": m_mean[k],
                     "finish_rate_sem": m_sem[k],
-                    "authors_finish_rate": AUTHORS_FINISH_RATE[agent][time_s],
+                    "authors_finish_rate": AUTHORS_FINISH_RATE[agent].get(time_s, math.nan),
                 }
             )
     if not frames:

@@ -188,7 +188,7 @@ def test_summary_by_hand(hand_runs):
     milestones = pd.read_csv(out / "fig5_milestones.csv")
     assert list(milestones.columns) == list(MILESTONE_COLUMNS)
     assert milestones["finish_rate_mean"].isna().all()  # 40 s is beyond these 2 s runs
-    assert milestones["n_runs"].tolist() == [0] * 6
+    assert milestones["n_runs"].tolist() == [0] * 8
 
 
 def test_summary_grid_step_and_missing_runs(hand_runs):
@@ -210,13 +210,19 @@ def test_milestones_against_the_authors(tmp_path):
     config = fig5_config("x", {"seeds": (0, 1), "running_average_s": 15.0, "grid_step_s": 10.0})
     summarise_fig5(tmp_path, config)
     m = pd.read_csv(tmp_path / "fig5_milestones.csv")
-    assert m["agent"].tolist() == ["dqn"] * 3 + ["hrl"] * 3
-    assert m["training_time_s"].tolist() == [40, 100, 200] * 2
-    # 15 s windows hold one evaluation each here; 200 s takes the evaluation at 150 s
-    np.testing.assert_allclose(m["finish_rate_mean"], [0.3, 0.5, 0.6, 0.9, 1.0, 1.0])
+    assert m["agent"].tolist() == ["dqn"] * 4 + ["hrl"] * 4
+    assert m["training_time_s"].tolist() == [40, 100, 200, 400] * 2
+    # 15 s windows hold one evaluation each here; 200 s takes the evaluation at 150 s; 400 s is
+    # beyond these runs
+    np.testing.assert_allclose(
+        m["finish_rate_mean"], [0.3, 0.5, 0.6, np.nan, 0.9, 1.0, 1.0, np.nan]
+    )
     np.testing.assert_allclose(m["finish_rate_sem"][:3], [0.1, 0.1, 0.1])
-    assert m["finish_rate_sem"][3:].isna().all() and m["n_runs"].tolist() == [2, 2, 2, 1, 1, 1]
-    assert m["authors_finish_rate"].tolist() == [0.21, 0.41, 0.72, 0.80, 0.93, 0.99]
+    assert m["finish_rate_sem"][4:].isna().all()
+    assert m["n_runs"].tolist() == [2, 2, 2, 0, 1, 1, 1, 0]
+    np.testing.assert_allclose(
+        m["authors_finish_rate"], [0.21, 0.41, 0.72, np.nan, 0.80, 0.93, 0.99, np.nan]
+    )
 
 
 def test_plot_writes_a_png(hand_runs, tmp_path):
@@ -283,7 +289,7 @@ def test_run_fig5_end_to_end(tmp_path, tiny_skills):
     assert set(summary["agent"]) == {"dqn", "hrl"}
     assert summary["training_time_s"].drop_duplicates().tolist() == [0.0, 0.5, 1.0, 1.5]
     assert (summary["n_runs"] == 2).all() and summary["finish_rate_sem"].notna().all()
-    assert len(pd.read_csv(out / "fig5_milestones.csv")) == 6
+    assert len(pd.read_csv(out / "fig5_milestones.csv")) == 8
 
     # a second call skips the finished runs
     start = time.perf_counter()
