@@ -119,9 +119,10 @@ def cmd_train_hrl(args: argparse.Namespace) -> int:
     return _train_dqn_agent(args, "hrl")
 
 
-QUICKSTART_SKILL_SET: str | None = None
-"""The quickstart's shipped skill set (the scenario is the one it was trained on); None: a small
-set of :data:`QUICKSTART_SKILL_STEPS` is trained first."""
+QUICKSTART_SKILL_SET: str | None = "authors-randomised"
+"""The quickstart's shipped skill set, R1's (the authors' DIAYN with the controlled
+randomisation, on the authors' scenario, which the quickstart then uses); None: a small set of
+:data:`QUICKSTART_SKILL_STEPS` is trained first."""
 QUICKSTART_SKILL_STEPS = 10_000
 """DIAYN env steps of the quickstart's own small skill set."""
 QUICKSTART_TRAFFIC = "authors"

@@ -243,6 +243,20 @@ def test_quickstart_runs_the_main_job_against_random_driving(tmp_path, capsys):
     )
 
 
+def test_quickstart_uses_the_shipped_skill_set_by_default(tmp_path, capsys):
+    code = main(
+        ["quickstart", "--out-dir", str(tmp_path), "--hrl-budget-s", "1", "--episodes", "2"]
+        + ["--no-progress"]
+    )
+    out = capsys.readouterr().out
+    assert "[1/3] skills: 'authors-randomised' (10 skills, trained beforehand)" in out
+    assert ("FAILED" in out) == (code == 1)
+    config = json.loads((tmp_path / "hrl" / "config.json").read_text())
+    assert config["config"]["skill_set"] == "authors-randomised"
+    assert config["scenario"]["observation"] == "authors"  # the skills' scenario, not the default
+    assert not (tmp_path / "skills").exists()
+
+
 def test_demo_subcommand(tmp_path):
     assert main(["demo", "--out-dir", str(tmp_path), "--episodes", "1"]) == 0
     assert (tmp_path / "demo_time_space.png").is_file()
