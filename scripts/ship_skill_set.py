@@ -6,12 +6,15 @@ Writes ``agents/skill_sets/<name>/``: ``skill_set/`` (weights and metadata), ``t
 and ``diagnostics/`` (the per-skill summary and episodes tables and one time-space picture per
 skill), so that ``--skill-set <name>`` finds it. The checkpoint, the replay buffer and the FCD
 file of the diagnostics stay behind. The run must be finished (its skill set saved) and the
-shipped folder must not exist yet (``--replace`` overwrites it).
+shipped folder must not exist yet (``--replace`` overwrites it). The recorded scenario's
+``net_file`` and ``vtype_file`` are dropped where they are this package's own files, so that the
+shipped set reads the network of wherever the package is installed.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import sys
 from pathlib import Path
@@ -19,10 +22,23 @@ from pathlib import Path
 from agents.diagnostics import SKILLS_SUMMARY_FILE
 from agents.records import SKILL_SET_DIR, TRAINING_LOG_FILE
 from agents.skill_set import SHIPPED_SKILL_SETS_DIR, SkillSet
+from sumo_merge.config import DEFAULT_NET_FILE, DEFAULT_VTYPE_FILE
 
 DIAGNOSTICS_DIR = "diagnostics"
 SHIPPED_DIAGNOSTICS = (SKILLS_SUMMARY_FILE, "skills_episodes.csv", "skill_*_time_space.png")
 """What of the diagnostics folder is shipped (not the FCD file: it is rebuilt by a roll-out)."""
+
+
+def _portable_scenario(metadata: Path) -> None:
+    """Drop the recorded scenario's paths that are the package's own network files (their
+    defaults), so that loading resolves them where the package is installed."""
+    doc = json.loads(metadata.read_text(encoding="utf-8"))
+    scenario = doc.get("scenario", {})
+    for key, default in (("net_file", DEFAULT_NET_FILE), ("vtype_file", DEFAULT_VTYPE_FILE)):
+        value = scenario.get(key)
+        if value is not None and Path(value).resolve() == Path(default).resolve():
+            del scenario[key]
+    metadata.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
 
 
 def ship(run: Path, name: str, replace: bool = False) -> Path:
@@ -40,6 +56,7 @@ def ship(run: Path, name: str, replace: bool = False) -> Path:
     staging = target.with_name(f".{name}.tmp")
     shutil.rmtree(staging, ignore_errors=True)
     shutil.copytree(run / SKILL_SET_DIR, staging / SKILL_SET_DIR)
+    _portable_scenario(staging / SKILL_SET_DIR / "skill_set.json")
     shutil.copy2(run / TRAINING_LOG_FILE, staging / TRAINING_LOG_FILE)
     diagnostics = run / DIAGNOSTICS_DIR
     if diagnostics.is_dir():

@@ -309,7 +309,9 @@ def test_ship_script_copies_a_finished_run_without_its_checkpoint(tmp_path, monk
     monkeypatch.setattr(agents.skill_set, "SHIPPED_SKILL_SETS_DIR", shipped)
     monkeypatch.setattr(module, "SHIPPED_SKILL_SETS_DIR", shipped)
     run = tmp_path / "run"
-    _random_skill_set(3).save(run / "skill_set")
+    skills = _random_skill_set(3)
+    skills.metadata["scenario"] = {"dt_s": 0.1, "net_file": str(sumo_merge.config.DEFAULT_NET_FILE)}
+    skills.save(run / "skill_set")
     (run / "training_log.csv").write_text("episode\n0\n")
     (run / "checkpoint.zip").write_bytes(b"x")
     (run / "diagnostics").mkdir()
@@ -328,6 +330,9 @@ def test_ship_script_copies_a_finished_run_without_its_checkpoint(tmp_path, monk
     obs, z = _inputs()
     expected = _random_skill_set(3).act_batch(obs, z, True)
     assert np.array_equal(SkillSet.load("demo").act_batch(obs, z, True), expected)
+    # The package's own network is not recorded as a path of this machine.
+    shipped_doc = json.loads((target / "skill_set" / "skill_set.json").read_text())
+    assert shipped_doc["scenario"] == {"dt_s": 0.1}
     assert module.main([str(run), "demo"]) == 2  # no silent overwrite
     assert "exists (use --replace)" in capsys.readouterr().err
     assert module.main([str(tmp_path / "nothing"), "other"]) == 2
