@@ -119,12 +119,9 @@ def cmd_train_hrl(args: argparse.Namespace) -> int:
     return _train_dqn_agent(args, "hrl")
 
 
-QUICKSTART_SKILL_SET: str | None = "authors-randomised"
+QUICKSTART_SKILL_SET = "authors-randomised"
 """The quickstart's shipped skill set, R1's (the authors' DIAYN with the controlled
-randomisation, on the authors' scenario, which the quickstart then uses); None: a small set of
-:data:`QUICKSTART_SKILL_STEPS` is trained first."""
-QUICKSTART_SKILL_STEPS = 10_000
-"""DIAYN env steps of the quickstart's own small skill set."""
+randomisation, on the authors' scenario, which the quickstart then uses)."""
 QUICKSTART_TRAFFIC = "authors"
 """The quickstart's traffic when it trains a fresh skill set (``--skill-steps``) and the user
 names no scenario: the authors' layout (a car always beside or behind the ego, inflow), with
@@ -144,8 +141,6 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
         check_count("--skill-steps", args.skill_steps)
         if args.skill_set is not None:
             raise OptionError("quickstart: give --skill-set or --skill-steps, not both")
-    elif args.skill_set is None and QUICKSTART_SKILL_SET is None:
-        args.skill_steps = QUICKSTART_SKILL_STEPS
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE,))
     try:
@@ -445,9 +440,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--skill-set",
         default=None,
-        help="a shipped skill set's name or a skill-set folder (default: "
-        + (QUICKSTART_SKILL_SET or f"train one of {QUICKSTART_SKILL_STEPS} env steps")
-        + ")",
+        help=f"a shipped skill set's name or a skill-set folder (default: {QUICKSTART_SKILL_SET})",
     )
     p.add_argument(
         "--skill-steps",

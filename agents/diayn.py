@@ -216,7 +216,7 @@ class DIAYN(SAC):
             self.obs_dim,
             n_skills,
             self.discriminator_net_arch,
-            getattr(self, "discriminator_activation", LeakyReLU001.__name__),
+            self.discriminator_activation,
         ).to(self.device)
         self.discriminator_optimizer = torch.optim.Adam(
             self.discriminator.parameters(),
@@ -343,7 +343,7 @@ class DIAYN(SAC):
         if self._discriminator_training:
             states = (
                 samples.observations
-                if getattr(self, "discriminator_input", "next_state") == "state"
+                if self.discriminator_input == "state"
                 else samples.next_observations
             )
             self._discriminator_stats.append(self.discriminator_step(states))

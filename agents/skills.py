@@ -183,6 +183,8 @@ class ActionNoise(gym.ActionWrapper):
         check_bool(self, "clip")
         self.accel_std_mps2 = float(accel_std_mps2)
         self.lp_half_width = float(lp_half_width)
+        if accel_half_width_mps2 is not None:
+            self.accel_half_width_mps2 = float(accel_half_width_mps2)
         self._low = space.low.astype(np.float64)
         self._high = space.high.astype(np.float64)
         self.noise_rng: np.random.Generator | None = None
@@ -213,7 +215,7 @@ class ActionNoise(gym.ActionWrapper):
         if self.accel_half_width_mps2 is None:
             accel_noise = rng.normal(0.0, self.accel_std_mps2)
         else:
-            half = float(self.accel_half_width_mps2)
+            half = self.accel_half_width_mps2
             accel_noise = rng.uniform(-half, half)
         noise = np.array([accel_noise, rng.uniform(-self.lp_half_width, self.lp_half_width)])
         noisy = values + noise
