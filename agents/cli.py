@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import os
 import sys
 from pathlib import Path
 
@@ -220,8 +221,8 @@ def cmd_fig5(args: argparse.Namespace) -> int:
 
     An experiment spec (a TOML file with ``[scenario]``, ``[dqn]``, ``[hrl]`` and ``[fig5]``
     tables, as ``--config``) names everything a run needs; its results go to
-    ``runs/fig5/<spec name>/`` unless ``--out-dir`` says otherwise. ``--workers`` trains in a
-    local process pool; ``--ray`` / ``--ray-address`` run the same runs as Ray tasks
+    ``runs/fig5/<spec name>/`` unless ``--out-dir`` says otherwise. ``--workers`` (default: one per
+    core) trains in a local process pool; ``--ray`` / ``--ray-address`` run the same runs as Ray tasks
     (:mod:`agents.ray_backend`).
     """
     import logging
@@ -235,7 +236,8 @@ def cmd_fig5(args: argparse.Namespace) -> int:
     if args.out_dir is None:
         args.out_dir = FIG5_OUT_DIR / (args.spec.stem if args.spec is not None else "")
         check_out_dir(args.out_dir)
-    check_count("--workers", args.workers)
+    if args.workers is not None:
+        check_count("--workers", args.workers)
     ray = fig5_ray_backend(args)
     if ray is not None and not args.summarise_only:
         from .ray_backend import import_ray
@@ -251,9 +253,9 @@ def cmd_fig5(args: argparse.Namespace) -> int:
     if args.summarise_only:
         from .curves import FIG5_PLOT_FILE, plot_fig5, summarise_fig5
 
-        summary = summarise_fig5(args.out_dir, config)
+        tables = summarise_fig5(args.out_dir, config)
         png = plot_fig5(
-            summary, args.out_dir / FIG5_PLOT_FILE, running_average_s=config.running_average_s
+            tables, args.out_dir / FIG5_PLOT_FILE, running_average_s=config.running_average_s
         )
     elif ray is not None:
         from .ray_backend import run_fig5_on_ray
@@ -272,7 +274,7 @@ def cmd_fig5(args: argparse.Namespace) -> int:
             args.out_dir,
             resume=args.resume,
             progress_bar=args.progress,
-            workers=args.workers,
+            workers=args.workers if args.workers is not None else os.cpu_count() or 1,
         )
     print(f"Fig. 5 written to {png} (curves in {png.parent / 'fig5_summary.csv'})")
     return 0
@@ -482,10 +484,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--workers",
         type=int,
-        default=1,
-        help="runs trained at once, one process each (default 1: one after another, each run's "
-        "evaluation overlapping the next run's training); with more workers than cores use "
-        "--training-clock process_cpu",
+        default=None,
+        help="runs trained at once, one process each, each evaluating its own snapshots "
+        f"(default: the number of cores, {os.cpu_count() or 1} here); 1 trains them one after "
+        "another, each run's evaluation overlapping the next run's training",
     )
     p.add_argument(
         "--ray",

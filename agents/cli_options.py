@@ -426,7 +426,7 @@ def fig5_ray_backend(args: argparse.Namespace) -> RayBackend | None:
     backend = (
         RayBackend("--ray", None) if args.ray else RayBackend("--ray-address", args.ray_address)
     )
-    if args.workers != 1:
+    if args.workers is not None:
         raise OptionError(
             f"--workers {args.workers} with {backend.flag}: --workers sizes the local process "
             "pool; on Ray, its CPUs decide how many runs train at once"

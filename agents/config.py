@@ -175,11 +175,13 @@ class DqnSettings(_Serialisable):
     snapshot of the greedy policy and goes on; the episodes run after training, or alongside in
     other processes, so the curve does not depend on how long they take) or "inline" (training
     pauses while a worker process runs them). The rows are the same either way."""
-    training_clock: ClockKind = "wall"
-    """What the budget and the evaluation schedule count: "wall" (wall time minus evaluations
-    and checkpoints: the paper's training time, IV-B) or "process_cpu" (the training process's
+    training_clock: ClockKind = "process_cpu"
+    """What the budget and the evaluation schedule count: "process_cpu" (the training process's
     CPU time, SUMO included: libsumo runs in-process), which other processes on the machine do
-    not bend, so runs trained side by side get the same budget."""
+    not bend, so runs trained side by side get the same budget; or "wall" (wall time minus
+    evaluations and checkpoints: the paper's training time, IV-B, the same on an otherwise idle
+    machine). On the development machine two runs side by side did as many env steps per CPU
+    second as one alone, within 3 % (docs/RESULTS.md)."""
     checkpoint_every_s: float | None = 30.0
     """Seconds of training time between checkpoints (model, replay buffer, counters); None writes
     only the final one."""
@@ -518,6 +520,10 @@ class Fig5Config(_Serialisable):
     grid_step_s: float | None = None
     """Step (s) of the common time grid of the summary; None uses the templates' evaluation
     period (:attr:`resolved_grid_step_s`)."""
+    grid_step_env_steps: int = 1000
+    """Step (low-level env steps) of the grid of the summary against env steps (the curves'
+    second x axis: the same budget in seconds buys different numbers of steps on different
+    machines); an integer >= 1."""
 
     def __post_init__(self) -> None:
         for name, cls in (("dqn", DqnConfig), ("hrl", HrlConfig)):
@@ -556,6 +562,7 @@ class Fig5Config(_Serialisable):
         check_real(self, "running_average_s", 0.0, low_open=True)
         budget = max(self.template(a).budget_s for a in agents)
         check_real(self, "grid_step_s", 0.0, budget, low_open=True, allow_none=True)
+        check_int(self, "grid_step_env_steps", 1)
 
     def template(self, agent: str) -> DqnSettings:
         """The template of ``agent`` (``"dqn"`` or ``"hrl"``)."""

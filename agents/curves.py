@@ -11,13 +11,21 @@ conservative. Grid times before a run's first evaluation (only t = 0) take the f
 grid times after its last evaluation (an unfinished run) are NaN for that run, and ``n_runs``
 counts the runs measured at each time. Error of the mean: ``std(ddof=1) / sqrt(n)`` over the runs
 (NaN for one run).
+
+The same running averages are also resampled, by the same step rule, onto a grid of low-level
+env steps (``0, grid_step_env_steps, ...``): the curves against experience rather than seconds,
+which do not depend on how fast the machine is. ``fig5_runs.csv`` lists every run with the
+machine it trained on; the curves of runs from different machines are not comparable on the time
+axis, and :func:`summarise_fig5` warns when one experiment mixes them.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,18 +35,25 @@ from sumo_merge.files import atomic_write
 from sumo_merge.validation import is_real
 
 from .config import Fig5Config
-from .records import EVAL_COLUMNS, EVAL_FILE
+from .records import EVAL_COLUMNS, EVAL_FILE, read_run_record
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "AGENT_LABELS",
     "AUTHORS_FINISH_RATE",
+    "ENV_STEP_SUMMARY_COLUMNS",
     "FIG5_CONFIG_FILE",
+    "FIG5_ENV_STEP_SUMMARY_FILE",
     "FIG5_MILESTONES_FILE",
     "FIG5_PLOT_FILE",
+    "FIG5_RUNS_FILE",
     "FIG5_SUMMARY_FILE",
     "MILESTONES_S",
     "MILESTONE_COLUMNS",
+    "RUN_COLUMNS",
     "SUMMARY_COLUMNS",
+    "Fig5Tables",
     "plot_fig5",
     "run_dir",
     "running_average",
@@ -51,6 +66,8 @@ AGENT_LABELS: Mapping[str, str] = {"dqn": "flat DQN (baseline)", "hrl": "HRL (sk
 FIG5_CONFIG_FILE = "fig5_config.json"
 FIG5_SUMMARY_FILE = "fig5_summary.csv"
 FIG5_MILESTONES_FILE = "fig5_milestones.csv"
+FIG5_ENV_STEP_SUMMARY_FILE = "fig5_summary_env_steps.csv"
+FIG5_RUNS_FILE = "fig5_runs.csv"
 FIG5_PLOT_FILE = "fig5.png"
 
 MILESTONES_S: tuple[float, ...] = (40.0, 100.0, 200.0, 400.0)
@@ -85,6 +102,28 @@ MILESTONE_COLUMNS: tuple[str, ...] = (
 """Columns of ``fig5_milestones.csv``: the summary's finish rate (running-averaged, mean and SEM
 over the runs) at each of :data:`MILESTONES_S` (NaN beyond the runs' training time) next to the
 authors' number for that agent."""
+
+ENV_STEP_SUMMARY_COLUMNS: tuple[str, ...] = ("agent", "env_steps", *SUMMARY_COLUMNS[2:])
+"""Columns of ``fig5_summary_env_steps.csv``: as :data:`SUMMARY_COLUMNS`, on the grid of
+low-level env steps (the running averages are still over ``running_average_s`` of training
+time)."""
+RUN_COLUMNS: tuple[str, ...] = (
+    "agent",
+    "seed",
+    "cpu",
+    "evaluations",
+    "training_time_s",
+    "env_steps",
+    "episodes",
+    "wall_time_s",
+)
+"""Columns of ``fig5_runs.csv``, one row per run with evaluations: the CPU of the machine it
+trained on (its ``config.json``; "unknown" for runs recorded before machines were), its number of
+evaluations, and at its last evaluation the training time, low-level env steps, training
+episodes and the run's wall time (training, checkpoints and snapshots; evaluation in other
+processes is not in it)."""
+UNKNOWN_CPU = "unknown"
+"""``cpu`` of a run whose record names no machine."""
 
 _GRID_DECIMALS = 9
 """Grid times are rounded to this many decimals (0.6, not 0.6000000000000001)."""
@@ -173,34 +212,77 @@ def _mean_sem(stack: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return n, mean, sem
 
 
-def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> pd.DataFrame:
+@dataclass(frozen=True)
+class Fig5Tables:
+    """What :func:`summarise_fig5` writes: the curves against training time and against env
+    steps, the milestones and the runs."""
+
+    time: pd.DataFrame
+    """``fig5_summary.csv`` (:data:`SUMMARY_COLUMNS`)."""
+    env_steps: pd.DataFrame
+    """``fig5_summary_env_steps.csv`` (:data:`ENV_STEP_SUMMARY_COLUMNS`)."""
+    milestones: pd.DataFrame
+    """``fig5_milestones.csv`` (:data:`MILESTONE_COLUMNS`)."""
+    runs: pd.DataFrame
+    """``fig5_runs.csv`` (:data:`RUN_COLUMNS`)."""
+
+
+def _run_cpu(folder: Path) -> str:
+    machine = read_run_record(folder).get("machine")
+    if isinstance(machine, Mapping) and isinstance(machine.get("cpu"), str):
+        return machine["cpu"]
+    return UNKNOWN_CPU
+
+
+def _statistics_frame(
+    agent: str, x_name: str, x: np.ndarray, curves: Mapping[str, list[np.ndarray]]
+) -> pd.DataFrame:
+    n, reward_mean, reward_sem = _mean_sem(np.vstack(curves["reward"]))
+    _, finish_mean, finish_sem = _mean_sem(np.vstack(curves["finish_rate"]))
+    return pd.DataFrame(
+        {
+            "agent": agent,
+            x_name: x,
+            "n_runs": n,
+            "reward_mean": reward_mean,
+            "reward_sem": reward_sem,
+            "finish_rate_mean": finish_mean,
+            "finish_rate_sem": finish_sem,
+        }
+    )
+
+
+def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> Fig5Tables:
     """Aggregate the runs of the experiment into the curves of Fig. 5 and write the tables.
 
     For each agent of ``config.agents`` and seed of ``config.seeds`` with a non-empty
     ``out_dir/<agent>/seed_<k>/eval.csv``: the running average (:func:`running_average`,
     ``config.running_average_s``) of ``mean_episode_reward`` and ``finish_rate`` at the run's
-    evaluation times, step-resampled onto ``0, grid_step_s, ..., budget_s`` (see the module
-    docstring); then per agent and grid time the number of runs measured there, the mean and the
-    error of the mean (``std(ddof=1) / sqrt(n)``, NaN for n = 1) over those runs. Runs without an
-    ``eval.csv`` are left out (a partial experiment can be summarised).
+    evaluation times, step-resampled onto ``0, grid_step_s, ..., budget_s`` and onto
+    ``0, grid_step_env_steps, ...`` up to the largest env-step count of any run (see the module
+    docstring); then per agent and grid point the number of runs measured there, the mean and
+    the error of the mean (``std(ddof=1) / sqrt(n)``, NaN for n = 1) over those runs. Runs
+    without an ``eval.csv`` are left out (a partial experiment can be summarised).
 
-    Writes ``out_dir/fig5_summary.csv`` (:data:`SUMMARY_COLUMNS`) and
-    ``out_dir/fig5_milestones.csv`` (:data:`MILESTONE_COLUMNS`: the same statistics of the finish
-    rate at exactly 40, 100, 200 and 400 s, by the same step rule, NaN beyond the runs' last
-    evaluation, with the authors' numbers where they give one), both atomically.
+    Writes, atomically, ``out_dir/fig5_summary.csv`` (:data:`SUMMARY_COLUMNS`),
+    ``fig5_summary_env_steps.csv`` (:data:`ENV_STEP_SUMMARY_COLUMNS`), ``fig5_milestones.csv``
+    (:data:`MILESTONE_COLUMNS`: the same statistics of the finish rate at exactly 40, 100, 200
+    and 400 s, by the same step rule, NaN beyond the runs' last evaluation, with the authors'
+    numbers where they give one) and ``fig5_runs.csv`` (:data:`RUN_COLUMNS`). Logs a warning
+    when the runs come from more than one CPU model.
 
     Parameters
     ----------
     out_dir
         The experiment's folder (:func:`run_fig5`).
     config
-        The experiment (agents, seeds, budget, window, grid).
+        The experiment (agents, seeds, budget, window, grids).
 
     Returns
     -------
-    pandas.DataFrame
-        The summary, columns :data:`SUMMARY_COLUMNS`, sorted by agent (in ``config.agents``
-        order) and time.
+    Fig5Tables
+        The four tables, sorted by agent (in ``config.agents`` order), then time, env steps or
+        seed.
 
     Raises
     ------
@@ -210,12 +292,12 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> pd.Da
     out = Path(out_dir)
     grid = _grid(config.budget_s, config.resolved_grid_step_s)
     milestones = np.asarray(MILESTONES_S, dtype=float)
-    frames, milestone_rows = [], []
+    runs: list[tuple[str, int, pd.DataFrame, np.ndarray, np.ndarray]] = []
+    run_rows = []
     for agent in config.agents:
-        curves: dict[str, list[np.ndarray]] = {"reward": [], "finish_rate": []}
-        at_milestones: list[np.ndarray] = []
         for seed in config.seeds:
-            path = run_dir(out, agent, seed) / EVAL_FILE
+            folder = run_dir(out, agent, seed)
+            path = folder / EVAL_FILE
             if not path.is_file() or path.stat().st_size == 0:
                 continue
             df = _read_eval(path)
@@ -224,26 +306,46 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> pd.Da
             t = df["training_time_s"].to_numpy(dtype=float)
             reward = running_average(t, df["mean_episode_reward"], config.running_average_s)
             finish = running_average(t, df["finish_rate"], config.running_average_s)
-            curves["reward"].append(_step_resample(t, reward, grid))
-            curves["finish_rate"].append(_step_resample(t, finish, grid))
-            at_milestones.append(_step_resample(t, finish, milestones))
-        if not at_milestones:
-            continue
-        n, reward_mean, reward_sem = _mean_sem(np.vstack(curves["reward"]))
-        _, finish_mean, finish_sem = _mean_sem(np.vstack(curves["finish_rate"]))
-        frames.append(
-            pd.DataFrame(
+            runs.append((agent, seed, df, reward, finish))
+            last = df.iloc[-1]
+            run_rows.append(
                 {
                     "agent": agent,
-                    "training_time_s": grid,
-                    "n_runs": n,
-                    "reward_mean": reward_mean,
-                    "reward_sem": reward_sem,
-                    "finish_rate_mean": finish_mean,
-                    "finish_rate_sem": finish_sem,
+                    "seed": seed,
+                    "cpu": _run_cpu(folder),
+                    "evaluations": len(df),
+                    "training_time_s": last["training_time_s"],
+                    "env_steps": int(last["env_steps"]),
+                    "episodes": int(last["episodes"]),
+                    "wall_time_s": last["wall_time_s"],
                 }
             )
+    if not runs:
+        raise FileNotFoundError(
+            f"no evaluation rows under {out} for agents {list(config.agents)} and seeds "
+            f"{list(config.seeds)} (expected <agent>/seed_<k>/{EVAL_FILE})"
         )
+    step = config.grid_step_env_steps
+    max_steps = max(int(df["env_steps"].iloc[-1]) for _, _, df, _, _ in runs)
+    step_grid = np.arange(max_steps // step + 1, dtype=np.int64) * step
+    time_frames, step_frames, milestone_rows = [], [], []
+    for agent in config.agents:
+        mine = [r for r in runs if r[0] == agent]
+        if not mine:
+            continue
+        by_time: dict[str, list[np.ndarray]] = {"reward": [], "finish_rate": []}
+        by_steps: dict[str, list[np.ndarray]] = {"reward": [], "finish_rate": []}
+        at_milestones: list[np.ndarray] = []
+        for _, _, df, reward, finish in mine:
+            t = df["training_time_s"].to_numpy(dtype=float)
+            steps = df["env_steps"].to_numpy(dtype=float)
+            by_time["reward"].append(_step_resample(t, reward, grid))
+            by_time["finish_rate"].append(_step_resample(t, finish, grid))
+            by_steps["reward"].append(_step_resample(steps, reward, step_grid))
+            by_steps["finish_rate"].append(_step_resample(steps, finish, step_grid))
+            at_milestones.append(_step_resample(t, finish, milestones))
+        time_frames.append(_statistics_frame(agent, "training_time_s", grid, by_time))
+        step_frames.append(_statistics_frame(agent, "env_steps", step_grid, by_steps))
         m_n, m_mean, m_sem = _mean_sem(np.vstack(at_milestones))
         for k, time_s in enumerate(MILESTONES_S):
             milestone_rows.append(
@@ -256,20 +358,34 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> pd.Da
                     "authors_finish_rate": AUTHORS_FINISH_RATE[agent].get(time_s, math.nan),
                 }
             )
-    if not frames:
-        raise FileNotFoundError(
-            f"no evaluation rows under {out} for agents {list(config.agents)} and seeds "
-            f"{list(config.seeds)} (expected <agent>/seed_<k>/{EVAL_FILE})"
+    tables = Fig5Tables(
+        time=pd.concat(time_frames, ignore_index=True)[list(SUMMARY_COLUMNS)],
+        env_steps=pd.concat(step_frames, ignore_index=True)[list(ENV_STEP_SUMMARY_COLUMNS)],
+        milestones=pd.DataFrame(milestone_rows, columns=list(MILESTONE_COLUMNS)),
+        runs=pd.DataFrame(run_rows, columns=list(RUN_COLUMNS)),
+    )
+    for name, frame in (
+        (FIG5_SUMMARY_FILE, tables.time),
+        (FIG5_ENV_STEP_SUMMARY_FILE, tables.env_steps),
+        (FIG5_MILESTONES_FILE, tables.milestones),
+        (FIG5_RUNS_FILE, tables.runs),
+    ):
+        atomic_write(out / name, lambda tmp, frame=frame: frame.to_csv(tmp, index=False))
+    cpus = sorted(set(tables.runs["cpu"]))
+    if len(cpus) > 1:
+        log.warning(
+            "%s: the runs trained on %d different machines (%s; see %s): their curves are not "
+            "comparable on the time axis",
+            out,
+            len(cpus),
+            ", ".join(cpus),
+            FIG5_RUNS_FILE,
         )
-    summary = pd.concat(frames, ignore_index=True)[list(SUMMARY_COLUMNS)]
-    milestone_df = pd.DataFrame(milestone_rows, columns=list(MILESTONE_COLUMNS))
-    atomic_write(out / FIG5_SUMMARY_FILE, lambda tmp: summary.to_csv(tmp, index=False))
-    atomic_write(out / FIG5_MILESTONES_FILE, lambda tmp: milestone_df.to_csv(tmp, index=False))
-    return summary
+    return tables
 
 
 # ------------------------------------------------------------------------------------ plotting
-FIGURE_SIZE_IN = (8.0, 7.0)
+FIGURE_SIZE_IN = (12.0, 7.0)
 FIGURE_DPI = 120
 BAND_ALPHA = 0.25
 GRID_ALPHA = 0.3
@@ -277,22 +393,25 @@ AGENT_COLORS: Mapping[str, str] = {"hrl": "tab:blue", "dqn": "tab:orange"}
 
 
 def plot_fig5(
-    summary: pd.DataFrame,
+    tables: Fig5Tables,
     path: str | os.PathLike[str],
     *,
     running_average_s: float | None = None,
     title: str | None = None,
 ) -> Path:
-    """Draw Fig. 5: average episodic reward and finish rate vs training time, both agents.
+    """Draw Fig. 5: average episodic reward and finish rate of both agents, against training time
+    (left, the paper's axis) and against low-level env steps (right).
 
     One line per agent (the mean over runs) with a shaded band of mean +- error of the mean; the
-    legend gives the number of runs. PNG, drawn on a matplotlib ``Figure`` (Agg, no pyplot
-    state) and written atomically.
+    legend gives the number of runs. Against env steps a curve is drawn only where all of the
+    agent's runs are measured (runs reach different step counts in the same time; a tail over
+    fewer runs would jump). PNG, drawn on a matplotlib ``Figure`` (Agg, no pyplot state) and
+    written atomically.
 
     Parameters
     ----------
-    summary
-        :func:`summarise_fig5`'s frame (columns :data:`SUMMARY_COLUMNS`).
+    tables
+        :func:`summarise_fig5`'s tables.
     path
         PNG destination.
     running_average_s
@@ -308,41 +427,57 @@ def plot_fig5(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    missing = [c for c in SUMMARY_COLUMNS if c not in summary.columns]
-    if missing:
-        raise ValueError(f"summary lacks column(s) {missing} (expected {list(SUMMARY_COLUMNS)})")
-    if summary.empty:
-        raise ValueError("summary is empty: nothing to plot")
+    for name, frame, columns in (
+        ("time", tables.time, SUMMARY_COLUMNS),
+        ("env_steps", tables.env_steps, ENV_STEP_SUMMARY_COLUMNS),
+    ):
+        missing = [c for c in columns if c not in frame.columns]
+        if missing:
+            raise ValueError(
+                f"summary {name!r} lacks column(s) {missing} (expected {list(columns)})"
+            )
+        if frame.empty:
+            raise ValueError(f"summary {name!r} is empty: nothing to plot")
     fig = Figure(figsize=FIGURE_SIZE_IN, dpi=FIGURE_DPI)
     FigureCanvasAgg(fig)
-    ax_reward, ax_finish = fig.subplots(2, 1, sharex=True)
+    axes = fig.subplots(2, 2, sharex="col", sharey="row")
+    summary = tables.time
     order = [a for a in ("hrl", "dqn") if a in set(summary["agent"])]
     order += [a for a in dict.fromkeys(summary["agent"]) if a not in order]
-    for agent in order:
-        rows = summary[summary["agent"] == agent].sort_values("training_time_s")
-        t = rows["training_time_s"].to_numpy(dtype=float)
-        n_max = int(rows["n_runs"].max())
-        color = AGENT_COLORS.get(agent)
-        label = f"{AGENT_LABELS.get(agent, agent)}, {n_max} run{'s' if n_max != 1 else ''}"
-        for ax, stat in ((ax_reward, "reward"), (ax_finish, "finish_rate")):
-            mean = rows[f"{stat}_mean"].to_numpy(dtype=float)
-            sem = np.nan_to_num(rows[f"{stat}_sem"].to_numpy(dtype=float), nan=0.0)
-            (line,) = ax.plot(t, mean, color=color, linewidth=1.5, label=label)
-            ax.fill_between(
-                t, mean - sem, mean + sem, color=line.get_color(), alpha=BAND_ALPHA, linewidth=0
-            )
+    for column, (frame, x_name) in enumerate(
+        ((tables.time, "training_time_s"), (tables.env_steps, "env_steps"))
+    ):
+        for agent in order:
+            rows = frame[frame["agent"] == agent].sort_values(x_name)
+            n_max = int(rows["n_runs"].max())
+            if column == 1:
+                rows = rows[rows["n_runs"] == n_max]
+            x = rows[x_name].to_numpy(dtype=float)
+            color = AGENT_COLORS.get(agent)
+            label = f"{AGENT_LABELS.get(agent, agent)}, {n_max} run{'s' if n_max != 1 else ''}"
+            for row, stat in enumerate(("reward", "finish_rate")):
+                mean = rows[f"{stat}_mean"].to_numpy(dtype=float)
+                sem = np.nan_to_num(rows[f"{stat}_sem"].to_numpy(dtype=float), nan=0.0)
+                ax = axes[row, column]
+                (line,) = ax.plot(x, mean, color=color, linewidth=1.5, label=label)
+                ax.fill_between(
+                    x, mean - sem, mean + sem, color=line.get_color(), alpha=BAND_ALPHA, linewidth=0
+                )
     suffix = f"\n(running mean over {running_average_s:g} s)" if running_average_s else ""
-    ax_reward.set_ylabel(f"average episodic reward [-]{suffix}")
-    ax_finish.set_ylabel(f"finish rate [-]{suffix}")
-    ax_finish.set_ylim(-0.02, 1.02)
-    ax_finish.set_xlabel("training time [s]")
-    for ax in (ax_reward, ax_finish):
+    axes[0, 0].set_ylabel(f"average episodic reward [-]{suffix}")
+    axes[1, 0].set_ylabel(f"finish rate [-]{suffix}")
+    axes[1, 0].set_ylim(-0.02, 1.02)
+    axes[1, 0].set_xlabel("training time [s]")
+    axes[1, 1].set_xlabel("low-level env steps [-]")
+    axes[0, 1].set_title("against env steps", fontsize=9)
+    axes[0, 0].set_title("against training time", fontsize=9)
+    for ax in axes.flat:
         ax.grid(True, alpha=GRID_ALPHA)
-        ax.legend(loc="best", fontsize=8)
-    ax_reward.set_title(
+        ax.legend(loc="best", fontsize=7)
+    fig.suptitle(
         title
         if title is not None
-        else "HRL and baseline reward and finish rate vs training time (mean ± SEM)"
+        else "HRL and baseline: reward and finish rate (mean ± SEM over runs)"
     )
     fig.tight_layout()
     return atomic_write(Path(path), lambda tmp: fig.savefig(tmp, format="png"))

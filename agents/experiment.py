@@ -9,17 +9,17 @@ Output folder of :func:`run_fig5`
 ``fig5_config.json`` (the :class:`Fig5Config` and the scenario), ``<agent>/seed_<k>/`` (one
 training run each, the folder of :func:`agents.train.train_dqn` /
 :func:`agents.train.train_hrl`: ``config.json``, ``eval.csv``, ``snapshots/``, ``model.zip``,
-...), ``fig5_summary.csv``, ``fig5_milestones.csv`` and ``fig5.png``.
+...), ``fig5_summary.csv``, ``fig5_summary_env_steps.csv``, ``fig5_milestones.csv``,
+``fig5_runs.csv`` and ``fig5.png``.
 
 Choices
 -------
-* By default runs are trained one after the other, in the order seed 0 (dqn, hrl), seed 1 (dqn,
-  hrl), ...: the budget is seconds of training time, and two trainings side by side would share
-  the cores with the evaluations. Each run's snapshots are evaluated in a second process while
-  the next run trains: one core trains, the other evaluates, and the curves do not depend on how
-  long evaluation takes. ``workers`` > 1 trains runs in parallel processes instead (use a CPU-time
-  clock when there are more of them than cores). Interleaving the agents per seed keeps a
-  partially finished experiment balanced between them.
+* The CLI trains one run per core (``workers``), each in its own process, which evaluates its
+  run's snapshots after training it; the budget is seconds of training time, counted by default
+  as each process's CPU time, which runs side by side do not bend (``docs/RESULTS.md`` measures
+  it). ``workers=1`` trains the runs one after the other, in the order seed 0 (dqn, hrl), seed 1
+  (dqn, hrl), ..., each run's snapshots evaluated in a second process while the next run trains.
+  Interleaving the agents per seed keeps a partially finished experiment balanced between them.
 * A run whose ``model.zip`` exists is skipped (after checking that its ``config.json`` was made
   with the same training settings and scenario, so runs of different experiments never mix): a
   killed experiment restarts where it stopped, and snapshots left unevaluated are evaluated. A
@@ -183,9 +183,9 @@ def finish_fig5(config: Fig5Config, plan: Fig5Plan) -> Path:
     the figure; returns the figure's path."""
     for folder in plan.folders:  # runs whose evaluation a killed experiment left unfinished
         evaluate_snapshots(folder)
-    summary = summarise_fig5(plan.out_dir, config)
+    tables = summarise_fig5(plan.out_dir, config)
     return plot_fig5(
-        summary, plan.out_dir / FIG5_PLOT_FILE, running_average_s=config.running_average_s
+        tables, plan.out_dir / FIG5_PLOT_FILE, running_average_s=config.running_average_s
     )
 
 
@@ -271,8 +271,8 @@ def run_fig5(
     workers
         Runs trained at once, each in its own process (which then evaluates its snapshots); 1
         trains them one after the other in this process (the evaluation of one run overlapping
-        the training of the next). More workers than cores bend a wall-clock time axis: use
-        the templates' ``training_clock="process_cpu"`` then.
+        the training of the next). Runs side by side bend a wall-clock time axis (a warning
+        says so): keep the templates' default ``training_clock="process_cpu"`` then.
 
     Returns
     -------
@@ -294,6 +294,14 @@ def run_fig5(
         raise ValueError(f"workers = {workers!r}: expected an integer >= 1")
     plan = plan_fig5(config, scenario, out_dir, resume=resume)
     if workers > 1:
+        walls = [a for a in config.agents if config.template(a).training_clock == "wall"]
+        if walls and len(plan.todo) > 1:
+            log.warning(
+                "%d workers with training_clock 'wall' (%s): runs side by side share the cores "
+                "and the wall clock counts that; 'process_cpu' does not",
+                workers,
+                ", ".join(walls),
+            )
         _train_in_pool(plan.todo, workers)
     else:
         background = background_evaluation and any(

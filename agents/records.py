@@ -1,7 +1,7 @@
 """What a run folder holds and how it is written: file names, append-only CSV logs, JSON records.
 
 Every training function writes into one folder: ``config.json`` (the run record: kind, config,
-scenario, seed, versions), a CSV log (``eval.csv`` of the DQN learners, ``training_log.csv`` of
+scenario, seed, versions, machine), a CSV log (``eval.csv`` of the DQN learners, ``training_log.csv`` of
 DIAYN), a checkpoint and the final model. This module owns those names and the rules shared by
 every trainer:
 
@@ -23,6 +23,7 @@ import fcntl
 import json
 import math
 import os
+import platform
 import sys
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from importlib import metadata
@@ -55,6 +56,7 @@ __all__ = [
     "check_same_settings",
     "exclusive_lock",
     "jsonable",
+    "machine",
     "read_json",
     "read_run_record",
     "run_folder",
@@ -67,7 +69,7 @@ __all__ = [
 ]
 
 CONFIG_FILE = "config.json"
-"""The run record: kind, config, scenario, seed, versions."""
+"""The run record: kind, config, scenario, seed, versions, machine."""
 EVAL_FILE = "eval.csv"
 """Periodic greedy evaluations of a DQN run (:data:`EVAL_COLUMNS`)."""
 EVAL_DISCARDED_FILE = "eval.discarded.csv"
@@ -204,6 +206,34 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             out[name] = "unknown"
     return out
+
+
+def _cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo`` on Linux, else :func:`platform.processor`)."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                if key.strip() == "model name" and value.strip():
+                    return value.strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def machine() -> dict[str, Any]:
+    """The machine a run trains on: CPU model, logical CPUs, OS and architecture.
+
+    Training budgets are seconds, so a run's curve depends on the machine: experiments record it
+    per run, and :func:`agents.curves.summarise_fig5` lists it per run (curves of runs from
+    different machines are not comparable on the time axis).
+    """
+    return {
+        "cpu": _cpu_model(),
+        "logical_cpus": os.cpu_count() or 0,
+        "system": platform.system(),
+        "architecture": platform.machine(),
+    }
 
 
 # ----------------------------------------------------------------------------- run folders

@@ -13,7 +13,8 @@ File format of a saved :class:`SkillSet` (a directory)
     ``activation``, ``leaky_relu_slope``, ``weights_file``), ``discriminator`` (the same keys, or
     ``null``), ``diayn_config``, ``scenario`` (the :class:`sumo_merge.ScenarioConfig` fields as
     JSON values, paths as strings), ``training`` (episodes, env steps, wall time),
-    ``versions`` (sumo-merge, stable-baselines3, torch).
+    ``versions`` (sumo-merge, stable-baselines3, torch), ``machine`` (the one that saved it:
+    :func:`agents.records.machine`).
 ``actor.pt``
     ``torch.save`` of the actor's ``state_dict`` (tensors only: loads with
     ``torch.load(path, weights_only=True)``).
@@ -56,7 +57,7 @@ from .networks import (
     NumpySkillActor,
     build_actor,
 )
-from .records import SKILL_SET_DIR, jsonable, read_json, versions
+from .records import SKILL_SET_DIR, jsonable, machine, read_json, versions
 
 __all__ = [
     "SHIPPED_SKILL_SETS_DIR",
@@ -364,8 +365,9 @@ class SkillSet:
             "action_high": self.action_high.tolist(),
             "actor": actor_meta,
             "discriminator": disc_meta,
-            **{k: v for k, v in self.metadata.items() if k not in ("versions",)},
+            **{k: v for k, v in self.metadata.items() if k not in ("versions", "machine")},
             "versions": versions(),
+            "machine": machine(),
         }
         text = json.dumps(jsonable(doc), indent=2, allow_nan=False) + "\n"
         atomic_write(folder / METADATA_FILE, lambda tmp: tmp.write_text(text, encoding="utf-8"))

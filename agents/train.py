@@ -7,7 +7,7 @@
 
 Output folder of the DQN learners (:func:`train_dqn`, :func:`train_hrl`)
 -----------------------------------------------------------------------
-``config.json`` (kind, config, scenario, seed, versions), ``eval.csv``
+``config.json`` (kind, config, scenario, seed, versions, machine), ``eval.csv``
 (:data:`agents.records.EVAL_COLUMNS`), ``checkpoint.zip`` + ``checkpoint.json`` +
 ``checkpoint_replay_buffer_<steps>.pkl``, ``model.zip`` (final model), ``tb/`` (SB3's TensorBoard
 logs), ``snapshots/`` (with ``evaluation="snapshots"``, the default). Every ``eval_every_s`` of
@@ -85,6 +85,7 @@ from .records import (
     TRAINING_LOG_FILE,
     CsvLog,
     check_same_settings,
+    machine,
     read_json,
     run_folder,
     versions,
@@ -254,6 +255,7 @@ def _train_dqn_into(
                 "seed": config.seed,
                 "eval_start_method": eval_start_method,
                 "versions": versions(),
+                "machine": machine(),
             }
             write_json(out / CONFIG_FILE, record)
 

@@ -14,7 +14,10 @@ Prints JSON with
   gradient steps, timed from its training log between the first episode end after a warm-up past
   ``learning_starts`` and the last episode end, the measured gradient steps per transition and
   replay samples per transition, and the projected wall time of 10,000 episodes (10,000 x the
-  mean episode length measured in this run / steps per s);
+  mean episode length measured in this run / steps per s), and the same projection at the mean
+  episode length of a trained skill set (the shipped ``authors-randomised``: its first and its
+  last 1,000 episodes, ``trained_episode_steps``), since the barely trained skills of this run
+  end their episodes sooner than trained ones;
 * ``hrl``: high-level decisions/s and low-level env steps/s of the paper's DQN on
   ``make_hrl_env(ScenarioConfig(), skill_set, 16)`` with a quickly trained (barely trained) skill
   set;
@@ -53,6 +56,7 @@ from agents.evaluation import PolicySnapshot, evaluate_snapshot_files
 from agents.hierarchical import make_hrl_env
 from agents.networks import GreedyQPolicy
 from agents.records import TRAINING_LOG_FILE
+from agents.skill_set import resolve_skill_set
 from agents.train import train_skills
 from sumo_merge import ScenarioConfig
 
@@ -66,6 +70,10 @@ AUTHORS_SAMPLES_PER_TRANSITION = 4 * 256 / 16
 """Replay samples drawn per collected transition in the authors' code: 4 gradient steps of 256
 every 16 transitions."""
 CARTPOLE_ID = "CartPole-v1"
+TRAINED_SKILL_SET = "authors-randomised"
+"""The shipped skill set whose training log gives the episode lengths of a trained skill set."""
+TRAINED_LOG_EPISODES = 1000
+"""Episodes at each end of that log averaged for its early and its late mean episode length."""
 
 
 class DiaynVariant(NamedTuple):
@@ -287,6 +295,19 @@ def bench_diayn_variant(
     }
 
 
+def trained_episode_steps() -> dict[str, Any]:
+    """Mean episode length of the shipped trained skill set's training: its first and its last
+    :data:`TRAINED_LOG_EPISODES` episodes."""
+    folder = resolve_skill_set(TRAINED_SKILL_SET)
+    log = pd.read_csv(folder.parent / TRAINING_LOG_FILE)
+    return {
+        "skill_set": TRAINED_SKILL_SET,
+        "episodes": len(log),
+        "early_mean_episode_steps": float(log["steps"].head(TRAINED_LOG_EPISODES).mean()),
+        "late_mean_episode_steps": float(log["steps"].tail(TRAINED_LOG_EPISODES).mean()),
+    }
+
+
 def bench_diayn(
     steps: int, warmup: int, learning_starts: int, rounds: int, seed: int, work_dir: Path
 ) -> dict[str, Any]:
@@ -311,6 +332,7 @@ def bench_diayn(
     )
     n_eps = sum(run["timed_episodes"] for rs in runs.values() for run in rs)
     mean_len = timed_eps / n_eps
+    trained = trained_episode_steps()
     limit = TARGETS["diayn_10k_episodes_minutes_max"]
     variants = []
     for v in DIAYN_VARIANTS:
@@ -337,6 +359,10 @@ def bench_diayn(
         row["projected_10k_episodes_min_at_max_episode_steps"] = (
             PROJECTED_EPISODES * scenario.max_episode_steps / sps / 60.0
         )
+        for when in ("early", "late"):
+            row[f"projected_10k_episodes_min_trained_{when}"] = (
+                PROJECTED_EPISODES * trained[f"{when}_mean_episode_steps"] / sps / 60.0
+            )
         row["meets_30_min"] = row["projected_10k_episodes_min"] <= limit
         variants.append(row)
     authors = variants[0]
@@ -358,6 +384,7 @@ def bench_diayn(
         "learning_starts_steps": learning_starts,
         "rounds": rounds,
         "mean_episode_steps_pooled": mean_len,
+        "trained_episode_steps": trained,
         "max_episode_steps": scenario.max_episode_steps,
         "timed_env_steps_all_runs": timed_steps,
         "projected_episodes": PROJECTED_EPISODES,

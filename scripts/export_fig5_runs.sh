@@ -7,7 +7,8 @@ set -euo pipefail
 src=$1 dest=$2
 for run in "$src"/*/seed_*; do
     [ -f "$run/model.zip" ] || continue                        # unfinished: left out
-    n_snapshots=$(find "$run/snapshots" -name '*.npz' 2>/dev/null | wc -l)
+    n_snapshots=0                                              # none with inline evaluation
+    [ -d "$run/snapshots" ] && n_snapshots=$(find "$run/snapshots" -name '*.npz' | wc -l)
     n_rows=$(($(wc -l < "$run/eval.csv") - 1))
     [ "$n_rows" -ge "$n_snapshots" ] || { echo "$run: $n_rows rows for $n_snapshots snapshots, left out"; continue; }
     out="$dest/${run#"$src"/}"

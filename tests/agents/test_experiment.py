@@ -15,14 +15,16 @@ import pytest
 
 from agents.config import DiaynConfig, DqnConfig, Fig5Config, HrlConfig
 from agents.curves import (
+    ENV_STEP_SUMMARY_COLUMNS,
     MILESTONE_COLUMNS,
+    RUN_COLUMNS,
     SUMMARY_COLUMNS,
     plot_fig5,
     running_average,
     summarise_fig5,
 )
 from agents.experiment import run_fig5
-from agents.records import EVAL_COLUMNS
+from agents.records import EVAL_COLUMNS, machine
 from agents.train import train_skills
 from sumo_merge import ScenarioConfig
 
@@ -116,13 +118,13 @@ def test_running_average_rejects_bad_input():
 
 
 # --------------------------------------------------------------------------------- summarise
-def _write_eval(folder: Path, times, rewards, finish) -> None:
+def _write_eval(folder: Path, times, rewards, finish, env_steps=None) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     n = len(times)
     df = pd.DataFrame(
         {
             "training_time_s": times,
-            "env_steps": range(n),
+            "env_steps": range(n) if env_steps is None else env_steps,
             "agent_steps": range(n),
             "episodes": range(n),
             "mean_episode_reward": rewards,
@@ -150,7 +152,7 @@ def hand_runs(tmp_path):
 
 def test_summary_by_hand(hand_runs):
     out, config = hand_runs
-    summary = summarise_fig5(out, config)
+    summary = summarise_fig5(out, config).time
     assert list(summary.columns) == list(SUMMARY_COLUMNS)
     on_disk = pd.read_csv(out / "fig5_summary.csv")
     pd.testing.assert_frame_equal(on_disk, summary, check_dtype=False)
@@ -194,7 +196,7 @@ def test_summary_by_hand(hand_runs):
 def test_summary_grid_step_and_missing_runs(hand_runs):
     out, config = hand_runs
     coarse = dataclasses.replace(config, grid_step_s=1.0, seeds=(0, 1, 7))
-    summary = summarise_fig5(out, coarse)  # seed 7 has no run: left out
+    summary = summarise_fig5(out, coarse).time  # seed 7 has no run: left out
     dqn = summary[summary["agent"] == "dqn"]
     assert dqn["training_time_s"].tolist() == [0.0, 1.0, 2.0]
     np.testing.assert_allclose(dqn["reward_mean"], [-9, -5, -3.5])
@@ -225,15 +227,68 @@ def test_milestones_against_the_authors(tmp_path):
     )
 
 
+def test_summary_against_env_steps(tmp_path):
+    """The running averages (over training time) on a grid of env steps, step rule, NaN past a
+    run's last evaluation."""
+    _write_eval(tmp_path / "dqn/seed_0", [0, 1, 2, 3], [0, 2, 4, 6], [0, 1, 1, 1], [0, 10, 20, 30])
+    _write_eval(tmp_path / "dqn/seed_1", [0, 1, 2], [2, 4, 6], [1, 1, 0], [0, 15, 30])
+    _write_eval(tmp_path / "hrl/seed_0", [0, 1], [-1, -1], [0, 0], [0, 5])
+    config = fig5_config(
+        "x",
+        {"seeds": (0, 1), "running_average_s": 1.5, "grid_step_env_steps": 10},
+        budget_s=3.0,
+        eval_every_s=1.0,
+    )
+    steps = summarise_fig5(tmp_path, config).env_steps
+    assert list(steps.columns) == list(ENV_STEP_SUMMARY_COLUMNS)
+    on_disk = pd.read_csv(tmp_path / "fig5_summary_env_steps.csv")
+    pd.testing.assert_frame_equal(on_disk, steps, check_dtype=False)
+    # window (t - 1.5, t]: dqn 0 reward 0, 1, 3, 5 at steps 0, 10, 20, 30;
+    # dqn 1 reward 2, 3, 5 at steps 0, 15, 30 -> on 0, 10, 20, 30: 2, 2, 3, 5
+    dqn = steps[steps["agent"] == "dqn"]
+    assert dqn["env_steps"].tolist() == [0, 10, 20, 30]
+    np.testing.assert_allclose(dqn["reward_mean"], [1, 1.5, 3, 5])
+    np.testing.assert_allclose(dqn["reward_sem"], [1, 0.5, 0, 0])
+    hrl = steps[steps["agent"] == "hrl"]  # its last evaluation is at 5 steps
+    assert hrl["n_runs"].tolist() == [1, 0, 0, 0]
+    assert hrl["reward_mean"].iloc[1:].isna().all()
+
+
+def test_runs_table_names_each_runs_machine_and_warns_on_a_mix(tmp_path, caplog):
+    for seed, steps in ((0, [0, 40]), (1, [0, 70])):
+        folder = tmp_path / "dqn" / f"seed_{seed}"
+        _write_eval(folder, [0, 2.5], [0, 1], [0, 1], steps)
+    record = {"kind": "dqn", "machine": machine()}
+    (tmp_path / "dqn/seed_0/config.json").write_text(json.dumps(record))
+    config = fig5_config("x", {"seeds": (0, 1), "agents": ("dqn",)}, budget_s=3.0)
+    with caplog.at_level("WARNING", logger="agents.curves"):
+        runs = summarise_fig5(tmp_path, config).runs
+    assert list(runs.columns) == list(RUN_COLUMNS)
+    assert runs["cpu"].tolist() == [machine()["cpu"], "unknown"]
+    assert runs["env_steps"].tolist() == [40, 70] and runs["evaluations"].tolist() == [2, 2]
+    assert runs["training_time_s"].tolist() == [2.5, 2.5]
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "fig5_runs.csv"), runs, check_dtype=False)
+    assert "2 different machines" in caplog.text
+    (tmp_path / "dqn/seed_1/config.json").write_text(json.dumps(record))
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="agents.curves"):
+        summarise_fig5(tmp_path, config)
+    assert "machines" not in caplog.text
+
+
 def test_plot_writes_a_png(hand_runs, tmp_path):
     out, config = hand_runs
-    summary = summarise_fig5(out, config)
-    png = plot_fig5(summary, tmp_path / "plots" / "fig5.png", running_average_s=1.0)
+    tables = summarise_fig5(out, config)
+    png = plot_fig5(tables, tmp_path / "plots" / "fig5.png", running_average_s=1.0)
     assert png == tmp_path / "plots" / "fig5.png"
     assert png.read_bytes()[:8] == PNG_SIGNATURE
     assert not list(png.parent.glob("*.tmp"))
-    with pytest.raises(ValueError, match="empty"):
-        plot_fig5(summary.iloc[:0], tmp_path / "empty.png")
+    with pytest.raises(ValueError, match="'time' is empty"):
+        plot_fig5(dataclasses.replace(tables, time=tables.time.iloc[:0]), tmp_path / "e.png")
+    with pytest.raises(ValueError, match="'env_steps' is empty"):
+        plot_fig5(
+            dataclasses.replace(tables, env_steps=tables.env_steps.iloc[:0]), tmp_path / "e.png"
+        )
 
 
 # ------------------------------------------------------------------------------------- script
@@ -282,6 +337,7 @@ def test_run_fig5_end_to_end(tmp_path, tiny_skills):
                 assert (run / name).is_file(), run / name
             saved = json.loads((run / "config.json").read_text())
             assert saved["kind"] == agent and saved["config"]["seed"] == seed
+            assert saved["machine"] == machine()
             rows = pd.read_csv(run / "eval.csv")
             assert len(rows) >= 2 and rows["training_time_s"].iloc[-1] >= 1.5
             evals[run] = (run / "eval.csv").read_bytes()
@@ -316,14 +372,10 @@ def test_run_fig5_end_to_end(tmp_path, tiny_skills):
 
 @pytest.mark.sumo
 def test_runs_in_parallel_workers_fill_the_same_layout(tmp_path, tiny_skills):
-    """--workers 2: two runs at once, each in its own process, on the CPU-time clock."""
+    """--workers 2: two runs at once, each in its own process, on the CPU-time clock (the
+    default)."""
     config = fig5_config(
-        str(tiny_skills.path),
-        {"seeds": (0,)},
-        budget_s=1.0,
-        eval_every_s=0.5,
-        eval_episodes=1,
-        training_clock="process_cpu",
+        str(tiny_skills.path), {"seeds": (0,)}, budget_s=1.0, eval_every_s=0.5, eval_episodes=1
     )
     out = tmp_path / "fig5"
     run_fig5(config, ScenarioConfig(), out, workers=2)
@@ -337,3 +389,20 @@ def test_runs_in_parallel_workers_fill_the_same_layout(tmp_path, tiny_skills):
     assert (out / "fig5.png").is_file()
     with pytest.raises(ValueError, match="workers = 0"):
         run_fig5(config, ScenarioConfig(), out, workers=0)
+
+
+def test_parallel_workers_on_the_wall_clock_are_warned_about(tmp_path, monkeypatch, caplog):
+    import agents.experiment as experiment
+
+    trained = []
+    monkeypatch.setattr(experiment, "_train_in_pool", lambda todo, workers: trained.append(todo))
+    monkeypatch.setattr(experiment, "finish_fig5", lambda config, plan: None)
+    wall = fig5_config("x", {"seeds": (0, 1), "agents": ("dqn",)}, training_clock="wall")
+    with caplog.at_level("WARNING", logger="agents.experiment"):
+        run_fig5(wall, ScenarioConfig(), tmp_path / "wall", workers=2)
+    assert "2 workers with training_clock 'wall' (dqn)" in caplog.text
+    caplog.clear()
+    cpu = dataclasses.replace(wall, dqn=dataclasses.replace(wall.dqn, training_clock="process_cpu"))
+    with caplog.at_level("WARNING", logger="agents.experiment"):
+        run_fig5(cpu, ScenarioConfig(), tmp_path / "cpu", workers=2)
+    assert caplog.text == "" and len(trained) == 2 and len(trained[0]) == 2
