@@ -105,8 +105,17 @@ def _train_dqn_agent(args: argparse.Namespace, table: str) -> int:
     }[table]
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE, table))
-    scenario = scenario_from_options(args, tables)
     config = learner_from_options(args, tables, cls, table)
+    if table == "hrl":  # the skills' scenario unless the options change it (reported)
+        from .skill_set import SkillSet
+
+        skill_set = SkillSet.load(config.skill_set)
+        if "scenario" in skill_set.metadata:
+            scenario = recorded_scenario(args, tables, skill_set.scenario(), "the skill set")
+        else:
+            scenario = scenario_from_options(args, tables)
+    else:
+        scenario = scenario_from_options(args, tables)
     out = train(config, scenario, args.out_dir, resume=args.resume, progress_bar=args.progress)
     print(f"{what} written to {out}")
     return 0

@@ -75,6 +75,10 @@ SKILL_SET_FORMAT_VERSION = 1
 METADATA_FILE = "skill_set.json"
 SHIPPED_SKILL_SETS_DIR = Path(__file__).resolve().parent / "skill_sets"
 """Folder of the skill sets shipped with the package, one sub-folder per name."""
+SKILL_INTERFACE_FIELDS: tuple[str, ...] = ("dt_s", "observation", "action_scale", "accel_clip")
+"""Scenario fields that change what a skill reads or what its action does (the step length,
+the observation encoding, the action's scale and clipping): an env must have the skill set's
+values of these. Traffic, reward and driver may differ (skills are reused across them)."""
 ACTOR_FILE = "actor.pt"
 DISCRIMINATOR_FILE = "discriminator.pt"
 ACTOR_CLASS = f"{Actor.__module__}.{Actor.__qualname__}"
@@ -310,7 +314,31 @@ class SkillSet:
                 f"env action space {action_space} differs from the skills' box "
                 f"[{self.action_low}, {self.action_high}]"
             )
+        self.check_interface(getattr(env.unwrapped, "config", None))
         return env if self.n_bins is None else sumo_merge.BinnedObservation(env, self.n_bins)
+
+    def check_interface(self, scenario: sumo_merge.ScenarioConfig | None) -> None:
+        """``ValueError`` when ``scenario`` differs from the skills' recorded scenario in one of
+        :data:`SKILL_INTERFACE_FIELDS` (the same spaces can hide another observation encoding or
+        action scale). Nothing to check without a scenario or a recorded one."""
+        recorded = self.metadata.get("scenario")
+        if not isinstance(scenario, sumo_merge.ScenarioConfig) or not isinstance(recorded, Mapping):
+            return
+        where = str(self.path / METADATA_FILE) if self.path else "the skill set"
+        for name in SKILL_INTERFACE_FIELDS:
+            if name not in recorded:
+                continue
+            theirs, ours = recorded[name], getattr(scenario, name)
+            same = (
+                np.isclose(float(theirs), float(ours))
+                if isinstance(ours, float)
+                else theirs == ours
+            )
+            if not same:
+                raise ValueError(
+                    f"{where}: the skills were trained with {name} = {theirs!r}, this scenario "
+                    f"has {ours!r} (use the skill set's scenario, or skills trained on this one)"
+                )
 
     def scenario(self) -> sumo_merge.ScenarioConfig:
         """The scenario the skills were trained on (from the metadata)."""

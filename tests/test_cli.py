@@ -110,7 +110,7 @@ def test_train_hrl_on_the_skill_set_then_evaluate_and_rollout(skills_dir, tmp_pa
         == 0
     )
     assert (hrl / "model.zip").is_file()
-    capsys.readouterr()
+    assert "scenario: the skill set's" in capsys.readouterr().out
     assert (
         main(
             ["evaluate", str(hrl / "model.zip"), "--kind", "hrl", "--episodes", "2"]

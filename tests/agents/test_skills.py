@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import math
@@ -428,6 +429,28 @@ def test_skill_set_wraps_a_sumo_env_with_its_binning():
             skills.wrap_env(discrete)
     finally:
         discrete.close()
+
+
+def test_skill_set_refuses_a_scenario_that_changes_what_its_skills_read_or_do():
+    """The same spaces can hide another observation encoding, action scale, clip or step."""
+    skills = SkillSet.load("authors-randomised")
+    authors = skills.scenario()
+    skills.check_interface(authors)
+    skills.check_interface(dataclasses.replace(authors, traffic="paper", n_highway_cars=3))
+    for name, value in (
+        ("observation", "paper"),
+        ("action_scale", "paper"),
+        ("accel_clip", "paper"),
+        ("dt_s", 0.2),
+    ):
+        with pytest.raises(ValueError, match=f"trained with {name} = .* this scenario has"):
+            skills.check_interface(dataclasses.replace(authors, **{name: value}))
+    env = sumo_merge.SumoMergeEnv(dataclasses.replace(authors, observation="paper"))
+    try:
+        with pytest.raises(ValueError, match="observation = 'authors'"):
+            skills.wrap_env(env)
+    finally:
+        env.close()
 
 
 class NotATensor:
