@@ -1,9 +1,9 @@
 """The ``sumo-merge`` command: parses options, then calls the importable training functions.
 
 Subcommands: ``quickstart`` (the main job), ``demo``, ``train-skills``, ``train-dqn``,
-``train-hrl``, ``fig5``, ``evaluate``, ``baselines``, ``rollout``. Options come from the dataclass defaults, then
-a TOML file (``--config run.toml`` with tables ``[scenario]``, ``[diayn]``, ``[dqn]``, ``[hrl]``,
-``[fig5]``), then the command line. ``sumo-merge SUBCOMMAND --help`` lists every option with its
+``train-hrl``, ``fig5``, ``evaluate``, ``baselines``, ``rollout``, ``behaviour``. Options come
+from the dataclass defaults, then a TOML file (``--config run.toml`` with tables ``[scenario]``,
+``[diayn]``, ``[dqn]``, ``[hrl]``, ``[fig5]``), then the command line. ``sumo-merge SUBCOMMAND --help`` lists every option with its
 meaning. Parsing imports neither torch nor stable-baselines3: each handler imports what it runs.
 """
 
@@ -260,12 +260,9 @@ def cmd_fig5(args: argparse.Namespace) -> int:
     scenario = scenario_from_options(args, tables)
     config = fig5_from_options(args, tables)
     if args.summarise_only:
-        from .curves import FIG5_PLOT_FILE, plot_fig5, summarise_fig5
+        from .experiment import summarise_experiment
 
-        tables = summarise_fig5(args.out_dir, config)
-        png = plot_fig5(
-            tables, args.out_dir / FIG5_PLOT_FILE, running_average_s=config.running_average_s
-        )
+        png = summarise_experiment(config, args.out_dir)
     elif ray is not None:
         from .ray_backend import run_fig5_on_ray
 
@@ -285,7 +282,13 @@ def cmd_fig5(args: argparse.Namespace) -> int:
             progress_bar=args.progress,
             workers=args.workers if args.workers is not None else os.cpu_count() or 1,
         )
-    print(f"Fig. 5 written to {png} (curves in {png.parent / 'fig5_summary.csv'})")
+    if config.profiles:
+        print(
+            f"driver profiles compared in {png} (table in {png.parent / 'profiles_summary.csv'}; "
+            "each profile's Fig. 5 in its sub-folder)"
+        )
+    else:
+        print(f"Fig. 5 written to {png} (curves in {png.parent / 'fig5_summary.csv'})")
     return 0
 
 
@@ -393,6 +396,45 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     )
     print(summary.to_string(index=False))
     print(f"wrote the FCD file, time-space PNGs and a summary CSV to {args.out_dir}")
+    return 0
+
+
+BEHAVIOUR_OUT_DIR = Path("runs/behaviour")
+"""Where ``behaviour`` writes without ``--out-dir``."""
+BEHAVIOUR_TABLE_COLUMNS = (
+    "run",
+    "kind",
+    "profile",
+    "finish_rate",
+    "collision_rate",
+    "mean_merge_x_m",
+    "mean_speed_mps",
+    "mean_time_headway_after_merge_s",
+    "mean_episode_time_s",
+    "mean_reward",
+)
+"""The columns ``behaviour`` prints (the CSV files have all, with standard errors)."""
+
+
+def cmd_behaviour(args: argparse.Namespace) -> int:
+    """Driving behaviour of trained runs side by side: every run's greedy episodes on the same
+    seeds, on the scenario it was trained on; one row per run and one per kind and profile."""
+    check_count("--episodes", args.episodes)
+    check_count("--seed", args.seed, minimum=0)
+    from .behaviour import aggregate_runs, behaviour_episodes, summarise_runs, write_behaviour
+
+    episodes = behaviour_episodes(args.runs, episodes=args.episodes, seed=args.seed)
+    paths = write_behaviour(episodes, args.out_dir)
+    runs = summarise_runs(episodes)
+    by_profile = aggregate_runs(runs)
+    fmt = {"float_format": lambda x: f"{x:.3g}", "index": False}
+    print(runs[list(BEHAVIOUR_TABLE_COLUMNS)].to_string(**fmt))
+    print()
+    print(by_profile[["runs", *BEHAVIOUR_TABLE_COLUMNS[1:]]].to_string(**fmt))
+    print(
+        f"\n{args.episodes} episodes per run (seeds {args.seed}..); standard errors in the CSV "
+        f"files; wrote {', '.join(str(p) for p in paths.values())}"
+    )
     return 0
 
 
@@ -551,6 +593,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     add_common_options(p, "runs/rollout")
     p.set_defaults(func=cmd_rollout)
+
+    p = sub.add_parser(
+        "behaviour", help="trained runs side by side: speed, headway, merge, reward terms"
+    )
+    p.add_argument(
+        "runs",
+        nargs="+",
+        type=Path,
+        metavar="RUN_DIR",
+        help="output folders of train-dqn / train-hrl (model.zip and config.json), each "
+        "evaluated on the scenario it was trained on",
+    )
+    p.add_argument("--episodes", type=int, default=20, help="greedy episodes per run")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=100_000,
+        help="seed of the first episode (the same for every run)",
+    )
+    p.add_argument(
+        "--out-dir",
+        type=Path,
+        default=BEHAVIOUR_OUT_DIR,
+        help=f"output folder (default: {BEHAVIOUR_OUT_DIR})",
+    )
+    p.set_defaults(func=cmd_behaviour)
     return parser
 
 

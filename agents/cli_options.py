@@ -375,7 +375,7 @@ def fig5_from_options(args: argparse.Namespace, tables: dict[str, Any]) -> Fig5C
     """
     shared = overrides(args, DqnSettings)
     fig5 = _toml_table(args, tables, "fig5")
-    for name in ("seeds", "agents"):
+    for name in ("seeds", "agents", "profiles"):
         if isinstance(fig5.get(name), list):
             fig5[name] = tuple(fig5[name])
     flags = overrides(args, Fig5Config)

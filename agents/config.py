@@ -17,9 +17,11 @@ import dataclasses
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal, Self
 
 from sumo_merge import ACTION_VARIANTS, ActionVariant
+from sumo_merge.config import load_profile
 from sumo_merge.validation import (
     check_bool,
     check_choice,
@@ -520,6 +522,15 @@ class Fig5Config(_Serialisable):
     grid_step_s: float | None = None
     """Step (s) of the common time grid of the summary; None uses the templates' evaluation
     period (:attr:`resolved_grid_step_s`)."""
+    profiles: tuple[str, ...] = ()
+    """Driver profiles (shipped names such as ``"cautious"``, or ``.toml`` paths) to repeat the
+    whole experiment for: each in its own sub-folder named after the profile, with the
+    scenario's reward weights replaced by the profile's and everything else the same (the paper's
+    reuse claim, I and V: one skill set, several reward functions). Empty: the scenario's own
+    reward, runs directly in the output folder. A list is stored as a tuple."""
+    behaviour_episodes: int = 50
+    """With ``profiles``: greedy episodes per trained run of the behaviour tables
+    (:mod:`agents.behaviour`; the same held-out seeds for every run); an integer >= 1."""
     grid_step_env_steps: int = 1000
     """Step (low-level env steps) of the grid of the summary against env steps (the curves'
     second x axis: the same budget in seconds buys different numbers of steps on different
@@ -535,7 +546,7 @@ class Fig5Config(_Serialisable):
                 fail(self, name, f"a {cls.__name__}" + (" or None" if name == "hrl" else ""))
         if self.dqn is None:
             fail(self, "dqn", "a DqnConfig")
-        for name in ("seeds", "agents"):
+        for name in ("seeds", "agents", "profiles"):
             if isinstance(getattr(self, name), list):
                 object.__setattr__(self, name, tuple(getattr(self, name)))
         seeds = self.seeds
@@ -563,6 +574,25 @@ class Fig5Config(_Serialisable):
         budget = max(self.template(a).budget_s for a in agents)
         check_real(self, "grid_step_s", 0.0, budget, low_open=True, allow_none=True)
         check_int(self, "grid_step_env_steps", 1)
+        check_int(self, "behaviour_episodes", 1)
+        profiles = self.profiles
+        if not isinstance(profiles, tuple) or not all(
+            isinstance(p, str) and p.strip() for p in profiles
+        ):
+            fail(self, "profiles", "a tuple of driver profile names or .toml paths")
+        labels = [self.profile_label(p) for p in profiles]
+        if len(set(labels)) != len(labels):
+            fail(self, "profiles", f"profiles with distinct names (got {labels})")
+        for profile in profiles:
+            try:
+                load_profile(profile)
+            except (FileNotFoundError, ValueError) as exc:
+                fail(self, "profiles", f"driver profiles that load ({exc})")
+
+    @staticmethod
+    def profile_label(profile: str) -> str:
+        """The sub-folder name of a profile's runs: its name, or a path's file stem."""
+        return Path(profile).stem if profile.endswith(".toml") else profile
 
     def template(self, agent: str) -> DqnSettings:
         """The template of ``agent`` (``"dqn"`` or ``"hrl"``)."""

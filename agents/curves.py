@@ -51,13 +51,19 @@ __all__ = [
     "FIG5_SUMMARY_FILE",
     "MILESTONES_S",
     "MILESTONE_COLUMNS",
+    "PROFILES_PLOT_FILE",
+    "PROFILES_SUMMARY_FILE",
+    "PROFILE_COLUMNS",
+    "PROFILE_FINISH_TARGET",
     "RUN_COLUMNS",
     "SUMMARY_COLUMNS",
     "Fig5Tables",
     "plot_fig5",
+    "plot_profiles",
     "run_dir",
     "running_average",
     "summarise_fig5",
+    "summarise_profiles",
 ]
 
 AGENT_LABELS: Mapping[str, str] = {"dqn": "flat DQN (baseline)", "hrl": "HRL (skills)"}
@@ -122,6 +128,29 @@ trained on (its ``config.json``; "unknown" for runs recorded before machines wer
 evaluations, and at its last evaluation the training time, low-level env steps, training
 episodes and the run's wall time (training, checkpoints and snapshots; evaluation in other
 processes is not in it)."""
+PROFILES_SUMMARY_FILE = "profiles_summary.csv"
+PROFILES_PLOT_FILE = "profiles.png"
+PROFILE_FINISH_TARGET = 0.95
+"""Finish rate (running-averaged) whose first crossing is each run's "training time needed"
+in the comparison of driver profiles (the reuse claim's question)."""
+PROFILE_COLUMNS: tuple[str, ...] = (
+    "profile",
+    "agent",
+    "n_runs",
+    "runs_reaching_target",
+    "time_to_target_s_mean",
+    "time_to_target_s_sem",
+    "mean_curve_time_to_target_s",
+    "training_time_s_total",
+    "final_finish_rate_mean",
+    "final_finish_rate_sem",
+)
+"""Columns of ``profiles_summary.csv``, one row per driver profile and agent: the runs; how many
+reached :data:`PROFILE_FINISH_TARGET` (their running average, at an evaluation), the mean and
+error of the mean of the training time at which they first did (over the runs that did; NaN if
+none), the first grid time at which the mean curve did (NaN: not reached), the training time of
+all the runs together (s; what training every run of this agent for this profile cost), and the
+mean +- SEM finish rate at the end of the budget."""
 UNKNOWN_CPU = "unknown"
 """``cpu`` of a run whose record names no machine."""
 
@@ -481,3 +510,108 @@ def plot_fig5(
     )
     fig.tight_layout()
     return atomic_write(Path(path), lambda tmp: fig.savefig(tmp, format="png"))
+
+
+# --------------------------------------------------------------------------- driver profiles
+def _time_to_target(times_s: np.ndarray, finish: np.ndarray, target: float) -> float:
+    reached = np.flatnonzero(finish >= target - 1e-12)
+    return float(times_s[reached[0]]) if reached.size else math.nan
+
+
+def summarise_profiles(out_dir: str | os.PathLike[str], config: Fig5Config) -> pd.DataFrame:
+    """Compare the driver profiles of an experiment with ``config.profiles``: per profile and
+    agent, the training time its runs needed to reach :data:`PROFILE_FINISH_TARGET` and what all
+    of them cost (:data:`PROFILE_COLUMNS`), from each part's runs
+    (``out_dir/<profile>/<agent>/seed_<k>/eval.csv``) and summary (``fig5_summary.csv``, written
+    by :func:`summarise_fig5` first). Writes ``out_dir/profiles_summary.csv`` atomically."""
+    out = Path(out_dir)
+    rows = []
+    for profile in config.profiles:
+        label = Fig5Config.profile_label(profile)
+        part = out / label
+        summary = pd.read_csv(part / FIG5_SUMMARY_FILE)
+        for agent in config.agents:
+            times, totals, finals = [], [], []
+            for seed in config.seeds:
+                path = run_dir(part, agent, seed) / EVAL_FILE
+                if not path.is_file() or path.stat().st_size == 0:
+                    continue
+                df = _read_eval(path)
+                if df.empty:
+                    continue
+                t = df["training_time_s"].to_numpy(dtype=float)
+                finish = running_average(t, df["finish_rate"], config.running_average_s)
+                times.append(_time_to_target(t, finish, PROFILE_FINISH_TARGET))
+                totals.append(float(t[-1]))
+                finals.append(float(finish[-1]))
+            if not totals:
+                continue
+            reached = np.array([x for x in times if not math.isnan(x)], dtype=float)
+            _, t_mean, t_sem = (
+                _mean_sem(reached[:, None]) if reached.size else ([0], [math.nan], [math.nan])
+            )
+            _, f_mean, f_sem = _mean_sem(np.array(finals, dtype=float)[:, None])
+            curve = summary[summary["agent"] == agent].sort_values("training_time_s")
+            rows.append(
+                {
+                    "profile": label,
+                    "agent": agent,
+                    "n_runs": len(totals),
+                    "runs_reaching_target": int(reached.size),
+                    "time_to_target_s_mean": float(t_mean[0]),
+                    "time_to_target_s_sem": float(t_sem[0]),
+                    "mean_curve_time_to_target_s": _time_to_target(
+                        curve["training_time_s"].to_numpy(dtype=float),
+                        curve["finish_rate_mean"].to_numpy(dtype=float),
+                        PROFILE_FINISH_TARGET,
+                    ),
+                    "training_time_s_total": float(sum(totals)),
+                    "final_finish_rate_mean": float(f_mean[0]),
+                    "final_finish_rate_sem": float(f_sem[0]),
+                }
+            )
+    table = pd.DataFrame(rows, columns=list(PROFILE_COLUMNS))
+    atomic_write(out / PROFILES_SUMMARY_FILE, lambda tmp: table.to_csv(tmp, index=False))
+    return table
+
+
+def plot_profiles(out_dir: str | os.PathLike[str], config: Fig5Config) -> Path:
+    """``out_dir/profiles.png``: the finish rate against training time of both agents, one panel
+    per driver profile (from each part's ``fig5_summary.csv``), with the target of
+    :data:`PROFILE_FINISH_TARGET` dashed; written atomically."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    out = Path(out_dir)
+    labels = [Fig5Config.profile_label(p) for p in config.profiles]
+    if not labels:
+        raise ValueError("the experiment has no driver profiles to compare")
+    fig = Figure(figsize=(4.0 * len(labels), 3.6), dpi=FIGURE_DPI)
+    FigureCanvasAgg(fig)
+    axes = np.atleast_1d(fig.subplots(1, len(labels), sharey=True))
+    for ax, label in zip(axes, labels, strict=True):
+        summary = pd.read_csv(out / label / FIG5_SUMMARY_FILE)
+        for agent in [a for a in ("hrl", "dqn") if a in set(summary["agent"])]:
+            rows = summary[summary["agent"] == agent].sort_values("training_time_s")
+            t = rows["training_time_s"].to_numpy(dtype=float)
+            mean = rows["finish_rate_mean"].to_numpy(dtype=float)
+            sem = np.nan_to_num(rows["finish_rate_sem"].to_numpy(dtype=float), nan=0.0)
+            n_max = int(rows["n_runs"].max())
+            (line,) = ax.plot(
+                t,
+                mean,
+                color=AGENT_COLORS.get(agent),
+                linewidth=1.5,
+                label=f"{AGENT_LABELS.get(agent, agent)}, {n_max} runs",
+            )
+            ax.fill_between(t, mean - sem, mean + sem, color=line.get_color(), alpha=BAND_ALPHA)
+        ax.axhline(PROFILE_FINISH_TARGET, color="grey", linestyle="--", linewidth=0.8)
+        ax.set_title(f"profile {label!r}", fontsize=9)
+        ax.set_xlabel("training time [s]")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(True, alpha=GRID_ALPHA)
+        ax.legend(loc="lower right", fontsize=7)
+    axes[0].set_ylabel(f"finish rate [-]\n(running mean over {config.running_average_s:g} s)")
+    fig.tight_layout()
+    path = out / PROFILES_PLOT_FILE
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png"))

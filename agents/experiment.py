@@ -35,6 +35,7 @@ Choices
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import multiprocessing
 import os
@@ -44,17 +45,38 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sumo_merge import ScenarioConfig
+import pandas as pd
 
+from sumo_merge import ScenarioConfig
+from sumo_merge.config import load_profile
+
+from .behaviour import BEHAVIOUR_FILE, behaviour_episodes, write_behaviour
 from .config import DqnSettings, Fig5Config
-from .curves import FIG5_CONFIG_FILE, FIG5_PLOT_FILE, plot_fig5, run_dir, summarise_fig5
+from .curves import (
+    FIG5_CONFIG_FILE,
+    FIG5_PLOT_FILE,
+    plot_fig5,
+    plot_profiles,
+    run_dir,
+    summarise_fig5,
+    summarise_profiles,
+)
 from .diagnostics import evaluate_snapshots
 from .evaluation import DEFAULT_START_METHOD
 from .records import CONFIG_FILE, MODEL_FILE, read_run_record, settings_differences, write_json
 from .skill_set import SkillSet
 from .train import DQN_RUN_FILES, train_dqn, train_hrl
 
-__all__ = ["Fig5Plan", "Fig5Run", "finish_fig5", "plan_fig5", "run_fig5"]
+__all__ = [
+    "Fig5Plan",
+    "Fig5Run",
+    "experiment_parts",
+    "finish_fig5",
+    "plan_fig5",
+    "run_fig5",
+    "summarise_experiment",
+    "write_profile_behaviour",
+]
 
 log = logging.getLogger(__name__)
 
@@ -134,6 +156,28 @@ class Fig5Plan:
     """Every run's folder, in run order (finished or not)."""
     todo: tuple[Fig5Run, ...]
     """The runs to train, in run order (finished runs are left out)."""
+    part_dirs: tuple[Path, ...] = ()
+    """The folder of each driver profile's runs (``out_dir/<profile>``), in profile order; just
+    ``out_dir`` for an experiment without profiles."""
+
+
+def experiment_parts(
+    config: Fig5Config, scenario: ScenarioConfig, out_dir: str | os.PathLike[str]
+) -> list[tuple[str | None, Path, ScenarioConfig]]:
+    """``(profile label, folder, scenario)`` of each part of the experiment: one per driver
+    profile of ``config.profiles`` (the scenario with that profile's reward weights, in
+    ``out_dir/<label>``), or the one part ``(None, out_dir, scenario)`` without profiles."""
+    out = Path(out_dir)
+    if not config.profiles:
+        return [(None, out, scenario)]
+    return [
+        (
+            Fig5Config.profile_label(profile),
+            out / Fig5Config.profile_label(profile),
+            dataclasses.replace(scenario, reward=load_profile(profile)),
+        )
+        for profile in config.profiles
+    ]
 
 
 def plan_fig5(
@@ -157,36 +201,88 @@ def plan_fig5(
     if "hrl" in config.agents:
         SkillSet.check_folder(config.template("hrl").skill_set, what="Fig5Config.hrl.skill_set")
     out = Path(out_dir)
+    parts = experiment_parts(config, scenario, out)
     plan = [
-        (agent, seed, run_dir(out, agent, seed), config.run_config(agent, seed))
+        (label, agent, seed, run_dir(part, agent, seed), config.run_config(agent, seed), scen)
+        for label, part, scen in parts
         for seed in config.seeds
         for agent in config.agents
     ]
-    for agent, _, folder, run_config in plan:  # fail before training anything
+    for _, agent, _, folder, run_config, scen in plan:  # fail before training anything
         if (folder / MODEL_FILE).is_file():
-            _check_finished_run(folder, _run_record(run_config, agent, scenario))
+            _check_finished_run(folder, _run_record(run_config, agent, scen))
 
     write_json(out / FIG5_CONFIG_FILE, {"config": config.to_dict(), "scenario": scenario.to_dict()})
     todo = []
-    for index, (agent, seed, folder, run_config) in enumerate(plan, start=1):
-        tag = f"[{index}/{len(plan)}] {agent} seed {seed}"
+    for index, (label, agent, seed, folder, run_config, scen) in enumerate(plan, start=1):
+        tag = f"[{index}/{len(plan)}] {f'{label} ' if label else ''}{agent} seed {seed}"
         if (folder / MODEL_FILE).is_file():
             log.info("%s: finished run in %s, skipped", tag, folder)
             continue
         started = any((folder / name).exists() for name in DQN_RUN_FILES)
-        todo.append(Fig5Run(tag, agent, run_config, scenario, folder, resume and started))
-    return Fig5Plan(out, tuple(folder for _, _, folder, _ in plan), tuple(todo))
+        todo.append(Fig5Run(tag, agent, run_config, scen, folder, resume and started))
+    return Fig5Plan(
+        out,
+        tuple(folder for *_, folder, _, _ in plan),
+        tuple(todo),
+        tuple(part for _, part, _ in parts),
+    )
+
+
+def summarise_experiment(config: Fig5Config, out_dir: str | os.PathLike[str]) -> Path:
+    """Write the tables and the figure of every part of the experiment from the runs'
+    ``eval.csv`` files (:func:`agents.curves.summarise_fig5`, :func:`agents.curves.plot_fig5`
+    in each part's folder), and with driver profiles the comparison of the profiles
+    (:func:`agents.curves.summarise_profiles`, :func:`agents.curves.plot_profiles`); returns
+    the figure of the whole: ``fig5.png``, or ``profiles.png`` with profiles."""
+    out = Path(out_dir)
+    labels = [Fig5Config.profile_label(p) for p in config.profiles]
+    figure = out / FIG5_PLOT_FILE
+    for label in labels or [None]:
+        part = out / label if label else out
+        tables = summarise_fig5(part, config)
+        figure = plot_fig5(
+            tables,
+            part / FIG5_PLOT_FILE,
+            running_average_s=config.running_average_s,
+            title=f"driver profile {label!r}: reward and finish rate (mean ± SEM over runs)"
+            if label
+            else None,
+        )
+    if labels:
+        summarise_profiles(out, config)
+        figure = plot_profiles(out, config)
+    return figure
+
+
+def write_profile_behaviour(config: Fig5Config, plan: Fig5Plan) -> Path | None:
+    """With driver profiles: the behaviour tables of every finished run
+    (:func:`agents.behaviour.behaviour_episodes` on ``config.behaviour_episodes`` held-out
+    episodes, each run on its own profile's scenario; runs named relative to the experiment's
+    folder) in the experiment's folder; skipped when ``behaviour.csv`` already lists exactly
+    these runs. Returns ``behaviour.csv``'s path (None without profiles or finished runs)."""
+    finished = [f for f in plan.folders if (f / MODEL_FILE).is_file()]
+    if not config.profiles or not finished:
+        return None
+    out = plan.out_dir
+    path = out / BEHAVIOUR_FILE
+    names = [os.path.relpath(folder, out) for folder in finished]
+    if path.is_file() and sorted(pd.read_csv(path)["run"].astype(str)) == sorted(names):
+        return path
+    episodes = behaviour_episodes(finished, episodes=config.behaviour_episodes)
+    episodes["run"] = episodes["run"].map(lambda run: os.path.relpath(run, out))
+    return write_behaviour(episodes, out)[BEHAVIOUR_FILE]
 
 
 def finish_fig5(config: Fig5Config, plan: Fig5Plan) -> Path:
-    """Evaluate the snapshots still unevaluated (in this process), write the summary tables and
-    the figure; returns the figure's path."""
+    """Evaluate the snapshots still unevaluated (in this process), then write the tables and the
+    figures (:func:`summarise_experiment`) and, with driver profiles, the behaviour tables
+    (:func:`write_profile_behaviour`); returns the path of the experiment's figure."""
     for folder in plan.folders:  # runs whose evaluation a killed experiment left unfinished
         evaluate_snapshots(folder)
-    tables = summarise_fig5(plan.out_dir, config)
-    return plot_fig5(
-        tables, plan.out_dir / FIG5_PLOT_FILE, running_average_s=config.running_average_s
-    )
+    figure = summarise_experiment(config, plan.out_dir)
+    write_profile_behaviour(config, plan)
+    return figure
 
 
 # ----------------------------------------------------------------------------------- execution

@@ -15,8 +15,11 @@ Choices
   own generator (``self.np_random``, seeded by ``reset(seed=...)``): a seeded episode is
   reproducible, in training and in evaluation alike.
 * ``info`` of a high-level step is the last low-level step's, plus ``low_level_steps`` (how many
-  ran), ``skill`` and, if the ego merged during the option, ``merge_x_m`` (its x on the first
-  merged low-level step). ``info["reward_terms"]`` is the last low-level step's.
+  ran), ``low_level_infos`` (the infos of those low-level steps, in order, as the env returned
+  them), ``skill`` and, if the ego merged during the option, ``merge_x_m`` (its x on the first
+  merged low-level step). ``info["reward_terms"]`` is the last low-level step's: means and sums
+  over every low-level step (speed, headway, reward terms) read ``low_level_infos``, as
+  :func:`sumo_merge.run_episode` does (``sumo_merge.episodes.StepTotals``).
 """
 
 from __future__ import annotations
@@ -86,8 +89,9 @@ class SkillOptions(gym.Wrapper):
     -----
     Action space ``Discrete(skill_set.n_skills)``; observation space the env's. ``step(z)``
     returns the last low-level observation, the sum of the low-level rewards, the last
-    low-level ``terminated`` / ``truncated`` and its info plus ``low_level_steps``, ``skill``
-    and (when the ego merged during the option) ``merge_x_m``.
+    low-level ``terminated`` / ``truncated`` and its info plus ``low_level_steps``,
+    ``low_level_infos`` (a tuple of the low-level infos, in order), ``skill`` and (when the ego
+    merged during the option) ``merge_x_m``.
     """
 
     def __init__(
@@ -142,15 +146,18 @@ class SkillOptions(gym.Wrapper):
         obs = self._obs
         terminated = truncated = False
         info: dict[str, Any] = {}
+        infos: list[dict[str, Any]] = []
         while steps < self.steps_per_skill and not (terminated or truncated):
             low_action = act(binned(obs), skill, deterministic=self.deterministic_skills, rng=rng)
             obs, reward, terminated, truncated, info = self.env.step(low_action)
             total += float(reward)
             steps += 1
             merges.update(info)
+            infos.append(info)
         self._obs = obs
         info = dict(info)
         info["low_level_steps"] = steps
+        info["low_level_infos"] = tuple(infos)
         info["skill"] = skill
         if merges.merged and not merged_before:
             info["merge_x_m"] = merges.merge_x_m

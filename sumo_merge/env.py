@@ -187,8 +187,13 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Info
     ``ego_x_m``, ``ego_speed_mps``, ``ego_lane`` ("ramp" | "highway"), ``merged``, ``collision``,
-    ``finished``, ``sim_time_s`` (since the episode start), ``reward_terms``. The running episode
-    number (also in the FCD file) is :attr:`episode`.
+    ``finished``, ``sim_time_s`` (since the episode start), ``reward_terms`` (unweighted) and
+    ``front_gap_m``: on the highway, the bumper-to-bumper distance (m) from the ego's front to the
+    rear of the car ahead of it (the car of the observation's front slot), at any distance (the
+    observation and the headway term cap it at d_max), negative when the two overlap (a
+    collision); ``math.inf`` when no car is ahead, and on the ramp (nobody drives there; the ramp
+    end, a standing car for the observation and the headway term, is not reported). It is read
+    from the state only. The running episode number (also in the FCD file) is :attr:`episode`.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
@@ -588,6 +593,17 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         return np.array(values, np.float32), front[1], overlap
 
     def _info(self, collision: bool, finished: bool, terms: dict[str, float]) -> dict[str, Any]:
+        # front_gap_m, read from the state only. The highway cars are kept front-first, so the
+        # car ahead (the observation's front car) is the last one at or past the ego's front.
+        front_gap = math.inf
+        if not self._ego_on_ramp:
+            x = self._ego_x
+            lead_x = math.inf
+            for car_x in self._hw_x:
+                if car_x < x:
+                    break
+                lead_x = car_x
+            front_gap = lead_x - self._len_hw - x
         return {
             "ego_x_m": self._ego_x,
             "ego_speed_mps": self._ego_v,
@@ -597,4 +613,5 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             "finished": finished,
             "sim_time_s": self._steps * self._dt,
             "reward_terms": terms,
+            "front_gap_m": front_gap,
         }

@@ -160,6 +160,50 @@ def test_evaluate_and_rollout_of_the_flat_dqn(dqn_dir, tmp_path, capsys):
     ]
 
 
+def test_behaviour_of_trained_runs_writes_the_tables(dqn_dir, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["behaviour", "--help"])
+    assert exit_info.value.code == 0 and "RUN_DIR" in capsys.readouterr().out
+    out = tmp_path / "behaviour"
+    argv = ["behaviour", str(dqn_dir), "--episodes", "2", "--seed", "7", "--out-dir", str(out)]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "mean_time_headway_after_merge_s" in printed and "default" in printed
+    runs = pd.read_csv(out / "behaviour.csv")
+    assert runs["run"].tolist() == [str(dqn_dir)] and runs["profile"].tolist() == ["default"]
+    assert (runs["episodes"].tolist(), runs["first_seed"].tolist()) == ([2], [7])
+    episodes = pd.read_csv(out / "behaviour_episodes.csv")
+    assert episodes["seed"].tolist() == [7, 8]
+    # the run's scenario (4 highway cars): the same episodes as `evaluate` on it
+    evaluated = tmp_path / "ev"
+    assert (
+        main(
+            ["evaluate", str(dqn_dir / "model.zip"), "--episodes", "2", "--seed", "7"]
+            + ["--no-references", "--out-dir", str(evaluated)]
+        )
+        == 0
+    )
+    reference = pd.read_csv(evaluated / "evaluation.csv")
+    assert episodes["reward"].tolist() == pytest.approx(reference["reward"].tolist())
+    assert pd.read_csv(out / "behaviour_by_profile.csv")["runs"].tolist() == [1]
+
+
+def test_behaviour_bad_input_is_one_line(tmp_path, capsys):
+    out = tmp_path / "out"
+    _fails_with(
+        ["behaviour", str(tmp_path / "nope"), "--out-dir", str(out)],
+        f"sumo-merge behaviour: error: {tmp_path / 'nope'}: no model.zip (expected the output "
+        "folder of train-dqn or train-hrl)",
+        capsys,
+    )
+    _fails_with(
+        ["behaviour", str(tmp_path), "--episodes", "0", "--out-dir", str(out)],
+        "--episodes = 0: expected an integer >= 1",
+        capsys,
+    )
+    assert not out.exists()
+
+
 def test_evaluate_reports_a_scenario_override(dqn_dir, tmp_path, capsys):
     argv = ["evaluate", str(dqn_dir / "model.zip"), "--episodes", "1", "--n-highway-cars", "2"]
     assert main([*argv, "--out-dir", str(tmp_path)]) == 0
@@ -518,9 +562,11 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
         paper_dqn = spec.stem == "r3-paper-dqn"
         expected = (64, 64, 64) if paper_dqn else (128, 128, 64)
         assert config.template(config.agents[-1]).net_arch == expected
-    if spec.stem.startswith("r2"):
+    if spec.stem.startswith(("r2", "profile-zoo")):
         assert scenario == ScenarioConfig(traffic="authors")
         assert (config.dqn.eval_every_s, config.dqn.budget_s) == (0.2, 200.0)
+    if spec.stem == "profile-zoo":
+        assert config.profiles == ("default", "cautious", "speedy", "prompt")
 
 
 def test_a_spec_with_a_missing_skill_set_stops_at_once(tmp_path, capsys):

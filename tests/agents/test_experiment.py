@@ -17,16 +17,18 @@ from agents.config import DiaynConfig, DqnConfig, Fig5Config, HrlConfig
 from agents.curves import (
     ENV_STEP_SUMMARY_COLUMNS,
     MILESTONE_COLUMNS,
+    PROFILE_COLUMNS,
     RUN_COLUMNS,
     SUMMARY_COLUMNS,
     plot_fig5,
     running_average,
     summarise_fig5,
 )
-from agents.experiment import run_fig5
+from agents.experiment import run_fig5, summarise_experiment
 from agents.records import EVAL_COLUMNS, machine
 from agents.train import train_skills
 from sumo_merge import ScenarioConfig
+from sumo_merge.config import load_profile
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 REPO = Path(__file__).resolve().parents[2]
@@ -406,3 +408,93 @@ def test_parallel_workers_on_the_wall_clock_are_warned_about(tmp_path, monkeypat
     with caplog.at_level("WARNING", logger="agents.experiment"):
         run_fig5(cpu, ScenarioConfig(), tmp_path / "cpu", workers=2)
     assert caplog.text == "" and len(trained) == 2 and len(trained[0]) == 2
+
+
+# ----------------------------------------------------------------------------- driver profiles
+def test_profiles_must_load_and_have_distinct_names(tmp_path):
+    with pytest.raises(ValueError, match=r"Fig5Config.profiles .*unknown driver profile 'nope'"):
+        fig5_config("x", {"agents": ("dqn",), "profiles": ("cautious", "nope")})
+    with pytest.raises(ValueError, match="distinct names"):
+        fig5_config("x", {"agents": ("dqn",), "profiles": ("hasty", str(tmp_path / "hasty.toml"))})
+    config = fig5_config("x", {"agents": ("dqn",), "profiles": ["cautious", "hasty"]})
+    assert config.profiles == ("cautious", "hasty")
+
+
+def test_profiles_summary_by_hand(tmp_path):
+    """Time to a 0.95 running-averaged finish rate per run and of the mean curve; the cost of
+    all runs."""
+    # window 1.5 s: cautious dqn 0 RA finish 0, .5, 1 (at 2 s), 1; dqn 1: 0, 0, .5, 1 (at 3 s)
+    _write_eval(tmp_path / "cautious/dqn/seed_0", [0, 1, 2, 3], [0] * 4, [0, 1, 1, 1])
+    _write_eval(tmp_path / "cautious/dqn/seed_1", [0, 1, 2, 3], [0] * 4, [0, 0, 1, 1])
+    # hasty dqn 0 never gets there; seed 1 has no run
+    _write_eval(tmp_path / "hasty/dqn/seed_0", [0, 1, 2, 3], [0] * 4, [0, 1, 0, 1])
+    config = fig5_config(
+        "x",
+        {"seeds": (0, 1), "agents": ("dqn",), "profiles": ("cautious", "hasty")},
+        budget_s=3.0,
+        eval_every_s=1.0,
+    )
+    config = dataclasses.replace(config, running_average_s=1.5)
+    figure = summarise_experiment(config, tmp_path)
+    assert figure == tmp_path / "profiles.png" and figure.read_bytes()[:8] == PNG_SIGNATURE
+    for part in ("cautious", "hasty"):
+        assert (tmp_path / part / "fig5_summary.csv").is_file()
+        assert (tmp_path / part / "fig5.png").is_file()
+    table = pd.read_csv(tmp_path / "profiles_summary.csv")
+    assert list(table.columns) == list(PROFILE_COLUMNS)
+    cautious, hasty = table.iloc[0], table.iloc[1]
+    assert (cautious["profile"], cautious["n_runs"], cautious["runs_reaching_target"]) == (
+        "cautious",
+        2,
+        2,
+    )
+    assert cautious["time_to_target_s_mean"] == pytest.approx(2.5)
+    assert cautious["time_to_target_s_sem"] == pytest.approx(0.5)
+    assert cautious["mean_curve_time_to_target_s"] == pytest.approx(3.0)  # mean .75 at 2 s
+    assert cautious["training_time_s_total"] == pytest.approx(6.0)
+    assert cautious["final_finish_rate_mean"] == pytest.approx(1.0)
+    assert (hasty["n_runs"], hasty["runs_reaching_target"]) == (1, 0)
+    assert math.isnan(hasty["time_to_target_s_mean"])
+    assert math.isnan(hasty["mean_curve_time_to_target_s"])
+    assert hasty["final_finish_rate_mean"] == pytest.approx(0.5)
+
+
+@pytest.mark.sumo
+def test_an_experiment_over_driver_profiles(tmp_path):
+    """Each profile's runs in its own folder, on the scenario with that profile's reward."""
+    config = fig5_config(
+        "x",
+        {
+            "seeds": (0,),
+            "agents": ("dqn",),
+            "profiles": ("cautious", "hasty"),
+            "behaviour_episodes": 2,
+        },
+        budget_s=1.0,
+        eval_every_s=0.5,
+        eval_episodes=1,
+    )
+    out = tmp_path / "zoo"
+    figure = run_fig5(config, ScenarioConfig(), out, workers=1)
+    assert figure == out / "profiles.png"
+    for profile in ("cautious", "hasty"):
+        record = json.loads((out / profile / "dqn/seed_0/config.json").read_text())
+        scenario = ScenarioConfig.from_dict(record["scenario"])
+        assert scenario.reward == load_profile(profile)
+        assert scenario == dataclasses.replace(ScenarioConfig(), reward=load_profile(profile))
+    before = (out / "profiles_summary.csv").read_bytes()
+    assert len(pd.read_csv(out / "profiles_summary.csv")) == 2
+    behaviour = pd.read_csv(out / "behaviour.csv")
+    assert sorted(behaviour["run"]) == ["cautious/dqn/seed_0", "hasty/dqn/seed_0"]
+    assert behaviour.set_index("run")["profile"].to_dict() == {
+        "cautious/dqn/seed_0": "cautious",
+        "hasty/dqn/seed_0": "hasty",
+    }
+    assert (behaviour["episodes"] == config.behaviour_episodes).all()
+    episodes = pd.read_csv(out / "behaviour_episodes.csv")
+    seeds = episodes.groupby("run")["seed"].apply(tuple)
+    assert seeds.nunique() == 1 and len(seeds.iloc[0]) == 2  # the same episodes
+    stamp = (out / "behaviour.csv").stat().st_mtime_ns
+    run_fig5(config, ScenarioConfig(), out, workers=1)  # finished runs skipped, same tables
+    assert (out / "profiles_summary.csv").read_bytes() == before
+    assert (out / "behaviour.csv").stat().st_mtime_ns == stamp  # not recomputed

@@ -22,6 +22,7 @@ from agents.networks import build_actor
 from agents.skill_set import SkillSet
 from agents.train import train_hrl
 from sumo_merge import BinnedObservation, ScenarioConfig, SumoMergeEnv
+from sumo_merge.reward import REWARD_TERMS
 
 pytestmark = pytest.mark.sumo
 
@@ -134,6 +135,54 @@ def test_reward_is_the_sum_of_the_low_level_rewards(options_env):
     assert high == by_hand
     np.testing.assert_array_equal(final_obs, obs)
     assert any(m is not None for _, _, m in high)  # skill 1 merged on the way
+
+
+def test_low_level_infos_reach_the_episode_summary(options_env):
+    """A high-level step's info carries every low-level info, so the episode's means and sums
+    cover all low-level steps (not only the last of each option)."""
+    env, skills = options_env
+    plan = [2, 2, 1, 1]
+    decisions: list[int] = []
+
+    def policy(obs):
+        k = len(decisions)
+        decisions.append(k)
+        return plan[k] if k < len(plan) else 1
+
+    high_infos = []
+    summary = sumo_merge.run_episode(env, policy, 11, on_step=lambda o, r, i: high_infos.append(i))
+    env.close()
+    plain = SumoMergeEnv(ScenarioConfig())  # the same seeded low-level sequence, by hand
+    binner = BinnedObservation(plain, skills.n_bins)
+    infos = []
+    try:
+        obs, _ = plain.reset(seed=11)
+        for k, high in enumerate(high_infos):
+            z = plan[k] if k < len(plan) else 1
+            option = []
+            for _ in range(high["low_level_steps"]):
+                action = skills.act(binner.observation(obs), z, rng=plain.np_random)
+                obs, _, _, _, info = plain.step(action)
+                option.append(info)
+            assert list(high["low_level_infos"]) == option
+            assert high["ego_speed_mps"] == option[-1]["ego_speed_mps"]  # the rest: the last's
+            infos += option
+    finally:
+        plain.close()
+    assert summary.steps == len(infos) > summary.agent_steps == len(high_infos)
+    speeds = [i["ego_speed_mps"] for i in infos]
+    assert summary.mean_speed_mps == pytest.approx(np.mean(speeds), rel=1e-12)
+    headways = [
+        i["front_gap_m"] / i["ego_speed_mps"]
+        for i in infos
+        if i["merged"] and 0.0 <= i["front_gap_m"] < math.inf
+    ]
+    assert headways and summary.mean_time_headway_after_merge_s == pytest.approx(np.mean(headways))
+    for term in REWARD_TERMS:
+        total = math.fsum(i["reward_terms"][term] for i in infos)
+        assert getattr(summary, f"reward_{term}") == pytest.approx(total, abs=1e-9)
+    assert summary.episode_time_s == infos[-1]["sim_time_s"]
+    assert summary.episode_time_s == pytest.approx(len(infos) * 0.1)
 
 
 def test_real_skill_set_drives_the_options(tmp_path):

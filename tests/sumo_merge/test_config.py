@@ -26,7 +26,7 @@ NAN = float("nan")
 INF = float("inf")
 WEIGHT_FIELDS = ("collision", "headway", "speed", "not_merged")
 DRIVER_FIELDS = tuple(f.name for f in dataclasses.fields(DriverParams))
-SHIPPED_PROFILES = {"default", "cautious", "hasty"}
+SHIPPED_PROFILES = {"default", "cautious", "hasty", "speedy", "prompt"}
 SWITCHES = (
     "action_sampler",
     "action_scale",

@@ -19,7 +19,7 @@ from sumo_merge import (
     SumoMergeEnv,
     read_fcd,
 )
-from sumo_merge.observation import OBSERVATION_NAMES
+from sumo_merge.observation import OBSERVATION_NAMES, neighbours
 from tests.sumo_merge.conftest import act, start
 
 pytestmark = pytest.mark.sumo  # every test here but one runs a real SUMO simulation
@@ -39,6 +39,7 @@ INFO_KEYS = {
     "finished",
     "sim_time_s",
     "reward_terms",
+    "front_gap_m",
 }
 
 
@@ -204,6 +205,52 @@ def test_info_keys_every_step_and_reward_is_weighted_sum(make_env):
         assert reward == pytest.approx(expected, abs=1e-12)
         if terminated or truncated:
             break
+
+
+def test_front_gap_m_is_the_bumper_gap_to_the_car_ahead_at_any_distance(make_env):
+    """info["front_gap_m"]: the observation's front car, uncapped; inf on the ramp or alone."""
+    env = make_env(n_highway_cars=0)
+    v = 12.0
+    cars = ((100.0 + L + 45.0, 9.0), (100.0 + L + 80.0, 9.0), (90.0, 12.0))
+    obs, info = start(env, ego_lane="highway", ego_x_m=100.0, ego_speed_mps=v, highway=cars)
+    assert info["front_gap_m"] == pytest.approx(45.0, abs=1e-9)  # the nearest car ahead
+    assert obs[IDX["front_gap"]] == 1.0  # beyond d_max for the observation
+    for _ in range(40):
+        obs, _, terminated, _, info = env.step(act(0.0))
+        assert not terminated
+        (x_front, _), *_ = sorted(c for c in env.highway_cars if c[0] >= info["ego_x_m"])
+        assert info["front_gap_m"] == pytest.approx(x_front - L - info["ego_x_m"], abs=1e-9)
+        seen = obs[IDX["front_gap"]] * D_MAX
+        assert seen == pytest.approx(min(info["front_gap_m"], D_MAX), rel=1e-5)
+    _, info = start(env, ego_lane="highway", ego_x_m=100.0, ego_speed_mps=v, highway=((90.0, v),))
+    assert info["front_gap_m"] == math.inf  # only a car behind
+    _, info = start(env, ego_x_m=100.0, ego_speed_mps=v, highway=((130.0, v),))
+    assert info["front_gap_m"] == math.inf  # on the ramp: the highway car is beside, not ahead
+    _, _, _, _, info = env.step(act(0.0, 1.0))  # merge: now it is ahead
+    ((x_car, _),) = env.highway_cars
+    assert info["merged"] and info["front_gap_m"] == pytest.approx(x_car - L - info["ego_x_m"])
+
+
+def test_front_gap_m_is_the_observation_s_front_car_in_dense_traffic(make_env):
+    """Step by step in the authors' traffic: the nearest car at or past the ego's front, as
+    :func:`sumo_merge.observation.neighbours` finds it for the observation."""
+    env = make_env(ScenarioConfig.from_profile("authors"))
+    highway_steps = 0
+    for seed in (0, 1, 2):
+        _, info = env.reset(seed=seed)
+        done = False
+        while not done:
+            _, _, terminated, truncated, info = env.step(act(0.3, 1.0))
+            done = terminated or truncated
+            if not info["merged"]:
+                assert info["front_gap_m"] == math.inf
+                continue
+            highway_steps += 1
+            xs = [x for x, _ in env.highway_cars]
+            ahead, _, _ = neighbours(info["ego_x_m"], xs, L, L)
+            expected = math.inf if ahead < 0 else xs[ahead] - L - info["ego_x_m"]
+            assert info["front_gap_m"] == expected
+    assert highway_steps > 10
 
 
 # --------------------------------------------------------------------------- kinematics
