@@ -270,8 +270,10 @@ def baselines(
 
     Uniform random and always-Merge on the continuous env (the skills' actions) and on the flat
     DQN's discrete env; the scripted gap-acceptance driver (continuous); an untrained flat DQN
-    (the paper's network, seed ``seed``); with ``skill_set``, an untrained high level over it.
-    Returns one row per policy, columns :data:`BASELINE_COLUMNS`.
+    (the paper's network, seed ``seed``); with ``skill_set``, on the high level's env (a skill
+    every 16 steps): an untrained high level, a uniformly random skill at every decision (from a
+    generator of ``seed``), and each skill k alone ("skill k": what the high level could get by
+    finding the best single skill). Returns one row per policy, columns :data:`BASELINE_COLUMNS`.
     """
     rows = []
     for policy, discrete in (
@@ -291,6 +293,23 @@ def baselines(
         rows.append(
             _summary("untrained HRL", "skills", untrained_agent_rows(hrl, scenario, episodes, seed))
         )
+        env_fn = agent_env_fn(hrl, scenario)
+        seeds = [int(seed) + k for k in range(episodes)]
+        n_skills = SkillSet.load(skill_set).n_skills
+        rng = np.random.default_rng(seed)
+        rows.append(
+            _summary(
+                "random skill",
+                "skills",
+                run_policy_episodes(env_fn, lambda obs: int(rng.integers(n_skills)), seeds),
+            )
+        )
+        for z in range(n_skills):
+            rows.append(
+                _summary(
+                    f"skill {z}", "skills", run_policy_episodes(env_fn, lambda obs, z=z: z, seeds)
+                )
+            )
     return pd.DataFrame(rows, columns=list(BASELINE_COLUMNS))
 
 

@@ -359,6 +359,25 @@ def test_baselines_subcommand(tmp_path, capsys):
     assert "untrained flat DQN" in capsys.readouterr().out
 
 
+def test_baselines_over_a_skill_set_add_random_and_single_skills(skills_dir, tmp_path, capsys):
+    argv = ["baselines", "--episodes", "2", "--skill-set", str(skills_dir / "skill_set")]
+    assert main([*argv, "--out-dir", str(tmp_path / "a")]) == 0
+    table = pd.read_csv(tmp_path / "a" / "baselines.csv")
+    skill_rows = table[table["actions"] == "skills"]
+    assert skill_rows["policy"].tolist() == [
+        "untrained HRL",
+        "random skill",
+        "skill 0",
+        "skill 1",
+        "skill 2",
+    ]
+    assert skill_rows["finish_rate"].between(0, 1).all() and (skill_rows["episodes"] == 2).all()
+    assert main([*argv, "--out-dir", str(tmp_path / "b")]) == 0  # seeded: the same table
+    assert (tmp_path / "a" / "baselines.csv").read_bytes() == (
+        tmp_path / "b" / "baselines.csv"
+    ).read_bytes()
+
+
 def test_dqn_profiles_and_evaluation_protocols_sit_under_the_table_and_flags(tmp_path):
     cfg = tmp_path / "run.toml"
     cfg.write_text('[dqn]\nprofile = "authors"\nbatch_size = 64\n')
