@@ -229,6 +229,15 @@ def _read_eval(path: Path) -> pd.DataFrame:
     return df.sort_values("training_time_s", kind="stable").reset_index(drop=True)
 
 
+def _read_run_eval(folder: Path) -> pd.DataFrame | None:
+    """A run folder's evaluation rows, None when it has no ``eval.csv`` or no rows yet."""
+    path = folder / EVAL_FILE
+    if not path.is_file() or path.stat().st_size == 0:
+        return None
+    df = _read_eval(path)
+    return None if df.empty else df
+
+
 def _mean_sem(stack: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per column of a (runs x times) array with NaN gaps: count, mean, std(ddof=1)/sqrt(n)."""
     ok = ~np.isnan(stack)
@@ -326,11 +335,8 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> Fig5T
     for agent in config.agents:
         for seed in config.seeds:
             folder = run_dir(out, agent, seed)
-            path = folder / EVAL_FILE
-            if not path.is_file() or path.stat().st_size == 0:
-                continue
-            df = _read_eval(path)
-            if df.empty:
+            df = _read_run_eval(folder)
+            if df is None:
                 continue
             t = df["training_time_s"].to_numpy(dtype=float)
             reward = running_average(t, df["mean_episode_reward"], config.running_average_s)
@@ -533,11 +539,8 @@ def summarise_profiles(out_dir: str | os.PathLike[str], config: Fig5Config) -> p
         for agent in config.agents:
             times, totals, finals = [], [], []
             for seed in config.seeds:
-                path = run_dir(part, agent, seed) / EVAL_FILE
-                if not path.is_file() or path.stat().st_size == 0:
-                    continue
-                df = _read_eval(path)
-                if df.empty:
+                df = _read_run_eval(run_dir(part, agent, seed))
+                if df is None:
                     continue
                 t = df["training_time_s"].to_numpy(dtype=float)
                 finish = running_average(t, df["finish_rate"], config.running_average_s)
