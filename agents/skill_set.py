@@ -75,10 +75,11 @@ SKILL_SET_FORMAT_VERSION = 1
 METADATA_FILE = "skill_set.json"
 SHIPPED_SKILL_SETS_DIR = Path(__file__).resolve().parent / "skill_sets"
 """Folder of the skill sets shipped with the package, one sub-folder per name."""
-SKILL_INTERFACE_FIELDS: tuple[str, ...] = ("dt_s", "observation", "action_scale", "accel_clip")
+SKILL_INTERFACE_FIELDS: tuple[str, ...] = ("dt_s", "observation", "accel_clip")
 """Scenario fields that change what a skill reads or what its action does (the step length,
-the observation encoding, the action's scale and clipping): an env must have the skill set's
-values of these. Traffic, reward and driver may differ (skills are reused across them)."""
+the observation encoding, the clipping of its acceleration): an env must have the skill set's
+values of these. Traffic, reward, driver and the flat DQN's discrete actions (``action_sampler``,
+``action_scale``) may differ: skills are reused across them."""
 ACTOR_FILE = "actor.pt"
 DISCRIMINATOR_FILE = "discriminator.pt"
 ACTOR_CLASS = f"{Actor.__module__}.{Actor.__qualname__}"
@@ -320,7 +321,7 @@ class SkillSet:
     def check_interface(self, scenario: sumo_merge.ScenarioConfig | None) -> None:
         """``ValueError`` when ``scenario`` differs from the skills' recorded scenario in one of
         :data:`SKILL_INTERFACE_FIELDS` (the same spaces can hide another observation encoding or
-        action scale). Nothing to check without a scenario or a recorded one."""
+        acceleration clip). Nothing to check without a scenario or a recorded one."""
         recorded = self.metadata.get("scenario")
         if not isinstance(scenario, sumo_merge.ScenarioConfig) or not isinstance(recorded, Mapping):
             return

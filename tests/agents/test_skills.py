@@ -432,14 +432,17 @@ def test_skill_set_wraps_a_sumo_env_with_its_binning():
 
 
 def test_skill_set_refuses_a_scenario_that_changes_what_its_skills_read_or_do():
-    """The same spaces can hide another observation encoding, action scale, clip or step."""
+    """The same spaces can hide another observation encoding, acceleration clip or step; the
+    flat DQN's discrete actions are not the skills' business."""
     skills = SkillSet.load("authors-randomised")
     authors = skills.scenario()
     skills.check_interface(authors)
     skills.check_interface(dataclasses.replace(authors, traffic="paper", n_highway_cars=3))
+    skills.check_interface(
+        dataclasses.replace(authors, action_sampler="paper", action_scale="paper")
+    )
     for name, value in (
         ("observation", "paper"),
-        ("action_scale", "paper"),
         ("accel_clip", "paper"),
         ("dt_s", 0.2),
     ):
