@@ -1,0 +1,114 @@
+"""Print the markdown tables of docs/RESULTS.md for one or more summarised Fig. 5 experiments.
+
+    python scripts/results_tables.py docs/results/r1-authors-as-coded \\
+        docs/results/r3-paper-dqn=paper DQN settings
+
+Each argument is an experiment's output folder (``sumo-merge fig5`` or ``--summarise-only``),
+optionally ``=label`` for its rows (default: the folder name). Printed: the finish rate at the
+milestones (``fig5_milestones.csv``, mean +- SEM over the runs, and the authors' numbers once per
+agent), the range over the runs of the env steps done by each milestone (the last evaluation at
+or before it, from each run's ``eval.csv``), and per run the machine and wall time
+(``fig5_runs.csv``). Nothing is computed that the committed CSV files do not hold.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+AGENT_NAMES = {"dqn": "flat DQN", "hrl": "HRL"}
+
+
+def _fmt_steps(n: float) -> str:
+    return f"{n / 1000:.0f}k"
+
+
+def _experiment(arg: str) -> tuple[Path, str]:
+    path, _, label = arg.partition("=")
+    folder = Path(path)
+    if not (folder / "fig5_milestones.csv").is_file():
+        raise SystemExit(f"{folder}: no fig5_milestones.csv (expected a summarised fig5 folder)")
+    return folder, label or folder.name
+
+
+def _env_steps_by(folder: Path, agent: str, milestone_s: float) -> list[int]:
+    steps = []
+    for eval_csv in sorted((folder / agent).glob("seed_*/eval.csv")):
+        rows = pd.read_csv(eval_csv)
+        rows = rows[rows["training_time_s"] <= milestone_s + 1e-9]
+        if len(rows):
+            steps.append(int(rows["env_steps"].iloc[-1]))
+    return steps
+
+
+def main(argv: list[str]) -> int:
+    if not argv:
+        print(__doc__)
+        return 2
+    experiments = [_experiment(a) for a in argv]
+    milestones = sorted(
+        set(pd.read_csv(experiments[0][0] / "fig5_milestones.csv")["training_time_s"])
+    )
+    header = "| training time | " + " | ".join(f"{m:g} s" for m in milestones) + " |"
+    rule = "|---" * (len(milestones) + 1) + "|"
+    print(header.replace("training time", "finish rate"))
+    print(rule)
+    authors_done = set()
+    for folder, label in experiments:
+        table = pd.read_csv(folder / "fig5_milestones.csv")
+        for agent, rows in table.groupby("agent", sort=True):
+            rows = rows.set_index("training_time_s")
+            n = int(rows["n_runs"].max())
+            cells = [
+                f"{rows.at[m, 'finish_rate_mean']:.2f} ± {rows.at[m, 'finish_rate_sem']:.2f}"
+                if m in rows.index
+                else "-"
+                for m in milestones
+            ]
+            print(
+                f"| {AGENT_NAMES.get(agent, agent)}, {label} ({n} runs) | "
+                + " | ".join(cells)
+                + " |"
+            )
+            if agent not in authors_done and rows["authors_finish_rate"].notna().any():
+                authors_done.add(agent)
+                ref = [
+                    f"{rows.at[m, 'authors_finish_rate']:.2f}"
+                    if m in rows.index and pd.notna(rows.at[m, "authors_finish_rate"])
+                    else "-"
+                    for m in milestones
+                ]
+                print(f"| {AGENT_NAMES.get(agent, agent)}, authors | " + " | ".join(ref) + " |")
+    print()
+    print(header.replace("training time", "env steps by then"))
+    print(rule)
+    for folder, label in experiments:
+        agents = sorted(pd.read_csv(folder / "fig5_milestones.csv")["agent"].unique())
+        for agent in agents:
+            cells = []
+            for m in milestones:
+                steps = _env_steps_by(folder, agent, m)
+                cells.append(f"{_fmt_steps(min(steps))}-{_fmt_steps(max(steps))}" if steps else "-")
+            print(f"| {AGENT_NAMES.get(agent, agent)}, {label} | " + " | ".join(cells) + " |")
+    print()
+    print("| experiment | agent | runs | machine | wall time per run |")
+    print("|---|---|---|---|---|")
+    for folder, label in experiments:
+        runs_csv = folder / "fig5_runs.csv"
+        if not runs_csv.is_file():
+            continue
+        runs = pd.read_csv(runs_csv)
+        for agent, rows in runs.groupby("agent", sort=True):
+            cpus = ", ".join(sorted(rows["cpu"].astype(str).unique()))
+            wall = f"{rows['wall_time_s'].min():,.0f}-{rows['wall_time_s'].max():,.0f} s"
+            seeds = ",".join(str(s) for s in sorted(rows["seed"]))
+            print(
+                f"| {label} | {AGENT_NAMES.get(agent, agent)} | seeds {seeds} | {cpus} | {wall} |"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
