@@ -63,7 +63,7 @@ def main(argv: list[str]) -> int:
             n = int(rows["n_runs"].max())
             cells = [
                 f"{rows.at[m, 'finish_rate_mean']:.2f} ± {rows.at[m, 'finish_rate_sem']:.2f}"
-                if m in rows.index
+                if m in rows.index and pd.notna(rows.at[m, "finish_rate_mean"])
                 else "-"
                 for m in milestones
             ]

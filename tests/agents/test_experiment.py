@@ -229,6 +229,38 @@ def test_milestones_against_the_authors(tmp_path):
     )
 
 
+def test_results_tables_script_prints_the_committed_numbers(tmp_path, capsys):
+    """scripts/results_tables.py: milestone cells from fig5_milestones.csv, the authors' row once
+    per agent, env steps by each milestone from the runs' eval.csv files; a folder that is not a
+    summarised experiment is one line naming it."""
+    times = [0, 20, 40, 60, 100, 150, 200.5]
+    steps = [0, 1000, 2000, 3000, 5000, 7000, 9000]
+    _write_eval(tmp_path / "dqn/seed_0", times, [0] * 7, [0, 0, 0.2, 0.3, 0.4, 0.5, 0.7], steps)
+    _write_eval(
+        tmp_path / "dqn/seed_1",
+        times,
+        [0] * 7,
+        [0, 0, 0.4, 0.5, 0.6, 0.7, 0.9],
+        [2 * s for s in steps],
+    )
+    config = fig5_config("x", {"seeds": (0, 1), "running_average_s": 15.0, "grid_step_s": 10.0})
+    summarise_fig5(tmp_path, config)
+    spec = importlib.util.spec_from_file_location(
+        "results_tables", REPO / "scripts/results_tables.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.main([f"{tmp_path}=here", f"{tmp_path}=again"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "| finish rate | 40 s | 100 s | 200 s | 400 s |"
+    assert "| flat DQN, here (2 runs) | 0.30 ± 0.10 | 0.50 ± 0.10 | 0.60 ± 0.10 | - |" in lines
+    assert sum(line.startswith("| flat DQN, authors |") for line in lines) == 1
+    # by 200 s the last evaluation is at 150 s: 7,000 and 14,000 steps
+    assert "| flat DQN, here | 2k-4k | 5k-10k | 7k-14k | 9k-18k |" in lines
+    with pytest.raises(SystemExit, match=r"nothing: no fig5_milestones\.csv"):
+        module.main([str(tmp_path / "nothing")])
+
+
 def test_summary_against_env_steps(tmp_path):
     """The running averages (over training time) on a grid of env steps, step rule, NaN past a
     run's last evaluation."""
