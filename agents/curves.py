@@ -117,6 +117,7 @@ RUN_COLUMNS: tuple[str, ...] = (
     "agent",
     "seed",
     "cpu",
+    "first_eval_env_steps_per_s",
     "evaluations",
     "training_time_s",
     "env_steps",
@@ -124,10 +125,13 @@ RUN_COLUMNS: tuple[str, ...] = (
     "wall_time_s",
 )
 """Columns of ``fig5_runs.csv``, one row per run with evaluations: the CPU of the machine it
-trained on (its ``config.json``; "unknown" for runs recorded before machines were), its number of
-evaluations, and at its last evaluation the training time, low-level env steps, training
-episodes and the run's wall time (training, checkpoints and snapshots; evaluation in other
-processes is not in it)."""
+trained on (its ``config.json``; "unknown" for runs recorded before machines were); the env
+steps per second of training time at its first evaluation after the first env step (NaN
+without one), a speed index of the machine: before learning starts a run follows the same
+trajectory for the same seed and settings on any machine, so two machines' indices of the same
+run compare their speed even where both report the same CPU model; its number of evaluations, and at its last
+evaluation the training time, low-level env steps, training episodes and the run's wall time
+(training, checkpoints and snapshots; evaluation in other processes is not in it)."""
 PROFILES_SUMMARY_FILE = "profiles_summary.csv"
 PROFILES_PLOT_FILE = "profiles.png"
 PROFILE_FINISH_TARGET = 0.95
@@ -343,11 +347,18 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> Fig5T
             finish = running_average(t, df["finish_rate"], config.running_average_s)
             runs.append((agent, seed, df, reward, finish))
             last = df.iloc[-1]
+            started = df[df["env_steps"] > 0]
+            first = started.iloc[0] if len(started) else None
             run_rows.append(
                 {
                     "agent": agent,
                     "seed": seed,
                     "cpu": _run_cpu(folder),
+                    "first_eval_env_steps_per_s": (
+                        float(first["env_steps"] / first["training_time_s"])
+                        if first is not None
+                        else float("nan")
+                    ),
                     "evaluations": len(df),
                     "training_time_s": last["training_time_s"],
                     "env_steps": int(last["env_steps"]),

@@ -208,32 +208,52 @@ def versions() -> dict[str, str]:
     return out
 
 
-def _cpu_model() -> str:
-    """The CPU's model name (``/proc/cpuinfo`` on Linux, else :func:`platform.processor`)."""
+CPUINFO_FIELDS: Mapping[str, str] = {
+    "cpu family": "cpu_family",
+    "model": "cpu_model_number",
+    "stepping": "cpu_stepping",
+    "cache size": "cpu_cache",
+    "bogomips": "bogomips",
+}
+"""``/proc/cpuinfo`` keys recorded beside the model name, and their names in :func:`machine`: a
+virtual machine may report one model name ("AMD EPYC") for hosts of different generations and
+speeds, which these can tell apart (not the current clock: it changes while a run trains)."""
+
+
+def _cpuinfo() -> dict[str, str]:
+    """The first processor's entries of ``/proc/cpuinfo`` (empty where there is none)."""
+    entries: dict[str, str] = {}
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as f:
             for line in f:
+                if not line.strip():
+                    break  # end of the first processor's block
                 key, _, value = line.partition(":")
-                if key.strip() == "model name" and value.strip():
-                    return value.strip()
+                entries.setdefault(key.strip(), value.strip())
     except OSError:
         pass
-    return platform.processor() or "unknown"
+    return entries
 
 
 def machine() -> dict[str, Any]:
-    """The machine a run trains on: CPU model, logical CPUs, OS and architecture.
+    """The machine a run trains on: CPU model (and, on Linux, its family, model number, stepping,
+    cache and bogomips from ``/proc/cpuinfo``), logical CPUs, OS and architecture.
 
     Training budgets are seconds, so a run's curve depends on the machine: experiments record it
     per run, and :func:`agents.curves.summarise_fig5` lists it per run (curves of runs from
     different machines are not comparable on the time axis).
     """
-    return {
-        "cpu": _cpu_model(),
+    info = _cpuinfo()
+    record: dict[str, Any] = {
+        "cpu": info.get("model name") or platform.processor() or "unknown",
         "logical_cpus": os.cpu_count() or 0,
         "system": platform.system(),
         "architecture": platform.machine(),
     }
+    for key, name in CPUINFO_FIELDS.items():
+        if info.get(key):
+            record[name] = info[key]
+    return record
 
 
 # ----------------------------------------------------------------------------- run folders

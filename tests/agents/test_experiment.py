@@ -300,6 +300,7 @@ def test_runs_table_names_each_runs_machine_and_warns_on_a_mix(tmp_path, caplog)
     assert list(runs.columns) == list(RUN_COLUMNS)
     assert runs["cpu"].tolist() == [machine()["cpu"], "unknown"]
     assert runs["env_steps"].tolist() == [40, 70] and runs["evaluations"].tolist() == [2, 2]
+    np.testing.assert_allclose(runs["first_eval_env_steps_per_s"], [40 / 2.5, 70 / 2.5])
     assert runs["training_time_s"].tolist() == [2.5, 2.5]
     pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "fig5_runs.csv"), runs, check_dtype=False)
     assert "2 different machines" in caplog.text

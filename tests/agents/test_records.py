@@ -12,8 +12,10 @@ import pytest
 
 from agents.config import DqnConfig
 from agents.records import (
+    CPUINFO_FIELDS,
     CsvLog,
     jsonable,
+    machine,
     read_json,
     read_run_record,
     run_folder,
@@ -145,3 +147,21 @@ def test_leftovers_of_a_killed_atomic_write_are_removed_at_the_next_start(tmp_pa
     with run_folder(folder, ("eval.csv",), resume=True):
         assert not any(path.exists() for path in leftovers)
     assert (folder / "eval.csv").is_file()  # what is not a leftover stays
+
+
+def test_machine_record_tells_hosts_of_one_model_name_apart():
+    """Beside the model name, the machine record has the static /proc/cpuinfo identifiers (not
+    the clock, which changes while a run trains), so two calls agree."""
+    record = machine()
+    assert record["cpu"] and record["logical_cpus"] >= 1
+    assert record == machine()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        first = cpuinfo.read_text(encoding="utf-8").split("\n\n")[0]
+        entries = dict(
+            (k.strip(), v.strip())
+            for k, _, v in (line.partition(":") for line in first.splitlines())
+        )
+        for key, name in CPUINFO_FIELDS.items():
+            assert record.get(name) == (entries.get(key) or None)
+        assert "cpu_mhz" not in record
