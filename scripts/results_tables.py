@@ -7,7 +7,8 @@ Each argument is an experiment's output folder (``sumo-merge fig5`` or ``--summa
 optionally ``=label`` for its rows (default: the folder name). Printed: the finish rate at the
 milestones (``fig5_milestones.csv``, mean +- SEM over the runs, and the authors' numbers once per
 agent), the range over the runs of the env steps done by each milestone (the last evaluation at
-or before it, from each run's ``eval.csv``), and per run the machine and wall time
+or before it, from each run's ``eval.csv``), the finish rate at :data:`ENV_STEP_MILESTONES` where
+every run of the agent has reached them (``fig5_summary_env_steps.csv``; "-" otherwise), and per run the machine and wall time
 (``fig5_runs.csv``). Nothing is computed that the committed CSV files do not hold.
 """
 
@@ -19,6 +20,8 @@ from pathlib import Path
 import pandas as pd
 
 AGENT_NAMES = {"dqn": "flat DQN", "hrl": "HRL"}
+ENV_STEP_MILESTONES = (50_000, 100_000, 150_000, 200_000, 400_000, 800_000)
+"""Env steps at which the finish rate is also tabled (``fig5_summary_env_steps.csv``)."""
 
 
 def _fmt_steps(n: float) -> str:
@@ -62,7 +65,11 @@ def main(argv: list[str]) -> int:
             rows = rows.set_index("training_time_s")
             n = int(rows["n_runs"].max())
             cells = [
-                f"{rows.at[m, 'finish_rate_mean']:.2f} ± {rows.at[m, 'finish_rate_sem']:.2f}"
+                (
+                    f"{rows.at[m, 'finish_rate_mean']:.2f} ± {rows.at[m, 'finish_rate_sem']:.2f}"
+                    if pd.notna(rows.at[m, "finish_rate_sem"])
+                    else f"{rows.at[m, 'finish_rate_mean']:.2f}"
+                )
                 if m in rows.index and pd.notna(rows.at[m, "finish_rate_mean"])
                 else "-"
                 for m in milestones
@@ -92,6 +99,30 @@ def main(argv: list[str]) -> int:
                 steps = _env_steps_by(folder, agent, m)
                 cells.append(f"{_fmt_steps(min(steps))}-{_fmt_steps(max(steps))}" if steps else "-")
             print(f"| {AGENT_NAMES.get(agent, agent)}, {label} | " + " | ".join(cells) + " |")
+    print()
+    print(
+        "| finish rate by env steps | "
+        + " | ".join(f"{m // 1000}k" for m in ENV_STEP_MILESTONES)
+        + " |"
+    )
+    print("|---" * (len(ENV_STEP_MILESTONES) + 1) + "|")
+    for folder, label in experiments:
+        curves = pd.read_csv(folder / "fig5_summary_env_steps.csv")
+        for agent, rows in curves.groupby("agent", sort=True):
+            rows = rows.set_index("env_steps")
+            n = int(rows["n_runs"].max())
+            cells = []
+            for m in ENV_STEP_MILESTONES:
+                if m in rows.index and rows.at[m, "n_runs"] == n:
+                    mean, sem = rows.at[m, "finish_rate_mean"], rows.at[m, "finish_rate_sem"]
+                    cells.append(f"{mean:.2f} ± {sem:.2f}" if pd.notna(sem) else f"{mean:.2f}")
+                else:
+                    cells.append("-")
+            print(
+                f"| {AGENT_NAMES.get(agent, agent)}, {label} ({n} runs) | "
+                + " | ".join(cells)
+                + " |"
+            )
     print()
     print("| experiment | agent | runs | machine | wall time per run |")
     print("|---|---|---|---|---|")

@@ -234,7 +234,7 @@ def test_results_tables_script_prints_the_committed_numbers(tmp_path, capsys):
     per agent, env steps by each milestone from the runs' eval.csv files; a folder that is not a
     summarised experiment is one line naming it."""
     times = [0, 20, 40, 60, 100, 150, 200.5]
-    steps = [0, 1000, 2000, 3000, 5000, 7000, 9000]
+    steps = [0, 10_000, 20_000, 30_000, 50_000, 70_000, 90_000]
     _write_eval(tmp_path / "dqn/seed_0", times, [0] * 7, [0, 0, 0.2, 0.3, 0.4, 0.5, 0.7], steps)
     _write_eval(
         tmp_path / "dqn/seed_1",
@@ -255,8 +255,12 @@ def test_results_tables_script_prints_the_committed_numbers(tmp_path, capsys):
     assert lines[0] == "| finish rate | 40 s | 100 s | 200 s | 400 s |"
     assert "| flat DQN, here (2 runs) | 0.30 ± 0.10 | 0.50 ± 0.10 | 0.60 ± 0.10 | - |" in lines
     assert sum(line.startswith("| flat DQN, authors |") for line in lines) == 1
-    # by 200 s the last evaluation is at 150 s: 7,000 and 14,000 steps
-    assert "| flat DQN, here | 2k-4k | 5k-10k | 7k-14k | 9k-18k |" in lines
+    # by 200 s the last evaluation is at 150 s: 70,000 and 140,000 steps
+    assert "| flat DQN, here | 20k-40k | 50k-100k | 70k-140k | 90k-180k |" in lines
+    # 50k env steps: seed 0's evaluation at 100 s (window 85-100 s: 0.4), seed 1's at 40 s (0.4);
+    # 100k: seed 1 only (seed 0 ends at 90k), so "-"
+    by_steps = next(line for line in lines if line.startswith("| flat DQN, here (2 runs) | 0.40"))
+    assert by_steps.split(" | ")[1:3] == ["0.40 ± 0.00", "-"]
     with pytest.raises(SystemExit, match=r"nothing: no fig5_milestones\.csv"):
         module.main([str(tmp_path / "nothing")])
 
