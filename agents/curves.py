@@ -129,8 +129,8 @@ trained on (its ``config.json``; "unknown" for runs recorded before machines wer
 steps per second of training time at its first evaluation after the first env step (NaN
 without one), a speed index of the machine: before learning starts a run follows the same
 trajectory for the same seed and settings on any machine, so two machines' indices of the same
-run compare their speed even where both report the same CPU model; its number of evaluations, and at its last
-evaluation the training time, low-level env steps, training episodes and the run's wall time
+run compare their speed even where both report the same CPU model; its number of evaluations,
+and at its last evaluation the training time, low-level env steps, training episodes and the run's wall time
 (training, checkpoints and snapshots; evaluation in other processes is not in it)."""
 PROFILES_SUMMARY_FILE = "profiles_summary.csv"
 PROFILES_PLOT_FILE = "profiles.png"
@@ -242,6 +242,16 @@ def _read_run_eval(folder: Path) -> pd.DataFrame | None:
     return None if df.empty else df
 
 
+def _first_eval_speed(df: pd.DataFrame) -> float:
+    """Env steps per second of training time at a run's first evaluation after its first env step
+    (the speed index of ``fig5_runs.csv``); NaN without one."""
+    started = df[df["env_steps"] > 0]
+    if started.empty:
+        return float("nan")
+    first = started.iloc[0]
+    return float(first["env_steps"] / first["training_time_s"])
+
+
 def _mean_sem(stack: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per column of a (runs x times) array with NaN gaps: count, mean, std(ddof=1)/sqrt(n)."""
     ok = ~np.isnan(stack)
@@ -347,18 +357,12 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> Fig5T
             finish = running_average(t, df["finish_rate"], config.running_average_s)
             runs.append((agent, seed, df, reward, finish))
             last = df.iloc[-1]
-            started = df[df["env_steps"] > 0]
-            first = started.iloc[0] if len(started) else None
             run_rows.append(
                 {
                     "agent": agent,
                     "seed": seed,
                     "cpu": _run_cpu(folder),
-                    "first_eval_env_steps_per_s": (
-                        float(first["env_steps"] / first["training_time_s"])
-                        if first is not None
-                        else float("nan")
-                    ),
+                    "first_eval_env_steps_per_s": _first_eval_speed(df),
                     "evaluations": len(df),
                     "training_time_s": last["training_time_s"],
                     "env_steps": int(last["env_steps"]),

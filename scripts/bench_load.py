@@ -40,6 +40,30 @@ def _env_steps_per_s(run: Path) -> float:
     return meta["env_steps"] / meta["training_time_s"]
 
 
+def _train_command(budget_s: float, out_dir: Path, *extra: str) -> list[str]:
+    """R1's flat DQN, seed 0, on the CPU-time clock for ``budget_s`` seconds into ``out_dir``,
+    snapshotting every ``budget_s / 2`` s and checkpointing only at the end."""
+    return [
+        sys.executable, "-m", "agents.cli", "train-dqn", "--scenario-profile", "authors",
+        "--dqn-profile", "authors", "--seed", "0", "--training-clock", "process_cpu",
+        "--budget-s", str(budget_s), "--eval-every-s", str(budget_s / 2),
+        "--checkpoint-every-s", str(10 * budget_s), "--no-progress", "--out-dir", str(out_dir),
+        *extra,
+    ]  # fmt: skip
+
+
+def _start(command: list[str], stderr: int = subprocess.PIPE) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr)
+
+
+def _finished(proc: subprocess.Popen[bytes]) -> bool:
+    """Wait for ``proc``; on failure print its last error line and return False."""
+    _, err = proc.communicate()
+    if proc.returncode != 0:
+        print(err.decode(errors="replace").strip().splitlines()[-1], file=sys.stderr)
+    return proc.returncode == 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--budget-s", type=float, default=8.0, help="CPU seconds per copy")
@@ -52,58 +76,38 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--budget-s must be > 0 and every --copies value >= 1")
     if any(m < 0 for m in args.learning_neighbours):
         parser.error("every --learning-neighbours value must be >= 0")
-    command = [
-        sys.executable, "-m", "agents.cli", "train-dqn", "--scenario-profile", "authors",
-        "--dqn-profile", "authors", "--seed", "0", "--training-clock", "process_cpu",
-        "--budget-s", str(args.budget_s), "--eval-every-s", str(args.budget_s / 2),
-        "--checkpoint-every-s", str(10 * args.budget_s), "--no-progress",
-    ]  # fmt: skip
     result: dict[str, object] = {"cpus": os.cpu_count(), "budget_s": args.budget_s, "runs": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.copies:
             runs = [Path(tmp) / f"n{n}" / f"copy_{k}" for k in range(n)]
-            procs = [
-                subprocess.Popen(
-                    [*command, "--out-dir", str(run)],
-                    stdout=subprocess.DEVNULL,
-                    stderr=subprocess.PIPE,
-                )
-                for run in runs
-            ]
-            for proc in procs:
-                _, err = proc.communicate()
-                if proc.returncode != 0:
-                    print(err.decode(errors="replace").strip().splitlines()[-1], file=sys.stderr)
-                    return 1
+            procs = [_start(_train_command(args.budget_s, run)) for run in runs]
+            if not all(_finished(proc) for proc in procs):
+                return 1
             speeds = [_env_steps_per_s(run) for run in runs]
             result["runs"][str(n)] = {"env_steps_per_cpu_s": speeds, "mean": float(np.mean(speeds))}
         base = result["runs"][str(args.copies[0])]["mean"]
         learning: dict[str, object] = {}
         for m in args.learning_neighbours:
             neighbours = [
-                subprocess.Popen(
-                    [
-                        *command[: command.index("--budget-s")],
-                        "--learning-starts-fraction", "0.001",
-                        "--budget-s", str(20 * args.budget_s), "--eval-every-s", str(10 * args.budget_s),
-                        "--checkpoint-every-s", str(100 * args.budget_s), "--no-progress",
-                        "--out-dir", str(Path(tmp) / f"m{m}" / f"neighbour_{k}"),
-                    ],
-                    stdout=subprocess.DEVNULL,
-                    stderr=subprocess.DEVNULL,
+                _start(
+                    _train_command(
+                        20 * args.budget_s,
+                        Path(tmp) / f"m{m}" / f"neighbour_{k}",
+                        "--learning-starts-fraction",
+                        "0.001",
+                    ),
+                    stderr=subprocess.DEVNULL,  # never read: a full pipe would stall it
                 )
                 for k in range(m)
-            ]  # fmt: skip
+            ]
             time.sleep(NEIGHBOUR_HEAD_START_S if m else 0.0)
             probe = Path(tmp) / f"m{m}" / "probe"
-            proc = subprocess.run([*command, "--out-dir", str(probe)], capture_output=True)
+            probe_proc = _start(_train_command(args.budget_s, probe))
+            ok = _finished(probe_proc)
             for neighbour in neighbours:
                 neighbour.terminate()
-                neighbour.wait()
-            if proc.returncode != 0:
-                print(
-                    proc.stderr.decode(errors="replace").strip().splitlines()[-1], file=sys.stderr
-                )
+                neighbour.communicate()
+            if not ok:
                 return 1
             speed = _env_steps_per_s(probe)
             learning[str(m)] = {

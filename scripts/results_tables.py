@@ -36,13 +36,21 @@ def _experiment(arg: str) -> tuple[Path, str]:
     return folder, label or folder.name
 
 
-def _env_steps_by(folder: Path, agent: str, milestone_s: float) -> list[int]:
-    steps = []
+def _cell(mean: float, sem: float) -> str:
+    """ "mean ± sem", or the mean alone where one run gives no error."""
+    return f"{mean:.2f} ± {sem:.2f}" if pd.notna(sem) else f"{mean:.2f}"
+
+
+def _env_steps_by(folder: Path, agent: str, milestones: list[float]) -> list[list[int]]:
+    """Per milestone, the env steps of each run of ``agent`` at its last evaluation at or
+    before it (runs without one left out); each ``eval.csv`` is read once."""
+    steps: list[list[int]] = [[] for _ in milestones]
     for eval_csv in sorted((folder / agent).glob("seed_*/eval.csv")):
         rows = pd.read_csv(eval_csv)
-        rows = rows[rows["training_time_s"] <= milestone_s + 1e-9]
-        if len(rows):
-            steps.append(int(rows["env_steps"].iloc[-1]))
+        for by_milestone, m in zip(steps, milestones, strict=True):
+            before = rows[rows["training_time_s"] <= m + 1e-9]
+            if len(before):
+                by_milestone.append(int(before["env_steps"].iloc[-1]))
     return steps
 
 
@@ -65,11 +73,7 @@ def main(argv: list[str]) -> int:
             rows = rows.set_index("training_time_s")
             n = int(rows["n_runs"].max())
             cells = [
-                (
-                    f"{rows.at[m, 'finish_rate_mean']:.2f} ± {rows.at[m, 'finish_rate_sem']:.2f}"
-                    if pd.notna(rows.at[m, "finish_rate_sem"])
-                    else f"{rows.at[m, 'finish_rate_mean']:.2f}"
-                )
+                _cell(rows.at[m, "finish_rate_mean"], rows.at[m, "finish_rate_sem"])
                 if m in rows.index and pd.notna(rows.at[m, "finish_rate_mean"])
                 else "-"
                 for m in milestones
@@ -94,10 +98,10 @@ def main(argv: list[str]) -> int:
     for folder, label in experiments:
         agents = sorted(pd.read_csv(folder / "fig5_milestones.csv")["agent"].unique())
         for agent in agents:
-            cells = []
-            for m in milestones:
-                steps = _env_steps_by(folder, agent, m)
-                cells.append(f"{_fmt_steps(min(steps))}-{_fmt_steps(max(steps))}" if steps else "-")
+            cells = [
+                f"{_fmt_steps(min(steps))}-{_fmt_steps(max(steps))}" if steps else "-"
+                for steps in _env_steps_by(folder, agent, milestones)
+            ]
             print(f"| {AGENT_NAMES.get(agent, agent)}, {label} | " + " | ".join(cells) + " |")
     print()
     print(
@@ -114,8 +118,9 @@ def main(argv: list[str]) -> int:
             cells = []
             for m in ENV_STEP_MILESTONES:
                 if m in rows.index and rows.at[m, "n_runs"] == n:
-                    mean, sem = rows.at[m, "finish_rate_mean"], rows.at[m, "finish_rate_sem"]
-                    cells.append(f"{mean:.2f} ± {sem:.2f}" if pd.notna(sem) else f"{mean:.2f}")
+                    cells.append(
+                        _cell(rows.at[m, "finish_rate_mean"], rows.at[m, "finish_rate_sem"])
+                    )
                 else:
                     cells.append("-")
             print(
