@@ -130,7 +130,9 @@ TRAINING_LOG_COLUMNS: tuple[str, ...] = (
 _DISTRIBUTIONS = ("sumo-merge", "stable-baselines3", "torch", "gymnasium", "numpy", "libsumo")
 """Distributions whose versions a run records."""
 _PATH_FIELDS = ("skill_set", "net_file", "vtype_file")
-"""Record fields holding paths: compared as resolved paths, so ``./x`` equals ``x``."""
+"""Record fields holding paths: equal when they resolve to the same path (``./x`` equals ``x``)
+or name two files with the same bytes (a moved or second checkout's copy of the shipped
+network), so a run resumes from another checkout of the same code."""
 
 
 def snapshot_name(index: int) -> str:
@@ -333,7 +335,8 @@ def exclusive_lock(lock_path: Path, what: str) -> Iterator[None]:
 
 def _same_value(name: str, saved: Any, now: Any) -> bool:
     if name in _PATH_FIELDS and isinstance(saved, str) and isinstance(now, str):
-        return Path(saved).resolve() == Path(now).resolve()
+        a, b = Path(saved).resolve(), Path(now).resolve()
+        return a == b or (a.is_file() and b.is_file() and a.read_bytes() == b.read_bytes())
     return saved == now
 
 
@@ -354,7 +357,7 @@ def settings_differences(saved: Mapping[str, Any], now: Mapping[str, Any]) -> li
     """What differs between two run records' ``kind``, ``config`` and ``scenario``.
 
     Both are records as written to ``config.json`` (or a checkpoint's state); the values are
-    compared as JSON, paths as resolved paths, and :data:`agents.config.OPERATIONAL_FIELDS`
+    compared as JSON, paths as in :data:`_PATH_FIELDS`, and :data:`agents.config.OPERATIONAL_FIELDS`
     (checkpoint interval, torch threads) are ignored. An empty list means "the same run".
     """
     saved_doc = jsonable({k: saved.get(k) for k in ("kind", "config", "scenario")})

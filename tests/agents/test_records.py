@@ -116,6 +116,19 @@ def test_settings_differences_name_what_differs_and_ignore_operational_fields():
     assert settings_differences(base, other) == ["scenario.dt_s: saved 0.1, now 0.2"]
 
 
+def test_network_files_compare_by_path_or_bytes_so_another_checkout_resumes(tmp_path):
+    net = Path(ScenarioConfig().net_file)
+    copy = tmp_path / "checkout" / net.name
+    copy.parent.mkdir()
+    copy.write_bytes(net.read_bytes())
+    base = _record(DqnConfig(), ScenarioConfig())
+    assert settings_differences(base, _record(DqnConfig(), ScenarioConfig(net_file=copy))) == []
+    copy.write_bytes(net.read_bytes().replace(b"<net ", b"<net  ", 1))
+    assert settings_differences(base, _record(DqnConfig(), ScenarioConfig(net_file=copy))) == [
+        f"scenario.net_file: saved {str(net.resolve())!r}, now {str(copy)!r}"
+    ]
+
+
 def test_json_records_are_strict_and_errors_name_the_file(tmp_path):
     doc = {"path": Path("a/b"), "tuple": (1, 2), "inf": math.inf, "np": np.float32(0.5)}
     write_json(tmp_path / "x.json", doc)
