@@ -425,15 +425,27 @@ class NumpyMlp:
         return cls(ops)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        """The output for inputs ``(..., in_dim)`` (float32)."""
+        """The output for inputs ``(..., in_dim)`` (float32).
+
+        Each layer works in place on the fresh array its linear map returns; a leaky ReLU of
+        slope s in [0, 1] is max(x, s x), the same values as torch's (x if x > 0 else s x) with
+        fewer temporaries than ``np.where``.
+        """
         x = np.asarray(x, dtype=np.float32)
+        if self.layers and self.layers[0][0] != "linear":
+            x = x.copy()  # never modify the caller's array
         for kind, params in self.layers:
             if kind == "linear":
-                x = x @ params[0] + params[1]
+                x = np.dot(x, params[0])
+                x += params[1]
             elif kind == "leaky_relu":
-                x = np.where(x > 0, x, params[0] * x)
+                slope = params[0]
+                if 0 <= slope <= 1:
+                    np.maximum(x, slope * x, out=x)
+                else:
+                    x = np.where(x > 0, x, slope * x)
             else:  # tanh
-                x = np.tanh(x)
+                np.tanh(x, out=x)
         return x
 
 

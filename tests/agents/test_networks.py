@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 from stable_baselines3 import DQN, SAC
@@ -12,6 +13,7 @@ import sumo_merge
 from agents.networks import (
     LEAKY_RELU_SLOPE,
     LeakyReLU001,
+    NumpyMlp,
     apply_xavier_init,
     dqn_policy_kwargs,
     sac_policy_kwargs,
@@ -181,3 +183,32 @@ def test_training_mode_switch_is_cached_but_still_switches():
             policy.set_training_mode(mode)
             for name in online:
                 assert all(m.training == mode for m in getattr(policy, name).modules())
+
+
+@pytest.mark.parametrize(
+    "activation",
+    [LeakyReLU001, torch.nn.ReLU, torch.nn.Tanh, lambda: torch.nn.LeakyReLU(1.5)],
+    ids=["leaky_relu_0.01", "relu", "tanh", "leaky_relu_1.5"],
+)
+def test_numpy_mlp_equals_torch_and_leaves_its_input_alone(activation):
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(
+        torch.nn.Flatten(),
+        torch.nn.Linear(7, 16),
+        activation(),
+        torch.nn.Linear(16, 16),
+        activation(),
+        torch.nn.Linear(16, 3),
+    )
+    x = torch.randn(64, 7) * 3
+    expected = net(x).detach().numpy()
+    copy = NumpyMlp.from_module(net)
+    inputs = x.numpy().copy()
+    np.testing.assert_allclose(copy(inputs), expected, rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(inputs, x.numpy())
+    for row, want in zip(inputs, expected, strict=True):  # one observation at a time
+        np.testing.assert_allclose(copy(row), want, rtol=1e-5, atol=1e-6)
+    activation_first = NumpyMlp([("leaky_relu", (np.float32(0.5),))])
+    negative = -np.ones(3, dtype=np.float32)
+    assert activation_first(negative).tolist() == [-0.5, -0.5, -0.5]
+    assert negative.tolist() == [-1.0, -1.0, -1.0]
