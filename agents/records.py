@@ -333,10 +333,16 @@ def exclusive_lock(lock_path: Path, what: str) -> Iterator[None]:
             fcntl.flock(lock.fileno(), fcntl.LOCK_UN)
 
 
+def same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
+    """Whether two paths resolve to the same path or name two files with the same bytes (the
+    shipped network as seen from two checkouts of the package)."""
+    a, b = Path(a).resolve(), Path(b).resolve()
+    return a == b or (a.is_file() and b.is_file() and a.read_bytes() == b.read_bytes())
+
+
 def _same_value(name: str, saved: Any, now: Any) -> bool:
     if name in _PATH_FIELDS and isinstance(saved, str) and isinstance(now, str):
-        a, b = Path(saved).resolve(), Path(now).resolve()
-        return a == b or (a.is_file() and b.is_file() and a.read_bytes() == b.read_bytes())
+        return same_file(saved, now)
     return saved == now
 
 

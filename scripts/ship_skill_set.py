@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from agents.diagnostics import SKILLS_SUMMARY_FILE
-from agents.records import SKILL_SET_DIR, TRAINING_LOG_FILE, read_json, write_json
+from agents.records import SKILL_SET_DIR, TRAINING_LOG_FILE, read_json, same_file, write_json
 from agents.skill_set import SHIPPED_SKILL_SETS_DIR, SkillSet
 from sumo_merge.config import DEFAULT_NET_FILE, DEFAULT_VTYPE_FILE
 
@@ -30,12 +30,13 @@ SHIPPED_DIAGNOSTICS = (SKILLS_SUMMARY_FILE, "skills_episodes.csv", "skill_*_time
 
 def _portable_scenario(metadata: Path) -> None:
     """Drop the recorded scenario's paths that are the package's own network files (their
-    defaults), so that loading resolves them where the package is installed."""
+    defaults, or copies with the same bytes, as in another checkout), so that loading resolves
+    them where the package is installed."""
     doc = read_json(metadata)
     scenario = doc.get("scenario", {})
     for key, default in (("net_file", DEFAULT_NET_FILE), ("vtype_file", DEFAULT_VTYPE_FILE)):
         value = scenario.get(key)
-        if value is not None and Path(value).resolve() == Path(default).resolve():
+        if value is not None and same_file(value, default):
             del scenario[key]
     write_json(metadata, doc)
 

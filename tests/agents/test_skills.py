@@ -311,7 +311,14 @@ def test_ship_script_copies_a_finished_run_without_its_checkpoint(tmp_path, monk
     monkeypatch.setattr(module, "SHIPPED_SKILL_SETS_DIR", shipped)
     run = tmp_path / "run"
     skills = _random_skill_set(3)
-    skills.metadata["scenario"] = {"dt_s": 0.1, "net_file": str(sumo_merge.config.DEFAULT_NET_FILE)}
+    other_checkout = tmp_path / "checkout" / "vtypes.add.xml"  # the same file, elsewhere
+    other_checkout.parent.mkdir()
+    other_checkout.write_bytes(Path(sumo_merge.config.DEFAULT_VTYPE_FILE).read_bytes())
+    skills.metadata["scenario"] = {
+        "dt_s": 0.1,
+        "net_file": str(sumo_merge.config.DEFAULT_NET_FILE),
+        "vtype_file": str(other_checkout),
+    }
     skills.save(run / "skill_set")
     (run / "training_log.csv").write_text("episode\n0\n")
     (run / "checkpoint.zip").write_bytes(b"x")
