@@ -586,6 +586,16 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
         assert (config.dqn.eval_every_s, config.dqn.budget_s) == (0.2, 200.0)
     if spec.stem == "profile-zoo":
         assert config.profiles == ("default", "cautious", "speedy", "prompt")
+    if spec.stem == "backend-check":  # R2 at a 20 s budget
+        r2 = build_parser().parse_args(
+            ["fig5", str(EXPERIMENTS / "r2-paper-on-authors-traffic.toml")]
+        )
+        r2_tables = read_toml(r2.spec)
+        assert scenario == scenario_from_options(r2, r2_tables)
+        r2_config = fig5_from_options(r2, r2_tables)
+        for agent in config.agents:
+            short = dataclasses.replace(r2_config.template(agent), budget_s=20.0)
+            assert config.template(agent) == short
 
 
 def test_a_spec_with_a_missing_skill_set_stops_at_once(tmp_path, capsys):
