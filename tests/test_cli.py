@@ -566,8 +566,8 @@ EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 
 @pytest.mark.parametrize("spec", sorted(EXPERIMENTS.glob("*.toml")), ids=lambda p: p.stem)
 def test_every_shipped_experiment_spec_builds_its_configs(spec):
-    """The specs parse into a scenario and a Fig5Config (no training: their skill sets are not
-    shipped yet, and run_fig5 refuses a missing one)."""
+    """The specs parse into a scenario and a Fig5Config (no training: their runs take hours; a
+    missing skill set is refused, see the next test)."""
     from agents.cli_options import fig5_from_options, read_toml, scenario_from_options
 
     args = build_parser().parse_args(["fig5", str(spec)])
