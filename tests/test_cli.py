@@ -586,6 +586,25 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
         assert (config.dqn.eval_every_s, config.dqn.budget_s) == (0.2, 200.0)
     if spec.stem == "profile-zoo":
         assert config.profiles == ("default", "cautious", "speedy", "prompt")
+        # its "default" runs are R2's: R2's finished seed folders, copied in, are skipped
+        from agents.experiment import _run_record, experiment_parts
+
+        r2 = build_parser().parse_args(
+            ["fig5", str(EXPERIMENTS / "r2-paper-on-authors-traffic.toml")]
+        )
+        r2_tables = read_toml(r2.spec)
+        r2_scenario, r2_config = (
+            scenario_from_options(r2, r2_tables),
+            fig5_from_options(r2, r2_tables),
+        )
+        label, _, default_scenario = experiment_parts(config, scenario, Path("zoo"))[0]
+        assert label == "default"
+        assert set(config.seeds) <= set(r2_config.seeds) and config.agents == r2_config.agents
+        for agent in config.agents:
+            for seed in config.seeds:
+                zoo_run = _run_record(config.run_config(agent, seed), agent, default_scenario)
+                r2_run = _run_record(r2_config.run_config(agent, seed), agent, r2_scenario)
+                assert zoo_run == r2_run
     if spec.stem == "backend-check":  # R2 at a 20 s budget
         r2 = build_parser().parse_args(
             ["fig5", str(EXPERIMENTS / "r2-paper-on-authors-traffic.toml")]
