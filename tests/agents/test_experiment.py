@@ -6,6 +6,8 @@ import dataclasses
 import importlib.util
 import json
 import math
+import shutil
+import subprocess
 import time
 from pathlib import Path
 
@@ -535,3 +537,21 @@ def test_an_experiment_over_driver_profiles(tmp_path):
     run_fig5(config, ScenarioConfig(), out, workers=1)  # finished runs skipped, same tables
     assert (out / "profiles_summary.csv").read_bytes() == before
     assert (out / "behaviour.csv").stat().st_mtime_ns == stamp  # not recomputed
+
+    # exported with their models, the runs are whole: copied to another out-dir (another
+    # machine's), they are skipped, and the tables come out the same
+    export = tmp_path / "export"
+    script = REPO / "scripts" / "export_fig5_runs.sh"
+    subprocess.run(["bash", str(script), "--models", str(out), str(export)], check=True)
+    files = sorted(p.relative_to(export).as_posix() for p in export.rglob("*") if p.is_file())
+    assert files == [
+        f"{profile}/dqn/seed_0/{name}"
+        for profile in ("cautious", "hasty")
+        for name in ("config.json", "eval.csv", "model.zip")
+    ]
+    again = tmp_path / "again"
+    shutil.copytree(export, again)
+    run_fig5(config, ScenarioConfig(), again, workers=1)
+    assert not list(again.rglob("snapshots")) and not list(again.rglob("checkpoint*"))
+    for name in ("profiles_summary.csv", "behaviour.csv", "cautious/fig5_summary.csv"):
+        assert (again / name).read_bytes() == (out / name).read_bytes()
