@@ -564,17 +564,21 @@ def test_gui_without_a_sumo_gui_binary_is_refused(tmp_path, capsys, monkeypatch)
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 
 
+def spec_configs(spec: Path):
+    """The scenario and the Fig5Config of an experiment spec, as ``sumo-merge fig5 SPEC`` builds
+    them."""
+    from agents.cli_options import fig5_from_options, read_toml, scenario_from_options
+
+    args = build_parser().parse_args(["fig5", str(spec)])
+    tables = read_toml(args.spec)
+    return scenario_from_options(args, tables), fig5_from_options(args, tables)
+
+
 @pytest.mark.parametrize("spec", sorted(EXPERIMENTS.glob("*.toml")), ids=lambda p: p.stem)
 def test_every_shipped_experiment_spec_builds_its_configs(spec):
     """The specs parse into a scenario and a Fig5Config (no training: their runs take hours; a
     missing skill set is refused, see the next test)."""
-    from agents.cli_options import fig5_from_options, read_toml, scenario_from_options
-
-    args = build_parser().parse_args(["fig5", str(spec)])
-    args.config = args.spec
-    tables = read_toml(args.config)
-    scenario = scenario_from_options(args, tables)
-    config = fig5_from_options(args, tables)
+    scenario, config = spec_configs(spec)
     assert config.seeds and set(config.agents) <= {"dqn", "hrl"}
     if spec.stem.startswith(("r1", "r3", "r4")):
         assert scenario.traffic == "authors" and scenario.merge_rule == "authors"
@@ -584,19 +588,13 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
     if spec.stem.startswith(("r2", "profile-zoo")):
         assert scenario == ScenarioConfig(traffic="authors")
         assert (config.dqn.eval_every_s, config.dqn.budget_s) == (0.2, 200.0)
+    if spec.stem in ("profile-zoo", "backend-check"):
+        r2_scenario, r2_config = spec_configs(EXPERIMENTS / "r2-paper-on-authors-traffic.toml")
     if spec.stem == "profile-zoo":
         assert config.profiles == ("default", "cautious", "speedy", "prompt")
         # its "default" runs are R2's: R2's finished seed folders, copied in, are skipped
         from agents.experiment import _run_record, experiment_parts
 
-        r2 = build_parser().parse_args(
-            ["fig5", str(EXPERIMENTS / "r2-paper-on-authors-traffic.toml")]
-        )
-        r2_tables = read_toml(r2.spec)
-        r2_scenario, r2_config = (
-            scenario_from_options(r2, r2_tables),
-            fig5_from_options(r2, r2_tables),
-        )
         label, _, default_scenario = experiment_parts(config, scenario, Path("zoo"))[0]
         assert label == "default"
         assert set(config.seeds) <= set(r2_config.seeds) and config.agents == r2_config.agents
@@ -606,12 +604,7 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
                 r2_run = _run_record(r2_config.run_config(agent, seed), agent, r2_scenario)
                 assert zoo_run == r2_run
     if spec.stem == "backend-check":  # R2 at a 20 s budget
-        r2 = build_parser().parse_args(
-            ["fig5", str(EXPERIMENTS / "r2-paper-on-authors-traffic.toml")]
-        )
-        r2_tables = read_toml(r2.spec)
-        assert scenario == scenario_from_options(r2, r2_tables)
-        r2_config = fig5_from_options(r2, r2_tables)
+        assert scenario == r2_scenario
         for agent in config.agents:
             short = dataclasses.replace(r2_config.template(agent), budget_s=20.0)
             assert config.template(agent) == short
