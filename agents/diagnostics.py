@@ -50,6 +50,7 @@ __all__ = [
     "BASELINE_COLUMNS",
     "DIAGNOSTICS_SEED",
     "ROLLOUT_FCD_FILE",
+    "ROLLOUT_PNG",
     "SKILLS_EPISODES_FILE",
     "SKILLS_FCD_FILE",
     "SKILLS_SUMMARY_COLUMNS",
@@ -68,6 +69,8 @@ SKILL_TIME_SPACE_PNG = "skill_{skill:02d}_time_space.png"
 """File name pattern of :func:`skill_diagnostics`' per-skill time-space pictures."""
 ROLLOUT_FCD_FILE = "rollout.fcd.xml"
 """FCD file of an agent roll-out, inside the output folder."""
+ROLLOUT_PNG = "rollout_episode_{episode:03d}.png"
+"""File name pattern of an agent roll-out's time-space pictures (episode: the FCD's number)."""
 DIAGNOSTICS_SEED = 12345
 """Default seed of :func:`skill_diagnostics` (roll-out e of every skill uses seed + e)."""
 SKILLS_SUMMARY_COLUMNS = (
@@ -459,11 +462,14 @@ def rollout(
     skill: int | None = None,
     episodes: int = 1,
     seed: int = 0,
+    label: str | None = None,
 ) -> pd.DataFrame:
     """Run ``episodes`` seeded episodes of a saved model (``model``, optionally ``kind``) or of
-    one skill (``skill_set`` + ``skill``), writing the FCD file and one time-space PNG per episode.
+    one skill (``skill_set`` + ``skill``), writing the FCD file and one time-space PNG per episode
+    (:data:`ROLLOUT_PNG`).
 
-    ``scenario`` None uses the one the model's run (or the skill set) was trained on. Returns the
+    ``scenario`` None uses the one the model's run (or the skill set) was trained on. ``label``:
+    what the model's pictures call the agent (default: its kind and run folder). Returns the
     per-episode summary (also written as ``rollout.csv``).
     """
     if (model is None) == (skill_set is None):
@@ -492,15 +498,17 @@ def rollout(
     kind = str(read_run_record(model.parent).get("kind", kind))
     geometry = load_geometry(scenario.net_file, scenario.edges)
     df = read_fcd(fcd, lane_roles=geometry.lane_roles)
+    if label is None:
+        label = f"{kind.upper()} agent {model.parent.name}"
     for episode in sorted(df["episode"].dropna().unique()):
         plot_time_space(
             df,
-            out_dir / f"rollout_episode_{int(episode):03d}.png",
+            out_dir / ROLLOUT_PNG.format(episode=int(episode)),
             merge_start_m=geometry.merge_start_m,
             ramp_end_m=geometry.ramp_end_m,
             road_length_m=geometry.road_length_m,
             episode=int(episode),
-            title=f"{kind.upper()} agent {model.parent.name}, seed {seed + int(episode)}",
+            title=f"{label}, seed {seed + int(episode)}",
         )
     summary.to_csv(out_dir / "rollout.csv", index=False)
     return summary

@@ -39,6 +39,7 @@ import dataclasses
 import logging
 import multiprocessing
 import os
+import tempfile
 from collections.abc import Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -50,7 +51,7 @@ import pandas as pd
 from sumo_merge import ScenarioConfig
 from sumo_merge.config import load_profile
 
-from .behaviour import BEHAVIOUR_FILE, behaviour_episodes, write_behaviour
+from .behaviour import BEHAVIOUR_FILE, BEHAVIOUR_SEED, behaviour_episodes, write_behaviour
 from .config import DqnSettings, Fig5Config
 from .curves import (
     FIG5_CONFIG_FILE,
@@ -61,7 +62,7 @@ from .curves import (
     summarise_fig5,
     summarise_profiles,
 )
-from .diagnostics import evaluate_snapshots
+from .diagnostics import ROLLOUT_PNG, evaluate_snapshots, rollout
 from .evaluation import DEFAULT_START_METHOD
 from .records import CONFIG_FILE, MODEL_FILE, read_run_record, settings_differences, write_json
 from .skill_set import SkillSet
@@ -76,6 +77,7 @@ __all__ = [
     "run_fig5",
     "summarise_experiment",
     "write_profile_behaviour",
+    "write_profile_pictures",
 ]
 
 log = logging.getLogger(__name__)
@@ -274,14 +276,54 @@ def write_profile_behaviour(config: Fig5Config, plan: Fig5Plan) -> Path | None:
     return write_behaviour(episodes, out)[BEHAVIOUR_FILE]
 
 
+PROFILE_TIME_SPACE_PNG = "time_space_{agent}.png"
+"""File name pattern, in a driver profile's folder, of :func:`write_profile_pictures`' pictures."""
+
+
+def write_profile_pictures(config: Fig5Config, plan: Fig5Plan) -> list[Path]:
+    """With driver profiles: one time-space picture per profile and agent of the same episode,
+    so that the profiles' driving can be seen side by side (issue "one skill set, many drivers").
+
+    The episode is the behaviour table's first (reset seed :data:`agents.behaviour.BEHAVIOUR_SEED`,
+    on each profile's scenario: the same traffic, another reward); the driver is the agent's run
+    of the experiment's lowest seed, once it is finished. Written as
+    ``<profile>/time_space_<agent>.png`` (:data:`PROFILE_TIME_SPACE_PNG`); a picture that exists is
+    kept (a finished run does not change). Returns the pictures' paths."""
+    if not config.profiles:
+        return []
+    seed = min(config.seeds)
+    labels = [Fig5Config.profile_label(p) for p in config.profiles]
+    pictures = []
+    for label, part in zip(labels, plan.part_dirs, strict=True):
+        for agent in config.agents:
+            path = part / PROFILE_TIME_SPACE_PNG.format(agent=agent)
+            run = run_dir(part, agent, seed)
+            if not path.is_file() and (run / MODEL_FILE).is_file():
+                with tempfile.TemporaryDirectory(dir=part, prefix=".rollout-") as tmp:
+                    rollout(
+                        None,
+                        Path(tmp),
+                        model=run / MODEL_FILE,
+                        episodes=1,
+                        seed=BEHAVIOUR_SEED,
+                        label=f"driver profile {label!r}, {agent.upper()} run seed_{seed}",
+                    )
+                    os.replace(Path(tmp) / ROLLOUT_PNG.format(episode=0), path)
+            if path.is_file():
+                pictures.append(path)
+    return pictures
+
+
 def finish_fig5(config: Fig5Config, plan: Fig5Plan) -> Path:
     """Evaluate the snapshots still unevaluated (in this process), then write the tables and the
     figures (:func:`summarise_experiment`) and, with driver profiles, the behaviour tables
-    (:func:`write_profile_behaviour`); returns the path of the experiment's figure."""
+    (:func:`write_profile_behaviour`) and the time-space pictures
+    (:func:`write_profile_pictures`); returns the path of the experiment's figure."""
     for folder in plan.folders:  # runs whose evaluation a killed experiment left unfinished
         evaluate_snapshots(folder)
     figure = summarise_experiment(config, plan.out_dir)
     write_profile_behaviour(config, plan)
+    write_profile_pictures(config, plan)
     return figure
 
 

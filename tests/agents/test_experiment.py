@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from agents.behaviour import BEHAVIOUR_SEED
 from agents.config import DiaynConfig, DqnConfig, Fig5Config, HrlConfig
 from agents.curves import (
     ENV_STEP_SUMMARY_COLUMNS,
@@ -533,10 +534,17 @@ def test_an_experiment_over_driver_profiles(tmp_path):
     episodes = pd.read_csv(out / "behaviour_episodes.csv")
     seeds = episodes.groupby("run")["seed"].apply(tuple)
     assert seeds.nunique() == 1 and len(seeds.iloc[0]) == 2  # the same episodes
+    # one time-space picture per profile of the same episode, the first behaviour episode's
+    pictures = {p: out / p / "time_space_dqn.png" for p in ("cautious", "hasty")}
+    assert all(path.read_bytes().startswith(b"\x89PNG") for path in pictures.values())
+    assert episodes["seed"].min() == BEHAVIOUR_SEED
+    assert not list(out.rglob(".rollout-*"))  # the roll-outs' FCD files are not kept
     stamp = (out / "behaviour.csv").stat().st_mtime_ns
+    picture_stamps = {p: path.stat().st_mtime_ns for p, path in pictures.items()}
     run_fig5(config, ScenarioConfig(), out, workers=1)  # finished runs skipped, same tables
     assert (out / "profiles_summary.csv").read_bytes() == before
     assert (out / "behaviour.csv").stat().st_mtime_ns == stamp  # not recomputed
+    assert {p: path.stat().st_mtime_ns for p, path in pictures.items()} == picture_stamps
 
     # exported with their models, the runs are whole: copied to another out-dir (another
     # machine's), they are skipped, and the tables come out the same
@@ -553,5 +561,10 @@ def test_an_experiment_over_driver_profiles(tmp_path):
     shutil.copytree(export, again)
     run_fig5(config, ScenarioConfig(), again, workers=1)
     assert not list(again.rglob("snapshots")) and not list(again.rglob("checkpoint*"))
-    for name in ("profiles_summary.csv", "behaviour.csv", "cautious/fig5_summary.csv"):
+    for name in (
+        "profiles_summary.csv",
+        "behaviour.csv",
+        "cautious/fig5_summary.csv",
+        "cautious/time_space_dqn.png",
+    ):
         assert (again / name).read_bytes() == (out / name).read_bytes()
