@@ -14,6 +14,9 @@ its ``config.json``) on the same seeded episodes, by default on the scenario it 
 * :func:`aggregate_runs`: the runs of one kind and profile pooled (the seeds): the mean over runs
   of each run's value and its standard error over the runs.
 * :func:`write_behaviour`: the three tables as CSV files, each written atomically.
+* :func:`skills_by_profile`: each skill of a skill set alone, with its return under every driver
+  profile's reward: what a high level over that set can reach for each profile by finding one
+  skill, and whether the profiles' best skills differ at all.
 
 Standard error everywhere: ``std(ddof=1) / sqrt(n)`` over the n values that exist (a rate's over
 its 0/1 outcomes), NaN when n < 2, as the curves of :mod:`agents.curves`. The ``sem_over``
@@ -24,7 +27,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -37,8 +40,12 @@ from sumo_merge.files import atomic_write
 from sumo_merge.reward import REWARD_TERMS
 from sumo_merge.validation import is_int
 
+from .config import HrlConfig
 from .diagnostics import evaluate
+from .evaluation import run_policy_episodes
 from .records import CONFIG_FILE, MODEL_FILE, read_run_record, run_scenario
+from .skill_set import SkillSet
+from .train import agent_env_fn
 
 __all__ = [
     "BEHAVIOUR_BY_PROFILE_COLUMNS",
@@ -48,10 +55,12 @@ __all__ = [
     "BEHAVIOUR_EPISODES_FILE",
     "BEHAVIOUR_FILE",
     "BEHAVIOUR_SEED",
+    "SKILLS_BY_PROFILE_FILE",
     "aggregate_runs",
     "behaviour_episodes",
     "behaviour_summary",
     "profile_of",
+    "skills_by_profile",
     "summarise_runs",
     "write_behaviour",
 ]
@@ -66,6 +75,8 @@ BEHAVIOUR_FILE = "behaviour.csv"
 """One row per run (:func:`summarise_runs`)."""
 BEHAVIOUR_BY_PROFILE_FILE = "behaviour_by_profile.csv"
 """One row per kind and profile, the runs pooled (:func:`aggregate_runs`)."""
+SKILLS_BY_PROFILE_FILE = "skills_by_profile.csv"
+"""One row per skill of the high level's skill set (:func:`skills_by_profile`)."""
 CUSTOM_PROFILE = "custom"
 """Profile name of reward weights that match no shipped driver profile."""
 
@@ -296,3 +307,60 @@ def write_behaviour(episodes: pd.DataFrame, out_dir: str | os.PathLike[str]) -> 
         name: atomic_write(out / name, lambda tmp, df=df: df.to_csv(tmp, index=False))
         for name, df in tables.items()
     }
+
+
+SKILL_METRICS: dict[str, str] = {m: c for m, c in METRICS.items() if m != "mean_reward"}
+"""The per-run metrics that do not depend on the reward weights, for one skill alone."""
+
+
+def skills_by_profile(
+    hrl: HrlConfig,
+    scenario: ScenarioConfig,
+    profiles: Mapping[str, RewardWeights],
+    episodes: int = BEHAVIOUR_EPISODES,
+    seed: int = BEHAVIOUR_SEED,
+) -> pd.DataFrame:
+    """Each skill of ``hrl``'s skill set alone on the high level's env (the same skill at every
+    decision) over the behaviour episodes (episode k reset with ``seed + k``), with its mean
+    return under each of ``profiles``' reward weights (a label -> weights mapping, e.g.
+    ``{"cautious": load_profile("cautious")}``).
+
+    A skill never sees the reward, so one set of episodes serves every profile: the return under
+    profile p is the weighted sum of the episode's unweighted term sums, sum_k w_k^p * sum_t
+    term_k(t) (paper III-G, linear in the weights). This is what a high level over this skill
+    set reaches for a profile by finding its best single skill; if all profiles prefer the same
+    skill, their high levels can drive differently only by combining skills. Runs in this
+    process (which must hold no live SumoMergeEnv).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per skill: ``skill``, ``episodes``, ``first_seed``, each of
+        :data:`SKILL_METRICS` with its ``_sem`` over the episodes, then ``return_<profile>`` and
+        ``return_<profile>_sem`` per profile label, and ``best_for``: the profile labels
+        (space-separated, in ``profiles``' order) whose highest mean return is this skill's.
+    """
+    if not is_int(episodes) or episodes < 1:
+        raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
+    if not isinstance(profiles, Mapping) or not profiles:
+        raise ValueError(f"profiles = {profiles!r}: expected a mapping label -> RewardWeights")
+    weights = dict(profiles)
+    skill_set = SkillSet.load(hrl.skill_set)
+    env_fn = agent_env_fn(hrl, scenario, skill_set)
+    seeds = [int(seed) + k for k in range(episodes)]
+    rows = []
+    for z in range(skill_set.n_skills):
+        df = pd.DataFrame(run_policy_episodes(env_fn, lambda obs, z=z: z, seeds))
+        row: dict[str, Any] = {"skill": z, "episodes": len(df), "first_seed": seeds[0]}
+        for metric, column in SKILL_METRICS.items():
+            row[metric], row[f"{metric}_sem"], _ = _mean_sem(df[column].astype(float))
+        for name, w in weights.items():
+            returns = sum(df[f"reward_{term}"] * getattr(w, term) for term in REWARD_TERMS)
+            row[f"return_{name}"], row[f"return_{name}_sem"], _ = _mean_sem(returns)
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    best = {name: int(table[f"return_{name}"].idxmax()) for name in weights}
+    table["best_for"] = [
+        " ".join(name for name in weights if best[name] == k) for k in range(len(table))
+    ]
+    return table

@@ -50,8 +50,16 @@ import pandas as pd
 
 from sumo_merge import ScenarioConfig
 from sumo_merge.config import load_profile
+from sumo_merge.files import atomic_write
 
-from .behaviour import BEHAVIOUR_FILE, BEHAVIOUR_SEED, behaviour_episodes, write_behaviour
+from .behaviour import (
+    BEHAVIOUR_FILE,
+    BEHAVIOUR_SEED,
+    SKILLS_BY_PROFILE_FILE,
+    behaviour_episodes,
+    skills_by_profile,
+    write_behaviour,
+)
 from .config import DqnSettings, Fig5Config
 from .curves import (
     FIG5_CONFIG_FILE,
@@ -78,6 +86,7 @@ __all__ = [
     "summarise_experiment",
     "write_profile_behaviour",
     "write_profile_pictures",
+    "write_profile_skills",
 ]
 
 log = logging.getLogger(__name__)
@@ -314,16 +323,41 @@ def write_profile_pictures(config: Fig5Config, plan: Fig5Plan) -> list[Path]:
     return pictures
 
 
-def finish_fig5(config: Fig5Config, plan: Fig5Plan) -> Path:
+def write_profile_skills(
+    config: Fig5Config, scenario: ScenarioConfig, plan: Fig5Plan
+) -> Path | None:
+    """With driver profiles and the high level among the agents: each skill of its skill set
+    alone, with its return under every profile's reward (:func:`agents.behaviour.skills_by_profile`
+    on the behaviour episodes), as ``skills_by_profile.csv`` in the experiment's folder: which
+    skill each profile's high level would pick if it picked one. Kept when it exists with these
+    profiles and episodes (the skills and the episodes do not change). Returns its path."""
+    if not config.profiles or "hrl" not in config.agents:
+        return None
+    path = plan.out_dir / SKILLS_BY_PROFILE_FILE
+    profiles = {
+        label: part.reward for label, _, part in experiment_parts(config, scenario, plan.out_dir)
+    }
+    if path.is_file():
+        table = pd.read_csv(path)
+        labels = [c[len("return_") :] for c in table.columns if c.startswith("return_")]
+        if labels[::2] == list(profiles) and (table["episodes"] == config.behaviour_episodes).all():
+            return path
+    table = skills_by_profile(config.hrl, scenario, profiles, episodes=config.behaviour_episodes)
+    return atomic_write(path, lambda tmp: table.to_csv(tmp, index=False))
+
+
+def finish_fig5(config: Fig5Config, scenario: ScenarioConfig, plan: Fig5Plan) -> Path:
     """Evaluate the snapshots still unevaluated (in this process), then write the tables and the
     figures (:func:`summarise_experiment`) and, with driver profiles, the behaviour tables
-    (:func:`write_profile_behaviour`) and the time-space pictures
-    (:func:`write_profile_pictures`); returns the path of the experiment's figure."""
+    (:func:`write_profile_behaviour`), the time-space pictures (:func:`write_profile_pictures`)
+    and the skills' returns by profile (:func:`write_profile_skills`); returns the path of the
+    experiment's figure."""
     for folder in plan.folders:  # runs whose evaluation a killed experiment left unfinished
         evaluate_snapshots(folder)
     figure = summarise_experiment(config, plan.out_dir)
     write_profile_behaviour(config, plan)
     write_profile_pictures(config, plan)
+    write_profile_skills(config, scenario, plan)
     return figure
 
 
@@ -446,4 +480,4 @@ def run_fig5(
             config.run_config(a, 0).evaluation == "snapshots" for a in config.agents
         )
         _train_in_turn(plan.todo, background=background, progress_bar=progress_bar)
-    return finish_fig5(config, plan)
+    return finish_fig5(config, scenario, plan)

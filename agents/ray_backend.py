@@ -208,4 +208,4 @@ def run_fig5_on_ray(
         finally:
             if not connected:
                 ray.shutdown()
-    return finish_fig5(config, plan)
+    return finish_fig5(config, scenario, plan)

@@ -24,12 +24,15 @@ from agents.behaviour import (
     behaviour_episodes,
     behaviour_summary,
     profile_of,
+    skills_by_profile,
     summarise_runs,
     write_behaviour,
 )
 from agents.cli import build_parser
-from agents.config import DqnConfig
-from agents.train import train_dqn
+from agents.config import DqnConfig, HrlConfig
+from agents.evaluation import run_policy_episodes
+from agents.skill_set import SkillSet
+from agents.train import agent_env_fn, train_dqn
 from sumo_merge import EPISODE_COLUMNS, RewardWeights, ScenarioConfig, load_profile
 from sumo_merge.reward import REWARD_TERMS
 
@@ -194,3 +197,38 @@ def test_a_run_given_twice_is_refused(tmp_path):
 def test_the_command_s_defaults_are_the_module_s():
     args = build_parser().parse_args(["behaviour", "some/run"])
     assert (args.episodes, args.seed) == (BEHAVIOUR_EPISODES, BEHAVIOUR_SEED)
+
+
+@pytest.mark.sumo
+def test_skills_by_profile_weights_one_set_of_episodes_per_profile():
+    """Each skill alone, on the high level's env: the return under the scenario's own weights is
+    the episodes' own return, and every profile's best skill is named once."""
+    hrl = HrlConfig(skill_set="paper-randomised")
+    scenario = ScenarioConfig(n_highway_cars=3, reward=load_profile("cautious"))
+    profiles = {name: load_profile(name) for name in ("cautious", "prompt")}
+    table = skills_by_profile(hrl, scenario, profiles, episodes=2, seed=40)
+    skills = SkillSet.load("paper-randomised")
+    assert table["skill"].tolist() == list(range(skills.n_skills))
+    assert (table["episodes"] == 2).all() and (table["first_seed"] == 40).all()
+    assert [c for c in table.columns if c.startswith("return_")] == [
+        "return_cautious",
+        "return_cautious_sem",
+        "return_prompt",
+        "return_prompt_sem",
+    ]
+    env_fn = agent_env_fn(hrl, scenario, skills)
+    for z in (0, skills.n_skills - 1):  # the same episodes, run again with skill z
+        episodes = pd.DataFrame(run_policy_episodes(env_fn, lambda obs, z=z: z, [40, 41]))
+        row = table.iloc[z]
+        assert row["return_cautious"] == pytest.approx(episodes["reward"].mean(), abs=1e-6)
+        assert row["finish_rate"] == episodes["finished"].mean()
+        assert row["mean_speed_mps"] == pytest.approx(episodes["mean_speed_mps"].mean())
+        prompt = load_profile("prompt")
+        expected = sum(getattr(prompt, t) * episodes[f"reward_{t}"] for t in REWARD_TERMS)
+        assert row["return_prompt"] == pytest.approx(expected.mean(), abs=1e-6)
+    for name in profiles:
+        best = table["best_for"].str.split().map(lambda names, name=name: name in names)
+        assert best.sum() == 1
+        assert table.loc[best, f"return_{name}"].item() == table[f"return_{name}"].max()
+    with pytest.raises(ValueError, match="profiles"):
+        skills_by_profile(hrl, scenario, ["cautious"], episodes=1)

@@ -27,8 +27,9 @@ from agents.curves import (
     running_average,
     summarise_fig5,
 )
-from agents.experiment import run_fig5, summarise_experiment
+from agents.experiment import plan_fig5, run_fig5, summarise_experiment, write_profile_skills
 from agents.records import EVAL_COLUMNS, machine
+from agents.skill_set import SkillSet
 from agents.train import train_skills
 from sumo_merge import ScenarioConfig
 from sumo_merge.config import load_profile
@@ -438,7 +439,7 @@ def test_parallel_workers_on_the_wall_clock_are_warned_about(tmp_path, monkeypat
 
     trained = []
     monkeypatch.setattr(experiment, "_train_in_pool", lambda todo, workers: trained.append(todo))
-    monkeypatch.setattr(experiment, "finish_fig5", lambda config, plan: None)
+    monkeypatch.setattr(experiment, "finish_fig5", lambda config, scenario, plan: None)
     wall = fig5_config("x", {"seeds": (0, 1), "agents": ("dqn",)}, training_clock="wall")
     with caplog.at_level("WARNING", logger="agents.experiment"):
         run_fig5(wall, ScenarioConfig(), tmp_path / "wall", workers=2)
@@ -568,3 +569,31 @@ def test_an_experiment_over_driver_profiles(tmp_path):
         "cautious/time_space_dqn.png",
     ):
         assert (again / name).read_bytes() == (out / name).read_bytes()
+
+
+@pytest.mark.sumo
+def test_a_profile_experiment_with_the_high_level_tables_its_skills_by_profile(tmp_path):
+    """skills_by_profile.csv: one row per skill, a return per profile; kept while its profiles
+    and episodes are the experiment's, remade when they change."""
+    scenario = ScenarioConfig(n_highway_cars=3)
+    config = fig5_config(
+        "paper-randomised",
+        {"seeds": (0,), "profiles": ("cautious", "prompt"), "behaviour_episodes": 1},
+        budget_s=1.0,
+        eval_every_s=0.5,
+        eval_episodes=1,
+    )
+    plan = plan_fig5(config, scenario, tmp_path)
+    path = write_profile_skills(config, scenario, plan)
+    assert path == tmp_path / "skills_by_profile.csv"
+    table = pd.read_csv(path)
+    assert len(table) == SkillSet.load("paper-randomised").n_skills
+    assert {"return_cautious", "return_prompt"} <= set(table.columns)
+    stamp = path.stat().st_mtime_ns
+    assert write_profile_skills(config, scenario, plan) == path
+    assert path.stat().st_mtime_ns == stamp  # kept
+    more = dataclasses.replace(config, behaviour_episodes=2)
+    write_profile_skills(more, scenario, plan_fig5(more, scenario, tmp_path))
+    assert (pd.read_csv(path)["episodes"] == 2).all()  # remade
+    dqn_only = dataclasses.replace(config, agents=("dqn",))
+    assert write_profile_skills(dqn_only, scenario, plan) is None
