@@ -10,7 +10,9 @@ Output folder of :func:`run_fig5`
 training run each, the folder of :func:`agents.train.train_dqn` /
 :func:`agents.train.train_hrl`: ``config.json``, ``eval.csv``, ``snapshots/``, ``model.zip``,
 ...), ``fig5_summary.csv``, ``fig5_summary_env_steps.csv``, ``fig5_milestones.csv``,
-``fig5_runs.csv`` and ``fig5.png``.
+``fig5_runs.csv`` and ``fig5.png``. With driver profiles: those files of each profile in
+``<profile>/`` (beside its ``time_space_<agent>.png``), and ``profiles_summary.csv``,
+``profiles.png``, ``behaviour*.csv`` and ``skills_by_profile.csv`` in the folder itself.
 
 Choices
 -------
