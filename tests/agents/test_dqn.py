@@ -321,3 +321,32 @@ def test_killed_snapshot_run_resumes_and_evaluates_every_kept_snapshot(tmp_path)
     assert len(rows) == len(after)
     assert rows["training_time_s"].is_monotonic_increasing
     assert rows["agent_steps"].is_monotonic_increasing and rows["agent_steps"].iloc[-1] == 3000
+
+
+@pytest.mark.sumo
+def test_the_evaluation_schedule_does_not_touch_training(tmp_path):
+    """A step schedule (the authors' ``schedule_steps``) makes training a function of the seed and
+    the env steps alone: evaluating every 10 ms on fresh episodes or once at the end leaves the
+    same trained network, so two evaluation protocols compare the same policies per env step."""
+    scenario = ScenarioConfig(n_highway_cars=3)
+    common = {
+        "budget_s": None,
+        "budget_steps": 400,
+        "schedule_steps": 200,
+        "buffer_size": 10_000,
+        "eval_episodes": 1,
+        "seed": 3,
+    }
+    rare = DqnConfig(**common, eval_every_s=1000.0)
+    often = DqnConfig(**common, eval_every_s=0.01, eval_seeds="fresh")
+    weights = []
+    for name, config in (("rare", rare), ("often", often)):
+        train_dqn(config, scenario, tmp_path / name)
+        model = DQN.load(tmp_path / name / "model.zip", device="cpu")
+        weights.append([p.detach().clone() for p in model.q_net.parameters()])
+        assert model._n_updates > 0
+    assert len(pd.read_csv(tmp_path / "often" / "eval.csv")) > len(
+        pd.read_csv(tmp_path / "rare" / "eval.csv")
+    )
+    for a, b in zip(*weights, strict=True):
+        assert torch.equal(a, b)
