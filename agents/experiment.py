@@ -21,7 +21,9 @@ Choices
   as each process's CPU time, which runs side by side do not bend (``docs/RESULTS.md`` measures
   it). ``workers=1`` trains the runs one after the other, in the order seed 0 (dqn, hrl), seed 1
   (dqn, hrl), ..., each run's snapshots evaluated in a second process while the next run trains.
-  Interleaving the agents per seed keeps a partially finished experiment balanced between them.
+  Interleaving the agents per seed keeps a partially finished experiment balanced between them;
+  with driver profiles the profiles are interleaved too (seed 0 of every profile, then seed 1),
+  so an experiment stopped halfway has a few seeds of every profile, not every seed of a few.
 * A run whose ``model.zip`` exists is skipped (after checking that its ``config.json`` was made
   with the same training settings and scenario, so runs of different experiments never mix): a
   killed experiment restarts where it stopped, and snapshots left unevaluated are evaluated. A
@@ -217,8 +219,8 @@ def plan_fig5(
     parts = experiment_parts(config, scenario, out)
     plan = [
         (label, agent, seed, run_dir(part, agent, seed), config.run_config(agent, seed), scen)
-        for label, part, scen in parts
         for seed in config.seeds
+        for label, part, scen in parts
         for agent in config.agents
     ]
     for _, agent, _, folder, run_config, scen in plan:  # fail before training anything

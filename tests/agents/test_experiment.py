@@ -597,3 +597,23 @@ def test_a_profile_experiment_with_the_high_level_tables_its_skills_by_profile(t
     assert (pd.read_csv(path)["episodes"] == 2).all()  # remade
     dqn_only = dataclasses.replace(config, agents=("dqn",))
     assert write_profile_skills(dqn_only, scenario, plan) is None
+
+
+def test_runs_of_a_profile_experiment_interleave_seeds_profiles_and_agents(tmp_path):
+    """Seed-major order: an experiment stopped halfway has its first seeds of every profile."""
+    config = fig5_config(
+        "paper-randomised", {"seeds": (0, 1), "profiles": ("cautious", "prompt")}, budget_s=1.0
+    )
+    plan = plan_fig5(config, ScenarioConfig(), tmp_path)
+    assert [run.tag for run in plan.todo] == [
+        "[1/8] cautious dqn seed 0",
+        "[2/8] cautious hrl seed 0",
+        "[3/8] prompt dqn seed 0",
+        "[4/8] prompt hrl seed 0",
+        "[5/8] cautious dqn seed 1",
+        "[6/8] cautious hrl seed 1",
+        "[7/8] prompt dqn seed 1",
+        "[8/8] prompt hrl seed 1",
+    ]
+    assert plan.todo[2].folder == tmp_path / "prompt" / "dqn" / "seed_0"
+    assert plan.todo[2].scenario.reward == load_profile("prompt")
