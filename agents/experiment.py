@@ -295,7 +295,8 @@ PROFILE_TIME_SPACE_PNG = "time_space_{agent}.png"
 
 def write_profile_pictures(config: Fig5Config, plan: Fig5Plan) -> list[Path]:
     """With driver profiles: one time-space picture per profile and agent of the same episode,
-    so that the profiles' driving can be seen side by side (issue "one skill set, many drivers").
+    so that the profiles' driving can be seen side by side (the reuse claim of the paper's
+    sections I and V: one skill set, "divergent behavior" per reward).
 
     The episode is the behaviour table's first (reset seed :data:`agents.behaviour.BEHAVIOUR_SEED`,
     on each profile's scenario: the same traffic, another reward); the driver is the agent's run
@@ -339,7 +340,7 @@ def write_profile_skills(
         return None
     path = plan.out_dir / SKILLS_BY_PROFILE_FILE
     profiles = {
-        label: part.reward for label, _, part in experiment_parts(config, scenario, plan.out_dir)
+        label: scen.reward for label, _, scen in experiment_parts(config, scenario, plan.out_dir)
     }
     if path.is_file():
         table = pd.read_csv(path)
