@@ -10,10 +10,20 @@ agent), the range over the runs of the env steps done by each milestone (the las
 or before it, from each run's ``eval.csv``), the finish rate at :data:`ENV_STEP_MILESTONES` where
 every run of the agent has reached them (``fig5_summary_env_steps.csv``; "-" otherwise), and per run the machine and wall time
 (``fig5_runs.csv``). Nothing is computed that the committed CSV files do not hold.
+
+    python scripts/results_tables.py --paired docs/results/r1-authors-as-coded \
+        docs/results/r3-paper-evaluation
+
+prints instead the runs of the same agent and seed in two experiments side by side, by env
+steps: per bin of :data:`ENV_STEP_BINS`, the mean finish rate of each run's evaluations within
+it, as "first / second" ("-" where either run ends before the bin does). With a step schedule
+two such runs train the same network (``tests/agents/test_dqn.py``), so the cells differ only by
+the evaluations' episodes.
 """
 
 from __future__ import annotations
 
+import itertools
 import sys
 from pathlib import Path
 
@@ -22,6 +32,10 @@ import pandas as pd
 AGENT_NAMES = {"dqn": "flat DQN", "hrl": "HRL"}
 ENV_STEP_MILESTONES = (50_000, 100_000, 150_000, 200_000, 400_000, 800_000)
 """Env steps at which the finish rate is also tabled (``fig5_summary_env_steps.csv``)."""
+
+
+ENV_STEP_BINS = (0, 50_000, 100_000, 150_000, 200_000, 400_000, 800_000)
+"""Edges of the env-step bins of ``--paired``."""
 
 
 def _fmt_steps(n: float) -> str:
@@ -54,10 +68,48 @@ def _env_steps_by(folder: Path, agent: str, milestones: list[float]) -> list[lis
     return steps
 
 
+def _bin_means(eval_csv: Path) -> list[float | None]:
+    """Per bin of :data:`ENV_STEP_BINS`, the mean finish rate of the run's evaluations in it;
+    None for bins the run does not reach the end of."""
+    rows = pd.read_csv(eval_csv)
+    last = rows["env_steps"].max()
+    means: list[float | None] = []
+    for lo, hi in itertools.pairwise(ENV_STEP_BINS):
+        inside = rows[(rows["env_steps"] >= lo) & (rows["env_steps"] < hi)]
+        means.append(float(inside["finish_rate"].mean()) if last >= hi and len(inside) else None)
+    return means
+
+
+def paired(first: tuple[Path, str], second: tuple[Path, str]) -> int:
+    """The ``--paired`` tables: the runs of each agent and seed in both experiments."""
+    (a, label_a), (b, label_b) = first, second
+    bins = [f"{_fmt_steps(lo)}-{_fmt_steps(hi)}" for lo, hi in itertools.pairwise(ENV_STEP_BINS)]
+    print(f"finish rate by env steps, {label_a} / {label_b}, the same seed")
+    print()
+    print("| run | " + " | ".join(bins) + " |")
+    print("|---" * (len(bins) + 1) + "|")
+    for agent in sorted(AGENT_NAMES):
+        for eval_a in sorted((a / agent).glob("seed_*/eval.csv")):
+            eval_b = b / agent / eval_a.parent.name / "eval.csv"
+            if not eval_b.is_file():
+                continue
+            cells = [
+                f"{x:.2f} / {y:.2f}" if x is not None and y is not None else "-"
+                for x, y in zip(_bin_means(eval_a), _bin_means(eval_b), strict=True)
+            ]
+            name = f"{AGENT_NAMES[agent]} {eval_a.parent.name.replace('_', ' ')}"
+            print(f"| {name} | " + " | ".join(cells) + " |")
+    return 0
+
+
 def main(argv: list[str]) -> int:
     if not argv:
         print(__doc__)
         return 2
+    if argv[0] == "--paired":
+        if len(argv) != 3:
+            raise SystemExit("--paired: expected two experiment folders")
+        return paired(_experiment(argv[1]), _experiment(argv[2]))
     experiments = [_experiment(a) for a in argv]
     milestones = sorted(
         set(pd.read_csv(experiments[0][0] / "fig5_milestones.csv")["training_time_s"])

@@ -268,6 +268,20 @@ def test_results_tables_script_prints_the_committed_numbers(tmp_path, capsys):
     with pytest.raises(SystemExit, match=r"nothing: no fig5_milestones\.csv"):
         module.main([str(tmp_path / "nothing")])
 
+    # --paired: the same seed of two experiments, per bin of env steps
+    other = tmp_path / "other"
+    _write_eval(other / "dqn/seed_1", times, [0] * 7, [0.1] * 7, [3 * s for s in steps])
+    summarise_fig5(other, fig5_config("x", {"seeds": (1,), "grid_step_s": 10.0}))
+    assert module.main(["--paired", f"{tmp_path}=here", f"{other}=there"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "finish rate by env steps, here / there, the same seed"
+    rows = [line for line in lines if line.startswith("| flat DQN")]
+    # here, seed 1 evaluates at 0-180k env steps (bin 0-50k: 0, 0, 0.4), there at 0-270k; at
+    # 100-150k "there" has no evaluation, and "here" ends before 200k
+    assert rows == ["| flat DQN seed 1 | 0.13 / 0.10 | 0.50 / 0.10 | - | - | - | - |"]
+    with pytest.raises(SystemExit, match="two experiment folders"):
+        module.main(["--paired", str(tmp_path)])
+
 
 def test_summary_against_env_steps(tmp_path):
     """The running averages (over training time) on a grid of env steps, step rule, NaN past a
