@@ -58,6 +58,7 @@ __all__ = [
     "RUN_COLUMNS",
     "SUMMARY_COLUMNS",
     "Fig5Tables",
+    "has_evaluation_rows",
     "plot_fig5",
     "plot_profiles",
     "run_dir",
@@ -240,6 +241,16 @@ def _read_run_eval(folder: Path) -> pd.DataFrame | None:
         return None
     df = _read_eval(path)
     return None if df.empty else df
+
+
+def has_evaluation_rows(out_dir: str | os.PathLike[str], config: Fig5Config) -> bool:
+    """Whether any run of ``config`` under ``out_dir`` (``<agent>/seed_<k>``) has an evaluation
+    row: what :func:`summarise_fig5` needs to summarise that folder."""
+    return any(
+        _read_run_eval(run_dir(out_dir, agent, seed)) is not None
+        for agent in config.agents
+        for seed in config.seeds
+    )
 
 
 def _first_eval_speed(df: pd.DataFrame) -> float:

@@ -68,6 +68,7 @@ from .config import DqnSettings, Fig5Config
 from .curves import (
     FIG5_CONFIG_FILE,
     FIG5_PLOT_FILE,
+    has_evaluation_rows,
     plot_fig5,
     plot_profiles,
     run_dir,
@@ -249,8 +250,30 @@ def summarise_experiment(config: Fig5Config, out_dir: str | os.PathLike[str]) ->
     ``eval.csv`` files (:func:`agents.curves.summarise_fig5`, :func:`agents.curves.plot_fig5`
     in each part's folder), and with driver profiles the comparison of the profiles
     (:func:`agents.curves.summarise_profiles`, :func:`agents.curves.plot_profiles`); returns
-    the figure of the whole: ``fig5.png``, or ``profiles.png`` with profiles."""
+    the figure of the whole: ``fig5.png``, or ``profiles.png`` with profiles.
+
+    A driver profile none of whose runs has an evaluation row yet (an experiment stopped before
+    reaching it) is left out of the comparison, with a warning; ``FileNotFoundError`` when no
+    profile has one."""
     out = Path(out_dir)
+    if config.profiles:
+        started = tuple(
+            p
+            for p in config.profiles
+            if has_evaluation_rows(out / Fig5Config.profile_label(p), config)
+        )
+        if not started:
+            raise FileNotFoundError(
+                f"no evaluation rows under any driver profile's folder of {out} "
+                f"(expected <profile>/<agent>/seed_<k>/eval.csv)"
+            )
+        for profile in config.profiles:
+            if profile not in started:
+                log.warning(
+                    "driver profile %r: no evaluation rows yet, left out of the summary",
+                    Fig5Config.profile_label(profile),
+                )
+        config = dataclasses.replace(config, profiles=started)
     labels = [Fig5Config.profile_label(p) for p in config.profiles]
     figure = out / FIG5_PLOT_FILE
     for label in labels or [None]:

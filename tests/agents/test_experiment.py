@@ -631,3 +631,23 @@ def test_runs_of_a_profile_experiment_interleave_seeds_profiles_and_agents(tmp_p
     ]
     assert plan.todo[2].folder == tmp_path / "prompt" / "dqn" / "seed_0"
     assert plan.todo[2].scenario.reward == load_profile("prompt")
+
+
+def test_a_stopped_profile_experiment_summarises_the_profiles_it_reached(tmp_path, caplog):
+    """A profile without any evaluation row is left out (with a warning); none at all is an
+    error naming the folder."""
+    config = fig5_config(
+        "x",
+        {"seeds": (0,), "agents": ("dqn",), "profiles": ("cautious", "hasty")},
+        budget_s=3.0,
+        eval_every_s=1.0,
+    )
+    with pytest.raises(FileNotFoundError, match="no evaluation rows under any driver profile"):
+        summarise_experiment(config, tmp_path)
+    _write_eval(tmp_path / "cautious/dqn/seed_0", [0, 1, 2, 3], [0] * 4, [0, 1, 1, 1])
+    with caplog.at_level("WARNING", logger="agents.experiment"):
+        figure = summarise_experiment(config, tmp_path)
+    assert figure == tmp_path / "profiles.png"
+    assert pd.read_csv(tmp_path / "profiles_summary.csv")["profile"].tolist() == ["cautious"]
+    assert not (tmp_path / "hasty" / "fig5_summary.csv").exists()
+    assert "driver profile 'hasty': no evaluation rows yet, left out" in caplog.text
