@@ -367,8 +367,9 @@ def write_profile_skills(
     }
     if path.is_file():
         table = pd.read_csv(path)
-        labels = [c[len("return_") :] for c in table.columns if c.startswith("return_")]
-        if labels[::2] == list(profiles) and (table["episodes"] == config.behaviour_episodes).all():
+        returns = [c for c in table.columns if c.startswith("return_")]
+        expected = [f"return_{label}{sem}" for label in profiles for sem in ("", "_sem")]
+        if returns == expected and (table["episodes"] == config.behaviour_episodes).all():
             return path
     table = skills_by_profile(config.hrl, scenario, profiles, episodes=config.behaviour_episodes)
     return atomic_write(path, lambda tmp: table.to_csv(tmp, index=False))
