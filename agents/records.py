@@ -20,6 +20,7 @@ import contextlib
 import csv
 import dataclasses
 import fcntl
+import hashlib
 import json
 import math
 import os
@@ -44,6 +45,7 @@ __all__ = [
     "EVAL_COLUMNS",
     "EVAL_DISCARDED_FILE",
     "EVAL_FILE",
+    "FILE_DIGESTS_KEY",
     "MODEL_FILE",
     "SKILL_SET_DIR",
     "SNAPSHOT_DIR",
@@ -55,6 +57,8 @@ __all__ = [
     "agent_config_from_record",
     "check_same_settings",
     "exclusive_lock",
+    "file_digest",
+    "file_digests",
     "jsonable",
     "machine",
     "read_json",
@@ -130,9 +134,14 @@ TRAINING_LOG_COLUMNS: tuple[str, ...] = (
 _DISTRIBUTIONS = ("sumo-merge", "stable-baselines3", "torch", "gymnasium", "numpy", "libsumo")
 """Distributions whose versions a run records."""
 _PATH_FIELDS = ("skill_set", "net_file", "vtype_file")
-"""Record fields holding paths: equal when they resolve to the same path (``./x`` equals ``x``)
-or name two files with the same bytes (a moved or second checkout's copy of the shipped
-network), so a run resumes from another checkout of the same code."""
+"""Record fields holding paths. A saved one equals a current one when the record's
+:data:`FILE_DIGESTS_KEY` holds the current file's digest; in a record without one, when they
+resolve to the same path (``./x`` equals ``x``) or name two files with the same bytes. So a run
+resumes from another checkout of the same code, also after its own checkout is gone."""
+FILE_DIGESTS_KEY = "file_digests"
+"""Run-record key: the SHA-256 (hex) of each file that a path field of ``config`` or
+``scenario`` names, by the field's dotted name (``"scenario.net_file"``); see
+:func:`file_digests`."""
 
 
 def snapshot_name(index: int) -> str:
@@ -333,6 +342,28 @@ def exclusive_lock(lock_path: Path, what: str) -> Iterator[None]:
             fcntl.flock(lock.fileno(), fcntl.LOCK_UN)
 
 
+def file_digest(path: str | os.PathLike[str]) -> str:
+    """The SHA-256 of a file's bytes, in hex."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def file_digests(record: Mapping[str, Any]) -> dict[str, str]:
+    """:func:`file_digest` of every existing file that a path field (:data:`_PATH_FIELDS`) of a
+    run record's ``config`` or ``scenario`` names, by dotted name (``"scenario.net_file"``).
+
+    Written into every run record and checkpoint, so that :func:`settings_differences` knows the
+    run's network and vehicle types by their bytes when the checkout that held them has moved. A
+    field naming a folder (a skill set) or a shipped name is left out.
+    """
+    out = {}
+    for section in ("config", "scenario"):
+        for name, value in (record.get(section) or {}).items():
+            named_file = isinstance(value, str | os.PathLike) and Path(value).is_file()
+            if name in _PATH_FIELDS and named_file:
+                out[f"{section}.{name}"] = file_digest(value)
+    return out
+
+
 def same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
     """Whether two paths resolve to the same path or name two files with the same bytes (the
     shipped network as seen from two checkouts of the package)."""
@@ -340,21 +371,33 @@ def same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
     return a == b or (a.is_file() and b.is_file() and a.read_bytes() == b.read_bytes())
 
 
-def _same_value(name: str, saved: Any, now: Any) -> bool:
-    if name in _PATH_FIELDS and isinstance(saved, str) and isinstance(now, str):
-        return same_file(saved, now)
-    return saved == now
+def _path_difference(saved: str, now: str, saved_digest: str | None) -> str | None:
+    """Why two values of a path field differ (None: they name the same bytes)."""
+    if saved_digest is not None:
+        if Path(now).is_file() and file_digest(now) == saved_digest:
+            return None
+        return f"saved {saved!r} (sha256 {saved_digest[:12]}...), now {now!r} (other bytes)"
+    if same_file(saved, now):
+        return None
+    gone = "" if Path(saved).exists() else " (gone, and the record holds no digest of it)"
+    return f"saved {saved!r}{gone}, now {now!r}"
 
 
-def _differences(prefix: str, saved: Mapping[str, Any], now: Mapping[str, Any]) -> list[str]:
+def _differences(
+    prefix: str, saved: Mapping[str, Any], now: Mapping[str, Any], digests: Mapping[str, str]
+) -> list[str]:
     problems = []
     for name in sorted(set(saved) | set(now)):
         if name in OPERATIONAL_FIELDS:
             continue
         a, b = saved.get(name), now.get(name)
         if isinstance(a, Mapping) and isinstance(b, Mapping):
-            problems += _differences(f"{prefix}{name}.", a, b)
-        elif not _same_value(name, a, b):
+            problems += _differences(f"{prefix}{name}.", a, b, digests)
+        elif name in _PATH_FIELDS and isinstance(a, str) and isinstance(b, str):
+            why = _path_difference(a, b, digests.get(f"{prefix}{name}"))
+            if why is not None:
+                problems.append(f"{prefix}{name}: {why}")
+        elif a != b:
             problems.append(f"{prefix}{name}: saved {a!r}, now {b!r}")
     return problems
 
@@ -363,12 +406,16 @@ def settings_differences(saved: Mapping[str, Any], now: Mapping[str, Any]) -> li
     """What differs between two run records' ``kind``, ``config`` and ``scenario``.
 
     Both are records as written to ``config.json`` (or a checkpoint's state); the values are
-    compared as JSON, paths as in :data:`_PATH_FIELDS`, and :data:`agents.config.OPERATIONAL_FIELDS`
+    compared as JSON, paths as in :data:`_PATH_FIELDS` (by the saved record's
+    :data:`FILE_DIGESTS_KEY` where it has one), and :data:`agents.config.OPERATIONAL_FIELDS`
     (checkpoint interval, torch threads) are ignored. An empty list means "the same run".
     """
     saved_doc = jsonable({k: saved.get(k) for k in ("kind", "config", "scenario")})
     now_doc = jsonable({k: now.get(k) for k in ("kind", "config", "scenario")})
-    return _differences("", saved_doc, now_doc)
+    digests = saved.get(FILE_DIGESTS_KEY) or {}
+    if not isinstance(digests, Mapping):
+        raise ValueError(f"{FILE_DIGESTS_KEY}: expected a JSON object, got {digests!r}")
+    return _differences("", saved_doc, now_doc, digests)
 
 
 def check_same_settings(where: Path, saved: Mapping[str, Any], now: Mapping[str, Any]) -> None:

@@ -76,6 +76,7 @@ from .records import (
     EVAL_COLUMNS,
     EVAL_DISCARDED_FILE,
     EVAL_FILE,
+    FILE_DIGESTS_KEY,
     MODEL_FILE,
     SKILL_SET_DIR,
     SNAPSHOT_DIR,
@@ -85,6 +86,7 @@ from .records import (
     TRAINING_LOG_FILE,
     CsvLog,
     check_same_settings,
+    file_digests,
     machine,
     read_json,
     run_folder,
@@ -200,7 +202,8 @@ def _train_dqn_into(
 ) -> Path:
     kind = _kind(config)
     checkpoint, model_file = out / CHECKPOINT_FILE, out / MODEL_FILE
-    now = {"kind": kind, "config": config.to_dict(), "scenario": scenario.to_dict()}
+    now: dict[str, Any] = {"kind": kind, "config": config.to_dict(), "scenario": scenario.to_dict()}
+    now[FILE_DIGESTS_KEY] = file_digests(now)  # in the record and every checkpoint
     if resume and checkpoint.with_suffix(".json").is_file():  # fail fast, before any process
         saved_state = read_json(checkpoint.with_suffix(".json"))
         check_same_settings(out, saved_state, now)
@@ -477,7 +480,12 @@ def _train_skills_into(
 ) -> SkillSet:
     checkpoint_path = out / CHECKPOINT_FILE
     log_file = CsvLog(out / TRAINING_LOG_FILE, TRAINING_LOG_COLUMNS)
-    run_doc = {"kind": "diayn", "config": config.to_dict(), "scenario": scenario.to_dict()}
+    run_doc: dict[str, Any] = {
+        "kind": "diayn",
+        "config": config.to_dict(),
+        "scenario": scenario.to_dict(),
+    }
+    run_doc[FILE_DIGESTS_KEY] = file_digests(run_doc)
     threads = torch.get_num_threads()
     torch.set_num_threads(config.torch_threads)
     env = make_skill_vec_env(config, scenario)

@@ -28,7 +28,7 @@ from agents.curves import (
     summarise_fig5,
 )
 from agents.experiment import plan_fig5, run_fig5, summarise_experiment, write_profile_skills
-from agents.records import EVAL_COLUMNS, machine
+from agents.records import EVAL_COLUMNS, file_digests, machine
 from agents.skill_set import SkillSet
 from agents.train import train_skills
 from sumo_merge import ScenarioConfig
@@ -409,6 +409,29 @@ def test_run_fig5_end_to_end(tmp_path, tiny_skills):
     run_fig5(config, ScenarioConfig(), out)
     assert time.perf_counter() - start < 5.0
     assert all(run.joinpath("eval.csv").read_bytes() == data for run, data in evals.items())
+
+    # a run made in a checkout that is gone is known by its files' digests
+    moved = out / "hrl" / "seed_0" / "config.json"
+    saved = json.loads(moved.read_text())
+    assert set(saved["file_digests"]) == {"scenario.net_file", "scenario.vtype_file"}
+    gone = str(tmp_path / "deleted-checkout" / "sumo_net" / "merge.net.xml")
+    saved["scenario"]["net_file"] = gone
+    moved.write_text(json.dumps(saved))
+    run_fig5(config, ScenarioConfig(), out)
+    assert all(run.joinpath("eval.csv").read_bytes() == data for run, data in evals.items())
+    del saved["file_digests"]
+    moved.write_text(json.dumps(saved))
+    with pytest.raises(
+        ValueError, match=r"net_file: saved .*\(gone, and the record holds no digest"
+    ):
+        run_fig5(config, ScenarioConfig(), out)
+    saved["file_digests"] = {"scenario.net_file": "0" * 64}  # not the shipped network's bytes
+    moved.write_text(json.dumps(saved))
+    with pytest.raises(ValueError, match=r"net_file: saved .*\(sha256 000000000000\.\.\.\)"):
+        run_fig5(config, ScenarioConfig(), out)
+    saved["scenario"]["net_file"] = str(ScenarioConfig().net_file)
+    saved["file_digests"] = file_digests(saved)
+    moved.write_text(json.dumps(saved))
 
     # an unfinished run needs resume=True, which completes it from its checkpoint
     unfinished = out / "dqn" / "seed_1"

@@ -14,6 +14,8 @@ from agents.config import DqnConfig
 from agents.records import (
     CPUINFO_FIELDS,
     CsvLog,
+    file_digest,
+    file_digests,
     jsonable,
     machine,
     read_json,
@@ -126,6 +128,30 @@ def test_network_files_compare_by_path_or_bytes_so_another_checkout_resumes(tmp_
     copy.write_bytes(net.read_bytes().replace(b"<net ", b"<net  ", 1))
     assert settings_differences(base, _record(DqnConfig(), ScenarioConfig(net_file=copy))) == [
         f"scenario.net_file: saved {str(net.resolve())!r}, now {str(copy)!r}"
+    ]
+
+
+def test_recorded_digests_recognise_the_files_after_the_checkout_is_gone(tmp_path):
+    net = Path(ScenarioConfig().net_file)
+    copy = tmp_path / "checkout" / net.name
+    copy.parent.mkdir()
+    copy.write_bytes(net.read_bytes())
+    saved = _record(DqnConfig(), ScenarioConfig(net_file=copy))
+    saved["file_digests"] = file_digests(saved)
+    assert set(saved["file_digests"]) == {"scenario.net_file", "scenario.vtype_file"}
+    assert saved["file_digests"]["scenario.net_file"] == file_digest(net)
+    copy.unlink()
+    assert settings_differences(saved, _record(DqnConfig(), ScenarioConfig())) == []
+    # the digest, not the path, decides: the same path with other bytes differs
+    copy.write_bytes(net.read_bytes().replace(b"<net ", b"<net  ", 1))
+    [problem] = settings_differences(saved, _record(DqnConfig(), ScenarioConfig(net_file=copy)))
+    assert problem.startswith(f"scenario.net_file: saved {str(copy)!r} (sha256 ")
+    assert problem.endswith(f"now {str(copy)!r} (other bytes)")
+    legacy = {k: v for k, v in saved.items() if k != "file_digests"}
+    copy.unlink()
+    assert settings_differences(legacy, _record(DqnConfig(), ScenarioConfig())) == [
+        f"scenario.net_file: saved {str(copy)!r} (gone, and the record holds no digest of it), "
+        f"now {str(net)!r}"
     ]
 
 
