@@ -5,6 +5,13 @@ points of training time; evaluation does not count. :class:`TrainingClock` measu
 time with pauses for evaluations and checkpoints taken out) and the run's wall time, with an
 injectable time source for tests. :func:`due` and :func:`next_index` are the schedule arithmetic of
 "every ``every_s`` seconds of training time" shared by evaluations and checkpoints.
+
+Measured time depends on the machine: a host twice as fast trains on twice the env steps in the
+same budget, and since the learning start and the epsilon decay are fractions of the budget, it
+also explores differently. :class:`ModelledTime` is the time source of ``training_clock =
+"modelled"``: fixed seconds per low-level env step, per step a skill drives, per agent step and
+per gradient step (:func:`modelled_seconds`; ``scripts/bench_clock_costs.py`` measures them), so
+that a seed trains the same run on every machine and under any load.
 """
 
 from __future__ import annotations
@@ -14,16 +21,22 @@ import math
 import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from sumo_merge.validation import is_real
 
+from .config import DqnSettings, HrlConfig
+
 __all__ = [
     "CLOCK_TIME_FNS",
+    "ModelledTime",
     "TrainingClock",
     "TrainingCounters",
     "clock_time_fn",
     "due",
+    "modelled_seconds",
     "next_index",
+    "training_time_fn",
 ]
 
 SCHEDULE_TOLERANCE_S = 1e-9
@@ -144,10 +157,11 @@ class TrainingClock:
         )
 
     @classmethod
-    def measuring(cls, kind: str) -> TrainingClock:
-        """A new clock whose training time is ``kind`` (:data:`CLOCK_KINDS`) and whose wall time
-        is wall time."""
-        return cls(clock_time_fn(kind), wall_fn=time.perf_counter)
+    def for_settings(cls, config: DqnSettings) -> TrainingClock:
+        """A new clock whose training time is ``config.training_clock``'s
+        (:func:`training_time_fn`; a modelled one still to be bound) and whose wall time is wall
+        time."""
+        return cls(training_time_fn(config), wall_fn=time.perf_counter)
 
 
 CLOCK_TIME_FNS: Mapping[str, Callable[[], float]] = {
@@ -159,10 +173,69 @@ evaluation) or the training process's CPU time (immune to other processes on the
 
 
 def clock_time_fn(kind: str) -> Callable[[], float]:
-    """The time source of a clock kind; ``ValueError`` naming the choices for another."""
+    """The time source of a measuring clock kind; ``ValueError`` naming the choices for another
+    (``"modelled"`` is no clock of the machine: :func:`training_time_fn`)."""
     if kind not in CLOCK_TIME_FNS:
         raise ValueError(f"clock {kind!r}: expected one of {sorted(CLOCK_TIME_FNS)}")
     return CLOCK_TIME_FNS[kind]
+
+
+def modelled_seconds(
+    config: DqnSettings, *, env_steps: int, agent_steps: int, gradient_steps: int
+) -> float:
+    """Modelled training seconds of these counts at ``config``'s costs.
+
+    ``env_steps * (modelled_env_step_s [+ modelled_skill_step_s for the high level, whose every
+    low-level step a skill drives]) + agent_steps * modelled_agent_step_s + gradient_steps *
+    modelled_gradient_step_s`` (a high-level agent step is one skill decision).
+    """
+    per_env_step = config.modelled_env_step_s
+    if isinstance(config, HrlConfig):
+        per_env_step += config.modelled_skill_step_s
+    return (
+        env_steps * per_env_step
+        + agent_steps * config.modelled_agent_step_s
+        + gradient_steps * config.modelled_gradient_step_s
+    )
+
+
+class ModelledTime:
+    """The time source of ``training_clock = "modelled"``: :func:`modelled_seconds` of what the
+    run has done so far.
+
+    It reads the low-level env steps of the run's :class:`TrainingCounters` and the agent steps
+    (``num_timesteps``) and gradient steps (``_n_updates``) of its SB3 model; :meth:`bind` both
+    once they exist (a clock does not read its source before it starts). Between two reads only
+    training moves the counts, so evaluations and checkpoints cost no modelled time, as the paper
+    (IV-B) counts them.
+    """
+
+    def __init__(self, config: DqnSettings) -> None:
+        self.config = config
+        self._model: Any = None
+        self._counters: TrainingCounters | None = None
+
+    def bind(self, model: Any, counters: TrainingCounters) -> None:
+        """Read the counts of ``model`` (an SB3 off-policy model) and ``counters`` from now on."""
+        self._model, self._counters = model, counters
+
+    def __call__(self) -> float:
+        if self._model is None or self._counters is None:
+            raise RuntimeError("ModelledTime read before bind(model, counters)")
+        return modelled_seconds(
+            self.config,
+            env_steps=self._counters.env_steps,
+            agent_steps=int(self._model.num_timesteps),
+            gradient_steps=int(self._model._n_updates),
+        )
+
+
+def training_time_fn(config: DqnSettings) -> Callable[[], float]:
+    """The time source of ``config.training_clock``: the machine's wall or CPU clock, or a new
+    unbound :class:`ModelledTime`."""
+    if config.training_clock == "modelled":
+        return ModelledTime(config)
+    return clock_time_fn(config.training_clock)
 
 
 @dataclass

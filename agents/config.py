@@ -41,6 +41,7 @@ __all__ = [
     "DIAYN_PROFILES",
     "DQN_PROFILES",
     "EVAL_PROTOCOLS",
+    "MODELLED_COST_FIELDS",
     "OPERATIONAL_FIELDS",
     "Agent",
     "DiaynConfig",
@@ -56,8 +57,16 @@ DqnActivation = Literal["leaky_relu", "relu"]
 DQN_ACTIVATIONS: tuple[str, ...] = ("leaky_relu", "relu")
 WeightInit = Literal["xavier_normal", "torch_default"]
 WEIGHT_INITS: tuple[str, ...] = ("xavier_normal", "torch_default")
-ClockKind = Literal["wall", "process_cpu"]
-CLOCK_KINDS: tuple[str, ...] = ("wall", "process_cpu")
+ClockKind = Literal["wall", "process_cpu", "modelled"]
+CLOCK_KINDS: tuple[str, ...] = ("wall", "process_cpu", "modelled")
+MODELLED_COST_FIELDS: tuple[str, ...] = (
+    "modelled_env_step_s",
+    "modelled_skill_step_s",
+    "modelled_agent_step_s",
+    "modelled_gradient_step_s",
+)
+"""The fields of the modelled clock's costs (:mod:`agents.clock`): :class:`DqnSettings`'s, and
+the skill's of :class:`HrlConfig`."""
 EvaluationMode = Literal["snapshots", "inline"]
 EVALUATION_MODES: tuple[str, ...] = ("snapshots", "inline")
 SkillWeightInit = Literal["xavier_normal", "he_normal"]
@@ -183,7 +192,21 @@ class DqnSettings(_Serialisable):
     not bend, so runs trained side by side get the same budget; or "wall" (wall time minus
     evaluations and checkpoints: the paper's training time, IV-B, the same on an otherwise idle
     machine). On the development machine two runs side by side did as many env steps per CPU
-    second as one alone, within 3 % (docs/RESULTS.md)."""
+    second as one alone, within 3 % (docs/RESULTS.md). Or "modelled": fixed seconds per unit of
+    work (the ``modelled_*`` fields below; :mod:`agents.clock`), the same on every machine and
+    under any load, so that a seed trains the same run everywhere [ours]."""
+    modelled_env_step_s: float = 1.26e-4
+    """Modelled clock: CPU seconds of one low-level env step (``SumoMergeEnv`` and the flat
+    DQN's action wrapper). This and the other defaults: a fit of the flat and the high-level
+    DQN's training logs (the paper's settings on the authors' traffic, 5 seeds each, ~1000 rows
+    per run, on the development machine's faster host), split between env and SB3 in the ratio
+    ``scripts/bench_clock_costs.py`` measured; that script measures them for other settings."""
+    modelled_agent_step_s: float = 1.11e-4
+    """Modelled clock: CPU seconds of SB3's own work per agent step (action selection, replay
+    buffer, callbacks)."""
+    modelled_gradient_step_s: float = 3.14e-3
+    """Modelled clock: CPU seconds of one gradient step (of ``batch_size`` transitions on
+    ``net_arch``; the default is the paper's 512 on 3 x 64)."""
     checkpoint_every_s: float | None = 30.0
     """Seconds of training time between checkpoints (model, replay buffer, counters); None writes
     only the final one."""
@@ -227,6 +250,9 @@ class DqnSettings(_Serialisable):
         check_choice(self, "eval_seeds", EVAL_SEEDS)
         check_choice(self, "evaluation", EVALUATION_MODES)
         check_choice(self, "training_clock", CLOCK_KINDS)
+        for name in MODELLED_COST_FIELDS:
+            if hasattr(self, name):  # the skill's cost is the high level's only
+                check_real(self, name, 0.0)
         if (self.budget_s is None) == (self.budget_steps is None):
             raise ValueError(
                 f"{type(self).__name__}.budget_s = {self.budget_s!r}, budget_steps = "
@@ -268,6 +294,12 @@ class HrlConfig(DqnSettings):
 
     steps_per_skill: int = 16
     """Low-level steps a chosen skill drives before the high level decides again (paper IV-A)."""
+    modelled_agent_step_s: float = 2.20e-4
+    """Modelled clock: CPU seconds of SB3's own work per skill decision (see
+    :attr:`DqnSettings.modelled_env_step_s`; more than a flat step's, for the options' infos)."""
+    modelled_skill_step_s: float = 0.91e-4
+    """Modelled clock: CPU seconds a skill adds to each low-level step it drives (its forward
+    pass, the controlled randomisation and the options wrapper)."""
     skill_set: str = field(kw_only=True)
     """Folder of the frozen skill set (``agents.skill_set.SkillSet.save``); a path-like is stored as
     str."""

@@ -242,8 +242,8 @@ def build_dqn(
     """
     if not isinstance(config, DqnSettings):
         raise TypeError(f"config must be a DqnConfig or HrlConfig, got {type(config).__name__}")
-    if clock is None:
-        clock = TrainingClock.measuring(config.training_clock)
+    if clock is None:  # a modelled clock's source needs bind(model, counters) before it runs
+        clock = TrainingClock.for_settings(config)
     if config.schedule_steps is not None:
         learning_starts = int(config.learning_starts_fraction * config.schedule_steps)
         time_budget_s = None  # epsilon and learning start follow schedule_steps

@@ -37,7 +37,7 @@ from sumo_merge import ScenarioConfig
 from sumo_merge.files import atomic_write_stream
 from sumo_merge.validation import config_to_dict
 
-from .config import OPERATIONAL_FIELDS, DqnConfig, DqnSettings, HrlConfig
+from .config import MODELLED_COST_FIELDS, OPERATIONAL_FIELDS, DqnConfig, DqnSettings, HrlConfig
 
 __all__ = [
     "CHECKPOINT_FILE",
@@ -408,10 +408,17 @@ def settings_differences(saved: Mapping[str, Any], now: Mapping[str, Any]) -> li
     Both are records as written to ``config.json`` (or a checkpoint's state); the values are
     compared as JSON, paths as in :data:`_PATH_FIELDS` (by the saved record's
     :data:`FILE_DIGESTS_KEY` where it has one), and :data:`agents.config.OPERATIONAL_FIELDS`
-    (checkpoint interval, torch threads) are ignored. An empty list means "the same run".
+    (checkpoint interval, torch threads) are ignored, and so are the modelled clock's costs
+    (:data:`agents.config.MODELLED_COST_FIELDS`) unless a run uses that clock. An empty list
+    means "the same run".
     """
     saved_doc = jsonable({k: saved.get(k) for k in ("kind", "config", "scenario")})
     now_doc = jsonable({k: now.get(k) for k in ("kind", "config", "scenario")})
+    configs = [doc["config"] for doc in (saved_doc, now_doc) if isinstance(doc["config"], dict)]
+    if all(config.get("training_clock") != "modelled" for config in configs):
+        for config in configs:  # costs of a clock neither run uses (older records lack them)
+            for name in MODELLED_COST_FIELDS:
+                config.pop(name, None)
     digests = saved.get(FILE_DIGESTS_KEY) or {}
     if not isinstance(digests, Mapping):
         raise ValueError(f"{FILE_DIGESTS_KEY}: expected a JSON object, got {digests!r}")

@@ -59,7 +59,7 @@ from .callbacks import (
     TrainingTracker,
 )
 from .checkpoints import load_checkpoint, save_checkpoint
-from .clock import TrainingClock, TrainingCounters, clock_time_fn
+from .clock import ModelledTime, TrainingClock, TrainingCounters, training_time_fn
 from .config import DiaynConfig, DqnConfig, DqnSettings, HrlConfig
 from .diayn import DIAYN, DiaynEpisodeLog, build_diayn, make_skill_vec_env, skill_set_from_model
 from .dqn import BudgetDQN, build_dqn, make_flat_env
@@ -219,12 +219,13 @@ def _train_dqn_into(
                 env_fn, start_method=eval_start_method, torch_threads=config.torch_threads
             )
         resumed = checkpoint.is_file()
+        time_fn = training_time_fn(config)
         if resumed:
             model, state = load_checkpoint(
                 checkpoint,
                 train_env,
                 model_class=BudgetDQN,
-                time_fn=clock_time_fn(config.training_clock),
+                time_fn=time_fn,
                 wall_fn=time.perf_counter,
             )
             check_same_settings(out, state, now)
@@ -248,7 +249,7 @@ def _train_dqn_into(
         else:
             log.truncate(0, out / EVAL_DISCARDED_FILE)  # rows of a run killed before a checkpoint
             discard_snapshots(out, 0)
-            clock = TrainingClock.measuring(config.training_clock)
+            clock = TrainingClock(time_fn, wall_fn=time.perf_counter)
             session, counters, eval_index, checkpoint_index = 0, TrainingCounters(), 0, 1
             model = build_dqn(
                 train_env, config, tensorboard_log=str(out / TENSORBOARD_DIR), clock=clock
@@ -262,6 +263,8 @@ def _train_dqn_into(
             }
             write_json(out / CONFIG_FILE, record)
 
+        if isinstance(time_fn, ModelledTime):  # the counts it reads exist from here on
+            time_fn.bind(model, counters)
         evaluation = PeriodicEvaluation(
             eval_env,
             clock,

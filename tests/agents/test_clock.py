@@ -6,7 +6,17 @@ import time
 
 import pytest
 
-from agents.clock import TrainingClock, due, next_index
+from agents.clock import (
+    ModelledTime,
+    TrainingClock,
+    TrainingCounters,
+    clock_time_fn,
+    due,
+    modelled_seconds,
+    next_index,
+    training_time_fn,
+)
+from agents.config import DqnConfig, HrlConfig
 from tests.conftest import FakeTime
 
 
@@ -57,7 +67,42 @@ def test_training_time_and_wall_time_can_come_from_different_sources():
     cpu.advance(0.5)
     wall.advance(2.0)
     assert (restored.elapsed_s, restored.wall_s) == (1.5, 5.0)
-    assert TrainingClock.measuring("process_cpu")._time is time.process_time
-    assert TrainingClock.measuring("wall")._time is time.perf_counter
+    cpu_clock = TrainingClock.for_settings(DqnConfig(training_clock="process_cpu"))
+    assert cpu_clock._time is time.process_time
+    assert TrainingClock.for_settings(DqnConfig(training_clock="wall"))._time is time.perf_counter
     with pytest.raises(ValueError, match="clock 'gpu': expected one of"):
-        TrainingClock.measuring("gpu")
+        clock_time_fn("gpu")
+
+
+def test_the_modelled_clock_prices_each_unit_of_work_and_only_while_training():
+    costs = {
+        "modelled_env_step_s": 1e-4,
+        "modelled_agent_step_s": 3e-4,
+        "modelled_gradient_step_s": 4e-3,
+    }
+    flat = DqnConfig(training_clock="modelled", **costs)
+    high = HrlConfig(skill_set="s", training_clock="modelled", modelled_skill_step_s=2e-5, **costs)
+    counts = {"env_steps": 1600, "agent_steps": 100, "gradient_steps": 50}
+    assert modelled_seconds(flat, **counts) == pytest.approx(0.16 + 0.03 + 0.2)
+    assert modelled_seconds(high, **counts) == pytest.approx(0.16 + 0.032 + 0.03 + 0.2)
+
+    source = training_time_fn(flat)
+    assert isinstance(source, ModelledTime)
+    with pytest.raises(RuntimeError, match="before bind"):
+        source()
+
+    class Model:
+        num_timesteps = 0
+        _n_updates = 0
+
+    model, counters = Model(), TrainingCounters()
+    source.bind(model, counters)
+    clock = TrainingClock(source)
+    clock.start()
+    model.num_timesteps, counters.env_steps, model._n_updates = 10, 10, 8
+    assert clock.elapsed_s == pytest.approx(10 * 4e-4 + 8 * 4e-3)
+    with clock.paused():  # an evaluation: its episodes are not training counts
+        assert clock.elapsed_s == pytest.approx(0.036)
+    assert training_time_fn(DqnConfig(training_clock="wall")) is time.perf_counter
+    with pytest.raises(ValueError, match="modelled_gradient_step_s = -1"):
+        DqnConfig(modelled_gradient_step_s=-1.0)

@@ -350,3 +350,46 @@ def test_the_evaluation_schedule_does_not_touch_training(tmp_path):
     )
     for a, b in zip(*weights, strict=True):
         assert torch.equal(a, b)
+
+
+@pytest.mark.sumo
+def test_a_modelled_clock_trains_the_same_run_under_any_load(tmp_path):
+    """training_clock="modelled": the budget, the learning start, epsilon and the evaluation
+    points follow counts of work, so a seed trains the same network and logs the same rows
+    whether or not the machine is busy (a second process spinning beside the second run)."""
+    config = DqnConfig(
+        training_clock="modelled",
+        budget_s=1.0,
+        eval_every_s=0.25,
+        eval_episodes=1,
+        buffer_size=10_000,
+        seed=4,
+        modelled_env_step_s=1e-3,
+        modelled_agent_step_s=0.0,
+        modelled_gradient_step_s=2e-3,
+    )
+    scenario = ScenarioConfig(n_highway_cars=3)
+    train_dqn(config, scenario, tmp_path / "quiet")
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        train_dqn(config, scenario, tmp_path / "busy")
+    finally:
+        busy.kill()
+        busy.wait()
+    machine_columns = ["wall_time_s", "eval_duration_s"]
+    quiet, loaded = (
+        pd.read_csv(tmp_path / name / "eval.csv").drop(columns=machine_columns)
+        for name in ("quiet", "busy")
+    )
+    pd.testing.assert_frame_equal(quiet, loaded)
+    models = [DQN.load(tmp_path / name / "model.zip", device="cpu") for name in ("quiet", "busy")]
+    assert models[0]._n_updates == models[1]._n_updates > 0
+    for a, b in zip(models[0].q_net.parameters(), models[1].q_net.parameters(), strict=True):
+        assert torch.equal(a, b)
+    # the clock is the cost model of the counts: 1 ms per env step, 2 ms per gradient step
+    last = quiet.iloc[-1]
+    assert last["env_steps"] == last["agent_steps"] == models[0].num_timesteps
+    modelled = 1e-3 * last["env_steps"] + 2e-3 * models[0]._n_updates
+    assert last["training_time_s"] == pytest.approx(modelled)
+    assert 1.0 <= modelled < 1.0 + 8 * 2e-3 + 1e-3  # stopped at the first step past the budget
+    assert quiet["training_time_s"].tolist()[:4] == pytest.approx([0.0, 0.25, 0.5, 0.75], abs=0.02)

@@ -131,6 +131,22 @@ def test_network_files_compare_by_path_or_bytes_so_another_checkout_resumes(tmp_
     ]
 
 
+def test_the_modelled_clocks_costs_count_only_for_runs_on_that_clock():
+    base = _record(DqnConfig(), ScenarioConfig())
+    older = {**base, "config": dict(base["config"])}
+    del older["config"]["modelled_gradient_step_s"]  # a record from before the modelled clock
+    assert settings_differences(older, base) == []
+    assert (
+        settings_differences(base, _record(DqnConfig(modelled_env_step_s=1.0), ScenarioConfig()))
+        == []
+    )
+    modelled = _record(DqnConfig(training_clock="modelled"), ScenarioConfig())
+    other = _record(DqnConfig(training_clock="modelled", modelled_env_step_s=1.0), ScenarioConfig())
+    assert settings_differences(modelled, other) == [
+        f"config.modelled_env_step_s: saved {DqnConfig().modelled_env_step_s}, now 1.0"
+    ]
+
+
 def test_recorded_digests_recognise_the_files_after_the_checkout_is_gone(tmp_path):
     net = Path(ScenarioConfig().net_file)
     copy = tmp_path / "checkout" / net.name

@@ -1,0 +1,226 @@
+"""The costs of the modelled training clock, measured on this machine for an experiment's settings.
+
+    python scripts/bench_clock_costs.py [experiments/<spec>.toml] [--steps 4000] [--rounds 3]
+                                        [--check-s 20]
+    python scripts/bench_clock_costs.py --fit docs/results/<experiment> [--fit-seeds 5-9]
+
+``training_clock = "modelled"`` (:mod:`agents.clock`) counts training time as fixed CPU seconds
+per low-level env step, per low-level step a skill drives, per agent step and per gradient step.
+This script measures the costs of each agent of a spec (the process's CPU time, in one process;
+the median of ``--rounds``):
+
+* ``modelled_env_step_s``: an env step with random actions (resets included), on the agent's env;
+* ``modelled_skill_step_s`` (HRL): a step of the high level's env with random skills, minus the
+  env step: the skill's forward pass and the options wrapper;
+* ``modelled_agent_step_s``: SB3's own work per agent step (action selection, replay buffer,
+  callbacks): ``learn`` without gradient steps, minus the env's steps;
+* ``modelled_gradient_step_s``: one gradient step of the agent's batch and network, from
+  ``learn`` with learning on, minus the steps' cost as just measured.
+
+With ``--check-s S`` each agent then trains for S seconds of process CPU time
+(``training_clock="process_cpu"``) and the JSON gives the modelled seconds of what it did, at the
+costs just measured (how well they stand in for this machine) and at the spec's own costs (the
+defaults unless it sets them: how much faster or slower this machine is than they say). Prints JSON, with the TOML lines
+to paste into the spec's ``[dqn]`` / ``[hrl]`` tables.
+
+With ``--fit FOLDER`` it measures nothing and fits the costs to the training logs of an
+experiment's committed runs instead (the ``eval.csv`` rows' training time against their env steps,
+agent steps and gradient steps): the defaults of :class:`agents.config.DqnSettings` come from
+``--fit docs/results/r2-paper-on-authors-traffic --fit-seeds 5-9``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+
+from agents.cli import build_parser
+from agents.cli_options import fig5_from_options, read_toml, scenario_from_options
+from agents.clock import modelled_seconds
+from agents.config import MODELLED_COST_FIELDS, DqnSettings
+from agents.dqn import LEARNING_NOT_STARTED, BudgetDQN, build_dqn
+from agents.records import EVAL_FILE, MODEL_FILE, read_run_record
+from agents.train import agent_env_fn, train_dqn, train_hrl
+from sumo_merge import ScenarioConfig
+
+
+def _cpu_per(fn, count: int) -> float:
+    start = time.process_time()
+    fn()
+    return (time.process_time() - start) / count
+
+
+def _random_steps(env: Any, steps: int, seed: int) -> int:
+    """Step ``env`` with random actions for ``steps`` agent steps; the low-level steps done."""
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
+    low = 0
+    for _ in range(steps):
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        low += int(info.get("low_level_steps", 1))
+        if terminated or truncated:
+            env.reset()
+    return low
+
+
+def measure(agent: str, config: DqnSettings, scenario: ScenarioConfig, steps: int) -> dict:
+    """The four costs (seconds) of one agent's settings; see the module docstring."""
+    torch.set_num_threads(config.torch_threads)
+    env = agent_env_fn(config, scenario)()  # one SUMO per process: every figure uses this env
+    flat = agent != "hrl"
+    low_level = env if flat else env.unwrapped  # the high level's SumoMergeEnv, random actions
+    _random_steps(low_level, 200, 0)  # warm-up
+    costs = {"modelled_env_step_s": _cpu_per(lambda: _random_steps(low_level, steps, 1), steps)}
+    low_per_agent, low_cost = 1.0, costs["modelled_env_step_s"]
+    if not flat:
+        decisions = max(1, steps // config.steps_per_skill)
+        done: list[int] = []
+        cpu = _cpu_per(lambda: done.append(_random_steps(env, decisions, 2)), 1)
+        low_per_agent = done[0] / decisions
+        costs["modelled_skill_step_s"] = max(0.0, cpu / done[0] - low_cost)
+        low_cost += costs["modelled_skill_step_s"]
+    # SB3's own work per agent step: learn() with learning never starting.
+    agent_steps = max(config.batch_size, round(steps / low_per_agent))
+    with tempfile.TemporaryDirectory() as tensorboard:  # logged as in a training run
+        budget = dataclasses.replace(config, budget_s=None, budget_steps=agent_steps)
+        model = build_dqn(env, budget, tensorboard_log=tensorboard)
+        model.learning_starts = LEARNING_NOT_STARTED
+        per_agent_step = _cpu_per(lambda: model.learn(agent_steps), agent_steps)
+        costs["modelled_agent_step_s"] = max(0.0, per_agent_step - low_per_agent * low_cost)
+        # Gradient steps as training interleaves them: learn() on, now with learning.
+        model.learning_starts = 0
+        updates = model._n_updates
+        cpu = _cpu_per(lambda: model.learn(agent_steps, reset_num_timesteps=False), 1)
+        gradient_steps = model._n_updates - updates
+        costs["modelled_gradient_step_s"] = (cpu - agent_steps * per_agent_step) / gradient_steps
+    env.close()
+    return costs
+
+
+def check(agent: str, config: DqnSettings, scenario: ScenarioConfig, costs: dict, seconds: float):
+    """Train ``seconds`` of process CPU time; the modelled seconds of the counts it reached."""
+    run = dataclasses.replace(
+        config,
+        budget_s=seconds,
+        training_clock="process_cpu",
+        eval_every_s=seconds,
+        eval_episodes=1,
+        checkpoint_every_s=None,
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "run"
+        (train_hrl if agent == "hrl" else train_dqn)(run, scenario, out)
+        model = BudgetDQN.load(out / MODEL_FILE, device="cpu")
+        last = pd.read_csv(out / EVAL_FILE).iloc[-1]
+    counts = {
+        "env_steps": int(last["env_steps"]),
+        "agent_steps": int(model.num_timesteps),
+        "gradient_steps": int(model._n_updates),
+    }
+    return {
+        "measured_cpu_s": float(last["training_time_s"]),
+        "modelled_s": modelled_seconds(dataclasses.replace(config, **costs), **counts),
+        "modelled_s_at_spec_costs": modelled_seconds(config, **counts),
+        **counts,
+    }
+
+
+def _gradient_steps(rows: pd.DataFrame, config: dict[str, Any]) -> pd.Series:
+    """Gradient steps done by each row of a run's ``eval.csv``, from its DQN settings: SB3 trains
+    ``gradient_steps`` after every ``train_freq`` agent steps past the learning start."""
+    if config.get("schedule_steps"):
+        start = int(config["learning_starts_fraction"] * config["schedule_steps"])
+    else:
+        started = rows["training_time_s"] >= config["learning_starts_fraction"] * config["budget_s"]
+        start = int(rows.loc[started, "agent_steps"].iloc[0])
+    steps = (rows["agent_steps"] - start).clip(lower=0)
+    return steps // config["train_freq"] * config["gradient_steps"]
+
+
+def fit(folder: Path, seeds: Sequence[int]) -> dict[str, Any]:
+    """Costs fitted to the training logs of an experiment's runs (least squares on the increments
+    between evaluation rows): the flat DQN's per step and per gradient step, then the high
+    level's per env step and per decision with the flat DQN's gradient cost."""
+    increments = {}
+    for agent in ("dqn", "hrl"):
+        parts = []
+        for seed in seeds:
+            run = folder / agent / f"seed_{seed}"
+            rows = pd.read_csv(run / EVAL_FILE).sort_values("training_time_s")
+            rows["gradient_steps"] = _gradient_steps(rows, read_run_record(run)["config"])
+            parts.append(rows.diff().dropna())
+        increments[agent] = pd.concat(parts)
+    flat = increments["dqn"]
+    (step_s, gradient_s), *_ = np.linalg.lstsq(
+        np.c_[flat["env_steps"], flat["gradient_steps"]], flat["training_time_s"], rcond=None
+    )
+    high = increments["hrl"]
+    (low_level_s, decision_s), *_ = np.linalg.lstsq(
+        np.c_[high["env_steps"], high["agent_steps"]],
+        high["training_time_s"] - gradient_s * high["gradient_steps"],
+        rcond=None,
+    )
+    return {
+        "folder": str(folder),
+        "seeds": list(seeds),
+        "dqn_step_s": step_s,
+        "gradient_step_s": gradient_s,
+        "hrl_low_level_step_s": low_level_s,
+        "hrl_decision_s": decision_s,
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("spec", nargs="?", type=Path, help="an experiment spec (default: none)")
+    parser.add_argument("--steps", type=int, default=4000, help="low-level steps per measurement")
+    parser.add_argument("--rounds", type=int, default=3, help="measurements; the median is kept")
+    parser.add_argument("--check-s", type=float, default=0.0, help="check by training S CPU s")
+    parser.add_argument("--fit", type=Path, help="fit the costs to this experiment's runs")
+    parser.add_argument("--fit-seeds", default="0-9", help="seeds to fit, e.g. 5-9 or 0,2")
+    args = parser.parse_args(argv)
+    if args.fit is not None:
+        low, _, high = args.fit_seeds.partition("-")
+        seeds = range(int(low), int(high) + 1) if high else [int(x) for x in low.split(",")]
+        print(json.dumps(fit(args.fit, list(seeds)), indent=2))
+        return 0
+    fig5_args = build_parser().parse_args(["fig5", *([str(args.spec)] if args.spec else [])])
+    fig5_args.config = args.spec
+    tables = read_toml(args.spec)
+    scenario = scenario_from_options(fig5_args, tables)
+    config = fig5_from_options(fig5_args, tables)
+    result: dict[str, Any] = {
+        "spec": str(args.spec) if args.spec else None,
+        "machine": platform.processor() or platform.machine(),
+        "python": sys.version.split()[0],
+        "steps": args.steps,
+        "agents": {},
+    }
+    for agent in config.agents:
+        template = config.template(agent)
+        rounds = [measure(agent, template, scenario, args.steps) for _ in range(args.rounds)]
+        costs = {k: statistics.median(r[k] for r in rounds) for k in rounds[0]}
+        entry: dict[str, Any] = {"costs_s": costs, "rounds_s": rounds}
+        entry["toml"] = [f"{k} = {costs[k]:.3e}" for k in MODELLED_COST_FIELDS if k in costs]
+        if args.check_s > 0:
+            entry["check"] = check(agent, template, scenario, costs, args.check_s)
+        result["agents"][agent] = entry
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
