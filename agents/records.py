@@ -22,6 +22,7 @@ import dataclasses
 import fcntl
 import hashlib
 import json
+import logging
 import math
 import os
 import platform
@@ -133,6 +134,8 @@ TRAINING_LOG_COLUMNS: tuple[str, ...] = (
 
 _DISTRIBUTIONS = ("sumo-merge", "stable-baselines3", "torch", "gymnasium", "numpy", "libsumo")
 """Distributions whose versions a run records."""
+log = logging.getLogger(__name__)
+
 _PATH_FIELDS = ("skill_set", "net_file", "vtype_file")
 """Record fields holding paths. A saved one equals a current one when the record's
 :data:`FILE_DIGESTS_KEY` holds the current file's digest; in a record without one, when they
@@ -447,13 +450,43 @@ def agent_config_from_record(record: Mapping[str, Any], where: Path) -> DqnSetti
     return _AGENT_CONFIGS[kind].from_dict(record.get("config", {}), source=str(where))
 
 
+def _recorded_file(record: Mapping[str, Any], name: str, where: Path) -> str:
+    """The file that the scenario's path field ``name`` of a run record names, found again.
+
+    A record names a checkout's absolute path, which another machine or a removed worktree
+    lacks. A path that exists is taken when it has the recorded bytes
+    (:data:`FILE_DIGESTS_KEY`); a path that is gone is replaced by the shipped file of that field
+    when that has them. Anything else raises ``ValueError`` naming the record and the file.
+    """
+    value = str(record["scenario"][name])
+    digest = (record.get(FILE_DIGESTS_KEY) or {}).get(f"scenario.{name}")
+    if Path(value).is_file():
+        if digest is not None and file_digest(value) != digest:
+            raise ValueError(
+                f"{where}: scenario.{name} {value} has changed since the run (other bytes than "
+                "the recorded sha256): restore it, or give the scenario options"
+            )
+        return value
+    shipped = str(getattr(ScenarioConfig(), name))
+    if digest is not None and file_digest(shipped) == digest:
+        log.info("%s: %s is gone; using the shipped %s, with the same bytes", where, value, shipped)
+        return shipped
+    why = "no digest of it in the record" if digest is None else "the shipped file differs"
+    raise ValueError(f"{where}: scenario.{name} {value} does not exist ({why})")
+
+
 def run_scenario(folder: str | os.PathLike[str]) -> ScenarioConfig:
-    """The scenario a run was trained on, from its ``config.json``."""
+    """The scenario a run was trained on, from its ``config.json`` (its network and vehicle
+    types found again if the checkout that trained it is gone: :func:`_recorded_file`)."""
     record = read_run_record(folder)
     path = Path(folder) / CONFIG_FILE
     if "scenario" not in record:
         raise ValueError(f"{path}: no recorded scenario (give the scenario options)")
-    return ScenarioConfig.from_dict(record["scenario"], source=str(path))
+    scenario = dict(record["scenario"])
+    for name in ("net_file", "vtype_file"):
+        if name in scenario:
+            scenario[name] = _recorded_file(record, name, path)
+    return ScenarioConfig.from_dict(scenario, source=str(path))
 
 
 # ------------------------------------------------------------------------------------- CSV

@@ -21,6 +21,7 @@ from agents.records import (
     read_json,
     read_run_record,
     run_folder,
+    run_scenario,
     settings_differences,
     versions,
     write_json,
@@ -169,6 +170,34 @@ def test_recorded_digests_recognise_the_files_after_the_checkout_is_gone(tmp_pat
         f"scenario.net_file: saved {str(copy)!r} (gone, and the record holds no digest of it), "
         f"now {str(net)!r}"
     ]
+
+
+def test_a_runs_scenario_finds_its_network_after_its_checkout_is_gone(tmp_path):
+    shipped = ScenarioConfig()
+    checkout = tmp_path / "old-checkout"
+    checkout.mkdir()
+    copies = {}
+    for name in ("net_file", "vtype_file"):
+        copies[name] = checkout / Path(getattr(shipped, name)).name
+        copies[name].write_bytes(Path(getattr(shipped, name)).read_bytes())
+    record = _record(DqnConfig(), ScenarioConfig(n_highway_cars=4, **copies))
+    record["file_digests"] = file_digests(record)
+    run = tmp_path / "run"
+    write_json(run / "config.json", record)
+    assert run_scenario(run) == ScenarioConfig(n_highway_cars=4, **copies)  # still there
+    for copy in copies.values():
+        copy.unlink()
+    assert run_scenario(run) == ScenarioConfig(n_highway_cars=4)  # the shipped files instead
+    legacy = {k: v for k, v in record.items() if k != "file_digests"}
+    write_json(run / "config.json", legacy)
+    with pytest.raises(
+        ValueError, match=r"config.json: scenario.net_file .* does not exist \(no digest"
+    ):
+        run_scenario(run)
+    copies["net_file"].write_bytes(b"<net/>")
+    write_json(run / "config.json", record)
+    with pytest.raises(ValueError, match=r"scenario.net_file .* has changed since the run"):
+        run_scenario(run)
 
 
 def test_json_records_are_strict_and_errors_name_the_file(tmp_path):
