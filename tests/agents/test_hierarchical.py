@@ -13,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
+from stable_baselines3 import DQN
 
 import sumo_merge
 from agents.config import HrlConfig
@@ -221,3 +222,27 @@ def test_train_hrl_counts_low_level_steps(tmp_path):
     assert df["seed"].tolist() == [5, 6]
     assert (df["steps"] >= df["agent_steps"]).all()
     assert all(math.isnan(x) or 65.0 <= x <= 213.0 for x in df["merge_x_m"])
+
+
+def test_the_modelled_clock_charges_the_high_level_for_its_skills_steps(tmp_path):
+    config = HrlConfig(
+        skill_set="toy",
+        training_clock="modelled",
+        budget_s=0.5,
+        eval_every_s=0.25,
+        eval_episodes=1,
+        buffer_size=5_000,
+        modelled_env_step_s=1e-4,
+        modelled_skill_step_s=1e-4,
+        modelled_agent_step_s=1e-3,
+        modelled_gradient_step_s=1e-3,
+    )
+    model_path = train_hrl(config, ScenarioConfig(), tmp_path, skill_set=ToySkills())
+    model = DQN.load(model_path, device="cpu")
+    last = pd.read_csv(tmp_path / "eval.csv").iloc[-1]
+    assert last["agent_steps"] == model.num_timesteps
+    assert last["env_steps"] > 3 * last["agent_steps"]  # several low-level steps a decision
+    modelled = 2e-4 * last["env_steps"] + 1e-3 * last["agent_steps"] + 1e-3 * model._n_updates
+    assert model._n_updates > 0
+    assert last["training_time_s"] == pytest.approx(modelled)
+    assert 0.5 <= modelled < 0.5 + 16 * 2e-4 + 1e-3 + 8e-3 + 1e-9
