@@ -19,6 +19,14 @@ steps: per bin of :data:`ENV_STEP_BINS`, the mean finish rate of each run's eval
 it, as "first / second" ("-" where either run ends before the bin does). With a step schedule
 two such runs train the same network (``tests/agents/test_dqn.py``), so the cells differ only by
 the evaluations' episodes.
+
+    python scripts/results_tables.py --same-rows docs/results/modelled-check \
+        runs/fig5/modelled-check
+
+checks instead that the runs found in both folders (``<agent>/seed_<k>``, also under profile
+sub-folders) logged the same ``eval.csv`` rows, bar the columns of :data:`MACHINE_COLUMNS`: one
+line per run ("same rows" or the first row and column that differ); exit status 1 if any run
+differs or none is found in both.
 """
 
 from __future__ import annotations
@@ -36,6 +44,8 @@ ENV_STEP_MILESTONES = (50_000, 100_000, 150_000, 200_000, 400_000, 800_000)
 
 ENV_STEP_BINS = (0, 50_000, 100_000, 150_000, 200_000, 400_000, 800_000)
 """Edges of the env-step bins of ``--paired``."""
+MACHINE_COLUMNS = ("wall_time_s", "eval_duration_s")
+"""``eval.csv`` columns of wall time, which no clock makes the same on two machines."""
 
 
 def _fmt_steps(n: float) -> str:
@@ -102,6 +112,36 @@ def paired(first: tuple[Path, str], second: tuple[Path, str]) -> int:
     return 0
 
 
+def same_rows(first: Path, second: Path) -> int:
+    """The ``--same-rows`` check of two experiment folders."""
+    runs = sorted(p.parent.relative_to(first) for p in first.glob("**/seed_*/eval.csv"))
+    runs = [run for run in runs if (second / run / "eval.csv").is_file()]
+    if not runs:
+        print(f"no run is in both {first} and {second}")
+        return 1
+    differ = 0
+    for run in runs:
+        a, b = (
+            pd.read_csv(folder / run / "eval.csv").drop(columns=list(MACHINE_COLUMNS))
+            for folder in (first, second)
+        )
+        if a.equals(b):
+            print(f"{run}: same rows ({len(a)})")
+            continue
+        differ += 1
+        if len(a) != len(b) or list(a.columns) != list(b.columns):
+            print(f"{run}: {len(a)} rows against {len(b)}")
+            continue
+        row, column = next(
+            (i, c) for i in range(len(a)) for c in a.columns if a.at[i, c] != b.at[i, c]
+        )
+        print(
+            f"{run}: row {row} differs first, in {column}: {a.at[row, column]} against "
+            f"{b.at[row, column]}"
+        )
+    return 1 if differ else 0
+
+
 def main(argv: list[str]) -> int:
     if not argv:
         print(__doc__)
@@ -110,6 +150,10 @@ def main(argv: list[str]) -> int:
         if len(argv) != 3:
             raise SystemExit("--paired: expected two experiment folders")
         return paired(_experiment(argv[1]), _experiment(argv[2]))
+    if argv[0] == "--same-rows":
+        if len(argv) != 3:
+            raise SystemExit("--same-rows: expected two experiment folders")
+        return same_rows(Path(argv[1]), Path(argv[2]))
     experiments = [_experiment(a) for a in argv]
     milestones = sorted(
         set(pd.read_csv(experiments[0][0] / "fig5_milestones.csv")["training_time_s"])

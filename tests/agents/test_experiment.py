@@ -282,6 +282,26 @@ def test_results_tables_script_prints_the_committed_numbers(tmp_path, capsys):
     with pytest.raises(SystemExit, match="two experiment folders"):
         module.main(["--paired", str(tmp_path)])
 
+    # --same-rows: the runs in both folders logged the same rows, bar the wall-time columns
+    copy = tmp_path / "copy"
+    for seed in (0, 1):
+        rows = pd.read_csv(tmp_path / f"dqn/seed_{seed}/eval.csv")
+        rows["wall_time_s"] += 7.0
+        (copy / f"dqn/seed_{seed}").mkdir(parents=True)
+        rows.to_csv(copy / f"dqn/seed_{seed}/eval.csv", index=False)
+    assert module.main(["--same-rows", str(tmp_path), str(copy)]) == 0
+    assert capsys.readouterr().out.splitlines() == [
+        "dqn/seed_0: same rows (7)",
+        "dqn/seed_1: same rows (7)",
+    ]
+    rows.loc[3, "env_steps"] += 1
+    rows.to_csv(copy / "dqn/seed_1/eval.csv", index=False)
+    assert module.main(["--same-rows", str(tmp_path), str(copy)]) == 1
+    assert capsys.readouterr().out.splitlines()[1] == (
+        "dqn/seed_1: row 3 differs first, in env_steps: 60000 against 60001"
+    )
+    assert module.main(["--same-rows", str(tmp_path), str(tmp_path / "nothing")]) == 1
+
 
 def test_summary_against_env_steps(tmp_path):
     """The running averages (over training time) on a grid of env steps, step rule, NaN past a
