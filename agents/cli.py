@@ -240,6 +240,8 @@ def cmd_fig5(args: argparse.Namespace) -> int:
 
     if args.spec is not None and args.config is not None:
         raise OptionError("fig5: give an experiment spec or --config, not both")
+    if args.summarise_only and args.finish_only:
+        raise OptionError("fig5: --summarise-only or --finish-only, not both")
     if args.spec is not None:
         args.config = args.spec
     if args.out_dir is None:
@@ -248,7 +250,7 @@ def cmd_fig5(args: argparse.Namespace) -> int:
     if args.workers is not None:
         check_count("--workers", args.workers)
     ray = fig5_ray_backend(args)
-    if ray is not None and not args.summarise_only:
+    if ray is not None and not (args.summarise_only or args.finish_only):
         from .ray_backend import import_ray
 
         try:
@@ -263,6 +265,11 @@ def cmd_fig5(args: argparse.Namespace) -> int:
         from .experiment import summarise_experiment
 
         png = summarise_experiment(config, args.out_dir)
+    elif args.finish_only:
+        from .experiment import finish_fig5, plan_fig5
+
+        logging.basicConfig(level=logging.INFO, format="%(message)s")  # one line per run
+        png = finish_fig5(config, scenario, plan_fig5(config, scenario, args.out_dir))
     elif ray is not None:
         from .ray_backend import run_fig5_on_ray
 
@@ -531,6 +538,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--summarise-only",
         action="store_true",
         help="train nothing: rebuild the tables and the figure from the runs' eval.csv files",
+    )
+    p.add_argument(
+        "--finish-only",
+        action="store_true",
+        help="train nothing: write what the experiment writes after its runs, for the runs "
+        "finished so far (their pending snapshot evaluations, the tables and figures, and with "
+        "driver profiles the behaviour tables, time-space pictures and skills table)",
     )
     p.add_argument(
         "--workers",

@@ -382,7 +382,8 @@ def finish_fig5(config: Fig5Config, scenario: ScenarioConfig, plan: Fig5Plan) ->
     and the skills' returns by profile (:func:`write_profile_skills`); returns the path of the
     experiment's figure."""
     for folder in plan.folders:  # runs whose evaluation a killed experiment left unfinished
-        evaluate_snapshots(folder)
+        if (folder / CONFIG_FILE).is_file():  # (a stopped experiment has runs not started yet)
+            evaluate_snapshots(folder)
     figure = summarise_experiment(config, plan.out_dir)
     write_profile_behaviour(config, plan)
     write_profile_pictures(config, plan)

@@ -654,6 +654,42 @@ def test_summarise_only_rebuilds_the_tables_from_the_runs(tmp_path, capsys):
     assert set(summary["agent"]) == {"dqn", "hrl"} and summary["n_runs"].max() == 1
 
 
+@pytest.mark.sumo
+def test_finish_only_writes_what_a_stopped_experiment_has_not_yet(tmp_path, capsys):
+    """--finish-only trains nothing and writes, for the runs finished so far, what the experiment
+    writes after its runs: here the behaviour table and the pictures of a profile experiment
+    stopped after its seed 0."""
+    spec = tmp_path / "zoo.toml"
+    spec.write_text(
+        "[scenario]\nn_highway_cars = 3\n"
+        "[dqn]\nbudget_s = 1.0\neval_every_s = 0.5\neval_episodes = 1\n"
+        '[fig5]\nseeds = [0, 1]\nagents = ["dqn"]\nprofiles = ["cautious", "speedy"]\n'
+        "behaviour_episodes = 1\n"
+    )
+    out = tmp_path / "out"
+    assert main(["fig5", str(spec), "--seeds", "1", "--workers", "1", "--out-dir", str(out)]) == 0
+    written = [
+        out / "behaviour.csv",
+        *(out / p / "time_space_dqn.png" for p in ("cautious", "speedy")),
+    ]
+    for path in written:  # as if the experiment had been stopped before its end
+        path.unlink()
+    capsys.readouterr()
+    assert main(["fig5", str(spec), "--finish-only", "--out-dir", str(out)]) == 0
+    assert sorted(pd.read_csv(out / "behaviour.csv")["run"]) == [
+        "cautious/dqn/seed_0",
+        "speedy/dqn/seed_0",
+    ]
+    assert all(path.is_file() for path in written)
+    assert not (out / "cautious" / "dqn" / "seed_1").exists()  # nothing trained
+    assert "driver profiles compared in" in capsys.readouterr().out
+    _fails_with(
+        ["fig5", str(spec), "--finish-only", "--summarise-only", "--out-dir", str(out)],
+        "fig5: --summarise-only or --finish-only, not both",
+        capsys,
+    )
+
+
 # ------------------------------------------------------------------------------- fig5 on Ray
 def test_fig5_ray_flags_exclude_each_other_and_workers(tmp_path, capsys):
     out = tmp_path / "out"
