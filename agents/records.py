@@ -73,6 +73,8 @@ __all__ = [
     "write_json",
 ]
 
+log = logging.getLogger(__name__)
+
 CONFIG_FILE = "config.json"
 """The run record: kind, config, scenario, seed, versions, machine."""
 EVAL_FILE = "eval.csv"
@@ -134,8 +136,6 @@ TRAINING_LOG_COLUMNS: tuple[str, ...] = (
 
 _DISTRIBUTIONS = ("sumo-merge", "stable-baselines3", "torch", "gymnasium", "numpy", "libsumo")
 """Distributions whose versions a run records."""
-log = logging.getLogger(__name__)
-
 _PATH_FIELDS = ("skill_set", "net_file", "vtype_file")
 """Record fields holding paths. A saved one equals a current one when the record's
 :data:`FILE_DIGESTS_KEY` holds the current file's digest; in a record without one, when they
@@ -374,10 +374,13 @@ def same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
     return a == b or (a.is_file() and b.is_file() and a.read_bytes() == b.read_bytes())
 
 
-def _path_difference(saved: str, now: str, saved_digest: str | None) -> str | None:
-    """Why two values of a path field differ (None: they name the same bytes)."""
+def _path_difference(
+    saved: str, now: str, saved_digest: str | None, now_digest: str | None
+) -> str | None:
+    """Why two values of a path field differ (None: they name the same bytes); the digests are
+    :func:`file_digests`' (None: not recorded, or no file)."""
     if saved_digest is not None:
-        if Path(now).is_file() and file_digest(now) == saved_digest:
+        if now_digest == saved_digest:
             return None
         return f"saved {saved!r} (sha256 {saved_digest[:12]}...), now {now!r} (other bytes)"
     if same_file(saved, now):
@@ -387,7 +390,10 @@ def _path_difference(saved: str, now: str, saved_digest: str | None) -> str | No
 
 
 def _differences(
-    prefix: str, saved: Mapping[str, Any], now: Mapping[str, Any], digests: Mapping[str, str]
+    prefix: str,
+    saved: Mapping[str, Any],
+    now: Mapping[str, Any],
+    digests: tuple[Mapping[str, str], Mapping[str, str]],
 ) -> list[str]:
     problems = []
     for name in sorted(set(saved) | set(now)):
@@ -397,7 +403,8 @@ def _differences(
         if isinstance(a, Mapping) and isinstance(b, Mapping):
             problems += _differences(f"{prefix}{name}.", a, b, digests)
         elif name in _PATH_FIELDS and isinstance(a, str) and isinstance(b, str):
-            why = _path_difference(a, b, digests.get(f"{prefix}{name}"))
+            key = f"{prefix}{name}"
+            why = _path_difference(a, b, digests[0].get(key), digests[1].get(key))
             if why is not None:
                 problems.append(f"{prefix}{name}: {why}")
         elif a != b:
@@ -425,7 +432,8 @@ def settings_differences(saved: Mapping[str, Any], now: Mapping[str, Any]) -> li
     digests = saved.get(FILE_DIGESTS_KEY) or {}
     if not isinstance(digests, Mapping):
         raise ValueError(f"{FILE_DIGESTS_KEY}: expected a JSON object, got {digests!r}")
-    return _differences("", saved_doc, now_doc, digests)
+    now_digests = now.get(FILE_DIGESTS_KEY) or file_digests(now_doc)  # the files as they are now
+    return _differences("", saved_doc, now_doc, (digests, now_digests))
 
 
 def check_same_settings(where: Path, saved: Mapping[str, Any], now: Mapping[str, Any]) -> None:
