@@ -603,6 +603,18 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
                 zoo_run = _run_record(config.run_config(agent, seed), agent, default_scenario)
                 r2_run = _run_record(r2_config.run_config(agent, seed), agent, r2_scenario)
                 assert zoo_run == r2_run
+    if spec.stem == "profile-zoo-modelled":  # the zoo with another training clock, nothing else
+        zoo_scenario, zoo = spec_configs(EXPERIMENTS / "profile-zoo.toml")
+        assert scenario == zoo_scenario
+        assert (config.profiles, config.seeds, config.agents) == (
+            zoo.profiles,
+            zoo.seeds,
+            zoo.agents,
+        )
+        for agent in config.agents:
+            assert zoo.template(agent).training_clock == "process_cpu"
+            modelled = dataclasses.replace(zoo.template(agent), training_clock="modelled")
+            assert config.template(agent) == modelled
     if spec.stem == "backend-check":  # R2 at a 20 s budget
         assert scenario == r2_scenario
         for agent in config.agents:
