@@ -11,7 +11,7 @@ or before it, from each run's ``eval.csv``), the finish rate at :data:`ENV_STEP_
 every run of the agent has reached them (``fig5_summary_env_steps.csv``; "-" otherwise), and per run the machine and wall time
 (``fig5_runs.csv``). Nothing is computed that the committed CSV files do not hold.
 
-    python scripts/results_tables.py --paired docs/results/r1-authors-as-coded \
+    python scripts/results_tables.py --paired docs/results/r1-authors-as-coded \\
         docs/results/r3-paper-evaluation
 
 prints instead the runs of the same agent and seed in two experiments side by side, by env
@@ -20,7 +20,17 @@ it, as "first / second" ("-" where either run ends before the bin does). With a 
 two such runs train the same network (``tests/agents/test_dqn.py``), so the cells differ only by
 the evaluations' episodes.
 
-    python scripts/results_tables.py --same-rows docs/results/modelled-check \
+    python scripts/results_tables.py --profiles docs/results/profile-zoo-modelled
+
+prints instead the tables of a profile experiment (``[fig5] profiles``): per run, the finish /
+collision rate of its final agent (Fig. 5's running average at its last evaluation) and its env
+steps; the behaviour of the final agents per profile and agent (``behaviour_by_profile.csv``);
+each profile's difference from ``default`` in each behaviour measure, with the standard error
+of the difference (the two SEMs over runs combined) and a ``*`` where it exceeds twice that;
+and per profile the final finish rates and the runs reaching the target finish rate
+(:data:`agents.curves.PROFILE_FINISH_TARGET`, ``profiles_summary.csv``).
+
+    python scripts/results_tables.py --same-rows docs/results/modelled-check \\
         runs/fig5/modelled-check
 
 checks instead that the runs found in both folders (``<agent>/seed_<k>``, also under profile
@@ -33,9 +43,13 @@ from __future__ import annotations
 
 import itertools
 import sys
+from dataclasses import fields
 from pathlib import Path
 
 import pandas as pd
+
+from agents.config import Fig5Config
+from agents.curves import PROFILE_FINISH_TARGET, running_average
 
 AGENT_NAMES = {"dqn": "flat DQN", "hrl": "HRL"}
 ENV_STEP_MILESTONES = (50_000, 100_000, 150_000, 200_000, 400_000, 800_000)
@@ -142,6 +156,122 @@ def same_rows(first: Path, second: Path) -> int:
     return 1 if differ else 0
 
 
+BEHAVIOUR_MEASURES = (
+    ("finish_rate", "finish", ".2f"),
+    ("collision_rate", "collision", ".2f"),
+    ("mean_merge_x_m", "merge x (m)", ".0f"),
+    ("mean_speed_mps", "speed (m/s)", ".1f"),
+    ("mean_time_headway_after_merge_s", "headway after merge (s)", ".2f"),
+    ("mean_episode_time_s", "episode time (s)", ".1f"),
+    ("mean_reward", "return", ".0f"),
+)
+"""``behaviour_by_profile.csv`` columns that ``--profiles`` tables: name, heading, format."""
+DEFAULT_PROFILE = "default"
+"""The profile that ``--profiles`` compares the others with."""
+
+
+def _print_table(header: list[str], rows: list[list[str]]) -> None:
+    print("| " + " | ".join(header) + " |")
+    print("|---" * len(header) + "|")
+    for row in rows:
+        print("| " + " | ".join(row) + " |")
+
+
+def _cell_fmt(mean: float, sem: float, fmt: str) -> str:
+    """ "mean ± sem" in ``fmt``, or the mean alone where one run gives no error."""
+    return f"{mean:{fmt}} ± {sem:{fmt}}" if pd.notna(sem) else f"{mean:{fmt}}"
+
+
+def profiles(folder: Path) -> int:
+    """The ``--profiles`` tables of a profile experiment's folder."""
+    needed = [folder / name for name in ("profiles_summary.csv", "behaviour_by_profile.csv")]
+    for path in needed:
+        if not path.is_file():
+            raise SystemExit(f"{path}: missing (expected a finished profile experiment's folder)")
+    summary, behaviour = (pd.read_csv(path) for path in needed)
+    behaviour = behaviour[behaviour["profile"] == behaviour["eval_profile"]]
+    order = list(dict.fromkeys(summary["profile"]))
+    window = next(f.default for f in fields(Fig5Config) if f.name == "running_average_s")
+    agents = sorted(AGENT_NAMES)
+    names = [AGENT_NAMES[a] for a in agents]
+
+    rows = []
+    for profile in order:
+        for agent in agents:
+            cells = []
+            for eval_csv in sorted((folder / profile / agent).glob("seed_*/eval.csv")):
+                df = pd.read_csv(eval_csv)
+                t = df["training_time_s"].to_numpy(dtype=float)
+                finish = running_average(t, df["finish_rate"], window)[-1]
+                collision = running_average(t, df["collision_rate"], window)[-1]
+                steps = _fmt_steps(df["env_steps"].iloc[-1])
+                cells.append(f"{finish:.2f} / {collision:.2f} ({steps})")
+            if cells:
+                rows.append([profile, AGENT_NAMES[agent], "; ".join(cells)])
+    print(f"finish / collision rate per run (last {window:g} s), env steps; seed 0 first")
+    print()
+    _print_table(["profile", "agent", "runs"], rows)
+
+    def measures(profile: str, agent: str) -> pd.Series | None:
+        row = behaviour[(behaviour["profile"] == profile) & (behaviour["kind"] == agent)]
+        return None if row.empty else row.iloc[0]
+
+    rows = []
+    for agent in agents:
+        for profile in order:
+            row = measures(profile, agent)
+            if row is not None:
+                rows.append(
+                    [profile, AGENT_NAMES[agent], str(int(row["runs"]))]
+                    + [_cell_fmt(row[c], row[f"{c}_sem"], f) for c, _, f in BEHAVIOUR_MEASURES]
+                )
+    print()
+    print("behaviour of the final agents, mean ± SEM over the runs")
+    print()
+    _print_table(["profile", "agent", "runs"] + [h for _, h, _ in BEHAVIOUR_MEASURES], rows)
+
+    rows = []
+    for agent in agents:
+        base = measures(DEFAULT_PROFILE, agent)
+        for profile in order:
+            row = measures(profile, agent)
+            if base is None or row is None or profile == DEFAULT_PROFILE:
+                continue
+            cells = []
+            for c, _, f in BEHAVIOUR_MEASURES[:-1]:  # the returns are of different rewards
+                diff = row[c] - base[c]
+                se = (row[f"{c}_sem"] ** 2 + base[f"{c}_sem"] ** 2) ** 0.5
+                mark = " *" if pd.notna(se) and abs(diff) > 2 * se else ""
+                cells.append(f"{diff:+{f}} ± {se:{f}}{mark}")
+            rows.append([profile, AGENT_NAMES[agent], *cells])
+    print()
+    print(f"difference from {DEFAULT_PROFILE!r} ± its standard error (* beyond twice that)")
+    print()
+    _print_table(["profile", "agent"] + [h for _, h, _ in BEHAVIOUR_MEASURES[:-1]], rows)
+
+    rows = []
+    for profile in order:
+        finals, reach = [], []
+        for agent in agents:
+            row = summary[(summary["profile"] == profile) & (summary["agent"] == agent)]
+            if row.empty:
+                finals.append("-")
+                reach.append("-")
+                continue
+            r = row.iloc[0]
+            finals.append(_cell(r["final_finish_rate_mean"], r["final_finish_rate_sem"]))
+            n = int(r["runs_reaching_target"])
+            at = f" (mean {r['time_to_target_s_mean']:.0f} s)" if n else ""
+            reach.append(f"{n} of {int(r['n_runs'])}{at}")
+        rows.append([profile, *finals, " / ".join(reach)])
+    print()
+    print("final finish rate (the last evaluation's running average), mean ± SEM over the runs")
+    print()
+    reaching = f"runs reaching {PROFILE_FINISH_TARGET:g} ({' / '.join(names)})"
+    _print_table(["profile", *names, reaching], rows)
+    return 0
+
+
 def main(argv: list[str]) -> int:
     if not argv:
         print(__doc__)
@@ -150,6 +280,10 @@ def main(argv: list[str]) -> int:
         if len(argv) != 3:
             raise SystemExit("--paired: expected two experiment folders")
         return paired(_experiment(argv[1]), _experiment(argv[2]))
+    if argv[0] == "--profiles":
+        if len(argv) != 2:
+            raise SystemExit("--profiles: expected one experiment folder")
+        return profiles(Path(argv[1]))
     if argv[0] == "--same-rows":
         if len(argv) != 3:
             raise SystemExit("--same-rows: expected two experiment folders")

@@ -249,11 +249,7 @@ def test_results_tables_script_prints_the_committed_numbers(tmp_path, capsys):
     )
     config = fig5_config("x", {"seeds": (0, 1), "running_average_s": 15.0, "grid_step_s": 10.0})
     summarise_fig5(tmp_path, config)
-    spec = importlib.util.spec_from_file_location(
-        "results_tables", REPO / "scripts/results_tables.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _results_tables_module()
     assert module.main([f"{tmp_path}=here", f"{tmp_path}=again"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0] == "| finish rate | 40 s | 100 s | 200 s | 400 s |"
@@ -555,6 +551,74 @@ def test_profiles_summary_by_hand(tmp_path):
     assert math.isnan(hasty["time_to_target_s_mean"])
     assert math.isnan(hasty["mean_curve_time_to_target_s"])
     assert hasty["final_finish_rate_mean"] == pytest.approx(0.5)
+
+
+def _results_tables_module():
+    spec = importlib.util.spec_from_file_location(
+        "results_tables", REPO / "scripts/results_tables.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_results_tables_profiles_prints_a_profile_experiments_tables(tmp_path, capsys):
+    """scripts/results_tables.py --profiles: per run the running average (15 s) at the last
+    evaluation and the env steps; the behaviour table; each profile's difference from default
+    with the combined SEM, starred beyond twice it; the final finish rates."""
+    times = [0, 100, 190, 200]
+    _write_eval(
+        tmp_path / "default/dqn/seed_0", times, [0] * 4, [0, 0.5, 0.6, 1.0], [0, 1, 2, 150_000]
+    )
+    _write_eval(
+        tmp_path / "default/dqn/seed_1", times, [0] * 4, [0, 0.5, 1.0, 1.0], [0, 1, 2, 90_000]
+    )
+    _write_eval(tmp_path / "cautious/dqn/seed_0", times, [0] * 4, [0, 0, 0, 0.2], [0, 1, 2, 80_000])
+    config = fig5_config(
+        "x",
+        {"seeds": (0, 1), "agents": ("dqn",), "profiles": ("default", "cautious")},
+        budget_s=200.0,
+        eval_every_s=10.0,
+    )
+    summarise_experiment(config, tmp_path)
+    measures = {
+        "finish_rate": (0.9, 0.05, 0.4, 0.1),  # default mean, sem; cautious mean, sem
+        "collision_rate": (0.1, 0.05, 0.6, 0.1),
+        "mean_merge_x_m": (150.0, 10.0, 160.0, 10.0),
+        "mean_speed_mps": (9.0, 0.1, 9.1, 0.1),
+        "mean_time_headway_after_merge_s": (2.0, 0.3, 3.0, 0.4),
+        "mean_episode_time_s": (20.0, 1.0, 21.0, 1.0),
+        "mean_reward": (-300.0, 10.0, -500.0, 20.0),
+    }
+    rows = []
+    for k, profile in enumerate(("default", "cautious")):
+        row = {"kind": "dqn", "profile": profile, "eval_profile": profile, "runs": 2 - k}
+        for name, values in measures.items():
+            row[name], row[f"{name}_sem"] = values[2 * k], values[2 * k + 1]
+        rows.append(row)
+    pd.DataFrame(rows).to_csv(tmp_path / "behaviour_by_profile.csv", index=False)
+    module = _results_tables_module()
+    assert module.main(["--profiles", str(tmp_path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    # (185, 200]: the evaluations at 190 and 200 s
+    assert "| default | flat DQN | 0.80 / 0.20 (150k); 1.00 / 0.00 (90k) |" in lines
+    assert "| cautious | flat DQN | 0.10 / 0.90 (80k) |" in lines
+    assert (
+        "| cautious | flat DQN | 1 | 0.40 ± 0.10 | 0.60 ± 0.10 | 160 ± 10 | 9.1 ± 0.1 | "
+        "3.00 ± 0.40 | 21.0 ± 1.0 | -500 ± 20 |"
+    ) in lines
+    # finish -0.5 beyond 2 x 0.11; headway +1.0 against 2 x 0.5: not beyond; no return column
+    assert (
+        "| cautious | flat DQN | -0.50 ± 0.11 * | +0.50 ± 0.11 * | +10 ± 14 | +0.1 ± 0.1 | "
+        "+1.00 ± 0.50 | +1.0 ± 1.4 |"
+    ) in lines
+    # seed 1's running average reaches 0.95 at 190 s, seed 0's never; no HRL runs: "-"
+    assert "| default | 0.90 ± 0.10 | - | 1 of 2 (mean 190 s) / - |" in lines
+    assert "| cautious | 0.10 | - | 0 of 1 / - |" in lines
+    with pytest.raises(SystemExit, match=r"profiles_summary\.csv: missing"):
+        module.main(["--profiles", str(tmp_path / "nothing")])
+    with pytest.raises(SystemExit, match="one experiment folder"):
+        module.main(["--profiles"])
 
 
 @pytest.mark.sumo
