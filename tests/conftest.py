@@ -1,4 +1,5 @@
-"""Shared test helpers: a settable clock, a callback that drives it, and the test markers.
+"""Shared test helpers: a settable clock, a callback that drives it, a loader of the scripts, and
+the test markers.
 
 Markers (``pytest -m "not sumo"`` runs the pure-Python tests only):
 
@@ -9,6 +10,10 @@ Markers (``pytest -m "not sumo"`` runs the pure-Python tests only):
 """
 
 from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+from types import ModuleType
 
 import pytest
 from stable_baselines3.common.callbacks import BaseCallback
@@ -65,3 +70,15 @@ class Advance(BaseCallback):
     def _on_step(self) -> bool:
         self.fake.advance(self.seconds)
         return True
+
+
+SCRIPTS_DIR = Path(__file__).resolve().parents[1] / "scripts"
+"""The repository's ``scripts/`` folder (not a package: its files are loaded by path)."""
+
+
+def load_script(name: str) -> ModuleType:
+    """``scripts/<name>.py`` imported as a module named ``name`` (its ``main`` not run)."""
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS_DIR / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
 import math
 import shutil
@@ -33,6 +32,7 @@ from agents.skill_set import SkillSet
 from agents.train import train_skills
 from sumo_merge import ScenarioConfig
 from sumo_merge.config import load_profile
+from tests.conftest import load_script
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 REPO = Path(__file__).resolve().parents[2]
@@ -249,7 +249,7 @@ def test_results_tables_script_prints_the_committed_numbers(tmp_path, capsys):
     )
     config = fig5_config("x", {"seeds": (0, 1), "running_average_s": 15.0, "grid_step_s": 10.0})
     summarise_fig5(tmp_path, config)
-    module = _results_tables_module()
+    module = load_script("results_tables")
     assert module.main([f"{tmp_path}=here", f"{tmp_path}=again"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0] == "| finish rate | 40 s | 100 s | 200 s | 400 s |"
@@ -366,11 +366,7 @@ def test_plot_writes_a_png(hand_runs, tmp_path):
 
 # ------------------------------------------------------------------------------------- script
 def test_script_is_an_alias_of_the_fig5_subcommand(tmp_path, capsys):
-    spec = importlib.util.spec_from_file_location(
-        "reproduce_fig5", REPO / "scripts/reproduce_fig5.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script("reproduce_fig5")
     with pytest.raises(SystemExit) as exit_info:
         module.main(["--skill-set", "sk", "--out-dir", str(tmp_path), "--eval-every-s", "0"])
     assert exit_info.value.code == 2
@@ -553,15 +549,6 @@ def test_profiles_summary_by_hand(tmp_path):
     assert hasty["final_finish_rate_mean"] == pytest.approx(0.5)
 
 
-def _results_tables_module():
-    spec = importlib.util.spec_from_file_location(
-        "results_tables", REPO / "scripts/results_tables.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_results_tables_profiles_prints_a_profile_experiments_tables(tmp_path, capsys):
     """scripts/results_tables.py --profiles: per run the running average (15 s) at the last
     evaluation and the env steps; the behaviour table; each profile's difference from default
@@ -597,7 +584,7 @@ def test_results_tables_profiles_prints_a_profile_experiments_tables(tmp_path, c
             row[name], row[f"{name}_sem"] = values[2 * k], values[2 * k + 1]
         rows.append(row)
     pd.DataFrame(rows).to_csv(tmp_path / "behaviour_by_profile.csv", index=False)
-    module = _results_tables_module()
+    module = load_script("results_tables")
     assert module.main(["--profiles", str(tmp_path)]) == 0
     lines = capsys.readouterr().out.splitlines()
     # (185, 200]: the evaluations at 190 and 200 s

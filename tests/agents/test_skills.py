@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -18,6 +17,7 @@ import sumo_merge
 from agents.networks import Discriminator, build_actor, xavier_init_
 from agents.skill_set import SkillSet, resolve_skill_set, shipped_skill_sets
 from agents.skills import ActionNoise, SkillObservation
+from tests.conftest import load_script
 
 N_SKILLS = 10
 OBS_DIM = 12
@@ -301,11 +301,7 @@ def test_a_skill_set_is_found_by_shipped_name_by_folder_or_by_training_folder(
 
 
 def test_ship_script_copies_a_finished_run_without_its_checkpoint(tmp_path, monkeypatch, capsys):
-    spec = importlib.util.spec_from_file_location(
-        "ship_skill_set", Path(__file__).parents[2] / "scripts/ship_skill_set.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script("ship_skill_set")
     shipped = tmp_path / "shipped"
     monkeypatch.setattr(agents.skill_set, "SHIPPED_SKILL_SETS_DIR", shipped)
     monkeypatch.setattr(module, "SHIPPED_SKILL_SETS_DIR", shipped)

@@ -3,7 +3,6 @@ authors' own env (scripts/validate_authors_env.py) with real numbers."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +19,7 @@ from sumo_merge import (
 from sumo_merge.driver_model import DriverAction
 from sumo_merge.observation import OBSERVATION_NAMES, RAW_OBSERVATION_NAMES, ObservationScale
 from sumo_merge.traffic import AUTHORS, authors_column, traffic_layout
+from tests.conftest import load_script
 from tests.sumo_merge.conftest import act, start
 
 REPO = Path(__file__).resolve().parents[2]
@@ -29,15 +29,6 @@ IDX = {name: i for i, name in enumerate(OBSERVATION_NAMES)}
 RAW = {name: i for i, name in enumerate(RAW_OBSERVATION_NAMES)}
 ROAD = 263.0
 SHIFT = 8.63
-
-
-def load_script():
-    spec = importlib.util.spec_from_file_location(
-        "validate_authors_env", REPO / "scripts/validate_authors_env.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 # --------------------------------------------------------------------------- traffic = "authors"
@@ -406,7 +397,7 @@ def test_reference_policies_draw_uniformly_and_merge(make_env):
 
 @pytest.mark.sumo
 def test_validation_gaps_at_65_m_match_the_authors_env():
-    script = load_script()
+    script = load_script("validate_authors_env")
     authors = ScenarioConfig.from_profile("authors")
     g = script.gaps_at(authors, episodes=50, seed=0)
     assert g["mean_cars"] == 12.0
