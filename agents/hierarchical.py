@@ -20,6 +20,9 @@ Choices
   merged low-level step). ``info["reward_terms"]`` is the last low-level step's: means and sums
   over every low-level step (speed, headway, reward terms) read ``low_level_infos``, as
   :func:`sumo_merge.run_episode` does (``sumo_merge.episodes.StepTotals``).
+* ``low_level_infos`` is a :class:`LowLevelInfos`: a record of finished steps, shared rather than
+  copied by ``copy.deepcopy``. SB3's ``DummyVecEnv`` deep-copies every step's infos; copying 16
+  low-level infos was about a tenth of a high-level training step.
 """
 
 from __future__ import annotations
@@ -36,7 +39,21 @@ from sumo_merge.validation import check_int
 
 from .skill_set import SkillSet
 
-__all__ = ["SkillOptions", "SkillSetLike", "load_skill_set", "make_hrl_env"]
+__all__ = ["LowLevelInfos", "SkillOptions", "SkillSetLike", "load_skill_set", "make_hrl_env"]
+
+
+class LowLevelInfos(tuple):
+    """The infos of one high-level step's low-level steps, in order; read-only by contract.
+
+    ``copy.deepcopy`` returns the record itself: each info is a fresh dict from the env that
+    nothing writes to after the step, so a deep copy (SB3's ``DummyVecEnv`` makes one of every
+    step's infos) would only cost time.
+    """
+
+    __slots__ = ()
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> LowLevelInfos:
+        return self
 
 
 @runtime_checkable
@@ -157,7 +174,7 @@ class SkillOptions(gym.Wrapper):
         self._obs = obs
         info = dict(info)
         info["low_level_steps"] = steps
-        info["low_level_infos"] = tuple(infos)
+        info["low_level_infos"] = LowLevelInfos(infos)
         info["skill"] = skill
         if merges.merged and not merged_before:
             info["merge_x_m"] = merges.merge_x_m

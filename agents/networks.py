@@ -498,7 +498,11 @@ class NumpySkillActor:
     def mean_log_std(self, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(mu, log sigma)`` for inputs ``(n, in_dim)``, log sigma clamped as SB3 does."""
         latent = self.latent(inputs)
-        return self.mu(latent), np.clip(self.log_std(latent), LOG_STD_MIN, LOG_STD_MAX)
+        # np.minimum(np.maximum(.)) is np.clip's result without its Python dispatch layers
+        log_std = self.log_std(latent)
+        np.maximum(log_std, LOG_STD_MIN, out=log_std)
+        np.minimum(log_std, LOG_STD_MAX, out=log_std)
+        return self.mu(latent), log_std
 
     def squashed(self, inputs: np.ndarray, eps: np.ndarray | None) -> np.ndarray:
         """tanh(mu) when ``eps`` is None, else tanh(mu + exp(log sigma) eps)."""

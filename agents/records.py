@@ -477,7 +477,9 @@ def _recorded_file(record: Mapping[str, Any], name: str, where: Path) -> str:
         return value
     shipped = str(getattr(ScenarioConfig(), name))
     if digest is not None and file_digest(shipped) == digest:
-        log.debug("%s: %s is gone; using the shipped %s, with the same bytes", where, value, shipped)
+        log.debug(
+            "%s: %s is gone; using the shipped %s, with the same bytes", where, value, shipped
+        )
         return shipped
     why = "no digest of it in the record" if digest is None else "the shipped file differs"
     raise ValueError(f"{where}: scenario.{name} {value} does not exist ({why})")

@@ -240,8 +240,11 @@ class SkillSet:
 
     def _scale(self, squashed: np.ndarray) -> np.ndarray:
         # SB3's BasePolicy.unscale_action, so deterministic actions equal model.predict's.
+        # np.clip's values, with two ufunc calls instead of its Python dispatch layers
         low, high = self.action_low, self.action_high
-        return np.clip(low + (0.5 * (squashed + 1.0) * (high - low)), low, high)
+        action = low + (0.5 * (squashed + 1.0) * (high - low))
+        np.maximum(action, low, out=action)
+        return np.minimum(action, high, out=action)
 
     @torch.no_grad()
     def act_batch_torch(

@@ -90,12 +90,19 @@ class BinnedObservation(gym.ObservationWrapper, RecordConstructorArgs):
 
     def bin_indices(self, observation: np.ndarray) -> np.ndarray:
         """Bin index (0..n_bins-1) of each real-valued entry (order of ``REAL_ENTRIES``)."""
+        return self._bins(observation).astype(np.int64)
+
+    def _bins(self, observation: np.ndarray) -> np.ndarray:
+        # The bin indices as float64 (exact integers): np.clip's values through two ufuncs.
         k = np.floor(
             (np.asarray(observation, dtype=np.float64)[self._idx] - self._low) / self._width
         )
-        return np.clip(k, 0, self.n_bins - 1).astype(np.int64)
+        np.maximum(k, 0.0, out=k)
+        return np.minimum(k, self.n_bins - 1, out=k)
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
         out = np.array(observation, dtype=self.observation_space.dtype, copy=True)
-        out[self._idx] = self._low + (self.bin_indices(observation) + 0.5) * self._width
+        k = self._bins(observation)
+        k += 0.5
+        out[self._idx] = self._low + k * self._width
         return out

@@ -7,7 +7,9 @@ legal, skill 2 draws its acceleration from the generator it is given.
 
 from __future__ import annotations
 
+import copy
 import math
+import pickle
 
 import gymnasium as gym
 import numpy as np
@@ -18,7 +20,7 @@ from stable_baselines3 import DQN
 import sumo_merge
 from agents.config import HrlConfig
 from agents.diagnostics import evaluate
-from agents.hierarchical import SkillOptions, make_hrl_env
+from agents.hierarchical import LowLevelInfos, SkillOptions, make_hrl_env
 from agents.networks import build_actor
 from agents.skill_set import SkillSet
 from agents.train import train_hrl
@@ -136,6 +138,24 @@ def test_reward_is_the_sum_of_the_low_level_rewards(options_env):
     assert high == by_hand
     np.testing.assert_array_equal(final_obs, obs)
     assert any(m is not None for _, _, m in high)  # skill 1 merged on the way
+
+
+def test_a_deep_copy_of_a_step_info_shares_only_its_low_level_infos(options_env):
+    """SB3's DummyVecEnv deep-copies every info: the low-level record is shared (it is never
+    written to), the rest of the info is copied as before, and the record survives a pickle (a
+    SubprocVecEnv's pipe) as a LowLevelInfos of equal infos."""
+    env, _ = options_env
+    env.reset(seed=5)
+    *_, info = env.step(1)
+    copied = copy.deepcopy([info])[0]
+    assert copied is not info and copied == info
+    assert type(info["low_level_infos"]) is LowLevelInfos
+    assert copied["low_level_infos"] is info["low_level_infos"]
+    assert copied["reward_terms"] is not info["reward_terms"]
+    sent = pickle.loads(pickle.dumps(info))
+    assert type(sent["low_level_infos"]) is LowLevelInfos
+    assert list(sent["low_level_infos"]) == list(info["low_level_infos"])
+    assert len(info["low_level_infos"]) == info["low_level_steps"] == 16
 
 
 def test_low_level_infos_reach_the_episode_summary(options_env):
