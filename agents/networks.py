@@ -150,13 +150,23 @@ def dqn_policy_kwargs(
 ) -> dict[str, Any]:
     """SB3 ``policy_kwargs`` of the DQN agents; by default the paper's 3 x 64 leaky-ReLU layers.
 
+    Adam runs torch's ``foreach`` implementation: on the CPU torch would pick its per-tensor loop,
+    and the two give bitwise the same parameters (tested), the ``foreach`` one in fewer
+    Python-level operations per gradient step. (The fused kernel is faster still, but not
+    bitwise the same, so the DQNs would no longer train exactly as SB3's defaults do.)
+
     Returns
     -------
     dict
-        ``dict(net_arch=[...], activation_fn=...)``; a fresh dict on every call.
+        ``dict(net_arch=[...], activation_fn=..., optimizer_kwargs={"foreach": True})``; a fresh
+        dict on every call.
     """
     arch = hidden_layers(DQN_HIDDEN_LAYERS) if net_arch is None else [int(u) for u in net_arch]
-    return {"net_arch": arch, "activation_fn": _named_activation(activation)}
+    return {
+        "net_arch": arch,
+        "activation_fn": _named_activation(activation),
+        "optimizer_kwargs": {"foreach": True},
+    }
 
 
 @torch.no_grad()

@@ -154,6 +154,24 @@ def test_the_authors_profile_builds_their_stored_models(flat_env):
         apply_profiles(DqnConfig, {"profile": "mine"})
 
 
+def test_foreach_adam_trains_bitwise_as_the_per_tensor_loop(flat_env):
+    """The DQN's Adam runs torch's foreach implementation; trained on the same seed with the
+    per-tensor loop (torch's own choice on the CPU) it ends at exactly the same parameters."""
+    config = DqnConfig(budget_s=None, budget_steps=600, buffer_size=10_000, seed=3)
+    params = {}
+    for foreach in (True, False):
+        model = build_dqn(flat_env, config)
+        groups = model.policy.optimizer.param_groups
+        assert all(group["foreach"] for group in groups)
+        for group in groups:
+            group["foreach"] = foreach
+        model.learn(600)
+        assert model._n_updates > 100
+        params[foreach] = [p.detach().clone() for p in model.policy.parameters()]
+    assert all(torch.equal(a, b) for a, b in zip(params[True], params[False], strict=True))
+    assert not torch.equal(params[True][0], build_dqn(flat_env, config).q_net.q_net[0].weight)
+
+
 def test_epsilon_and_learning_start_over_a_step_budget(flat_env):
     model = build_dqn(flat_env, DqnConfig(budget_s=None, budget_steps=400, buffer_size=10_000))
     model.set_logger(configure(None, []))  # SB3's _on_step logs epsilon

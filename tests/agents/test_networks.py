@@ -85,7 +85,11 @@ def test_policy_kwargs_are_fresh_dicts():
         "net_arch": {"pi": [64, 64], "qf": [64, 64]},
         "activation_fn": LeakyReLU001,
     }
-    assert dqn_policy_kwargs() == {"net_arch": [64, 64, 64], "activation_fn": LeakyReLU001}
+    assert dqn_policy_kwargs() == {
+        "net_arch": [64, 64, 64],
+        "activation_fn": LeakyReLU001,
+        "optimizer_kwargs": {"foreach": True},
+    }
     first = sac_policy_kwargs()
     first["net_arch"]["pi"].append(1)
     assert sac_policy_kwargs()["net_arch"]["pi"] == [64, 64]
