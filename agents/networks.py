@@ -462,8 +462,12 @@ class NumpyMlp:
 class GreedyQPolicy:
     """The greedy (epsilon 0) action of a DQN, from a numpy copy of its Q network.
 
-    Equals ``model.predict(obs, deterministic=True)`` for one observation (first maximum, as
-    ``torch.argmax``); see :class:`NumpyMlp` for why numpy.
+    The action of ``model.predict(obs, deterministic=True)`` for one observation (first maximum,
+    as ``torch.argmax``), except where two Q values lie within float rounding of each other: the
+    numpy and torch sums round differently in the last bits, so such near-ties may break the
+    other way. On 5,000 random observations of R2's trained Q networks the two differed by about
+    1e-7 of the values (at most 2e-5), and no action differed. See :class:`NumpyMlp` for why
+    numpy.
     """
 
     def __init__(self, q_net: NumpyMlp) -> None:
