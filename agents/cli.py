@@ -495,7 +495,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_training_flags(p)
     p.set_defaults(func=cmd_train_hrl)
 
-    p = sub.add_parser("quickstart", help="the main job: small skill set, then the HRL agent")
+    p = sub.add_parser(
+        "quickstart",
+        help="the main job: the HRL agent on a shipped skill set, against random driving",
+    )
     add_common_options(p, None, "runs/quickstart/<UTC time>")
     p.add_argument(
         "--skill-set",
