@@ -1,6 +1,6 @@
 """The costs of the modelled training clock, measured on this machine for an experiment's settings.
 
-    python scripts/bench_clock_costs.py [experiments/<spec>.toml] [--steps 4000] [--rounds 3]
+    python scripts/bench_clock_costs.py experiments/<spec>.toml [--steps 4000] [--rounds 3]
                                         [--check-s 20]
     python scripts/bench_clock_costs.py --fit docs/results/<experiment> [--fit-seeds 5-9]
 
@@ -48,7 +48,7 @@ import pandas as pd
 import torch
 
 from agents.cli import build_parser
-from agents.cli_options import fig5_from_options, read_toml, scenario_from_options
+from agents.cli_options import OptionError, fig5_from_options, read_toml, scenario_from_options
 from agents.clock import modelled_seconds
 from agents.config import MODELLED_COST_FIELDS, DqnSettings
 from agents.dqn import LEARNING_NOT_STARTED, BudgetDQN, build_dqn
@@ -185,7 +185,9 @@ def fit(folder: Path, seeds: Sequence[int]) -> dict[str, Any]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("spec", nargs="?", type=Path, help="an experiment spec (default: none)")
+    parser.add_argument(
+        "spec", nargs="?", type=Path, help="an experiment spec (needed unless --fit)"
+    )
     parser.add_argument("--steps", type=int, default=4000, help="low-level steps per measurement")
     parser.add_argument("--rounds", type=int, default=3, help="measurements; the median is kept")
     parser.add_argument("--check-s", type=float, default=0.0, help="check by training S CPU s")
@@ -197,13 +199,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         seeds = range(int(low), int(high) + 1) if high else [int(x) for x in low.split(",")]
         print(json.dumps(fit(args.fit, list(seeds)), indent=2))
         return 0
-    fig5_args = build_parser().parse_args(["fig5", *([str(args.spec)] if args.spec else [])])
+    if args.spec is None:
+        parser.error("give an experiment spec, e.g. experiments/r2-paper-on-authors-traffic.toml")
+    fig5_args = build_parser().parse_args(["fig5", str(args.spec)])
     fig5_args.config = args.spec
-    tables = read_toml(args.spec)
-    scenario = scenario_from_options(fig5_args, tables)
-    config = fig5_from_options(fig5_args, tables)
+    try:
+        tables = read_toml(args.spec)
+        scenario = scenario_from_options(fig5_args, tables)
+        config = fig5_from_options(fig5_args, tables)
+    except (OptionError, ValueError) as exc:
+        parser.error(str(exc))  # one line, exit status 2
     result: dict[str, Any] = {
-        "spec": str(args.spec) if args.spec else None,
+        "spec": str(args.spec),
         "machine": platform.processor() or platform.machine(),
         "python": sys.version.split()[0],
         "steps": args.steps,

@@ -151,12 +151,21 @@ def _field_names(cls: type) -> list[str]:
     return [f.name for f in dataclasses.fields(cls) if f.init]
 
 
+def _required_field_names(cls: type) -> list[str]:
+    """Names of the dataclass's constructor fields that have no default, in order."""
+    return [
+        f.name
+        for f in dataclasses.fields(cls)
+        if f.init and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    ]
+
+
 def config_from_dict(cls: type[T], data: Mapping[str, Any], source: str | None = None) -> T:
     """``cls(**data)`` for a config dataclass, refusing what is not one of its fields.
 
-    A ``data`` that is no mapping, or that has keys which are not fields of ``cls``, raises
-    ``ValueError`` naming ``source`` (a file, a table; default the class name) and listing the
-    known fields. When ``source`` is given, a ``ValueError`` of the class's own validation is
+    A ``data`` that is no mapping, that has keys which are not fields of ``cls`` or that lacks a
+    field without a default raises ``ValueError`` naming ``source`` (a file, a table; default the
+    class name) and the fields. When ``source`` is given, a ``ValueError`` of the class's own validation is
     re-raised with ``"<source>: "`` in front, so that a bad value in a file names the file.
     Nested configs are the class's business (its ``__post_init__`` or its own ``from_dict``).
     """
@@ -167,6 +176,10 @@ def config_from_dict(cls: type[T], data: Mapping[str, Any], source: str | None =
     unknown = sorted((key for key in data if key not in known), key=str)
     if unknown:
         raise ValueError(f"{where}: unknown field(s) {unknown}; known: {sorted(known)}")
+    missing = [f"{cls.__name__}.{name}" for name in _required_field_names(cls) if name not in data]
+    if missing:
+        verb = "has" if len(missing) == 1 else "have"
+        raise ValueError(f"{where}: {', '.join(missing)} {verb} no default: give a value")
     if source is None:
         return cls(**data)
     try:

@@ -177,6 +177,26 @@ def test_config_from_dict_unknown_fields_name_the_source() -> None:
         config_from_dict(Outer, {"derived": 1})  # not a constructor field
 
 
+@dataclass(frozen=True)
+class Needs:
+    """A config with fields that have no default (one keyword-only, as HrlConfig.skill_set)."""
+
+    name: str
+    rate: float = 1.0
+    folder: str = field(kw_only=True)
+
+
+def test_config_from_dict_names_the_fields_without_a_default() -> None:
+    with pytest.raises(ValueError) as info:
+        config_from_dict(Needs, {"rate": 2.0}, "run.toml [needs]")
+    assert str(info.value) == (
+        "run.toml [needs]: Needs.name, Needs.folder have no default: give a value"
+    )
+    with pytest.raises(ValueError, match=r"^Needs: Needs\.folder has no default: give a value$"):
+        config_from_dict(Needs, {"name": "a"})
+    assert config_from_dict(Needs, {"name": "a", "folder": "b"}) == Needs("a", folder="b")
+
+
 @pytest.mark.parametrize("data", [[("rate", 1.0)], "rate=1", None, 3])
 def test_config_from_dict_refuses_a_non_mapping(data: Any) -> None:
     with pytest.raises(ValueError, match=r"^Inner: expected a mapping of fields, got "):
