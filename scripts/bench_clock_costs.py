@@ -11,9 +11,11 @@ the median of ``--rounds``):
 
 * ``modelled_env_step_s``: an env step with random actions (resets included), on the agent's env;
 * ``modelled_skill_step_s`` (HRL): a step of the high level's env with random skills, minus the
-  env step: the skill's forward pass and the options wrapper;
+  env step: the skill's forward pass and the options wrapper (0 where the difference comes out
+  negative: the skills' episodes can cost less per env step than random actions' do, and on a
+  slow host that can outweigh the skills' own cost);
 * ``modelled_agent_step_s``: SB3's own work per agent step (action selection, replay buffer,
-  callbacks): ``learn`` without gradient steps, minus the env's steps;
+  callbacks): ``learn`` without gradient steps, minus the env's steps (0 if negative, likewise);
 * ``modelled_gradient_step_s``: one gradient step of the agent's batch and network, from
   ``learn`` with learning on, minus the steps' cost as just measured.
 
