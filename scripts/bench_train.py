@@ -20,7 +20,8 @@ Prints JSON with
   end their episodes sooner than trained ones;
 * ``hrl``: high-level decisions/s and low-level env steps/s of the paper's DQN on
   ``make_hrl_env(ScenarioConfig(), skill_set, 16)`` with a quickly trained (barely trained) skill
-  set;
+  set, its skills acting through their numpy copy and through torch, alternately for
+  ``--hrl-rounds`` rounds: the medians and the median of the per-round ratios;
 
 machine information, the arguments, ``targets`` and ``targets_met``. Absolute speeds depend on
 the machine's load; the ratios are measured within one run.
@@ -405,8 +406,13 @@ def bench_diayn(
 
 
 # ------------------------------------------------------------------------------------ 3. HRL
-def bench_hrl(decisions: int, skill_steps: int, seed: int, work_dir: Path) -> dict[str, Any]:
-    """Paper DQN on the skill options env (16 steps per skill) with a barely trained skill set."""
+def bench_hrl(
+    decisions: int, skill_steps: int, seed: int, work_dir: Path, rounds: int
+) -> dict[str, Any]:
+    """Paper DQN on the skill options env (16 steps per skill) with a barely trained skill set,
+    the skills acting through their numpy copy and through torch, alternately for ``rounds``
+    rounds (the medians, and the median of the per-round ratios: a host whose speed drifts
+    between two measurements biases one ratio, not the median)."""
     scenario = ScenarioConfig()
     t0 = time.perf_counter()
     skill_set = train_skills(
@@ -417,25 +423,41 @@ def bench_hrl(decisions: int, skill_steps: int, seed: int, work_dir: Path) -> di
     )
     skills_s = time.perf_counter() - t0
     steps_per_skill = 16
-    result = time_dqn_learn(make_hrl_env(scenario, skill_set, steps_per_skill), decisions, seed)
-    torch_path = time_dqn_learn(
-        make_hrl_env(scenario, TorchActingSkills(skill_set), steps_per_skill), decisions, seed
-    )
+    numpy_runs, torch_runs = [], []
+    for _ in range(rounds):
+        numpy_runs.append(
+            time_dqn_learn(make_hrl_env(scenario, skill_set, steps_per_skill), decisions, seed)
+        )
+        torch_runs.append(
+            time_dqn_learn(
+                make_hrl_env(scenario, TorchActingSkills(skill_set), steps_per_skill),
+                decisions,
+                seed,
+            )
+        )
+    result = numpy_runs[0]  # the same seeded run each round: the counts are the same
+    per_s = [r["agent_steps_per_s"] for r in numpy_runs]
+    torch_per_s = [r["agent_steps_per_s"] for r in torch_runs]
     return {
         "decisions": result["agent_steps"],
+        "rounds": rounds,
         "steps_per_skill": steps_per_skill,
         "learning_starts": int(
             paper_dqn_config(decisions, seed).learning_starts_fraction * decisions
         ),
         "skill_training_steps": skill_steps,
         "skill_training_wall_s": skills_s,
-        "decisions_per_s": result["agent_steps_per_s"],
-        "low_level_steps_per_s": result["env_steps_per_s"],
+        "decisions_per_s": statistics.median(per_s),
+        "decisions_per_s_rounds": per_s,
+        "low_level_steps_per_s": statistics.median(r["env_steps_per_s"] for r in numpy_runs),
         "mean_low_level_steps_per_decision": result["env_steps"] / max(1, result["agent_steps"]),
         "episodes": result["episodes"],
-        "elapsed_s": result["elapsed_s"],
-        "torch_skills_decisions_per_s": torch_path["agent_steps_per_s"],
-        "speedup_over_torch_skills": result["agent_steps_per_s"] / torch_path["agent_steps_per_s"],
+        "elapsed_s": sum(r["elapsed_s"] for r in numpy_runs),
+        "torch_skills_decisions_per_s": statistics.median(torch_per_s),
+        "torch_skills_decisions_per_s_rounds": torch_per_s,
+        "speedup_over_torch_skills": statistics.median(
+            a / b for a, b in zip(per_s, torch_per_s, strict=True)
+        ),
     }
 
 
@@ -494,6 +516,7 @@ QUICK = {
     "diayn_rounds": 1,
     "hrl_decisions": 200,
     "hrl_skill_steps": 400,
+    "hrl_rounds": 1,
 }
 
 
@@ -515,6 +538,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         "--diayn-rounds", type=int, default=2, help="interleaved passes over the variants"
     )
     parser.add_argument("--hrl-decisions", type=int, default=3_000, help="HRL decisions")
+    parser.add_argument(
+        "--hrl-rounds", type=int, default=3, help="alternating HRL rounds, numpy / torch skills"
+    )
     parser.add_argument(
         "--hrl-skill-steps", type=int, default=1_000, help="env steps of the quick skill set"
     )
@@ -553,7 +579,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 work_dir,
             )
         if "hrl" not in args.skip:
-            result["hrl"] = bench_hrl(args.hrl_decisions, args.hrl_skill_steps, args.seed, work_dir)
+            result["hrl"] = bench_hrl(
+                args.hrl_decisions, args.hrl_skill_steps, args.seed, work_dir, args.hrl_rounds
+            )
         if "snapshots" not in args.skip:
             result["snapshots"] = bench_snapshots(50, args.seed, work_dir)
     met: dict[str, bool] = {}
