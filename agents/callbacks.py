@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -109,6 +110,17 @@ class StepBudgetCallback(BaseCallback):
         return self.num_timesteps < self.budget_steps
 
 
+LOG_REDRAW_INTERVAL_S = 30.0
+"""Seconds between redraws of a progress bar written to a file or pipe instead of a terminal."""
+
+
+def _is_terminal(stream: Any) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):  # no isatty, or a closed stream
+        return False
+
+
 class TrainingTimeProgressBar(BaseCallback):
     """A tqdm bar over seconds of training time (for time budgets).
 
@@ -134,6 +146,8 @@ class TrainingTimeProgressBar(BaseCallback):
             unit="s",
             desc="training time",
             bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} s [wall {elapsed}<{remaining}]",
+            # into a log file (no terminal) a redraw every 30 s, not every 0.1 s
+            mininterval=0.1 if _is_terminal(sys.stderr) else LOG_REDRAW_INTERVAL_S,
         )
 
     def _sync(self) -> None:

@@ -15,7 +15,13 @@ import pandas as pd
 import pytest
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
-from agents.callbacks import PeriodicEvaluation, TimeBudgetCallback, TrainingTracker
+from agents.callbacks import (
+    LOG_REDRAW_INTERVAL_S,
+    PeriodicEvaluation,
+    TimeBudgetCallback,
+    TrainingTimeProgressBar,
+    TrainingTracker,
+)
 from agents.clock import TrainingClock, TrainingCounters
 from agents.config import DqnConfig
 from agents.dqn import build_dqn, make_flat_env
@@ -144,3 +150,31 @@ def test_evaluation_episodes_per_protocol():
     assert fresh.episode_seeds(3) != _evaluation("fresh", run_seed=2).episode_seeds(3)
     with pytest.raises(ValueError, match="seeds = 'lucky'"):
         _evaluation("lucky")
+
+
+class _Stream:
+    """A text stream that says whether it is a terminal."""
+
+    def __init__(self, terminal: bool) -> None:
+        self.terminal, self.text = terminal, []
+
+    def isatty(self) -> bool:
+        return self.terminal
+
+    def write(self, text: str) -> None:
+        self.text.append(text)
+
+    def flush(self) -> None:
+        pass
+
+
+@pytest.mark.parametrize("terminal", [True, False])
+def test_the_progress_bar_redraws_rarely_into_a_log(monkeypatch, terminal):
+    """Into a terminal the bar redraws as tqdm likes; into a file or pipe every 30 s."""
+    stream = _Stream(terminal)
+    monkeypatch.setattr("sys.stderr", stream)
+    bar = TrainingTimeProgressBar(TrainingClock(time_fn=FakeTime()), budget_s=10.0)
+    bar._on_training_start()
+    assert bar._bar.mininterval == (0.1 if terminal else LOG_REDRAW_INTERVAL_S)
+    bar._on_training_end()
+    assert "training time" in "".join(stream.text)
