@@ -615,6 +615,25 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
             assert zoo.template(agent).training_clock == "process_cpu"
             modelled = dataclasses.replace(zoo.template(agent), training_clock="modelled")
             assert config.template(agent) == modelled
+    if spec.stem == "r2-modelled":  # R2 with another training clock, nothing else
+        r2_scenario, r2_config = spec_configs(EXPERIMENTS / "r2-paper-on-authors-traffic.toml")
+        assert scenario == r2_scenario
+        assert (config.seeds, config.agents) == (r2_config.seeds, r2_config.agents)
+        for agent in config.agents:
+            assert r2_config.template(agent).training_clock == "process_cpu"
+            modelled = dataclasses.replace(r2_config.template(agent), training_clock="modelled")
+            assert config.template(agent) == modelled
+        # its seeds 0-4 are the modelled zoo's "default" runs: those folders, copied in, are
+        # skipped as finished
+        from agents.experiment import _run_record, experiment_parts
+
+        zoo_scenario, zoo = spec_configs(EXPERIMENTS / "profile-zoo-modelled.toml")
+        label, _, default_scenario = experiment_parts(zoo, zoo_scenario, Path("zoo"))[0]
+        assert label == "default" and set(zoo.seeds) <= set(config.seeds)
+        for agent in config.agents:
+            for seed in zoo.seeds:
+                zoo_run = _run_record(zoo.run_config(agent, seed), agent, default_scenario)
+                assert zoo_run == _run_record(config.run_config(agent, seed), agent, scenario)
     if spec.stem == "backend-check":  # R2 at a 20 s budget
         assert scenario == r2_scenario
         for agent in config.agents:
