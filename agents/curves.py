@@ -332,7 +332,8 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> Fig5T
     (:data:`MILESTONE_COLUMNS`: the same statistics of the finish rate at exactly 40, 100, 200
     and 400 s, by the same step rule, NaN beyond the runs' last evaluation, with the authors'
     numbers where they give one) and ``fig5_runs.csv`` (:data:`RUN_COLUMNS`). Logs a warning
-    when the runs come from more than one CPU model.
+    when the runs come from more than one CPU model and an agent's training clock is one a
+    machine bends (CPU or wall time; not ``"modelled"``).
 
     Parameters
     ----------
@@ -433,7 +434,8 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> Fig5T
     ):
         atomic_write(out / name, lambda tmp, frame=frame: frame.to_csv(tmp, index=False))
     cpus = sorted(set(tables.runs["cpu"]))
-    if len(cpus) > 1:
+    bent = [a for a in config.agents if config.template(a).training_clock != "modelled"]
+    if len(cpus) > 1 and bent:  # the modelled clock counts work: no machine bends it
         log.warning(
             "%s: the runs trained on %d different machines (%s; see %s): their curves are not "
             "comparable on the time axis",

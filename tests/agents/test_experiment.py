@@ -342,6 +342,13 @@ def test_runs_table_names_each_runs_machine_and_warns_on_a_mix(tmp_path, caplog)
     assert runs["training_time_s"].tolist() == [2.5, 2.5]
     pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "fig5_runs.csv"), runs, check_dtype=False)
     assert "2 different machines" in caplog.text
+    modelled = fig5_config(
+        "x", {"seeds": (0, 1), "agents": ("dqn",)}, budget_s=3.0, training_clock="modelled"
+    )
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="agents.curves"):
+        summarise_fig5(tmp_path, modelled)  # a clock no machine bends: nothing to warn of
+    assert "machines" not in caplog.text
     (tmp_path / "dqn/seed_1/config.json").write_text(json.dumps(record))
     caplog.clear()
     with caplog.at_level("WARNING", logger="agents.curves"):
