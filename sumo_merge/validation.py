@@ -144,20 +144,16 @@ def check_choice(obj: object, name: str, choices: Sequence[Any]) -> None:
         fail(obj, name, f"one of {list(choices)}")
 
 
-def _field_names(cls: type) -> list[str]:
-    """Names of the dataclass's constructor fields, in order."""
+def _init_fields(cls: type) -> list[dataclasses.Field]:
+    """The dataclass's constructor fields, in order."""
     if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
         raise TypeError(f"expected a dataclass type, got {cls!r}")
-    return [f.name for f in dataclasses.fields(cls) if f.init]
+    return [f for f in dataclasses.fields(cls) if f.init]
 
 
-def _required_field_names(cls: type) -> list[str]:
-    """Names of the dataclass's constructor fields that have no default, in order."""
-    return [
-        f.name
-        for f in dataclasses.fields(cls)
-        if f.init and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
-    ]
+def _field_names(cls: type) -> list[str]:
+    """Names of the dataclass's constructor fields, in order."""
+    return [f.name for f in _init_fields(cls)]
 
 
 def config_from_dict(cls: type[T], data: Mapping[str, Any], source: str | None = None) -> T:
@@ -165,18 +161,26 @@ def config_from_dict(cls: type[T], data: Mapping[str, Any], source: str | None =
 
     A ``data`` that is no mapping, that has keys which are not fields of ``cls`` or that lacks a
     field without a default raises ``ValueError`` naming ``source`` (a file, a table; default the
-    class name) and the fields. When ``source`` is given, a ``ValueError`` of the class's own validation is
-    re-raised with ``"<source>: "`` in front, so that a bad value in a file names the file.
+    class name) and the fields. When ``source`` is given, a ``ValueError`` of the class's own
+    validation is re-raised with ``"<source>: "`` in front, so that a bad value in a file names
+    the file.
     Nested configs are the class's business (its ``__post_init__`` or its own ``from_dict``).
     """
-    known = _field_names(cls)
+    fields = _init_fields(cls)
+    known = [f.name for f in fields]
     where = source if source is not None else cls.__name__
     if not isinstance(data, Mapping):
         raise ValueError(f"{where}: expected a mapping of fields, got {type(data).__name__}")
     unknown = sorted((key for key in data if key not in known), key=str)
     if unknown:
         raise ValueError(f"{where}: unknown field(s) {unknown}; known: {sorted(known)}")
-    missing = [f"{cls.__name__}.{name}" for name in _required_field_names(cls) if name not in data]
+    missing = [
+        f"{cls.__name__}.{f.name}"
+        for f in fields
+        if f.name not in data
+        and f.default is dataclasses.MISSING
+        and f.default_factory is dataclasses.MISSING
+    ]
     if missing:
         verb = "has" if len(missing) == 1 else "have"
         raise ValueError(f"{where}: {', '.join(missing)} {verb} no default: give a value")

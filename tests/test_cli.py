@@ -574,6 +574,29 @@ def spec_configs(spec: Path):
     return scenario_from_options(args, tables), fig5_from_options(args, tables)
 
 
+def _assert_only_the_clock_is_modelled(config, base) -> None:
+    """``config``'s agents are ``base``'s (on CPU time) with the modelled clock, nothing else."""
+    for agent in config.agents:
+        assert base.template(agent).training_clock == "process_cpu"
+        modelled = dataclasses.replace(base.template(agent), training_clock="modelled")
+        assert config.template(agent) == modelled
+
+
+def _assert_default_profile_runs_are(zoo_spec, config, scenario) -> None:
+    """The ``default`` profile's runs of ``zoo_spec`` are ``config``'s runs of the same seeds
+    (same records): those folders, copied in, are skipped as finished."""
+    from agents.experiment import _run_record, experiment_parts
+
+    zoo_scenario, zoo = spec_configs(EXPERIMENTS / zoo_spec)
+    label, _, default_scenario = experiment_parts(zoo, zoo_scenario, Path("zoo"))[0]
+    assert label == "default"
+    assert set(zoo.seeds) <= set(config.seeds) and zoo.agents == config.agents
+    for agent in config.agents:
+        for seed in zoo.seeds:
+            zoo_run = _run_record(zoo.run_config(agent, seed), agent, default_scenario)
+            assert zoo_run == _run_record(config.run_config(agent, seed), agent, scenario)
+
+
 @pytest.mark.parametrize("spec", sorted(EXPERIMENTS.glob("*.toml")), ids=lambda p: p.stem)
 def test_every_shipped_experiment_spec_builds_its_configs(spec):
     """The specs parse into a scenario and a Fig5Config (no training: their runs take hours; a
@@ -593,16 +616,7 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
     if spec.stem == "profile-zoo":
         assert config.profiles == ("default", "cautious", "speedy", "prompt")
         # its "default" runs are R2's: R2's finished seed folders, copied in, are skipped
-        from agents.experiment import _run_record, experiment_parts
-
-        label, _, default_scenario = experiment_parts(config, scenario, Path("zoo"))[0]
-        assert label == "default"
-        assert set(config.seeds) <= set(r2_config.seeds) and config.agents == r2_config.agents
-        for agent in config.agents:
-            for seed in config.seeds:
-                zoo_run = _run_record(config.run_config(agent, seed), agent, default_scenario)
-                r2_run = _run_record(r2_config.run_config(agent, seed), agent, r2_scenario)
-                assert zoo_run == r2_run
+        _assert_default_profile_runs_are("profile-zoo.toml", r2_config, r2_scenario)
     if spec.stem == "profile-zoo-modelled":  # the zoo with another training clock, nothing else
         zoo_scenario, zoo = spec_configs(EXPERIMENTS / "profile-zoo.toml")
         assert scenario == zoo_scenario
@@ -611,29 +625,14 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
             zoo.seeds,
             zoo.agents,
         )
-        for agent in config.agents:
-            assert zoo.template(agent).training_clock == "process_cpu"
-            modelled = dataclasses.replace(zoo.template(agent), training_clock="modelled")
-            assert config.template(agent) == modelled
+        _assert_only_the_clock_is_modelled(config, zoo)
     if spec.stem == "r2-modelled":  # R2 with another training clock, nothing else
         r2_scenario, r2_config = spec_configs(EXPERIMENTS / "r2-paper-on-authors-traffic.toml")
         assert scenario == r2_scenario
         assert (config.seeds, config.agents) == (r2_config.seeds, r2_config.agents)
-        for agent in config.agents:
-            assert r2_config.template(agent).training_clock == "process_cpu"
-            modelled = dataclasses.replace(r2_config.template(agent), training_clock="modelled")
-            assert config.template(agent) == modelled
-        # its seeds 0-4 are the modelled zoo's "default" runs: those folders, copied in, are
-        # skipped as finished
-        from agents.experiment import _run_record, experiment_parts
-
-        zoo_scenario, zoo = spec_configs(EXPERIMENTS / "profile-zoo-modelled.toml")
-        label, _, default_scenario = experiment_parts(zoo, zoo_scenario, Path("zoo"))[0]
-        assert label == "default" and set(zoo.seeds) <= set(config.seeds)
-        for agent in config.agents:
-            for seed in zoo.seeds:
-                zoo_run = _run_record(zoo.run_config(agent, seed), agent, default_scenario)
-                assert zoo_run == _run_record(config.run_config(agent, seed), agent, scenario)
+        _assert_only_the_clock_is_modelled(config, r2_config)
+        # its seeds 0-4 are the modelled zoo's "default" runs
+        _assert_default_profile_runs_are("profile-zoo-modelled.toml", config, scenario)
     if spec.stem == "backend-check":  # R2 at a 20 s budget
         assert scenario == r2_scenario
         for agent in config.agents:
