@@ -603,14 +603,19 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
     missing skill set is refused, see the next test)."""
     scenario, config = spec_configs(spec)
     assert config.seeds and set(config.agents) <= {"dqn", "hrl"}
-    if spec.stem.startswith(("r1", "r3", "r4")):
+    paper_settings = spec.stem.startswith(("r2", "profile-zoo", "r4-paper"))
+    if spec.stem.startswith(("r1", "r3", "r4")) and not paper_settings:
         assert scenario.traffic == "authors" and scenario.merge_rule == "authors"
         paper_dqn = spec.stem == "r3-paper-dqn"
         expected = (64, 64, 64) if paper_dqn else (128, 128, 64)
         assert config.template(config.agents[-1]).net_arch == expected
-    if spec.stem.startswith(("r2", "profile-zoo")):
+    if paper_settings:
         assert scenario == ScenarioConfig(traffic="authors")
-        assert (config.dqn.eval_every_s, config.dqn.budget_s) == (0.2, 200.0)
+        for agent in config.agents:
+            assert (config.template(agent).eval_every_s, config.template(agent).budget_s) == (
+                0.2,
+                200.0,
+            )
     if spec.stem in ("profile-zoo", "backend-check"):
         r2_scenario, r2_config = spec_configs(EXPERIMENTS / "r2-paper-on-authors-traffic.toml")
     if spec.stem == "profile-zoo":
@@ -633,6 +638,17 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
         _assert_only_the_clock_is_modelled(config, r2_config)
         # its seeds 0-4 are the modelled zoo's "default" runs
         _assert_default_profile_runs_are("profile-zoo-modelled.toml", config, scenario)
+    other_skill_set = {  # the high level of another spec on other skills, nothing else
+        "r4-unrandomised-skills": ("r1-authors-as-coded.toml", "authors-plain"),
+        "r4-paper-unrandomised-skills": ("r2-modelled.toml", "paper-plain"),
+        "r1-second-skill-set": ("r1-authors-as-coded.toml", "authors-randomised-seed1"),
+    }
+    if spec.stem in other_skill_set:
+        base_spec, skill_set = other_skill_set[spec.stem]
+        base_scenario, base = spec_configs(EXPERIMENTS / base_spec)
+        assert scenario == base_scenario
+        assert (config.seeds, config.agents) == (base.seeds, ("hrl",))
+        assert config.hrl == dataclasses.replace(base.hrl, skill_set=skill_set)
     if spec.stem == "backend-check":  # R2 at a 20 s budget
         assert scenario == r2_scenario
         for agent in config.agents:
