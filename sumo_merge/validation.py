@@ -151,11 +151,6 @@ def _init_fields(cls: type) -> list[dataclasses.Field]:
     return [f for f in dataclasses.fields(cls) if f.init]
 
 
-def _field_names(cls: type) -> list[str]:
-    """Names of the dataclass's constructor fields, in order."""
-    return [f.name for f in _init_fields(cls)]
-
-
 def config_from_dict(cls: type[T], data: Mapping[str, Any], source: str | None = None) -> T:
     """``cls(**data)`` for a config dataclass, refusing what is not one of its fields.
 
@@ -215,4 +210,4 @@ def config_to_dict(obj: object) -> dict[str, Any]:
     """
     if not dataclasses.is_dataclass(obj) or isinstance(obj, type):
         raise TypeError(f"expected a dataclass instance, got {type(obj).__name__}")
-    return {name: _jsonable(getattr(obj, name)) for name in _field_names(type(obj))}
+    return {f.name: _jsonable(getattr(obj, f.name)) for f in _init_fields(type(obj))}

@@ -611,11 +611,8 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
         assert config.template(config.agents[-1]).net_arch == expected
     if paper_settings:
         assert scenario == ScenarioConfig(traffic="authors")
-        for agent in config.agents:
-            assert (config.template(agent).eval_every_s, config.template(agent).budget_s) == (
-                0.2,
-                200.0,
-            )
+        for template in map(config.template, config.agents):
+            assert (template.eval_every_s, template.budget_s) == (0.2, 200.0)
     if spec.stem in ("profile-zoo", "backend-check"):
         r2_scenario, r2_config = spec_configs(EXPERIMENTS / "r2-paper-on-authors-traffic.toml")
     if spec.stem == "profile-zoo":
