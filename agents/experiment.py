@@ -27,7 +27,7 @@ Choices
 * A run whose ``model.zip`` exists is skipped (after checking that its ``config.json`` was made
   with the same training settings and scenario, so runs of different experiments never mix): a
   killed experiment restarts where it stopped, and snapshots left unevaluated are evaluated. A
-  run folder with an unfinished run makes the training function refuse to start unless
+  run folder with an unfinished run stops the experiment before anything trains unless
   ``resume=True``, which continues it from its last checkpoint.
 * Each run is its agent's template (``Fig5Config.dqn`` / ``hrl``) with the run's seed; by
   default both templates hold the paper's DQN settings and evaluate on the same episodes.
@@ -196,6 +196,11 @@ def experiment_parts(
     ]
 
 
+def _holds_a_run(folder: Path) -> bool:
+    """Whether a run was started in ``folder`` (any of the files by which its trainer knows one)."""
+    return any((folder / name).exists() for name in DQN_RUN_FILES)
+
+
 def plan_fig5(
     config: Fig5Config,
     scenario: ScenarioConfig,
@@ -208,7 +213,8 @@ def plan_fig5(
     Every way of executing the runs starts from this plan, so skipping and resuming are the
     same whatever trains the runs: a run whose ``model.zip`` exists is skipped, after checking that it was made with the
     same settings (all of them are checked before anything is trained); an unfinished run
-    resumes when ``resume`` is True (otherwise its trainer refuses the folder).
+    resumes when ``resume`` is True and is an error otherwise (``FileExistsError``, raised
+    here, before any run trains).
     """
     if not isinstance(config, Fig5Config):
         raise TypeError(f"config must be a Fig5Config, got {type(config).__name__}")
@@ -227,6 +233,11 @@ def plan_fig5(
     for _, agent, _, folder, run_config, scen in plan:  # fail before training anything
         if (folder / MODEL_FILE).is_file():
             _check_finished_run(folder, _run_record(run_config, agent, scen))
+        elif not resume and _holds_a_run(folder):  # else its trainer refuses it, but a pool
+            raise FileExistsError(  # would train every other run before saying so
+                f"{folder} holds an unfinished run: pass resume=True (--resume) to continue "
+                "it from its checkpoint, or remove the folder to start it again"
+            )
 
     write_json(out / FIG5_CONFIG_FILE, {"config": config.to_dict(), "scenario": scenario.to_dict()})
     todo = []
@@ -235,8 +246,7 @@ def plan_fig5(
         if (folder / MODEL_FILE).is_file():
             log.info("%s: finished run in %s, skipped", tag, folder)
             continue
-        started = any((folder / name).exists() for name in DQN_RUN_FILES)
-        todo.append(Fig5Run(tag, agent, run_config, scen, folder, resume and started))
+        todo.append(Fig5Run(tag, agent, run_config, scen, folder, resume and _holds_a_run(folder)))
     return Fig5Plan(
         out,
         tuple(folder for *_, folder, _, _ in plan),

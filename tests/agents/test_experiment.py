@@ -452,13 +452,16 @@ def test_run_fig5_end_to_end(tmp_path, tiny_skills):
     saved["file_digests"] = file_digests(saved)
     moved.write_text(json.dumps(saved))
 
-    # an unfinished run needs resume=True, which completes it from its checkpoint
+    # an unfinished run needs resume=True, which completes it from its checkpoint; without it
+    # the experiment stops before training anything (here: a run due before the unfinished one)
     unfinished = out / "dqn" / "seed_1"
     (unfinished / "model.zip").unlink()
-    with pytest.raises(FileExistsError, match="resume=True"):
+    shutil.rmtree(out / "hrl" / "seed_0")
+    with pytest.raises(FileExistsError, match=f"{unfinished} holds an unfinished run.*resume=True"):
         run_fig5(config, ScenarioConfig(), out)
+    assert not (out / "hrl" / "seed_0").exists()
     run_fig5(config, ScenarioConfig(), out, resume=True)
-    assert (unfinished / "model.zip").is_file()
+    assert (unfinished / "model.zip").is_file() and (out / "hrl" / "seed_0" / "model.zip").is_file()
     assert (unfinished / "eval.csv").read_bytes() == evals[unfinished]
 
     # finished runs of other settings are never mixed in
