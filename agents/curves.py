@@ -58,6 +58,7 @@ __all__ = [
     "RUN_COLUMNS",
     "SUMMARY_COLUMNS",
     "Fig5Tables",
+    "fig5_title",
     "has_evaluation_rows",
     "plot_fig5",
     "plot_profiles",
@@ -455,6 +456,16 @@ GRID_ALPHA = 0.3
 AGENT_COLORS: Mapping[str, str] = {"hrl": "tab:blue", "dqn": "tab:orange"}
 
 
+def fig5_title(agents: Sequence[str]) -> str:
+    """Fig. 5's default title, naming the agents drawn: the paper's pair as "HRL and baseline",
+    a single agent by its legend label (an experiment of high levels only has no baseline)."""
+    if set(agents) == {"hrl", "dqn"}:
+        who = "HRL and baseline"
+    else:
+        who = " and ".join(AGENT_LABELS.get(a, a) for a in agents)
+    return f"{who}: reward and finish rate (mean ± SEM over runs)"
+
+
 def plot_fig5(
     tables: Fig5Tables,
     path: str | os.PathLike[str],
@@ -480,7 +491,7 @@ def plot_fig5(
     running_average_s
         The running-average window, for the axis labels (None: not mentioned).
     title
-        Figure title (default: the paper's caption).
+        Figure title (default: :func:`fig5_title` of the agents drawn).
 
     Returns
     -------
@@ -537,11 +548,7 @@ def plot_fig5(
     for ax in axes.flat:
         ax.grid(True, alpha=GRID_ALPHA)
         ax.legend(loc="best", fontsize=7)
-    fig.suptitle(
-        title
-        if title is not None
-        else "HRL and baseline: reward and finish rate (mean ± SEM over runs)"
-    )
+    fig.suptitle(title if title is not None else fig5_title(order))
     fig.tight_layout()
     return atomic_write(Path(path), lambda tmp: fig.savefig(tmp, format="png"))
 

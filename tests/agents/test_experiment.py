@@ -22,6 +22,7 @@ from agents.curves import (
     PROFILE_COLUMNS,
     RUN_COLUMNS,
     SUMMARY_COLUMNS,
+    fig5_title,
     plot_fig5,
     running_average,
     summarise_fig5,
@@ -369,6 +370,13 @@ def test_plot_writes_a_png(hand_runs, tmp_path):
         plot_fig5(
             dataclasses.replace(tables, env_steps=tables.env_steps.iloc[:0]), tmp_path / "e.png"
         )
+
+
+def test_fig5_title_names_the_agents_drawn():
+    assert fig5_title(["hrl", "dqn"]).startswith("HRL and baseline: ")
+    assert fig5_title(["hrl"]).startswith("HRL (skills): ")
+    assert fig5_title(["dqn"]).startswith("flat DQN (baseline): ")
+    assert "baseline" not in fig5_title(["hrl"])
 
 
 # ------------------------------------------------------------------------------------- script
