@@ -5,7 +5,8 @@
 Prints JSON: env steps/s with random actions (paper and dense presets and the authors' scenario
 profile, the env itself and through ``gymnasium.make``), steps/s of a bare libsumo loop (per-car getPosition/getSpeed + setSpeed, no
 Python logic, the same vehicles, re-inserted as often as the env resets), their ratio, the same
-loop and ratio with libsumo's C functions called directly (as the env does), reset time
+loop and ratio with libsumo's C functions called directly (as the env does), that loop reading
+through subscriptions instead of getters (and its speed relative to the getters), reset time
 and RSS growth over ``--resets`` resets. Rounds alternate bare loop and env; the median is kept.
 """
 
@@ -38,9 +39,14 @@ TARGETS = {
 }
 
 
-def bare_loop(steps: int, episode_steps: int, seed: int, direct: bool = False) -> float:
+def bare_loop(
+    steps: int, episode_steps: int, seed: int, direct: bool = False, subscribed: bool = False
+) -> float:
     """Steps/s of libsumo alone: the ego and the paper preset's highway cars, per-car getters +
-    setSpeed. ``direct``: call libsumo's C functions, not its Python wrappers (as the env does)."""
+    setSpeed. ``direct``: call libsumo's C functions, not its Python wrappers (as the env does).
+    ``subscribed`` (with ``direct``): read position and speed through a subscription per car,
+    one ``getAllSubscriptionResults`` per step, instead of two getters per car (a lever for the
+    env's reads, measured against the getters)."""
     cfg = ScenarioConfig()
     geometry = load_geometry(cfg.net_file)
     cmd = ["sumo", "-n", str(cfg.net_file), "-a", str(cfg.vtype_file)]
@@ -78,6 +84,8 @@ def bare_loop(steps: int, episode_steps: int, seed: int, direct: bool = False) -
             )
             v.setSpeedMode(vid, 0)
             v.setLaneChangeMode(vid, 0)
+            if subscribed:
+                v.subscribe(vid, (libsumo.constants.VAR_POSITION, libsumo.constants.VAR_SPEED))
         present[:] = ids
         libsumo.simulationStep()
 
@@ -96,14 +104,23 @@ def bare_loop(steps: int, episode_steps: int, seed: int, direct: bool = False) -
         )
         step = c.simulation_step
         arrived_number, arrived_ids = c.simulation_getArrivedNumber, c.simulation_getArrivedIDList
+    position, speed = libsumo.constants.VAR_POSITION, libsumo.constants.VAR_SPEED
+    get_all = libsumo._libsumo.vehicle_getAllSubscriptionResults
     insert()
     t0 = time.perf_counter()
     for k in range(steps):
         if k % episode_steps == episode_steps - 1:
             insert()
-        for vid in present:
-            get_position(vid)
-            set_speed(vid, get_speed(vid))
+        if subscribed:
+            state = get_all()
+            for vid in present:
+                read = state[vid]
+                read[position]
+                set_speed(vid, read[speed])
+        else:
+            for vid in present:
+                get_position(vid)
+                set_speed(vid, get_speed(vid))
         step()
         if arrived_number():  # cars that left the road (as the env must track them too)
             gone = arrived_ids()
@@ -160,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
 
-    bare, bare_c, paper, paper_make, dense, authors, ep_len = [], [], [], [], [], [], []
+    bare, bare_c, bare_sub, paper, paper_make, dense, authors, ep_len = ([] for _ in range(8))
     for r in range(args.rounds):
         env = SumoMergeEnv(ScenarioConfig(traffic="paper"))
         sps, mean_len = env_loop(env, args.steps, args.seed + r)
@@ -170,6 +187,9 @@ def main(argv: list[str] | None = None) -> int:
         # The bare loop re-inserts its cars as often as the env reset in this round.
         bare.append(bare_loop(args.steps, max(2, round(mean_len)), args.seed + r))
         bare_c.append(bare_loop(args.steps, max(2, round(mean_len)), args.seed + r, direct=True))
+        bare_sub.append(
+            bare_loop(args.steps, max(2, round(mean_len)), args.seed + r, True, subscribed=True)
+        )
         env = gym.make(sumo_merge.ENV_ID)
         paper_make.append(env_loop(env, args.steps, args.seed + r)[0])
         env.close()
@@ -194,6 +214,10 @@ def main(argv: list[str] | None = None) -> int:
         "ratio_env_paper_to_bare": med(p / b for p, b in zip(paper, bare, strict=True)),
         "bare_libsumo_c_calls_steps_per_s": med(bare_c),
         "ratio_env_paper_to_bare_c_calls": med(p / b for p, b in zip(paper, bare_c, strict=True)),
+        "bare_libsumo_subscriptions_steps_per_s": med(bare_sub),
+        "ratio_bare_subscriptions_to_bare_c_calls": med(
+            b / c for b, c in zip(bare_sub, bare_c, strict=True)
+        ),
         "paper_mean_episode_steps": med(ep_len),
         "reset_ms_mean": soak["reset_ms_mean"],
         "reset_ms_p95": soak["reset_ms_p95"],
