@@ -185,10 +185,11 @@ def main(argv: list[str] | None = None) -> int:
         paper.append(sps)
         ep_len.append(mean_len)
         # The bare loop re-inserts its cars as often as the env reset in this round.
-        bare.append(bare_loop(args.steps, max(2, round(mean_len)), args.seed + r))
-        bare_c.append(bare_loop(args.steps, max(2, round(mean_len)), args.seed + r, direct=True))
+        episode_steps = max(2, round(mean_len))
+        bare.append(bare_loop(args.steps, episode_steps, args.seed + r))
+        bare_c.append(bare_loop(args.steps, episode_steps, args.seed + r, direct=True))
         bare_sub.append(
-            bare_loop(args.steps, max(2, round(mean_len)), args.seed + r, True, subscribed=True)
+            bare_loop(args.steps, episode_steps, args.seed + r, direct=True, subscribed=True)
         )
         env = gym.make(sumo_merge.ENV_ID)
         paper_make.append(env_loop(env, args.steps, args.seed + r)[0])
