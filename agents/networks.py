@@ -60,6 +60,7 @@ __all__ = [
     "LeakyReLU001",
     "NumpyMlp",
     "NumpySkillActor",
+    "OneSkillActor",
     "QPolicy",
     "SkillPolicy",
     "activation_class",
@@ -444,19 +445,24 @@ class NumpyMlp:
         x = np.asarray(x, dtype=np.float32)
         if self.layers and self.layers[0][0] != "linear":
             x = x.copy()  # never modify the caller's array
-        for kind, params in self.layers:
-            if kind == "linear":
-                x = np.dot(x, params[0])
-                x += params[1]
-            elif kind == "leaky_relu":
-                slope = params[0]
-                if 0 <= slope <= 1:
-                    np.maximum(x, slope * x, out=x)
-                else:
-                    x = np.where(x > 0, x, slope * x)
-            else:  # tanh
-                np.tanh(x, out=x)
-        return x
+        return _forward(self.layers, x)
+
+
+def _forward(layers: list[tuple[str, tuple[Any, ...]]], x: np.ndarray) -> np.ndarray:
+    """:class:`NumpyMlp`'s layers applied to ``x``, which the first layer may modify in place."""
+    for kind, params in layers:
+        if kind == "linear":
+            x = np.dot(x, params[0])
+            x += params[1]
+        elif kind == "leaky_relu":
+            slope = params[0]
+            if 0 <= slope <= 1:
+                np.maximum(x, slope * x, out=x)
+            else:
+                x = np.where(x > 0, x, slope * x)
+        else:  # tanh
+            np.tanh(x, out=x)
+    return x
 
 
 class GreedyQPolicy:
@@ -523,4 +529,65 @@ class NumpySkillActor:
         mean, log_std = self.mean_log_std(inputs)
         if eps is None:
             return np.tanh(mean)
+        return np.tanh(mean + np.exp(log_std) * eps)
+
+
+class OneSkillActor:
+    """:meth:`NumpySkillActor.squashed` of one input ``[obs, one_hot(skill)]`` at a time.
+
+    A frozen skill acts once per low-level step, one observation at a time, so the small costs
+    around the matrix products decide its speed. Here the one-hot part of the first layer's
+    product, ``one_hot(z) @ W[obs_dim:]``, is the row ``W[obs_dim + z]``: it is folded into a
+    per-skill bias, so the first product is ``obs @ W[:obs_dim]``; the mu and log sigma heads
+    (one linear layer each in SB3's actor) are one matrix; and every product is matrix-vector.
+    The values equal :meth:`NumpySkillActor.squashed`'s to float32 rounding (the sums are
+    grouped differently).
+
+    Parameters
+    ----------
+    actor
+        The numpy copy of the actor (its latent network starts with a linear layer of
+        ``obs_dim + n_skills`` inputs; each head is one linear layer).
+    obs_dim, n_skills
+        The input layout: ``obs_dim`` observation entries, then a one-hot of ``n_skills``.
+    """
+
+    def __init__(self, actor: NumpySkillActor, obs_dim: int, n_skills: int) -> None:
+        layers = actor.latent.layers
+        heads = (actor.mu.layers, actor.log_std.layers)
+        if (
+            not layers
+            or layers[0][0] != "linear"
+            or any([kind for kind, _ in head] != ["linear"] for head in heads)
+        ):
+            raise TypeError(
+                "OneSkillActor needs a linear first layer and one linear layer per head"
+            )
+        weight, bias = layers[0][1]
+        if weight.shape[0] != obs_dim + n_skills:
+            raise ValueError(
+                f"the actor's first layer has {weight.shape[0]} inputs, expected obs_dim + "
+                f"n_skills = {obs_dim + n_skills}"
+            )
+        self.obs_dim, self.n_skills = obs_dim, n_skills
+        self._first_weight = np.ascontiguousarray(weight[:obs_dim])
+        self._skill_bias = np.ascontiguousarray(bias[None, :] + weight[obs_dim:])
+        self._hidden = layers[1:]
+        (mu_weight, mu_bias), (std_weight, std_bias) = (head[0][1] for head in heads)
+        self._head_weight = np.ascontiguousarray(np.concatenate([mu_weight, std_weight], axis=1))
+        self._head_bias = np.concatenate([mu_bias, std_bias])
+        self.action_dim = int(mu_weight.shape[1])
+
+    def squashed(self, obs: np.ndarray, skill: int, eps: np.ndarray | None) -> np.ndarray:
+        """tanh(mu) when ``eps`` is None, else tanh(mu + exp(log sigma) eps), for one float32
+        observation ``(obs_dim,)`` and skill; ``eps`` has shape ``(action_dim,)``."""
+        x = np.dot(obs, self._first_weight)
+        x += self._skill_bias[skill]
+        out = np.dot(_forward(self._hidden, x), self._head_weight)
+        out += self._head_bias
+        mean, log_std = out[: self.action_dim], out[self.action_dim :]
+        if eps is None:
+            return np.tanh(mean)
+        np.maximum(log_std, LOG_STD_MIN, out=log_std)
+        np.minimum(log_std, LOG_STD_MAX, out=log_std)
         return np.tanh(mean + np.exp(log_std) * eps)

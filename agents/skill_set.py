@@ -55,6 +55,7 @@ from .networks import (
     Discriminator,
     LeakyReLU001,
     NumpySkillActor,
+    OneSkillActor,
     build_actor,
 )
 from .records import SKILL_SET_DIR, jsonable, machine, read_json, versions
@@ -177,7 +178,7 @@ class SkillSet:
             )
         self.actor = actor.eval()
         self._numpy_actor = NumpySkillActor.from_actor(self.actor)
-        self._one_input = np.zeros(self.obs_dim + self.n_skills, dtype=np.float32)
+        self._one_skill_actor = OneSkillActor(self._numpy_actor, self.obs_dim, self.n_skills)
         self.discriminator = discriminator.eval() if discriminator is not None else None
         self.metadata: dict[str, Any] = jsonable(dict(metadata or {}))
         self.path: Path | None = None
@@ -278,15 +279,11 @@ class SkillSet:
             raise ValueError(f"skill must be an integer, got {skill!r}")
         if not 0 <= skill < self.n_skills:
             raise ValueError(f"skills must be in 0..{self.n_skills - 1}, got {skill!r}")
-        inputs = self._one_input  # [obs, one-hot(skill)], reused: one call at a time
-        inputs[: self.obs_dim] = obs
-        inputs[self.obs_dim :] = 0.0
-        inputs[self.obs_dim + int(skill)] = 1.0
         eps = None
-        if not deterministic:
+        if not deterministic:  # the same draws as act_batch's for one row
             generator = rng if rng is not None else self.rng
-            eps = generator.standard_normal((1, self.action_dim)).astype(np.float32)
-        return self._scale(self._numpy_actor.squashed(inputs[None], eps))[0]
+            eps = generator.standard_normal(self.action_dim).astype(np.float32)
+        return self._scale(self._one_skill_actor.squashed(obs, int(skill), eps))
 
     @torch.no_grad()
     def skill_probabilities(self, obs_binned: np.ndarray) -> np.ndarray:

@@ -14,6 +14,8 @@ from agents.networks import (
     LEAKY_RELU_SLOPE,
     LeakyReLU001,
     NumpyMlp,
+    NumpySkillActor,
+    OneSkillActor,
     apply_xavier_init,
     dqn_policy_kwargs,
     sac_policy_kwargs,
@@ -216,3 +218,17 @@ def test_numpy_mlp_equals_torch_and_leaves_its_input_alone(activation):
     negative = -np.ones(3, dtype=np.float32)
     assert activation_first(negative).tolist() == [-0.5, -0.5, -0.5]
     assert negative.tolist() == [-1.0, -1.0, -1.0]
+
+
+def test_one_skill_actor_refuses_other_layouts():
+    linear = NumpyMlp([("linear", (np.ones((4, 3), np.float32), np.zeros(3, np.float32)))])
+    head = NumpyMlp([("linear", (np.ones((3, 2), np.float32), np.zeros(2, np.float32)))])
+    OneSkillActor(NumpySkillActor(linear, head, head), obs_dim=2, n_skills=2)
+    with pytest.raises(ValueError, match="4 inputs, expected obs_dim \\+ n_skills = 5"):
+        OneSkillActor(NumpySkillActor(linear, head, head), obs_dim=2, n_skills=3)
+    tanh_first = NumpyMlp([("tanh", ()), *linear.layers])
+    with pytest.raises(TypeError, match="linear first layer"):
+        OneSkillActor(NumpySkillActor(tanh_first, head, head), obs_dim=2, n_skills=2)
+    deep_head = NumpyMlp([*head.layers, ("tanh", ())])
+    with pytest.raises(TypeError, match="one linear layer per head"):
+        OneSkillActor(NumpySkillActor(linear, deep_head, head), obs_dim=2, n_skills=2)

@@ -362,8 +362,19 @@ def test_skill_set_actions_are_in_the_box_and_act_matches_act_batch():
     actions = skills.act_batch(obs, z, rng=np.random.default_rng(0))
     assert actions.shape == (N_ACTIONS, 2) and actions.dtype == np.float32
     assert np.all(actions >= skills.action_low) and np.all(actions <= skills.action_high)
-    single = skills.act(obs[3], int(z[3]), deterministic=True)
-    assert np.array_equal(single, skills.act_batch(obs[3:4], z[3:4], True)[0])
+    # act folds the skill's one-hot into the first layer (OneSkillActor): the same actions to
+    # float32 rounding, and a sample uses the same draws as act_batch's for one row
+    assert set(z.tolist()) == set(range(N_SKILLS))
+    for i, skill in enumerate(z.tolist()):
+        single = skills.act(obs[i], skill, deterministic=True)
+        assert single.shape == (2,) and single.dtype == np.float32
+        np.testing.assert_allclose(
+            single, skills.act_batch_torch(obs[i : i + 1], z[i : i + 1])[0], atol=1e-6
+        )
+        sampled = skills.act(obs[i], skill, rng=np.random.default_rng(i))
+        in_batch = skills.act_batch(obs[i : i + 1], z[i : i + 1], rng=np.random.default_rng(i))
+        np.testing.assert_allclose(sampled, in_batch[0], atol=1e-6)
+    assert not np.allclose(skills.act(obs[0], 0, True), skills.act(obs[0], 1, True), atol=1e-3)
     with pytest.raises(ValueError, match="skills"):
         skills.act(obs[0], N_SKILLS)
     with pytest.raises(ValueError, match="shape"):
