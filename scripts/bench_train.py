@@ -21,7 +21,8 @@ Prints JSON with
 * ``hrl``: high-level decisions/s and low-level env steps/s of the paper's DQN on
   ``make_hrl_env(ScenarioConfig(), skill_set, 16)`` with a quickly trained (barely trained) skill
   set, its skills acting through their numpy copy and through torch, alternately for
-  ``--hrl-rounds`` rounds: the medians and the median of the per-round ratios;
+  ``--hrl-rounds`` rounds: the medians and the median of the per-round ratios; and where a
+  decision's CPU time goes (``decision_breakdown_cpu_ms``, see :func:`hrl_breakdown`);
 
 machine information, the arguments, ``targets`` and ``targets_met``. Absolute speeds depend on
 the machine's load; the ratios are measured within one run.
@@ -435,6 +436,7 @@ def bench_hrl(
                 seed,
             )
         )
+    breakdown = hrl_breakdown(scenario, skill_set, steps_per_skill, decisions, seed)
     result = numpy_runs[0]  # the same seeded run each round: the counts are the same
     per_s = [r["agent_steps_per_s"] for r in numpy_runs]
     torch_per_s = [r["agent_steps_per_s"] for r in torch_runs]
@@ -458,7 +460,81 @@ def bench_hrl(
         "speedup_over_torch_skills": statistics.median(
             a / b for a, b in zip(per_s, torch_per_s, strict=True)
         ),
+        "decision_breakdown_cpu_ms": breakdown,
     }
+
+
+def hrl_breakdown(
+    scenario: ScenarioConfig, skill_set: Any, steps_per_skill: int, decisions: int, seed: int
+) -> dict[str, float]:
+    """Where a high-level decision's CPU time goes (ms per decision, this process's CPU clock):
+    ``learn`` (the paper's DQN learning ``decisions`` decisions), of it ``options`` (the skill
+    options env stepped with uniformly random skills for as many decisions; of that ``env``,
+    the env stepped alone, and ``skills``, binning plus :meth:`SkillSet.act`, each for as many
+    low-level steps), ``gradient_steps`` (one DQN gradient step on the filled buffer times the
+    gradient steps per decision of the learn), ``predict`` (SB3's ``model.predict``) and
+    ``rest`` (what is left: SB3's collection loop, replay buffer, wrappers)."""
+    rng = np.random.default_rng(seed)
+    env = make_hrl_env(scenario, skill_set, steps_per_skill)
+    env.reset(seed=seed)
+    low_level_steps = 0
+    c0 = time.process_time()
+    for _ in range(decisions):
+        _, _, terminated, truncated, info = env.step(int(rng.integers(skill_set.n_skills)))
+        low_level_steps += info["low_level_steps"]
+        if terminated or truncated:
+            env.reset()
+    options_s = time.process_time() - c0
+    env.close()
+
+    flat = sumo_merge.SumoMergeEnv(scenario)
+    binned = sumo_merge.BinnedObservation(flat, skill_set.n_bins)
+    obs, _ = flat.reset(seed=seed)
+    action = np.array([0.5, 0.5], dtype=np.float32)
+    c0 = time.process_time()
+    for _ in range(low_level_steps):
+        _, _, terminated, truncated, _ = flat.step(action)
+        if terminated or truncated:
+            flat.reset()
+    env_s = time.process_time() - c0
+    c0 = time.process_time()
+    for k in range(low_level_steps):
+        skill_set.act(binned.observation(obs), k % skill_set.n_skills, rng=rng)
+    skills_s = time.process_time() - c0
+    flat.close()
+
+    env = make_hrl_env(scenario, skill_set, steps_per_skill)
+    try:
+        env.reset(seed=seed)
+        model = build_dqn(env, paper_dqn_config(decisions, seed))
+        c0 = time.process_time()
+        model.learn(total_timesteps=decisions)
+        learn_s = time.process_time() - c0
+        updates = int(model._n_updates)
+        probe_steps = 100
+        c0 = time.process_time()
+        model.train(gradient_steps=probe_steps, batch_size=model.batch_size)
+        gradient_step_s = (time.process_time() - c0) / probe_steps
+        obs = env.reset()[0][None]
+        c0 = time.process_time()
+        for _ in range(decisions):
+            model.predict(obs)
+        predict_s = (time.process_time() - c0) / decisions
+    finally:
+        env.close()
+    ms = 1e3 / decisions
+    parts = {
+        "learn": learn_s * ms,
+        "options": options_s * ms,
+        "env": env_s * ms,
+        "skills": skills_s * ms,
+        "gradient_steps": gradient_step_s * updates * ms,
+        "predict": predict_s * 1e3,
+    }
+    parts["rest"] = parts["learn"] - parts["options"] - parts["gradient_steps"] - parts["predict"]
+    parts["gradient_steps_per_decision"] = updates / decisions
+    parts["low_level_steps_per_decision"] = low_level_steps / decisions
+    return parts
 
 
 class TorchActingSkills:
