@@ -640,6 +640,8 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
         "r4-paper-unrandomised-skills": ("r2-modelled.toml", "paper-plain"),
         "r1-second-skill-set": ("r1-authors-as-coded.toml", "authors-randomised-seed1"),
         "r4-second-plain-set": ("r1-authors-as-coded.toml", "authors-plain-seed1"),
+        "r2-second-skill-set": ("r2-modelled.toml", "paper-randomised-seed1"),
+        "r4-paper-second-plain-set": ("r2-modelled.toml", "paper-plain-seed1"),
     }
     if spec.stem in other_skill_set:
         base_spec, skill_set = other_skill_set[spec.stem]
