@@ -569,7 +569,6 @@ class OneSkillActor:
                 f"the actor's first layer has {weight.shape[0]} inputs, expected obs_dim + "
                 f"n_skills = {obs_dim + n_skills}"
             )
-        self.obs_dim, self.n_skills = obs_dim, n_skills
         self._first_weight = np.ascontiguousarray(weight[:obs_dim])
         self._skill_bias = np.ascontiguousarray(bias[None, :] + weight[obs_dim:])
         self._hidden = layers[1:]

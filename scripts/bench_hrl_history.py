@@ -36,6 +36,8 @@ from typing import Any
 
 from bench_train import machine_info
 
+from agents.skill_set import resolve_skill_set
+
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_BASELINE = "590f697"
 """The last commit before the numpy skills (25b65b2): the code the throughput issue measured."""
@@ -78,12 +80,6 @@ def _git(*args: str) -> str:
     if done.returncode != 0:
         raise SystemExit(f"git {' '.join(args)}: {done.stderr.strip() or done.returncode}")
     return done.stdout.strip()
-
-
-def _skill_set_path(name_or_path: str) -> Path:
-    from agents.skill_set import resolve_skill_set
-
-    return Path(resolve_skill_set(name_or_path)).resolve()
 
 
 def _time_job(tree: Path, skill_set: Path, decisions: int) -> dict[str, Any]:
@@ -129,7 +125,10 @@ def main(argv: list[str] | None = None) -> int:
     baseline_rev = _git("rev-parse", "--short", f"{args.baseline}^{{commit}}")
     current_rev = _git("rev-parse", "--short", "HEAD")
     dirty = bool(_git("status", "--porcelain", "--untracked-files=no"))
-    skill_set = _skill_set_path(args.skill_set)
+    try:
+        skill_set = resolve_skill_set(args.skill_set).resolve()
+    except FileNotFoundError as exc:
+        parser.error(f"--skill-set {exc}")
     with tempfile.TemporaryDirectory(prefix="bench_hrl_history_") as tmp:
         baseline_tree = Path(tmp) / "baseline"
         _git("worktree", "add", "--detach", "--quiet", str(baseline_tree), baseline_rev)
