@@ -161,6 +161,10 @@ def fit(folder: Path, seeds: Sequence[int]) -> dict[str, Any]:
         parts = []
         for seed in seeds:
             run = folder / agent / f"seed_{seed}"
+            if not (run / EVAL_FILE).is_file():
+                raise ValueError(
+                    f"{run / EVAL_FILE}: no such file (pick the runs with --fit-seeds)"
+                )
             rows = pd.read_csv(run / EVAL_FILE).sort_values("training_time_s")
             rows["gradient_steps"] = _gradient_steps(rows, read_run_record(run)["config"])
             parts.append(rows.diff().dropna())
@@ -198,8 +202,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.fit is not None:
         low, _, high = args.fit_seeds.partition("-")
-        seeds = range(int(low), int(high) + 1) if high else [int(x) for x in low.split(",")]
-        print(json.dumps(fit(args.fit, list(seeds)), indent=2))
+        try:
+            seeds = range(int(low), int(high) + 1) if high else [int(x) for x in low.split(",")]
+        except ValueError:
+            parser.error(f"--fit-seeds {args.fit_seeds!r}: expected a range (5-9) or a list (0,2)")
+        try:
+            print(json.dumps(fit(args.fit, list(seeds)), indent=2))
+        except ValueError as exc:
+            parser.error(str(exc))  # one line, exit status 2
         return 0
     if args.spec is None:
         parser.error("give an experiment spec, e.g. experiments/r2-paper-on-authors-traffic.toml")

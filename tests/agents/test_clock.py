@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import pytest
 
@@ -17,7 +18,9 @@ from agents.clock import (
     training_time_fn,
 )
 from agents.config import DqnConfig, HrlConfig
-from tests.conftest import FakeTime
+from tests.conftest import FakeTime, load_script
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 def test_clock_excludes_pauses_and_restores():
@@ -106,3 +109,32 @@ def test_the_modelled_clock_prices_each_unit_of_work_and_only_while_training():
     assert training_time_fn(DqnConfig(training_clock="wall")) is time.perf_counter
     with pytest.raises(ValueError, match="modelled_gradient_step_s = -1"):
         DqnConfig(modelled_gradient_step_s=-1.0)
+
+
+def test_the_modelled_costs_defaults_are_the_fit_of_the_committed_r2_runs():
+    """The defaults' provenance, as their docstrings give it: ``bench_clock_costs.py --fit``
+    of R2's committed seeds 5-9. A flat step is an env step plus SB3's agent step; a high-level
+    low-level step is an env step plus a skill step."""
+    fit = load_script("bench_clock_costs").fit
+    result = fit(REPO / "docs" / "results" / "r2-paper-on-authors-traffic", range(5, 10))
+    flat, high = DqnConfig(), HrlConfig(skill_set="unused")
+    assert result["gradient_step_s"] == pytest.approx(flat.modelled_gradient_step_s, rel=0.01)
+    assert result["dqn_step_s"] == pytest.approx(
+        flat.modelled_env_step_s + flat.modelled_agent_step_s, rel=0.01
+    )
+    assert result["hrl_low_level_step_s"] == pytest.approx(
+        high.modelled_env_step_s + high.modelled_skill_step_s, rel=0.01
+    )
+    assert result["hrl_decision_s"] == pytest.approx(high.modelled_agent_step_s, rel=0.01)
+
+
+def test_bench_clock_costs_fit_names_a_missing_run_in_one_line(tmp_path, capsys):
+    main = load_script("bench_clock_costs").main
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--fit", str(tmp_path), "--fit-seeds", "3"])
+    assert exit_info.value.code == 2
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert str(tmp_path / "dqn" / "seed_3" / "eval.csv") in last and "--fit-seeds" in last
+    with pytest.raises(SystemExit):
+        main(["--fit", str(tmp_path), "--fit-seeds", "a-b"])
+    assert "--fit-seeds 'a-b'" in capsys.readouterr().err
