@@ -17,6 +17,9 @@ its ``config.json``) on the same seeded episodes, by default on the scenario it 
 * :func:`skills_by_profile`: each skill of a skill set alone, with its return under every driver
   profile's reward: what a high level over that set can reach for each profile by finding one
   skill, and whether the profiles' best skills differ at all.
+* :func:`skill_choices`: which skills each trained high level picks, on the same episodes: the
+  share of its decisions that went to each skill (does it use the skill that drives best alone,
+  or another, or a mix?).
 
 Standard error everywhere: ``std(ddof=1) / sqrt(n)`` over the n values that exist (a rate's over
 its 0/1 outcomes), NaN when n < 2, as the curves of :mod:`agents.curves`. The ``sem_over``
@@ -35,15 +38,23 @@ import numpy as np
 import pandas as pd
 
 from sumo_merge import EPISODE_COLUMNS, RewardWeights, ScenarioConfig, load_profile, profile_names
-from sumo_merge.episodes import REWARD_TERM_COLUMNS
+from sumo_merge.episodes import REWARD_TERM_COLUMNS, run_episode
 from sumo_merge.files import atomic_write
 from sumo_merge.reward import REWARD_TERMS
 from sumo_merge.validation import is_int
 
 from .config import HrlConfig
 from .diagnostics import evaluate
+from .dqn import BudgetDQN
 from .evaluation import run_policy_episodes
-from .records import CONFIG_FILE, MODEL_FILE, read_run_record, run_scenario
+from .networks import GreedyQPolicy
+from .records import (
+    CONFIG_FILE,
+    MODEL_FILE,
+    agent_config_from_record,
+    read_run_record,
+    run_scenario,
+)
 from .skill_set import SkillSet
 from .train import agent_env_fn
 
@@ -56,13 +67,17 @@ __all__ = [
     "BEHAVIOUR_FILE",
     "BEHAVIOUR_SEED",
     "SKILLS_BY_PROFILE_FILE",
+    "SKILL_CHOICES_COLUMNS",
+    "SKILL_CHOICES_FILE",
     "aggregate_runs",
     "behaviour_episodes",
     "behaviour_summary",
     "profile_of",
+    "skill_choices",
     "skills_by_profile",
     "summarise_runs",
     "write_behaviour",
+    "write_skill_choices",
 ]
 
 BEHAVIOUR_EPISODES = 20
@@ -77,6 +92,8 @@ BEHAVIOUR_BY_PROFILE_FILE = "behaviour_by_profile.csv"
 """One row per kind and profile, the runs pooled (:func:`aggregate_runs`)."""
 SKILLS_BY_PROFILE_FILE = "skills_by_profile.csv"
 """One row per skill of the high level's skill set (:func:`skills_by_profile`)."""
+SKILL_CHOICES_FILE = "skill_choices.csv"
+"""One row per high-level run and skill (:func:`skill_choices`)."""
 CUSTOM_PROFILE = "custom"
 """Profile name of reward weights that match no shipped driver profile."""
 
@@ -307,6 +324,102 @@ def write_behaviour(episodes: pd.DataFrame, out_dir: str | os.PathLike[str]) -> 
         name: atomic_write(out / name, lambda tmp, df=df: df.to_csv(tmp, index=False))
         for name, df in tables.items()
     }
+
+
+SKILL_CHOICES_COLUMNS: tuple[str, ...] = (
+    "run",
+    "run_seed",
+    "episodes",
+    "first_seed",
+    "skill",
+    "decisions",
+    "share",
+    "episodes_with_skill",
+)
+"""Columns of :func:`skill_choices`: the run, its seed, the episodes and the first one's seed,
+then per skill the decisions that chose it, their share of all the run's decisions, and the
+episodes in which it was chosen at least once."""
+
+
+def _skill_recorder(chosen: list[int]) -> Any:
+    """A :func:`sumo_merge.episodes.run_episode` ``on_step`` that appends each decision's skill."""
+
+    def record(_obs: Any, _reward: float, info: dict[str, Any]) -> None:
+        chosen.append(int(info["skill"]))
+
+    return record
+
+
+def skill_choices(
+    run_folders: Sequence[str | os.PathLike[str]],
+    episodes: int = BEHAVIOUR_EPISODES,
+    seed: int = BEHAVIOUR_SEED,
+) -> pd.DataFrame:
+    """Which skills each trained high level chooses: its greedy policy over the behaviour
+    episodes (episode k reset with ``seed + k``, the episodes of :func:`behaviour_episodes`) on
+    the scenario it was trained on, every decision's skill counted.
+
+    Only the high-level runs among ``run_folders`` are rolled out (a flat DQN picks no skills);
+    every folder is checked first. Runs in this process (which must hold no live SumoMergeEnv).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per high-level run and skill of its set, every skill listed (0 decisions where
+        never chosen); columns :data:`SKILL_CHOICES_COLUMNS`.
+    """
+    if isinstance(run_folders, str | os.PathLike) or not run_folders:
+        raise ValueError(f"run_folders = {run_folders!r}: expected a list of run folders")
+    if not is_int(episodes) or episodes < 1:
+        raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
+    if not is_int(seed) or seed < 0:
+        raise ValueError(f"seed = {seed!r}: expected an integer >= 0")
+    folders = [_run_folder(f) for f in run_folders]
+    rows: list[dict[str, Any]] = []
+    for folder in folders:
+        record = read_run_record(folder)
+        if record.get("kind") != "hrl":
+            continue
+        config = agent_config_from_record(record, folder / CONFIG_FILE)
+        assert isinstance(config, HrlConfig)
+        policy = GreedyQPolicy.from_model(BudgetDQN.load_for_inference(folder / MODEL_FILE))
+        env = agent_env_fn(config, run_scenario(folder))()
+        n_skills = int(env.action_space.n)
+        decisions = np.zeros(n_skills, dtype=np.int64)
+        used_in = np.zeros(n_skills, dtype=np.int64)
+        try:
+            for k in range(episodes):
+                chosen: list[int] = []
+                record_skill = _skill_recorder(chosen)
+                run_episode(env, policy, int(seed) + k, on_step=record_skill)
+                counts = np.bincount(chosen, minlength=n_skills)
+                decisions += counts
+                used_in += counts > 0
+        finally:
+            env.close()
+        run_seed = record.get("seed", record.get("config", {}).get("seed"))
+        for skill in range(n_skills):
+            rows.append(
+                {
+                    "run": str(folder),
+                    "run_seed": run_seed,
+                    "episodes": int(episodes),
+                    "first_seed": int(seed),
+                    "skill": skill,
+                    "decisions": int(decisions[skill]),
+                    "share": float(decisions[skill] / decisions.sum()),
+                    "episodes_with_skill": int(used_in[skill]),
+                }
+            )
+    return pd.DataFrame(rows, columns=list(SKILL_CHOICES_COLUMNS))
+
+
+def write_skill_choices(choices: pd.DataFrame, out_dir: str | os.PathLike[str]) -> Path:
+    """Write :func:`skill_choices`' table as ``out_dir/``:data:`SKILL_CHOICES_FILE`,
+    atomically; returns its path."""
+    return atomic_write(
+        Path(out_dir) / SKILL_CHOICES_FILE, lambda tmp: choices.to_csv(tmp, index=False)
+    )
 
 
 SKILL_METRICS: dict[str, str] = {m: c for m, c in METRICS.items() if m != "mean_reward"}

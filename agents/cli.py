@@ -438,9 +438,19 @@ def cmd_behaviour(args: argparse.Namespace) -> int:
     print(runs[list(BEHAVIOUR_TABLE_COLUMNS)].to_string(**fmt))
     print()
     print(by_profile[["runs", *BEHAVIOUR_TABLE_COLUMNS[1:]]].to_string(**fmt))
+    written = [str(p) for p in paths.values()]
+    if args.skill_choices:
+        from .behaviour import skill_choices, write_skill_choices
+
+        choices = skill_choices(args.runs, episodes=args.episodes, seed=args.seed)
+        written.append(str(write_skill_choices(choices, args.out_dir)))
+        if not choices.empty:
+            shares = choices.pivot(index="run", columns="skill", values="share")
+            print("\nshare of each high level's decisions per skill")
+            print(shares.loc[choices["run"].unique()].to_string(float_format=lambda x: f"{x:.2f}"))
     print(
         f"\n{args.episodes} episodes per run (seeds {args.seed}..); standard errors in the CSV "
-        f"files; wrote {', '.join(str(p) for p in paths.values())}"
+        f"files; wrote {', '.join(written)}"
     )
     return 0
 
@@ -634,6 +644,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=BEHAVIOUR_OUT_DIR,
         help=f"output folder (default: {BEHAVIOUR_OUT_DIR})",
+    )
+    p.add_argument(
+        "--skill-choices",
+        action="store_true",
+        help="also count the skills each high-level run picks on the same episodes "
+        "(skill_choices.csv)",
     )
     p.set_defaults(func=cmd_behaviour)
     return parser

@@ -20,19 +20,22 @@ from agents.behaviour import (
     BEHAVIOUR_SEED,
     METRICS,
     RUN_COLUMNS,
+    SKILL_CHOICES_COLUMNS,
+    SKILL_CHOICES_FILE,
     aggregate_runs,
     behaviour_episodes,
     behaviour_summary,
     profile_of,
+    skill_choices,
     skills_by_profile,
     summarise_runs,
     write_behaviour,
 )
-from agents.cli import build_parser
+from agents.cli import build_parser, main
 from agents.config import DqnConfig, HrlConfig
 from agents.evaluation import run_policy_episodes
 from agents.skill_set import SkillSet
-from agents.train import agent_env_fn, train_dqn
+from agents.train import agent_env_fn, train_dqn, train_hrl
 from sumo_merge import EPISODE_COLUMNS, RewardWeights, ScenarioConfig, load_profile
 from sumo_merge.reward import REWARD_TERMS
 
@@ -232,3 +235,44 @@ def test_skills_by_profile_weights_one_set_of_episodes_per_profile():
         assert table.loc[best, f"return_{name}"].item() == table[f"return_{name}"].max()
     with pytest.raises(ValueError, match="profiles"):
         skills_by_profile(hrl, scenario, ["cautious"], episodes=1)
+
+
+@pytest.mark.sumo
+def test_skill_choices_count_every_decision_of_the_high_level_runs_only(runs, tmp_path, capsys):
+    """A tiny high level on a shipped set: one row per skill, its decisions are all the
+    decisions of the same greedy episodes behaviour_episodes runs, and the flat run is left out;
+    the command writes the same table."""
+    hrl_run = tmp_path / "hrl"
+    config = HrlConfig(
+        skill_set="paper-randomised",
+        budget_s=None,
+        budget_steps=64,
+        buffer_size=5_000,
+        eval_every_s=1000.0,
+        eval_episodes=1,
+        seed=3,
+    )
+    train_hrl(config, ScenarioConfig(n_highway_cars=3), hrl_run)
+    table = skill_choices([runs[0], hrl_run], episodes=3, seed=700)
+    n_skills = SkillSet.load("paper-randomised").n_skills
+    assert list(table.columns) == list(SKILL_CHOICES_COLUMNS)
+    assert table["run"].tolist() == [str(hrl_run)] * n_skills  # no rows for the flat DQN
+    assert table["skill"].tolist() == list(range(n_skills))
+    assert (table["run_seed"] == 3).all() and (table["first_seed"] == 700).all()
+    episodes = behaviour_episodes([hrl_run], episodes=3, seed=700)
+    assert table["decisions"].sum() == episodes["agent_steps"].sum()
+    assert table["share"].sum() == pytest.approx(1.0)
+    assert table["share"].tolist() == pytest.approx(
+        (table["decisions"] / table["decisions"].sum()).tolist()
+    )
+    assert ((table["episodes_with_skill"] > 0) == (table["decisions"] > 0)).all()
+    assert (table["episodes_with_skill"] <= 3).all()
+    assert table["episodes_with_skill"].max() >= 1
+    with pytest.raises(ValueError, match="episodes = 0: expected an integer >= 1"):
+        skill_choices([hrl_run], episodes=0)
+
+    out = tmp_path / "behaviour"
+    argv = ["behaviour", str(hrl_run), "--episodes", "3", "--seed", "700"]
+    assert main([*argv, "--skill-choices", "--out-dir", str(out)]) == 0
+    assert "share of each high level's decisions per skill" in capsys.readouterr().out
+    pd.testing.assert_frame_equal(pd.read_csv(out / SKILL_CHOICES_FILE), table)
