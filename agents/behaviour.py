@@ -192,15 +192,33 @@ def _run_folder(folder: str | os.PathLike[str]) -> Path:
     return path
 
 
+def _checked_run_folders(
+    run_folders: Sequence[str | os.PathLike[str]], episodes: int, seed: int
+) -> list[Path]:
+    """The run folders, each checked by :func:`_run_folder`, after checking that they are a
+    non-empty list and that ``episodes`` (>= 1) and ``seed`` (>= 0) are valid."""
+    if isinstance(run_folders, str | os.PathLike) or not run_folders:
+        raise ValueError(f"run_folders = {run_folders!r}: expected a list of run folders")
+    if not is_int(episodes) or episodes < 1:
+        raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
+    if not is_int(seed) or seed < 0:
+        raise ValueError(f"seed = {seed!r}: expected an integer >= 0")
+    return [_run_folder(f) for f in run_folders]
+
+
+def _run_seed(record: dict[str, Any]) -> Any:
+    """The seed a run's ``config.json`` record gives (top level, or in its config)."""
+    return record.get("seed", record.get("config", {}).get("seed"))
+
+
 def _run_facts(folder: Path, scenario: ScenarioConfig | None) -> dict[str, Any]:
     """The :data:`RUN_COLUMNS` of a run folder."""
     record = read_run_record(folder)
     trained = run_scenario(folder)
-    seed = record.get("seed", record.get("config", {}).get("seed"))
     return {
         "run": str(folder),
         "kind": record.get("kind"),
-        "run_seed": seed,
+        "run_seed": _run_seed(record),
         "profile": profile_of(trained.reward),
         **{f"w_{term}": float(getattr(trained.reward, term)) for term in REWARD_TERMS},
         "eval_profile": profile_of((scenario or trained).reward),
@@ -235,13 +253,7 @@ def behaviour_episodes(
     pandas.DataFrame
         One row per episode: :data:`RUN_COLUMNS`, then :data:`sumo_merge.EPISODE_COLUMNS`.
     """
-    if isinstance(run_folders, str | os.PathLike) or not run_folders:
-        raise ValueError(f"run_folders = {run_folders!r}: expected a list of run folders")
-    if not is_int(episodes) or episodes < 1:
-        raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
-    if not is_int(seed) or seed < 0:
-        raise ValueError(f"seed = {seed!r}: expected an integer >= 0")
-    folders = [_run_folder(f) for f in run_folders]
+    folders = _checked_run_folders(run_folders, episodes, seed)
     seen: set[Path] = set()
     for folder in folders:
         if folder.resolve() in seen:
@@ -368,13 +380,7 @@ def skill_choices(
         One row per high-level run and skill of its set, every skill listed (0 decisions where
         never chosen); columns :data:`SKILL_CHOICES_COLUMNS`.
     """
-    if isinstance(run_folders, str | os.PathLike) or not run_folders:
-        raise ValueError(f"run_folders = {run_folders!r}: expected a list of run folders")
-    if not is_int(episodes) or episodes < 1:
-        raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
-    if not is_int(seed) or seed < 0:
-        raise ValueError(f"seed = {seed!r}: expected an integer >= 0")
-    folders = [_run_folder(f) for f in run_folders]
+    folders = _checked_run_folders(run_folders, episodes, seed)
     rows: list[dict[str, Any]] = []
     for folder in folders:
         record = read_run_record(folder)
@@ -397,7 +403,7 @@ def skill_choices(
                 used_in += counts > 0
         finally:
             env.close()
-        run_seed = record.get("seed", record.get("config", {}).get("seed"))
+        run_seed = _run_seed(record)
         for skill in range(n_skills):
             rows.append(
                 {
