@@ -26,7 +26,10 @@ Choices
   so an experiment stopped halfway has a few seeds of every profile, not every seed of a few.
 * A run whose ``model.zip`` exists is skipped (after checking that its ``config.json`` was made
   with the same training settings and scenario, so runs of different experiments never mix): a
-  killed experiment restarts where it stopped, and snapshots left unevaluated are evaluated. A
+  killed experiment restarts where it stopped, and snapshots left unevaluated are evaluated. So
+  is a run exported without its model (``scripts/export_fig5_runs.sh`` without ``--models``, as
+  some of ``docs/results/`` are): its ``config.json`` and an ``eval.csv`` whose last row reaches
+  the budget, no checkpoint and no snapshot left to evaluate. A
   run folder with an unfinished run stops the experiment before anything trains unless
   ``resume=True``, which continues it from its last checkpoint.
 * Each run is its agent's template (``Fig5Config.dqn`` / ``hrl``) with the run's seed; by
@@ -77,7 +80,16 @@ from .curves import (
 )
 from .diagnostics import ROLLOUT_PNG, evaluate_snapshots, rollout
 from .evaluation import DEFAULT_START_METHOD
-from .records import CONFIG_FILE, MODEL_FILE, read_run_record, settings_differences, write_json
+from .records import (
+    CHECKPOINT_FILE,
+    CONFIG_FILE,
+    EVAL_FILE,
+    MODEL_FILE,
+    read_run_record,
+    settings_differences,
+    snapshot_paths,
+    write_json,
+)
 from .skill_set import SkillSet
 from .train import DQN_RUN_FILES, train_dqn, train_hrl
 
@@ -100,6 +112,32 @@ log = logging.getLogger(__name__)
 # ------------------------------------------------------------------------------------ planning
 def _run_record(config: DqnSettings, agent: str, scenario: ScenarioConfig) -> dict[str, Any]:
     return {"kind": agent, "config": config.to_dict(), "scenario": scenario.to_dict()}
+
+
+def _is_finished(folder: Path) -> bool:
+    """Whether ``folder`` holds a finished run: its ``model.zip``, or, for a run exported
+    without its model, its ``config.json``, no checkpoint, every snapshot evaluated and an
+    ``eval.csv`` whose last row reaches the budget in that record (the trainer evaluates once
+    more when training stops, so the last row is the end of training; a killed run's rows stop
+    short). Whether it is the experiment's run is :func:`_check_finished_run`'s question."""
+    if (folder / MODEL_FILE).is_file():
+        return True
+    checkpoint, rows_file = folder / CHECKPOINT_FILE, folder / EVAL_FILE
+    if checkpoint.exists() or checkpoint.with_suffix(".json").exists() or not rows_file.is_file():
+        return False
+    budget = (read_run_record(folder) or {}).get("config", {})
+    try:
+        rows = pd.read_csv(rows_file)
+    except (pd.errors.EmptyDataError, pd.errors.ParserError):
+        return False
+    if rows.empty or len(snapshot_paths(folder)) > len(rows):
+        return False
+    last = rows.iloc[-1]
+    if budget.get("budget_s") is not None:
+        return bool(last["training_time_s"] >= budget["budget_s"])
+    if budget.get("budget_steps") is not None:
+        return bool(last["env_steps"] >= budget["budget_steps"])
+    return False
 
 
 def _check_finished_run(folder: Path, expected: Mapping[str, Any]) -> None:
@@ -212,7 +250,8 @@ def plan_fig5(
 
     Every way of executing the runs starts from this plan, so skipping and resuming are the
     same whatever trains the runs: a run whose ``model.zip`` exists is skipped, after checking that it was made with the
-    same settings (all of them are checked before anything is trained); an unfinished run
+    same settings (all of them are checked before anything is trained), and so is a run exported
+    without its model whose rows reach the budget (:func:`_is_finished`); an unfinished run
     resumes when ``resume`` is True and is an error otherwise (``FileExistsError``, raised
     here, before any run trains).
     """
@@ -230,8 +269,9 @@ def plan_fig5(
         for label, part, scen in parts
         for agent in config.agents
     ]
+    finished = {folder: _is_finished(folder) for *_, folder, _, _ in plan}
     for _, agent, _, folder, run_config, scen in plan:  # fail before training anything
-        if (folder / MODEL_FILE).is_file():
+        if finished[folder]:
             _check_finished_run(folder, _run_record(run_config, agent, scen))
         elif not resume and _holds_a_run(folder):  # else its trainer refuses it, but a pool
             raise FileExistsError(  # would train every other run before saying so
@@ -243,7 +283,7 @@ def plan_fig5(
     todo = []
     for index, (label, agent, seed, folder, run_config, scen) in enumerate(plan, start=1):
         tag = f"[{index}/{len(plan)}] {f'{label} ' if label else ''}{agent} seed {seed}"
-        if (folder / MODEL_FILE).is_file():
+        if finished[folder]:
             log.info("%s: finished run in %s, skipped", tag, folder)
             continue
         todo.append(Fig5Run(tag, agent, run_config, scen, folder, resume and _holds_a_run(folder)))

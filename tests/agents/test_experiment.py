@@ -472,7 +472,23 @@ def test_run_fig5_end_to_end(tmp_path, tiny_skills):
     assert (unfinished / "model.zip").is_file() and (out / "hrl" / "seed_0" / "model.zip").is_file()
     assert (unfinished / "eval.csv").read_bytes() == evals[unfinished]
 
-    # finished runs of other settings are never mixed in
+    # a run exported without its model (scripts/export_fig5_runs.sh without --models: record
+    # and rows only) is finished when its rows reach its budget; one whose rows stop short is not
+    exported = out / "dqn" / "seed_0"
+    for name in ("model.zip", "checkpoint.zip", "checkpoint.json"):
+        (exported / name).unlink()
+    for name in ("snapshots", "tb"):
+        shutil.rmtree(exported / name)
+    run_fig5(config, ScenarioConfig(), out)
+    assert not (exported / "model.zip").exists()
+    assert (exported / "eval.csv").read_bytes() == evals[exported]
+    rows = evals[exported].decode().splitlines(keepends=True)
+    (exported / "eval.csv").write_text("".join(rows[:-1]))
+    with pytest.raises(FileExistsError, match=f"{exported} holds an unfinished run"):
+        run_fig5(config, ScenarioConfig(), out)
+    (exported / "eval.csv").write_bytes(evals[exported])
+
+    # finished runs of other settings are never mixed in (the exported one checked too)
     other = dataclasses.replace(config, dqn=dataclasses.replace(config.dqn, budget_s=2.0))
     with pytest.raises(ValueError, match=r"config\.budget_s: saved 1\.5, now 2\.0"):
         run_fig5(other, ScenarioConfig(), out)
