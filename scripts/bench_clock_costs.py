@@ -3,6 +3,7 @@
     python scripts/bench_clock_costs.py experiments/<spec>.toml [--steps 4000] [--rounds 3]
                                         [--check-s 20]
     python scripts/bench_clock_costs.py --fit docs/results/<experiment> [--fit-seeds 5-9]
+    python scripts/bench_clock_costs.py experiments/<spec>.toml --fit docs/results/<experiment>
 
 ``training_clock = "modelled"`` (:mod:`agents.clock`) counts training time as fixed CPU seconds
 per low-level env step, per low-level step a skill drives, per agent step and per gradient step.
@@ -25,10 +26,14 @@ costs just measured (how well they stand in for this machine) and at the spec's 
 defaults unless it sets them: how much faster or slower this machine is than they say). Prints JSON, with the TOML lines
 to paste into the spec's ``[dqn]`` / ``[hrl]`` tables.
 
-With ``--fit FOLDER`` it measures nothing and fits the costs to the training logs of an
+With ``--fit FOLDER`` alone it measures nothing and fits the costs to the training logs of an
 experiment's committed runs instead (the ``eval.csv`` rows' training time against their env steps,
 agent steps and gradient steps): the defaults of :class:`agents.config.DqnSettings` come from
-``--fit docs/results/r2-paper-on-authors-traffic --fit-seeds 5-9``.
+``--fit docs/results/r2-paper-on-authors-traffic --fit-seeds 5-9``. With a spec and ``--fit
+FOLDER`` it measures the spec's costs, then scales them to the folder's logs
+(:func:`fit_to_measured`: this machine gives the split between the costs, the logs their
+level; the JSON's ``fit`` holds the TOML lines), for a modelled-clock copy of an experiment
+whose runs trained on the CPU-time clock.
 """
 
 from __future__ import annotations
@@ -152,28 +157,29 @@ def _gradient_steps(rows: pd.DataFrame, config: dict[str, Any]) -> pd.Series:
     return steps // config["train_freq"] * config["gradient_steps"]
 
 
+def _increments(folder: Path, agent: str, seeds: Sequence[int]) -> pd.DataFrame:
+    """The increments between consecutive ``eval.csv`` rows of an agent's runs (training time,
+    env steps, agent steps and gradient steps), all seeds together."""
+    parts = []
+    for seed in seeds:
+        run = folder / agent / f"seed_{seed}"
+        if not (run / EVAL_FILE).is_file():
+            raise ValueError(f"{run / EVAL_FILE}: no such file (pick the runs with --fit-seeds)")
+        rows = pd.read_csv(run / EVAL_FILE).sort_values("training_time_s")
+        rows["gradient_steps"] = _gradient_steps(rows, read_run_record(run)["config"])
+        parts.append(rows.diff().dropna())
+    return pd.concat(parts)
+
+
 def fit(folder: Path, seeds: Sequence[int]) -> dict[str, Any]:
     """Costs fitted to the training logs of an experiment's runs (least squares on the increments
     between evaluation rows): the flat DQN's per step and per gradient step, then the high
     level's per env step and per decision with the flat DQN's gradient cost."""
-    increments = {}
-    for agent in ("dqn", "hrl"):
-        parts = []
-        for seed in seeds:
-            run = folder / agent / f"seed_{seed}"
-            if not (run / EVAL_FILE).is_file():
-                raise ValueError(
-                    f"{run / EVAL_FILE}: no such file (pick the runs with --fit-seeds)"
-                )
-            rows = pd.read_csv(run / EVAL_FILE).sort_values("training_time_s")
-            rows["gradient_steps"] = _gradient_steps(rows, read_run_record(run)["config"])
-            parts.append(rows.diff().dropna())
-        increments[agent] = pd.concat(parts)
-    flat = increments["dqn"]
+    flat = _increments(folder, "dqn", seeds)
     (step_s, gradient_s), *_ = np.linalg.lstsq(
         np.c_[flat["env_steps"], flat["gradient_steps"]], flat["training_time_s"], rcond=None
     )
-    high = increments["hrl"]
+    high = _increments(folder, "hrl", seeds)
     (low_level_s, decision_s), *_ = np.linalg.lstsq(
         np.c_[high["env_steps"], high["agent_steps"]],
         high["training_time_s"] - gradient_s * high["gradient_steps"],
@@ -189,6 +195,44 @@ def fit(folder: Path, seeds: Sequence[int]) -> dict[str, Any]:
     }
 
 
+def fit_to_measured(
+    folder: Path, seeds: Sequence[int], measured: dict[str, dict[str, float]]
+) -> dict[str, Any]:
+    """Each agent's costs fitted to an experiment's training logs with their split taken from
+    ``measured`` (:func:`measure`'s costs per agent, on this machine): per agent, least squares
+    of the rows' increments on two unknowns, one factor ``scale`` for the measured costs of the
+    steps (env, skill and agent step) and the gradient step's cost.
+
+    The split between a high level's env steps and its decisions cannot come from its logs,
+    where every decision is about ``steps_per_skill`` env steps (:func:`fit` then gives one of
+    them a negative cost); the measured ratio fixes it, and the logs fix the level."""
+    result: dict[str, Any] = {"folder": str(folder), "seeds": list(seeds), "agents": {}}
+    for agent, costs in measured.items():
+        rows = _increments(folder, agent, seeds)
+        per_env_step = costs["modelled_env_step_s"] + costs.get("modelled_skill_step_s", 0.0)
+        steps_s = (
+            per_env_step * rows["env_steps"] + costs["modelled_agent_step_s"] * rows["agent_steps"]
+        )
+        (scale, gradient_s), *_ = np.linalg.lstsq(
+            np.c_[steps_s, rows["gradient_steps"]], rows["training_time_s"], rcond=None
+        )
+        if scale <= 0 or gradient_s <= 0:
+            raise ValueError(
+                f"{folder / agent}: the fit gives scale {scale:.3g} and gradient step "
+                f"{gradient_s:.3g} s; expected both positive (do the runs' rows grow with their "
+                "steps and gradient steps?)"
+            )
+        fitted = {k: scale * v for k, v in costs.items() if k != "modelled_gradient_step_s"}
+        fitted["modelled_gradient_step_s"] = gradient_s
+        result["agents"][agent] = {
+            "scale": scale,
+            "costs_s": fitted,
+            "measured_costs_s": costs,
+            "toml": [f"{k} = {fitted[k]:.3e}" for k in MODELLED_COST_FIELDS if k in fitted],
+        }
+    return result
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -200,14 +244,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--fit", type=Path, help="fit the costs to this experiment's runs")
     parser.add_argument("--fit-seeds", default="0-9", help="seeds to fit, e.g. 5-9 or 0,2")
     args = parser.parse_args(argv)
+    seeds: list[int] = []
     if args.fit is not None:
         low, _, high = args.fit_seeds.partition("-")
         try:
-            seeds = range(int(low), int(high) + 1) if high else [int(x) for x in low.split(",")]
+            seeds = list(range(int(low), int(high) + 1) if high else map(int, low.split(",")))
         except ValueError:
             parser.error(f"--fit-seeds {args.fit_seeds!r}: expected a range (5-9) or a list (0,2)")
+    if args.fit is not None and args.spec is None:
         try:
-            print(json.dumps(fit(args.fit, list(seeds)), indent=2))
+            print(json.dumps(fit(args.fit, seeds), indent=2))
         except ValueError as exc:
             parser.error(str(exc))  # one line, exit status 2
         return 0
@@ -237,6 +283,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.check_s > 0:
             entry["check"] = check(agent, template, scenario, costs, args.check_s)
         result["agents"][agent] = entry
+    if args.fit is not None:
+        try:
+            measured = {agent: e["costs_s"] for agent, e in result["agents"].items()}
+            result["fit"] = fit_to_measured(args.fit, seeds, measured)
+        except ValueError as exc:
+            parser.error(str(exc))  # one line, exit status 2
     print(json.dumps(result, indent=2))
     return 0
 

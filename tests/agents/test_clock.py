@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
 
 from agents.clock import (
@@ -138,3 +141,59 @@ def test_bench_clock_costs_fit_names_a_missing_run_in_one_line(tmp_path, capsys)
     with pytest.raises(SystemExit):
         main(["--fit", str(tmp_path), "--fit-seeds", "a-b"])
     assert "--fit-seeds 'a-b'" in capsys.readouterr().err
+
+
+def _logged_run(folder: Path, costs: dict[str, float], *, per_decision: int) -> None:
+    """A run folder whose ``eval.csv`` rows took exactly ``costs`` per unit of work: env steps
+    ``per_decision`` per agent step (16 for a high level: the collinear case), gradient steps
+    8 per 16 agent steps from agent step 1,600 on (the records' settings)."""
+    folder.mkdir(parents=True)
+    config = {"learning_starts_fraction": 0.1, "schedule_steps": 16_000}
+    config |= {"budget_s": 100.0, "train_freq": 16, "gradient_steps": 8}
+    (folder / "config.json").write_text(json.dumps({"kind": "x", "config": config}))
+    rng = np.random.default_rng(len(str(folder)))
+    agent_steps = np.cumsum(rng.integers(50, 150, size=60))
+    env_steps = agent_steps * per_decision + np.cumsum(rng.integers(0, 3, size=60))
+    gradient_steps = (agent_steps - 1_600).clip(min=0) // 16 * 8
+    per_env_step = costs["modelled_env_step_s"] + costs.get("modelled_skill_step_s", 0.0)
+    time_s = (
+        per_env_step * env_steps
+        + costs["modelled_agent_step_s"] * agent_steps
+        + costs["modelled_gradient_step_s"] * gradient_steps
+    )
+    pd.DataFrame(
+        {"training_time_s": time_s, "env_steps": env_steps, "agent_steps": agent_steps}
+    ).to_csv(folder / "eval.csv", index=False)
+
+
+def test_bench_clock_costs_fit_to_measured_recovers_the_logs_costs(tmp_path):
+    """The split comes from the measurement, the level from the logs: logs made at twice the
+    measured step costs (and their own gradient cost) give back exactly those costs, also for a
+    high level whose decisions are a fixed number of env steps, where a free fit cannot tell
+    the env step's cost from the decision's."""
+    fit_to_measured = load_script("bench_clock_costs").fit_to_measured
+    measured = {
+        "dqn": {"modelled_env_step_s": 1e-4, "modelled_agent_step_s": 2e-4},
+        "hrl": {
+            "modelled_env_step_s": 1e-4,
+            "modelled_skill_step_s": 0.5e-4,
+            "modelled_agent_step_s": 3e-4,
+        },
+    }
+    for agent, costs in measured.items():
+        costs["modelled_gradient_step_s"] = 9.0  # measured; the fit takes the logs' own
+        logged = {k: 2 * v for k, v in costs.items()} | {"modelled_gradient_step_s": 4e-3}
+        for seed in (0, 1):
+            _logged_run(
+                tmp_path / agent / f"seed_{seed}", logged, per_decision=16 if agent == "hrl" else 1
+            )
+    result = fit_to_measured(tmp_path, [0, 1], measured)
+    for agent, costs in measured.items():
+        fitted = result["agents"][agent]
+        assert fitted["scale"] == pytest.approx(2.0)
+        assert fitted["costs_s"]["modelled_gradient_step_s"] == pytest.approx(4e-3)
+        for key in costs.keys() - {"modelled_gradient_step_s"}:
+            assert fitted["costs_s"][key] == pytest.approx(2 * costs[key]), key
+        assert f"modelled_gradient_step_s = {4e-3:.3e}" in fitted["toml"]
+    with pytest.raises(ValueError, match=r"hrl: the fit gives scale -?[0-9.e-]+ and gradient"):
+        fit_to_measured(tmp_path, [0], {"hrl": {k: -v for k, v in measured["hrl"].items()}})
