@@ -3,9 +3,10 @@
 # the trained model.zip; never buffers, checkpoints or snapshots) into a folder meant for git, e.g.
 #   bash scripts/export_fig5_runs.sh runs/fig5/r1-authors-as-coded docs/results/r1-authors-as-coded
 # then rebuild its tables there with  sumo-merge fig5 --summarise-only SPEC --out-dir DEST.
-# With --models the exported runs are whole finished runs: copied back into an experiment's
-# out-dir on another machine (cp -r DEST/. runs/fig5/NAME/), fig5 skips them and trains the rest,
-# and `sumo-merge behaviour` can roll their agents out.
+# Copied back into an experiment's out-dir on another machine (cp -r DEST/. runs/fig5/NAME/), the
+# exported runs are finished runs: fig5 skips them (without their models too: their eval.csv
+# reaches the budget) and trains the rest. With --models `sumo-merge behaviour` can also roll
+# their agents out.
 set -euo pipefail
 models=0
 args=()
