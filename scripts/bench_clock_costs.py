@@ -4,6 +4,7 @@
                                         [--check-s 20]
     python scripts/bench_clock_costs.py --fit docs/results/<experiment> [--fit-seeds 5-9]
     python scripts/bench_clock_costs.py experiments/<spec>.toml --fit docs/results/<experiment>
+                                        [--split spec]
 
 ``training_clock = "modelled"`` (:mod:`agents.clock`) counts training time as fixed CPU seconds
 per low-level env step, per low-level step a skill drives, per agent step and per gradient step.
@@ -31,9 +32,12 @@ experiment's committed runs instead (the ``eval.csv`` rows' training time agains
 agent steps and gradient steps): the defaults of :class:`agents.config.DqnSettings` come from
 ``--fit docs/results/r2-paper-on-authors-traffic --fit-seeds 5-9``. With a spec and ``--fit
 FOLDER`` it measures the spec's costs, then scales them to the folder's logs
-(:func:`fit_to_measured`: this machine gives the split between the costs, the logs their
+(:func:`fit_with_split`: this machine gives the split between the costs, the logs their
 level; the JSON's ``fit`` holds the TOML lines), for a modelled-clock copy of an experiment
-whose runs trained on the CPU-time clock.
+whose runs trained on the CPU-time clock; ``--split spec`` takes the split from the spec's own
+costs instead (the defaults unless it sets them: a fit of R2's logs, where a high level's env
+steps and decisions are not collinear), measuring nothing, so the same command gives the same
+costs on every machine.
 """
 
 from __future__ import annotations
@@ -195,19 +199,19 @@ def fit(folder: Path, seeds: Sequence[int]) -> dict[str, Any]:
     }
 
 
-def fit_to_measured(
-    folder: Path, seeds: Sequence[int], measured: dict[str, dict[str, float]]
+def fit_with_split(
+    folder: Path, seeds: Sequence[int], split: dict[str, dict[str, float]]
 ) -> dict[str, Any]:
     """Each agent's costs fitted to an experiment's training logs with their split taken from
-    ``measured`` (:func:`measure`'s costs per agent, on this machine): per agent, least squares
-    of the rows' increments on two unknowns, one factor ``scale`` for the measured costs of the
-    steps (env, skill and agent step) and the gradient step's cost.
+    ``split`` (costs per agent: :func:`measure`'s on this machine, or a spec's own): per agent,
+    least squares of the rows' increments on two unknowns, one factor ``scale`` for the split's
+    costs of the steps (env, skill and agent step) and the gradient step's cost.
 
     The split between a high level's env steps and its decisions cannot come from its logs,
     where every decision is about ``steps_per_skill`` env steps (:func:`fit` then gives one of
-    them a negative cost); the measured ratio fixes it, and the logs fix the level."""
+    them a negative cost); the split's ratio fixes it, and the logs fix the level."""
     result: dict[str, Any] = {"folder": str(folder), "seeds": list(seeds), "agents": {}}
-    for agent, costs in measured.items():
+    for agent, costs in split.items():
         rows = _increments(folder, agent, seeds)
         per_env_step = costs["modelled_env_step_s"] + costs.get("modelled_skill_step_s", 0.0)
         steps_s = (
@@ -227,7 +231,7 @@ def fit_to_measured(
         result["agents"][agent] = {
             "scale": scale,
             "costs_s": fitted,
-            "measured_costs_s": costs,
+            "split_costs_s": costs,
             "toml": [f"{k} = {fitted[k]:.3e}" for k in MODELLED_COST_FIELDS if k in fitted],
         }
     return result
@@ -243,6 +247,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--check-s", type=float, default=0.0, help="check by training S CPU s")
     parser.add_argument("--fit", type=Path, help="fit the costs to this experiment's runs")
     parser.add_argument("--fit-seeds", default="0-9", help="seeds to fit, e.g. 5-9 or 0,2")
+    parser.add_argument(
+        "--split",
+        choices=("measured", "spec"),
+        default="measured",
+        help="with a spec and --fit: split the fitted costs as measured here, or as the spec's own",
+    )
     args = parser.parse_args(argv)
     seeds: list[int] = []
     if args.fit is not None:
@@ -274,19 +284,30 @@ def main(argv: Sequence[str] | None = None) -> int:
         "steps": args.steps,
         "agents": {},
     }
-    for agent in config.agents:
-        template = config.template(agent)
-        rounds = [measure(agent, template, scenario, args.steps) for _ in range(args.rounds)]
-        costs = {k: statistics.median(r[k] for r in rounds) for k in rounds[0]}
-        entry: dict[str, Any] = {"costs_s": costs, "rounds_s": rounds}
-        entry["toml"] = [f"{k} = {costs[k]:.3e}" for k in MODELLED_COST_FIELDS if k in costs]
-        if args.check_s > 0:
-            entry["check"] = check(agent, template, scenario, costs, args.check_s)
-        result["agents"][agent] = entry
+    if args.fit is not None and args.split == "spec":  # nothing to measure
+        result["steps"] = 0
+        split = {
+            agent: {
+                k: getattr(config.template(agent), k)
+                for k in MODELLED_COST_FIELDS
+                if hasattr(config.template(agent), k)
+            }
+            for agent in config.agents
+        }
+    else:
+        for agent in config.agents:
+            template = config.template(agent)
+            rounds = [measure(agent, template, scenario, args.steps) for _ in range(args.rounds)]
+            costs = {k: statistics.median(r[k] for r in rounds) for k in rounds[0]}
+            entry: dict[str, Any] = {"costs_s": costs, "rounds_s": rounds}
+            entry["toml"] = [f"{k} = {costs[k]:.3e}" for k in MODELLED_COST_FIELDS if k in costs]
+            if args.check_s > 0:
+                entry["check"] = check(agent, template, scenario, costs, args.check_s)
+            result["agents"][agent] = entry
+        split = {agent: e["costs_s"] for agent, e in result["agents"].items()}
     if args.fit is not None:
         try:
-            measured = {agent: e["costs_s"] for agent, e in result["agents"].items()}
-            result["fit"] = fit_to_measured(args.fit, seeds, measured)
+            result["fit"] = fit_with_split(args.fit, seeds, split)
         except ValueError as exc:
             parser.error(str(exc))  # one line, exit status 2
     print(json.dumps(result, indent=2))

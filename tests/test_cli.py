@@ -574,11 +574,13 @@ def spec_configs(spec: Path):
     return scenario_from_options(args, tables), fig5_from_options(args, tables)
 
 
-def _assert_only_the_clock_is_modelled(config, base) -> None:
-    """``config``'s agents are ``base``'s (on CPU time) with the modelled clock, nothing else."""
+def _assert_only_the_clock_is_modelled(config, base, costs=None) -> None:
+    """``config``'s agents are ``base``'s (on CPU time) with the modelled clock (at ``costs``,
+    per agent, if given), nothing else."""
     for agent in config.agents:
         assert base.template(agent).training_clock == "process_cpu"
-        modelled = dataclasses.replace(base.template(agent), training_clock="modelled")
+        own = (costs or {}).get(agent, {})
+        modelled = dataclasses.replace(base.template(agent), training_clock="modelled", **own)
         assert config.template(agent) == modelled
 
 
@@ -635,6 +637,19 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
         _assert_only_the_clock_is_modelled(config, r2_config)
         # its seeds 0-4 are the modelled zoo's "default" runs
         _assert_default_profile_runs_are("profile-zoo-modelled.toml", config, scenario)
+    if spec.stem == "r1-modelled":  # R1 with another training clock at R1's own costs
+        r1_scenario, r1_config = spec_configs(EXPERIMENTS / "r1-authors-as-coded.toml")
+        assert scenario == r1_scenario
+        assert (config.seeds, config.agents) == (r1_config.seeds, r1_config.agents)
+        fitted = {  # test_the_r1_modelled_costs_are_the_fit_of_the_committed_r1_runs
+            agent: {
+                k: v
+                for k, v in dataclasses.asdict(config.template(agent)).items()
+                if k.startswith("modelled_")
+            }
+            for agent in config.agents
+        }
+        _assert_only_the_clock_is_modelled(config, r1_config, fitted)
     other_skill_set = {  # the high level of another spec on other skills, nothing else
         "r4-unrandomised-skills": ("r1-authors-as-coded.toml", "authors-plain"),
         "r4-paper-unrandomised-skills": ("r2-modelled.toml", "paper-plain"),

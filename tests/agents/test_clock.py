@@ -20,7 +20,7 @@ from agents.clock import (
     next_index,
     training_time_fn,
 )
-from agents.config import DqnConfig, HrlConfig
+from agents.config import MODELLED_COST_FIELDS, DqnConfig, HrlConfig
 from tests.conftest import FakeTime, load_script
 
 REPO = Path(__file__).resolve().parents[2]
@@ -131,6 +131,29 @@ def test_the_modelled_costs_defaults_are_the_fit_of_the_committed_r2_runs():
     assert result["hrl_decision_s"] == pytest.approx(high.modelled_agent_step_s, rel=0.01)
 
 
+def test_the_r1_modelled_costs_are_the_fit_of_the_committed_r1_runs():
+    """``experiments/r1-modelled.toml``'s provenance, as its header gives it: R1's committed
+    logs (seeds 0-8) fitted with the split of the clock's defaults (``--split spec``)."""
+    from agents.cli import build_parser
+    from agents.cli_options import fig5_from_options, read_toml
+
+    fit_with_split = load_script("bench_clock_costs").fit_with_split
+    split = {
+        "dqn": {
+            k: getattr(DqnConfig(), k) for k in MODELLED_COST_FIELDS if hasattr(DqnConfig(), k)
+        },
+        "hrl": {k: getattr(HrlConfig(skill_set="x"), k) for k in MODELLED_COST_FIELDS},
+    }
+    result = fit_with_split(REPO / "docs" / "results" / "r1-authors-as-coded", range(9), split)
+    spec = REPO / "experiments" / "r1-modelled.toml"
+    args = build_parser().parse_args(["fig5", str(spec)])
+    args.config = spec
+    config = fig5_from_options(args, read_toml(spec))
+    for agent in ("dqn", "hrl"):
+        for key, value in result["agents"][agent]["costs_s"].items():
+            assert getattr(config.template(agent), key) == pytest.approx(value, rel=1e-3), key
+
+
 def test_bench_clock_costs_fit_names_a_missing_run_in_one_line(tmp_path, capsys):
     main = load_script("bench_clock_costs").main
     with pytest.raises(SystemExit) as exit_info:
@@ -166,12 +189,12 @@ def _logged_run(folder: Path, costs: dict[str, float], *, per_decision: int) -> 
     ).to_csv(folder / "eval.csv", index=False)
 
 
-def test_bench_clock_costs_fit_to_measured_recovers_the_logs_costs(tmp_path):
+def test_bench_clock_costs_fit_with_split_recovers_the_logs_costs(tmp_path):
     """The split comes from the measurement, the level from the logs: logs made at twice the
     measured step costs (and their own gradient cost) give back exactly those costs, also for a
     high level whose decisions are a fixed number of env steps, where a free fit cannot tell
     the env step's cost from the decision's."""
-    fit_to_measured = load_script("bench_clock_costs").fit_to_measured
+    fit_with_split = load_script("bench_clock_costs").fit_with_split
     measured = {
         "dqn": {"modelled_env_step_s": 1e-4, "modelled_agent_step_s": 2e-4},
         "hrl": {
@@ -187,7 +210,7 @@ def test_bench_clock_costs_fit_to_measured_recovers_the_logs_costs(tmp_path):
             _logged_run(
                 tmp_path / agent / f"seed_{seed}", logged, per_decision=16 if agent == "hrl" else 1
             )
-    result = fit_to_measured(tmp_path, [0, 1], measured)
+    result = fit_with_split(tmp_path, [0, 1], measured)
     for agent, costs in measured.items():
         fitted = result["agents"][agent]
         assert fitted["scale"] == pytest.approx(2.0)
@@ -196,4 +219,4 @@ def test_bench_clock_costs_fit_to_measured_recovers_the_logs_costs(tmp_path):
             assert fitted["costs_s"][key] == pytest.approx(2 * costs[key]), key
         assert f"modelled_gradient_step_s = {4e-3:.3e}" in fitted["toml"]
     with pytest.raises(ValueError, match=r"hrl: the fit gives scale -?[0-9.e-]+ and gradient"):
-        fit_to_measured(tmp_path, [0], {"hrl": {k: -v for k, v in measured["hrl"].items()}})
+        fit_with_split(tmp_path, [0], {"hrl": {k: -v for k, v in measured["hrl"].items()}})
