@@ -80,18 +80,9 @@ from .curves import (
 )
 from .diagnostics import ROLLOUT_PNG, evaluate_snapshots, rollout
 from .evaluation import DEFAULT_START_METHOD
-from .records import (
-    CHECKPOINT_FILE,
-    CONFIG_FILE,
-    EVAL_FILE,
-    MODEL_FILE,
-    read_run_record,
-    settings_differences,
-    snapshot_paths,
-    write_json,
-)
+from .records import CONFIG_FILE, MODEL_FILE, read_run_record, settings_differences, write_json
 from .skill_set import SkillSet
-from .train import DQN_RUN_FILES, train_dqn, train_hrl
+from .train import DQN_RUN_FILES, is_finished_run, train_dqn, train_hrl
 
 __all__ = [
     "Fig5Plan",
@@ -112,32 +103,6 @@ log = logging.getLogger(__name__)
 # ------------------------------------------------------------------------------------ planning
 def _run_record(config: DqnSettings, agent: str, scenario: ScenarioConfig) -> dict[str, Any]:
     return {"kind": agent, "config": config.to_dict(), "scenario": scenario.to_dict()}
-
-
-def _is_finished(folder: Path) -> bool:
-    """Whether ``folder`` holds a finished run: its ``model.zip``, or, for a run exported
-    without its model, its ``config.json``, no checkpoint, every snapshot evaluated and an
-    ``eval.csv`` whose last row reaches the budget in that record (the trainer evaluates once
-    more when training stops, so the last row is the end of training; a killed run's rows stop
-    short). Whether it is the experiment's run is :func:`_check_finished_run`'s question."""
-    if (folder / MODEL_FILE).is_file():
-        return True
-    checkpoint, rows_file = folder / CHECKPOINT_FILE, folder / EVAL_FILE
-    if checkpoint.exists() or checkpoint.with_suffix(".json").exists() or not rows_file.is_file():
-        return False
-    budget = (read_run_record(folder) or {}).get("config", {})
-    try:
-        rows = pd.read_csv(rows_file)
-    except (pd.errors.EmptyDataError, pd.errors.ParserError):
-        return False
-    if rows.empty or len(snapshot_paths(folder)) > len(rows):
-        return False
-    last = rows.iloc[-1]
-    if budget.get("budget_s") is not None:
-        return bool(last["training_time_s"] >= budget["budget_s"])
-    if budget.get("budget_steps") is not None:
-        return bool(last["env_steps"] >= budget["budget_steps"])
-    return False
 
 
 def _check_finished_run(folder: Path, expected: Mapping[str, Any]) -> None:
@@ -251,7 +216,7 @@ def plan_fig5(
     Every way of executing the runs starts from this plan, so skipping and resuming are the
     same whatever trains the runs: a run whose ``model.zip`` exists is skipped, after checking that it was made with the
     same settings (all of them are checked before anything is trained), and so is a run exported
-    without its model whose rows reach the budget (:func:`_is_finished`); an unfinished run
+    without its model whose rows reach the budget (:func:`agents.train.is_finished_run`); an unfinished run
     resumes when ``resume`` is True and is an error otherwise (``FileExistsError``, raised
     here, before any run trains).
     """
@@ -269,7 +234,7 @@ def plan_fig5(
         for label, part, scen in parts
         for agent in config.agents
     ]
-    finished = {folder: _is_finished(folder) for *_, folder, _, _ in plan}
+    finished = {folder: is_finished_run(folder) for *_, folder, _, _ in plan}
     for _, agent, _, folder, run_config, scen in plan:  # fail before training anything
         if finished[folder]:
             _check_finished_run(folder, _run_record(run_config, agent, scen))

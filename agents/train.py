@@ -43,6 +43,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import pandas as pd
 import torch
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
@@ -89,7 +90,9 @@ from .records import (
     file_digests,
     machine,
     read_json,
+    read_run_record,
     run_folder,
+    snapshot_paths,
     versions,
     write_json,
 )
@@ -99,6 +102,7 @@ __all__ = [
     "DQN_RUN_FILES",
     "SKILL_RUN_FILES",
     "agent_env_fn",
+    "is_finished_run",
     "train_dqn",
     "train_hrl",
     "train_skills",
@@ -110,6 +114,33 @@ SKILL_RUN_FILES = (CHECKPOINT_FILE, TRAINING_LOG_FILE)
 """Files whose presence means a folder holds a skill-training run."""
 UNBOUNDED_STEPS = 10**15
 """``total_timesteps`` of a time-budget ``learn()``: the budget callback stops it."""
+
+
+def is_finished_run(folder: str | os.PathLike[str]) -> bool:
+    """Whether ``folder`` holds a finished run: its ``model.zip``, or, for a run exported
+    without its model, its ``config.json``, no checkpoint, every snapshot evaluated and an
+    ``eval.csv`` whose last row reaches the budget in that record (the trainer evaluates once
+    more when training stops, so the last row is the end of training; a killed run's rows stop
+    short). Whether it is an experiment's run is :func:`agents.experiment.plan_fig5`'s question."""
+    folder = Path(folder)
+    if (folder / MODEL_FILE).is_file():
+        return True
+    checkpoint, rows_file = folder / CHECKPOINT_FILE, folder / EVAL_FILE
+    if checkpoint.exists() or checkpoint.with_suffix(".json").exists() or not rows_file.is_file():
+        return False
+    budget = (read_run_record(folder) or {}).get("config", {})
+    try:
+        rows = pd.read_csv(rows_file)
+    except (pd.errors.EmptyDataError, pd.errors.ParserError):
+        return False
+    if rows.empty or len(snapshot_paths(folder)) > len(rows):
+        return False
+    last = rows.iloc[-1]
+    if budget.get("budget_s") is not None:
+        return bool(last["training_time_s"] >= budget["budget_s"])
+    if budget.get("budget_steps") is not None:
+        return bool(last["env_steps"] >= budget["budget_steps"])
+    return False
 
 
 def _session_seed(seed: int, session: int) -> int:
@@ -209,6 +240,11 @@ def _train_dqn_into(
         check_same_settings(out, saved_state, now)
         if saved_state.get("run", {}).get("complete") and model_file.is_file():
             return model_file  # the JSON is written after the zip: the run is complete
+    if resume and not checkpoint.is_file() and is_finished_run(out):  # an exported run
+        raise FileExistsError(
+            f"{out} holds a finished run without its checkpoint: nothing to resume "
+            "(remove the folder to train it again)"
+        )
     torch.set_num_threads(config.torch_threads)
     log = CsvLog(out / EVAL_FILE, EVAL_COLUMNS)
     snapshots = config.evaluation == "snapshots"

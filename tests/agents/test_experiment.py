@@ -30,7 +30,7 @@ from agents.curves import (
 from agents.experiment import plan_fig5, run_fig5, summarise_experiment, write_profile_skills
 from agents.records import EVAL_COLUMNS, file_digests, machine
 from agents.skill_set import SkillSet
-from agents.train import train_skills
+from agents.train import train_dqn, train_skills
 from sumo_merge import ScenarioConfig
 from sumo_merge.config import load_profile
 from tests.conftest import load_script
@@ -481,6 +481,9 @@ def test_run_fig5_end_to_end(tmp_path, tiny_skills):
         shutil.rmtree(exported / name)
     run_fig5(config, ScenarioConfig(), out)
     assert not (exported / "model.zip").exists()
+    assert (exported / "eval.csv").read_bytes() == evals[exported]
+    with pytest.raises(FileExistsError, match="holds a finished run without its checkpoint"):
+        train_dqn(config.run_config("dqn", 0), ScenarioConfig(), exported, resume=True)
     assert (exported / "eval.csv").read_bytes() == evals[exported]
     rows = evals[exported].decode().splitlines(keepends=True)
     (exported / "eval.csv").write_text("".join(rows[:-1]))
