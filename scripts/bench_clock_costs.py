@@ -250,10 +250,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--split",
         choices=("measured", "spec"),
-        default="measured",
-        help="with a spec and --fit: split the fitted costs as measured here, or as the spec's own",
+        help="with a spec and --fit: split the fitted costs as measured here (the default), or "
+        "as the spec's own",
     )
     args = parser.parse_args(argv)
+    if args.split is not None and (args.fit is None or args.spec is None):
+        parser.error(f"--split {args.split}: only with a spec and --fit")
     seeds: list[int] = []
     if args.fit is not None:
         low, _, high = args.fit_seeds.partition("-")

@@ -131,27 +131,30 @@ def test_the_modelled_costs_defaults_are_the_fit_of_the_committed_r2_runs():
     assert result["hrl_decision_s"] == pytest.approx(high.modelled_agent_step_s, rel=0.01)
 
 
-def test_the_r1_modelled_costs_are_the_fit_of_the_committed_r1_runs():
-    """``experiments/r1-modelled.toml``'s provenance, as its header gives it: R1's committed
-    logs (seeds 0-8) fitted with the split of the clock's defaults (``--split spec``)."""
+def test_the_r1_modelled_costs_are_the_fit_of_the_committed_r1_runs(capsys):
+    """``experiments/r1-modelled.toml``'s provenance, by the command its header gives: R1's
+    committed logs (seeds 0-8) fitted with the split of R1's spec's own costs (the defaults)."""
     from agents.cli import build_parser
     from agents.cli_options import fig5_from_options, read_toml
 
-    fit_with_split = load_script("bench_clock_costs").fit_with_split
-    split = {
-        "dqn": {
-            k: getattr(DqnConfig(), k) for k in MODELLED_COST_FIELDS if hasattr(DqnConfig(), k)
-        },
-        "hrl": {k: getattr(HrlConfig(skill_set="x"), k) for k in MODELLED_COST_FIELDS},
-    }
-    result = fit_with_split(REPO / "docs" / "results" / "r1-authors-as-coded", range(9), split)
+    main = load_script("bench_clock_costs").main
+    r1, results = REPO / "experiments" / "r1-authors-as-coded.toml", REPO / "docs" / "results"
+    fit_args = ["--fit", str(results / "r1-authors-as-coded"), "--fit-seeds", "0-8"]
+    assert main([str(r1), *fit_args, "--split", "spec"]) == 0
+    fitted = json.loads(capsys.readouterr().out)["fit"]["agents"]
     spec = REPO / "experiments" / "r1-modelled.toml"
     args = build_parser().parse_args(["fig5", str(spec)])
     args.config = spec
     config = fig5_from_options(args, read_toml(spec))
     for agent in ("dqn", "hrl"):
-        for key, value in result["agents"][agent]["costs_s"].items():
+        assert set(fitted[agent]["costs_s"]) == {
+            k for k in MODELLED_COST_FIELDS if hasattr(config.template(agent), k)
+        }
+        for key, value in fitted[agent]["costs_s"].items():
             assert getattr(config.template(agent), key) == pytest.approx(value, rel=1e-3), key
+    with pytest.raises(SystemExit):
+        main([*fit_args, "--split", "spec"])  # no spec to split by
+    assert "--split spec: only with a spec and --fit" in capsys.readouterr().err
 
 
 def test_bench_clock_costs_fit_names_a_missing_run_in_one_line(tmp_path, capsys):
