@@ -131,21 +131,25 @@ def test_the_modelled_costs_defaults_are_the_fit_of_the_committed_r2_runs():
     assert result["hrl_decision_s"] == pytest.approx(high.modelled_agent_step_s, rel=0.01)
 
 
-def test_the_r1_modelled_costs_are_the_fit_of_the_committed_r1_runs(capsys):
-    """``experiments/r1-modelled.toml``'s provenance, by the command its header gives: R1's
-    committed logs (seeds 0-8) fitted with the split of R1's spec's own costs (the defaults)."""
+def _spec_config(name: str):
     from agents.cli import build_parser
     from agents.cli_options import fig5_from_options, read_toml
 
+    spec = REPO / "experiments" / f"{name}.toml"
+    args = build_parser().parse_args(["fig5", str(spec)])
+    args.config = spec
+    return fig5_from_options(args, read_toml(spec))
+
+
+def test_the_r1_modelled_costs_are_the_fit_of_the_committed_r1_runs(capsys):
+    """``experiments/r1-modelled.toml``'s provenance, by the command its header gives: R1's
+    committed logs (seeds 0-8) fitted with the split of R1's spec's own costs (the defaults)."""
     main = load_script("bench_clock_costs").main
     r1, results = REPO / "experiments" / "r1-authors-as-coded.toml", REPO / "docs" / "results"
     fit_args = ["--fit", str(results / "r1-authors-as-coded"), "--fit-seeds", "0-8"]
     assert main([str(r1), *fit_args, "--split", "spec"]) == 0
     fitted = json.loads(capsys.readouterr().out)["fit"]["agents"]
-    spec = REPO / "experiments" / "r1-modelled.toml"
-    args = build_parser().parse_args(["fig5", str(spec)])
-    args.config = spec
-    config = fig5_from_options(args, read_toml(spec))
+    config = _spec_config("r1-modelled")
     for agent in ("dqn", "hrl"):
         assert set(fitted[agent]["costs_s"]) == {
             k for k in MODELLED_COST_FIELDS if hasattr(config.template(agent), k)
@@ -223,3 +227,46 @@ def test_bench_clock_costs_fit_with_split_recovers_the_logs_costs(tmp_path):
         assert f"modelled_gradient_step_s = {4e-3:.3e}" in fitted["toml"]
     with pytest.raises(ValueError, match=r"hrl: the fit gives scale -?[0-9.e-]+ and gradient"):
         fit_with_split(tmp_path, [0], {"hrl": {k: -v for k, v in measured["hrl"].items()}})
+
+
+def test_fit_authors_clock_recovers_the_costs_of_rollout_times():
+    """Rollout end times made from known costs (a step cost, and a gradient cost once learning
+    has started) give those costs back."""
+    fit_rollouts = load_script("fit_authors_clock").fit_rollouts
+    rng = np.random.default_rng(0)
+    runs = []
+    for _ in range(3):
+        steps = 32 * np.arange(1, 500)
+        durations = 32 * 2e-4 + 8 * 3e-3 * (steps > 4_000) + rng.normal(0, 1e-5, len(steps))
+        runs.append(np.cumsum(durations))
+    step_s, gradient_s = fit_rollouts(runs, train_freq=32, gradient_steps=8, learning_starts=4_000)
+    assert step_s == pytest.approx(2e-4, rel=1e-2) and gradient_s == pytest.approx(3e-3, rel=1e-2)
+
+
+def test_the_r1_authors_clock_costs_are_the_fit_of_the_authors_stored_runs(capsys, tmp_path):
+    """``experiments/r1-authors-clock.toml``'s provenance, by the command its header gives; and
+    the authors' time axis it stands for (their flat DQN's 463-471k env steps by 400 s)."""
+    main = load_script("fit_authors_clock").main
+    stored = REPO / "docs" / "results" / "references" / "authors-stored-runs"
+    assert (
+        main(
+            [
+                str(stored),
+                "--spec",
+                str(REPO / "experiments" / "r1-authors-as-coded.toml"),
+                "--steps-per-decision-from",
+                str(REPO / "docs" / "results" / "r1-modelled"),
+            ]
+        )
+        == 0
+    )
+    result = json.loads(capsys.readouterr().out)
+    assert result["dqn"]["runs"] == result["hrl"]["runs"] == 10
+    assert result["dqn"]["agent_steps_by_s"]["400"] == [462911, 470633]
+    config = _spec_config("r1-authors-clock")
+    for agent in ("dqn", "hrl"):
+        for key, value in result[agent]["costs_s"].items():
+            assert getattr(config.template(agent), key) == pytest.approx(value, rel=1e-3), key
+    with pytest.raises(SystemExit):
+        main([str(tmp_path)])
+    assert f"{tmp_path}: no */baseline_training_times.npy" in capsys.readouterr().err
