@@ -637,11 +637,11 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
         _assert_only_the_clock_is_modelled(config, r2_config)
         # its seeds 0-4 are the modelled zoo's "default" runs
         _assert_default_profile_runs_are("profile-zoo-modelled.toml", config, scenario)
-    if spec.stem == "r1-modelled":  # R1 with another training clock at R1's own costs
+    if spec.stem in ("r1-modelled", "r1-authors-clock"):  # R1, another clock at fitted costs
         r1_scenario, r1_config = spec_configs(EXPERIMENTS / "r1-authors-as-coded.toml")
         assert scenario == r1_scenario
         assert (config.seeds, config.agents) == (r1_config.seeds, r1_config.agents)
-        fitted = {  # test_the_r1_modelled_costs_are_the_fit_of_the_committed_r1_runs
+        fitted = {  # the fits: tests/agents/test_clock.py
             agent: {
                 k: v
                 for k, v in dataclasses.asdict(config.template(agent)).items()
