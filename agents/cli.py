@@ -655,6 +655,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def spec_configs(spec: str | os.PathLike[str]) -> tuple[ScenarioConfig, Fig5Config]:
+    """The scenario and the :class:`Fig5Config` of an experiment spec, as ``sumo-merge fig5
+    SPEC`` builds them without other flags (for scripts and tests that read a spec); bad
+    input raises :class:`OptionError` or ``ValueError`` naming the spec's file and field."""
+    args = build_parser().parse_args(["fig5", str(spec)])
+    args.config = args.spec
+    tables = read_toml(args.config)
+    return scenario_from_options(args, tables), fig5_from_options(args, tables)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)

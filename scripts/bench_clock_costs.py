@@ -58,8 +58,8 @@ import numpy as np
 import pandas as pd
 import torch
 
-from agents.cli import build_parser
-from agents.cli_options import OptionError, fig5_from_options, read_toml, scenario_from_options
+from agents.cli import spec_configs
+from agents.cli_options import OptionError
 from agents.clock import modelled_seconds
 from agents.config import MODELLED_COST_FIELDS, DqnSettings
 from agents.dqn import LEARNING_NOT_STARTED, BudgetDQN, build_dqn
@@ -271,12 +271,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.spec is None:
         parser.error("give an experiment spec, e.g. experiments/r2-paper-on-authors-traffic.toml")
-    fig5_args = build_parser().parse_args(["fig5", str(args.spec)])
-    fig5_args.config = args.spec
     try:
-        tables = read_toml(args.spec)
-        scenario = scenario_from_options(fig5_args, tables)
-        config = fig5_from_options(fig5_args, tables)
+        scenario, config = spec_configs(args.spec)
     except (OptionError, ValueError) as exc:
         parser.error(str(exc))  # one line, exit status 2
     result: dict[str, Any] = {

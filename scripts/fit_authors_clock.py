@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from agents.cli import build_parser
-from agents.cli_options import OptionError, fig5_from_options, read_toml
+from agents.cli import spec_configs
+from agents.cli_options import OptionError
 from agents.config import MODELLED_COST_FIELDS, DqnConfig, DqnSettings, HrlConfig
 
 RUN_FILES = {"dqn": "baseline_training_times.npy", "hrl": "hrl16_training_times.npy"}
@@ -154,10 +154,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="runs of the same high level, for its env steps per decision",
     )
     args = parser.parse_args(argv)
-    fig5_args = build_parser().parse_args(["fig5", str(args.spec)])
-    fig5_args.config = args.spec
     try:
-        config = fig5_from_options(fig5_args, read_toml(args.spec))
+        _, config = spec_configs(args.spec)
         templates = {agent: config.template(agent) for agent in config.agents}
         low_level = steps_per_decision(args.steps_per_decision_from) if "hrl" in templates else 1.0
         result = fit(args.folder, templates, low_level)

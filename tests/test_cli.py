@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from agents.cli import build_parser, main
+from agents.cli import build_parser, main, spec_configs
 from sumo_merge import ScenarioConfig, read_fcd
 
 pytestmark = pytest.mark.sumo
@@ -562,16 +562,6 @@ def test_gui_without_a_sumo_gui_binary_is_refused(tmp_path, capsys, monkeypatch)
 
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
-
-
-def spec_configs(spec: Path):
-    """The scenario and the Fig5Config of an experiment spec, as ``sumo-merge fig5 SPEC`` builds
-    them."""
-    from agents.cli_options import fig5_from_options, read_toml, scenario_from_options
-
-    args = build_parser().parse_args(["fig5", str(spec)])
-    tables = read_toml(args.spec)
-    return scenario_from_options(args, tables), fig5_from_options(args, tables)
 
 
 def _assert_only_the_clock_is_modelled(config, base, costs=None) -> None:

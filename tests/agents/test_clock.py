@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from agents.cli import spec_configs
 from agents.clock import (
     ModelledTime,
     TrainingClock,
@@ -132,13 +133,7 @@ def test_the_modelled_costs_defaults_are_the_fit_of_the_committed_r2_runs():
 
 
 def _spec_config(name: str):
-    from agents.cli import build_parser
-    from agents.cli_options import fig5_from_options, read_toml
-
-    spec = REPO / "experiments" / f"{name}.toml"
-    args = build_parser().parse_args(["fig5", str(spec)])
-    args.config = spec
-    return fig5_from_options(args, read_toml(spec))
+    return spec_configs(REPO / "experiments" / f"{name}.toml")[1]
 
 
 def test_the_r1_modelled_costs_are_the_fit_of_the_committed_r1_runs(capsys):
