@@ -598,7 +598,7 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
     paper_settings = spec.stem.startswith(("r2", "profile-zoo", "r4-paper"))
     if spec.stem.startswith(("r1", "r3", "r4")) and not paper_settings:
         assert scenario.traffic == "authors" and scenario.merge_rule == "authors"
-        paper_dqn = spec.stem == "r3-paper-dqn"
+        paper_dqn = spec.stem.startswith("r3-paper-dqn")
         expected = (64, 64, 64) if paper_dqn else (128, 128, 64)
         assert config.template(config.agents[-1]).net_arch == expected
     if paper_settings:
@@ -640,6 +640,21 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
             for agent in config.agents
         }
         _assert_only_the_clock_is_modelled(config, r1_config, fitted)
+    if spec.stem.endswith("-authors-clock") and spec.stem != "r1-authors-clock":
+        # a CPU-time experiment on r1-authors-clock's time axis, nothing else changed
+        base_scenario, base = spec_configs(EXPERIMENTS / spec.name.replace("-authors-clock", ""))
+        _, r1_clock = spec_configs(EXPERIMENTS / "r1-authors-clock.toml")
+        assert scenario == base_scenario
+        assert (config.seeds, config.agents) == (base.seeds, base.agents)
+        costs = {
+            agent: {
+                k: v
+                for k, v in dataclasses.asdict(r1_clock.template(agent)).items()
+                if k.startswith("modelled_")
+            }
+            for agent in config.agents
+        }
+        _assert_only_the_clock_is_modelled(config, base, costs)
     other_skill_set = {  # the high level of another spec on other skills, nothing else
         "r4-unrandomised-skills": ("r1-authors-as-coded.toml", "authors-plain"),
         "r4-paper-unrandomised-skills": ("r2-modelled.toml", "paper-plain"),
