@@ -27,6 +27,7 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -61,6 +62,7 @@ __all__ = [
     "fig5_title",
     "has_evaluation_rows",
     "plot_fig5",
+    "plot_fig5_experiments",
     "plot_profiles",
     "run_dir",
     "running_average",
@@ -264,6 +266,18 @@ def _first_eval_speed(df: pd.DataFrame) -> float:
     return float(first["env_steps"] / first["training_time_s"])
 
 
+def _counts_env_steps(df: pd.DataFrame) -> bool:
+    """Whether a run's rows count its env steps: runs imported from records that do not (the
+    authors' stored high-level runs count decisions only) leave the column empty, and are left
+    out of the curves against env steps."""
+    return bool(df["env_steps"].notna().all())
+
+
+def _count(value: Any) -> int | None:
+    """An ``eval.csv`` count as an int, None where the run's records do not hold it."""
+    return None if pd.isna(value) else int(value)
+
+
 def _mean_sem(stack: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per column of a (runs x times) array with NaN gaps: count, mean, std(ddof=1)/sqrt(n)."""
     ok = ~np.isnan(stack)
@@ -378,8 +392,8 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> Fig5T
                     "first_eval_env_steps_per_s": _first_eval_speed(df),
                     "evaluations": len(df),
                     "training_time_s": last["training_time_s"],
-                    "env_steps": int(last["env_steps"]),
-                    "episodes": int(last["episodes"]),
+                    "env_steps": _count(last["env_steps"]),
+                    "episodes": _count(last["episodes"]),
                     "wall_time_s": last["wall_time_s"],
                 }
             )
@@ -389,7 +403,8 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> Fig5T
             f"{list(config.seeds)} (expected <agent>/seed_<k>/{EVAL_FILE})"
         )
     step = config.grid_step_env_steps
-    max_steps = max(int(df["env_steps"].iloc[-1]) for _, _, df, _, _ in runs)
+    counted = [df for _, _, df, _, _ in runs if _counts_env_steps(df)]
+    max_steps = max((int(df["env_steps"].iloc[-1]) for df in counted), default=0)
     step_grid = np.arange(max_steps // step + 1, dtype=np.int64) * step
     time_frames, step_frames, milestone_rows = [], [], []
     for agent in config.agents:
@@ -401,14 +416,16 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> Fig5T
         at_milestones: list[np.ndarray] = []
         for _, _, df, reward, finish in mine:
             t = df["training_time_s"].to_numpy(dtype=float)
-            steps = df["env_steps"].to_numpy(dtype=float)
             by_time["reward"].append(_step_resample(t, reward, grid))
             by_time["finish_rate"].append(_step_resample(t, finish, grid))
-            by_steps["reward"].append(_step_resample(steps, reward, step_grid))
-            by_steps["finish_rate"].append(_step_resample(steps, finish, step_grid))
             at_milestones.append(_step_resample(t, finish, milestones))
+            if _counts_env_steps(df):
+                steps = df["env_steps"].to_numpy(dtype=float)
+                by_steps["reward"].append(_step_resample(steps, reward, step_grid))
+                by_steps["finish_rate"].append(_step_resample(steps, finish, step_grid))
         time_frames.append(_statistics_frame(agent, "training_time_s", grid, by_time))
-        step_frames.append(_statistics_frame(agent, "env_steps", step_grid, by_steps))
+        if by_steps["reward"]:
+            step_frames.append(_statistics_frame(agent, "env_steps", step_grid, by_steps))
         m_n, m_mean, m_sem = _mean_sem(np.vstack(at_milestones))
         for k, time_s in enumerate(MILESTONES_S):
             milestone_rows.append(
@@ -423,9 +440,15 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> Fig5T
             )
     tables = Fig5Tables(
         time=pd.concat(time_frames, ignore_index=True)[list(SUMMARY_COLUMNS)],
-        env_steps=pd.concat(step_frames, ignore_index=True)[list(ENV_STEP_SUMMARY_COLUMNS)],
+        env_steps=(
+            pd.concat(step_frames, ignore_index=True)[list(ENV_STEP_SUMMARY_COLUMNS)]
+            if step_frames
+            else pd.DataFrame(columns=list(ENV_STEP_SUMMARY_COLUMNS))
+        ),
         milestones=pd.DataFrame(milestone_rows, columns=list(MILESTONE_COLUMNS)),
-        runs=pd.DataFrame(run_rows, columns=list(RUN_COLUMNS)),
+        runs=pd.DataFrame(run_rows, columns=list(RUN_COLUMNS)).astype(
+            {"env_steps": "Int64", "episodes": "Int64"}
+        ),
     )
     for name, frame in (
         (FIG5_SUMMARY_FILE, tables.time),
@@ -498,45 +521,88 @@ def plot_fig5(
     pathlib.Path
         ``path``.
     """
+    return plot_fig5_experiments(
+        [("", tables)], path, running_average_s=running_average_s, title=title
+    )
+
+
+EXPERIMENT_LINE_STYLES: tuple[str, ...] = ("-", "--", ":", "-.")
+"""Line style of each experiment in :func:`plot_fig5_experiments`, in order."""
+
+
+def plot_fig5_experiments(
+    experiments: Sequence[tuple[str, Fig5Tables]],
+    path: str | os.PathLike[str],
+    *,
+    running_average_s: float | None = None,
+    title: str | None = None,
+) -> Path:
+    """:func:`plot_fig5` of several experiments in one figure, to compare their curves.
+
+    ``experiments`` are ``(label, tables)`` pairs: an agent keeps its colour in every
+    experiment, each experiment has its own line style (:data:`EXPERIMENT_LINE_STYLES`, at most
+    that many experiments) and its label after the agent's in the legend (none when empty). An
+    agent an experiment has no env-step counts for is left out of its env-step panels.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    for name, frame, columns in (
-        ("time", tables.time, SUMMARY_COLUMNS),
-        ("env_steps", tables.env_steps, ENV_STEP_SUMMARY_COLUMNS),
-    ):
-        missing = [c for c in columns if c not in frame.columns]
-        if missing:
-            raise ValueError(
-                f"summary {name!r} lacks column(s) {missing} (expected {list(columns)})"
-            )
-        if frame.empty:
-            raise ValueError(f"summary {name!r} is empty: nothing to plot")
+    if not 1 <= len(experiments) <= len(EXPERIMENT_LINE_STYLES):
+        raise ValueError(
+            f"{len(experiments)} experiments: expected 1 to {len(EXPERIMENT_LINE_STYLES)}"
+        )
+    for label, tables in experiments:
+        where = f"experiment {label!r}: " if label else ""
+        for name, frame, columns in (
+            ("time", tables.time, SUMMARY_COLUMNS),
+            ("env_steps", tables.env_steps, ENV_STEP_SUMMARY_COLUMNS),
+        ):
+            missing = [c for c in columns if c not in frame.columns]
+            if missing:
+                raise ValueError(
+                    f"{where}summary {name!r} lacks column(s) {missing} (expected {list(columns)})"
+                )
+            if frame.empty:
+                raise ValueError(f"{where}summary {name!r} is empty: nothing to plot")
     fig = Figure(figsize=FIGURE_SIZE_IN, dpi=FIGURE_DPI)
     FigureCanvasAgg(fig)
     axes = fig.subplots(2, 2, sharex="col", sharey="row")
-    summary = tables.time
-    order = [a for a in ("hrl", "dqn") if a in set(summary["agent"])]
-    order += [a for a in dict.fromkeys(summary["agent"]) if a not in order]
-    for column, (frame, x_name) in enumerate(
-        ((tables.time, "training_time_s"), (tables.env_steps, "env_steps"))
-    ):
-        for agent in order:
-            rows = frame[frame["agent"] == agent].sort_values(x_name)
-            n_max = int(rows["n_runs"].max())
-            if column == 1:
-                rows = rows[rows["n_runs"] == n_max]
-            x = rows[x_name].to_numpy(dtype=float)
-            color = AGENT_COLORS.get(agent)
-            label = f"{AGENT_LABELS.get(agent, agent)}, {n_max} run{'s' if n_max != 1 else ''}"
-            for row, stat in enumerate(("reward", "finish_rate")):
-                mean = rows[f"{stat}_mean"].to_numpy(dtype=float)
-                sem = np.nan_to_num(rows[f"{stat}_sem"].to_numpy(dtype=float), nan=0.0)
-                ax = axes[row, column]
-                (line,) = ax.plot(x, mean, color=color, linewidth=1.5, label=label)
-                ax.fill_between(
-                    x, mean - sem, mean + sem, color=line.get_color(), alpha=BAND_ALPHA, linewidth=0
-                )
+    drawn: list[str] = []
+    for (experiment, tables), style in zip(experiments, EXPERIMENT_LINE_STYLES, strict=False):
+        summary = tables.time
+        order = [a for a in ("hrl", "dqn") if a in set(summary["agent"])]
+        order += [a for a in dict.fromkeys(summary["agent"]) if a not in order]
+        drawn += [a for a in order if a not in drawn]
+        for column, (frame, x_name) in enumerate(
+            ((tables.time, "training_time_s"), (tables.env_steps, "env_steps"))
+        ):
+            for agent in order:
+                rows = frame[frame["agent"] == agent].sort_values(x_name)
+                if rows.empty:  # no env-step counts for this agent's runs
+                    continue
+                n_max = int(rows["n_runs"].max())
+                if column == 1:
+                    rows = rows[rows["n_runs"] == n_max]
+                x = rows[x_name].to_numpy(dtype=float)
+                color = AGENT_COLORS.get(agent)
+                label = f"{AGENT_LABELS.get(agent, agent)}, {n_max} run{'s' if n_max != 1 else ''}"
+                if experiment:
+                    label += f", {experiment}"
+                for row, stat in enumerate(("reward", "finish_rate")):
+                    mean = rows[f"{stat}_mean"].to_numpy(dtype=float)
+                    sem = np.nan_to_num(rows[f"{stat}_sem"].to_numpy(dtype=float), nan=0.0)
+                    ax = axes[row, column]
+                    (line,) = ax.plot(
+                        x, mean, color=color, linewidth=1.5, linestyle=style, label=label
+                    )
+                    ax.fill_between(
+                        x,
+                        mean - sem,
+                        mean + sem,
+                        color=line.get_color(),
+                        alpha=BAND_ALPHA,
+                        linewidth=0,
+                    )
     suffix = f"\n(running mean over {running_average_s:g} s)" if running_average_s else ""
     axes[0, 0].set_ylabel(f"average episodic reward [-]{suffix}")
     axes[1, 0].set_ylabel(f"finish rate [-]{suffix}")
@@ -548,7 +614,7 @@ def plot_fig5(
     for ax in axes.flat:
         ax.grid(True, alpha=GRID_ALPHA)
         ax.legend(loc="best", fontsize=7)
-    fig.suptitle(title if title is not None else fig5_title(order))
+    fig.suptitle(title if title is not None else fig5_title(drawn))
     fig.tight_layout()
     return atomic_write(Path(path), lambda tmp: fig.savefig(tmp, format="png"))
 

@@ -20,6 +20,12 @@ it, as "first / second" ("-" where either run ends before the bin does). With a 
 two such runs train the same network (``tests/agents/test_dqn.py``), so the cells differ only by
 the evaluations' episodes.
 
+    python scripts/results_tables.py --figure comparison.png docs/results/r1-authors-clock=ours \\
+        docs/results/authors-stored-runs=authors
+
+draws instead the experiments' curves (their ``fig5_summary*.csv``) in one figure, Fig. 5's
+panels, one line style per experiment (:func:`agents.curves.plot_fig5_experiments`).
+
     python scripts/results_tables.py --profiles docs/results/profile-zoo-modelled
 
 prints instead the tables of a profile experiment (``[fig5] profiles``): per run, the finish /
@@ -49,7 +55,15 @@ from pathlib import Path
 import pandas as pd
 
 from agents.config import Fig5Config
-from agents.curves import PROFILE_FINISH_TARGET, running_average
+from agents.curves import (
+    FIG5_ENV_STEP_SUMMARY_FILE,
+    FIG5_RUNS_FILE,
+    FIG5_SUMMARY_FILE,
+    PROFILE_FINISH_TARGET,
+    Fig5Tables,
+    plot_fig5_experiments,
+    running_average,
+)
 
 AGENT_NAMES = {"dqn": "flat DQN", "hrl": "HRL"}
 ENV_STEP_MILESTONES = (50_000, 100_000, 150_000, 200_000, 400_000, 800_000)
@@ -87,7 +101,7 @@ def _env_steps_by(folder: Path, agent: str, milestones: list[float]) -> list[lis
         rows = pd.read_csv(eval_csv)
         for by_milestone, m in zip(steps, milestones, strict=True):
             before = rows[rows["training_time_s"] <= m + 1e-9]
-            if len(before):
+            if len(before) and pd.notna(before["env_steps"].iloc[-1]):
                 by_milestone.append(int(before["env_steps"].iloc[-1]))
     return steps
 
@@ -272,6 +286,29 @@ def profiles(folder: Path) -> int:
     return 0
 
 
+def figure(path: Path, experiments: list[tuple[Path, str]]) -> int:
+    """Draw the experiments' Fig. 5 curves in one figure (their summary CSV files, as
+    ``sumo-merge fig5`` wrote them; one line style per experiment)."""
+    labelled = [
+        (
+            label,
+            Fig5Tables(
+                time=pd.read_csv(folder / FIG5_SUMMARY_FILE),
+                env_steps=pd.read_csv(folder / FIG5_ENV_STEP_SUMMARY_FILE),
+                milestones=pd.read_csv(folder / "fig5_milestones.csv"),
+                runs=pd.read_csv(folder / FIG5_RUNS_FILE),
+            ),
+        )
+        for folder, label in experiments
+    ]
+    try:
+        plot_fig5_experiments(labelled, path)
+    except ValueError as exc:
+        raise SystemExit(f"--figure: {exc}") from None
+    print(path)
+    return 0
+
+
 def main(argv: list[str]) -> int:
     if not argv:
         print(__doc__)
@@ -284,6 +321,10 @@ def main(argv: list[str]) -> int:
         if len(argv) != 2:
             raise SystemExit("--profiles: expected one experiment folder")
         return profiles(Path(argv[1]))
+    if argv[0] == "--figure":
+        if len(argv) < 3:
+            raise SystemExit("--figure: expected a PNG path and one or more experiment folders")
+        return figure(Path(argv[1]), [_experiment(a) for a in argv[2:]])
     if argv[0] == "--same-rows":
         if len(argv) != 3:
             raise SystemExit("--same-rows: expected two experiment folders")
@@ -368,7 +409,11 @@ def main(argv: list[str]) -> int:
         runs = pd.read_csv(runs_csv)
         for agent, rows in runs.groupby("agent", sort=True):
             cpus = ", ".join(sorted(rows["cpu"].astype(str).unique()))
-            wall = f"{rows['wall_time_s'].min():,.0f}-{rows['wall_time_s'].max():,.0f} s"
+            wall = (
+                f"{rows['wall_time_s'].min():,.0f}-{rows['wall_time_s'].max():,.0f} s"
+                if rows["wall_time_s"].notna().any()
+                else "-"
+            )
             seeds = ",".join(str(s) for s in sorted(rows["seed"]))
             print(
                 f"| {label} | {AGENT_NAMES.get(agent, agent)} | seeds {seeds} | {cpus} | {wall} |"
