@@ -9,7 +9,9 @@ File format of a saved :class:`SkillSet` (a directory)
 ``skill_set.json``
     Metadata (UTF-8 JSON, written last, so its presence marks a complete save): ``format``,
     ``format_version``, ``n_skills``, ``n_bins``, ``obs_dim`` (env observation entries, without
-    the one-hot), ``action_low`` / ``action_high``, ``actor`` (``class``, ``net_arch``,
+    the one-hot), ``action_low`` / ``action_high`` (the env's box), optionally
+    ``actor_action_low`` / ``actor_action_high`` (the box the actor's tanh is mapped onto, where
+    it is not the env's: skills imported from the authors' code), ``actor`` (``class``, ``net_arch``,
     ``activation``, ``leaky_relu_slope``, ``weights_file``), ``discriminator`` (the same keys, or
     ``null``), ``diayn_config``, ``scenario`` (the :class:`sumo_merge.ScenarioConfig` fields as
     JSON values, paths as strings), ``training`` (episodes, env steps, wall time),
@@ -138,6 +140,12 @@ class SkillSet:
         Number of skills, observation bins, env observation entries (without the one-hot).
     action_low, action_high
         The env's action box.
+    actor_action_low, actor_action_high
+        The box the actor's squashed output [-1, 1] is mapped onto, as SB3 maps it onto the
+        env's box; the action is then clipped to the env's box. None (default): the env's box.
+        Skills from an implementation that scales its tanh otherwise keep their exact actions:
+        the authors' DIAYN multiplies both entries by the first upper bound, so their merge
+        probability is tanh(u) in [-1, 1], not a map onto [-0.1, 1.1].
     discriminator
         The DIAYN discriminator (maps ``obs_dim`` entries to ``n_skills`` logits), or ``None``.
     metadata
@@ -159,6 +167,8 @@ class SkillSet:
         discriminator: torch.nn.Module | None = None,
         metadata: Mapping[str, Any] | None = None,
         seed: int | None = None,
+        actor_action_low: np.ndarray | None = None,
+        actor_action_high: np.ndarray | None = None,
     ) -> None:
         self.n_skills, self.n_bins, self.obs_dim = n_skills, n_bins, obs_dim
         check_int(self, "n_skills", 1)
@@ -168,6 +178,25 @@ class SkillSet:
         self.action_high = np.asarray(action_high, dtype=np.float32).copy()
         if self.action_low.shape != self.action_high.shape or self.action_low.ndim != 1:
             raise ValueError("action_low and action_high must be 1-D arrays of one shape")
+        if (actor_action_low is None) != (actor_action_high is None):
+            raise ValueError("actor_action_low and actor_action_high: give both or neither")
+        self.actor_action_low = (
+            self.action_low.copy()
+            if actor_action_low is None
+            else np.asarray(actor_action_low, dtype=np.float32).copy()
+        )
+        self.actor_action_high = (
+            self.action_high.copy()
+            if actor_action_high is None
+            else np.asarray(actor_action_high, dtype=np.float32).copy()
+        )
+        if self.actor_action_low.shape != self.action_low.shape or not np.all(
+            self.actor_action_low < self.actor_action_high
+        ):
+            raise ValueError(
+                f"actor box [{self.actor_action_low}, {self.actor_action_high}]: expected "
+                f"{self.action_low.shape[0]} entries, each low < high"
+            )
         if not isinstance(actor, Actor):
             raise TypeError(f"actor must be an SB3 SAC Actor, got {type(actor).__name__}")
         in_dim = actor.observation_space.shape[0]
@@ -240,12 +269,13 @@ class SkillSet:
         return self._scale(self._numpy_actor.squashed(inputs, eps))
 
     def _scale(self, squashed: np.ndarray) -> np.ndarray:
-        # SB3's BasePolicy.unscale_action, so deterministic actions equal model.predict's.
+        # SB3's BasePolicy.unscale_action, so deterministic actions equal model.predict's (onto
+        # the actor's box, the env's unless the skills were imported), then the env's box:
         # np.clip's values, with two ufunc calls instead of its Python dispatch layers
-        low, high = self.action_low, self.action_high
+        low, high = self.actor_action_low, self.actor_action_high
         action = low + (0.5 * (squashed + 1.0) * (high - low))
-        np.maximum(action, low, out=action)
-        return np.minimum(action, high, out=action)
+        np.maximum(action, self.action_low, out=action)
+        return np.minimum(action, self.action_high, out=action)
 
     @torch.no_grad()
     def act_batch_torch(
@@ -392,6 +422,7 @@ class SkillSet:
             "obs_dim": self.obs_dim,
             "action_low": self.action_low.tolist(),
             "action_high": self.action_high.tolist(),
+            **self._actor_box_metadata(),
             "actor": actor_meta,
             "discriminator": disc_meta,
             **{k: v for k, v in self.metadata.items() if k not in ("versions", "machine")},
@@ -402,6 +433,18 @@ class SkillSet:
         atomic_write(folder / METADATA_FILE, lambda tmp: tmp.write_text(text, encoding="utf-8"))
         self.path = folder
         return folder
+
+    def _actor_box_metadata(self) -> dict[str, list[float]]:
+        """``actor_action_low`` / ``_high`` for the metadata, only where they are not the env's
+        box (so sets saved before the field existed are written as they were)."""
+        if np.array_equal(self.actor_action_low, self.action_low) and np.array_equal(
+            self.actor_action_high, self.action_high
+        ):
+            return {}
+        return {
+            "actor_action_low": self.actor_action_low.tolist(),
+            "actor_action_high": self.actor_action_high.tolist(),
+        }
 
     @classmethod
     def check_folder(cls, path: str | os.PathLike[str], what: str = "skill set") -> None:
@@ -442,6 +485,10 @@ class SkillSet:
         try:
             n_skills, n_bins, obs_dim = doc["n_skills"], doc["n_bins"], doc["obs_dim"]
             low, high = np.array(doc["action_low"]), np.array(doc["action_high"])
+            actor_box = [
+                None if doc.get(key) is None else np.array(doc[key])
+                for key in ("actor_action_low", "actor_action_high")
+            ]
             actor_meta = doc["actor"]
             actor = build_actor(
                 obs_dim, n_skills, low, high, actor_meta["net_arch"], actor_meta["activation"]
@@ -473,21 +520,28 @@ class SkillSet:
                 "obs_dim",
                 "action_low",
                 "action_high",
+                "actor_action_low",
+                "actor_action_high",
                 "actor",
                 "discriminator",
             }
         }
-        skill_set = cls(
-            actor,
-            n_skills=n_skills,
-            n_bins=n_bins,
-            obs_dim=obs_dim,
-            action_low=low,
-            action_high=high,
-            discriminator=discriminator,
-            metadata=extra,
-            seed=seed,
-        )
+        try:
+            skill_set = cls(
+                actor,
+                n_skills=n_skills,
+                n_bins=n_bins,
+                obs_dim=obs_dim,
+                action_low=low,
+                action_high=high,
+                discriminator=discriminator,
+                metadata=extra,
+                seed=seed,
+                actor_action_low=actor_box[0],
+                actor_action_high=actor_box[1],
+            )
+        except ValueError as exc:
+            raise ValueError(f"{meta_path}: {exc}") from exc
         skill_set.path = folder
         return skill_set
 

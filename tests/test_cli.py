@@ -662,6 +662,8 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
         "r4-second-plain-set": ("r1-authors-as-coded.toml", "authors-plain-seed1"),
         "r2-second-skill-set": ("r2-modelled.toml", "paper-randomised-seed1"),
         "r4-paper-second-plain-set": ("r2-modelled.toml", "paper-plain-seed1"),
+        "r1-authors-own-skills": ("r1-authors-clock.toml", "authors-own-randomised"),
+        "r4-authors-own-plain-skills": ("r1-authors-clock.toml", "authors-own-plain"),
     }
     if spec.stem in other_skill_set:
         base_spec, skill_set = other_skill_set[spec.stem]
