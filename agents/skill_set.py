@@ -190,7 +190,8 @@ class SkillSet:
             if actor_action_high is None
             else np.asarray(actor_action_high, dtype=np.float32).copy()
         )
-        if self.actor_action_low.shape != self.action_low.shape or not np.all(
+        shapes = {self.actor_action_low.shape, self.actor_action_high.shape}
+        if shapes != {self.action_low.shape} or not np.all(
             self.actor_action_low < self.actor_action_high
         ):
             raise ValueError(

@@ -39,7 +39,6 @@ from agents.networks import Discriminator, build_actor
 from agents.records import jsonable
 from agents.skill_set import SHIPPED_SKILL_SETS_DIR, SkillSet
 from sumo_merge import ScenarioConfig, SumoMergeEnv
-from sumo_merge.config import scenario_profile
 
 AUTHORS_REPOSITORY = (
     "bilkentsyslab/Developing-Driving-Strategies-Efficiently-A-Skill-Based-Hierarchical-"
@@ -58,7 +57,8 @@ MERGE_PROBABILITY_RANGE = (-1.0, 1.0)
 def load_checkpoint(path: Path) -> dict:
     """Their checkpoint's dict, tensors only (their numpy scalars allowed by name)."""
     allowed = [
-        (np._core.multiarray.scalar, "numpy.core.multiarray.scalar"),
+        (np._core.multiarray.scalar, "numpy.core.multiarray.scalar"),  # numpy 1's name
+        np._core.multiarray.scalar,
         np.dtype,
         type(np.dtype("float64")),
     ]
@@ -68,7 +68,11 @@ def load_checkpoint(path: Path) -> dict:
     except FileNotFoundError:
         raise SystemExit(f"{path}: no such file") from None
     except Exception as exc:  # torch raises many kinds for a foreign file
-        raise SystemExit(f"{path}: not one of the authors' DIAYN checkpoints ({exc})") from None
+        # (never torch's advice to load with weights_only=False: that runs code from the file)
+        raise SystemExit(
+            f"{path}: not one of the authors' DIAYN checkpoints (unreadable with "
+            f"weights_only=True: {type(exc).__name__})"
+        ) from None
     for key in ("policy_network_state_dict", "discriminator_state_dict"):
         if not isinstance(checkpoint, dict) or key not in checkpoint:
             raise SystemExit(f"{path}: no {key!r} (expected one of the authors' DIAYN checkpoints)")
@@ -144,8 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     target = SHIPPED_SKILL_SETS_DIR / args.name
     if target.exists() and not args.replace:
         raise SystemExit(f"{target} exists (use --replace)")
-    table, _ = scenario_profile("authors")
-    scenario = ScenarioConfig.from_dict(table, "scenario profile 'authors'")
+    scenario = ScenarioConfig.from_profile("authors")
     skills = skill_set_from_checkpoint(args.checkpoint, scenario)
     staging = target.with_name(f".{args.name}.tmp")
     shutil.rmtree(staging, ignore_errors=True)
