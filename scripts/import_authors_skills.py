@@ -19,7 +19,11 @@ by 4.5 m/s^2; so the acceleration is 4.5 tanh(u0), as SB3 maps it onto our [-4.5
 merge probability is tanh(u1) in [-1, 1] where SB3 would map it onto [-0.1, 1.1]. The set
 records that as its actor box (:class:`agents.skill_set.SkillSet`'s ``actor_action_low`` /
 ``_high``), so every action is theirs, clipped to our env's box (a probability below 0 merges
-never, in their env and in ours). The checkpoint is read with ``weights_only=True`` (it also
+never, in their env and in ours). That is the map of their high level
+(``DIAYNPyTorch/load_policy_network.py`` passes the scalar bounds ``[low[0], high[0]]``), the
+one their Fig. 5 runs used; their DIAYN trained the same policy with per-entry bounds
+(``DIAYNPyTorch/main.py``: the merge probability 1.1 tanh(u) clamped to [-0.1, 1.1]), so their
+skills merged a little less eagerly under the high level than while they were learned. The checkpoint is read with ``weights_only=True`` (it also
 holds numpy scalars, which are allowed by name); only the policy and the discriminator are kept.
 """
 
