@@ -340,7 +340,9 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> Fig5T
     ``0, grid_step_env_steps, ...`` up to the largest env-step count of any run (see the module
     docstring); then per agent and grid point the number of runs measured there, the mean and
     the error of the mean (``std(ddof=1) / sqrt(n)``, NaN for n = 1) over those runs. Runs
-    without an ``eval.csv`` are left out (a partial experiment can be summarised).
+    without an ``eval.csv`` are left out (a partial experiment can be summarised); runs whose
+    ``env_steps`` column is empty (imported records that do not count them, such as the authors'
+    stored high-level runs) are on the time grid only.
 
     Writes, atomically, ``out_dir/fig5_summary.csv`` (:data:`SUMMARY_COLUMNS`),
     ``fig5_summary_env_steps.csv`` (:data:`ENV_STEP_SUMMARY_COLUMNS`), ``fig5_milestones.csv``
