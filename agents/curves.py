@@ -43,6 +43,7 @@ log = logging.getLogger(__name__)
 __all__ = [
     "AGENT_LABELS",
     "AUTHORS_FINISH_RATE",
+    "AUTHORS_REPOSITORY",
     "ENV_STEP_SUMMARY_COLUMNS",
     "FIG5_CONFIG_FILE",
     "FIG5_ENV_STEP_SUMMARY_FILE",
@@ -89,6 +90,12 @@ AUTHORS_FINISH_RATE: Mapping[str, Mapping[float, float]] = {
 }
 """The authors' stored results (their env and machine, 10 runs each): finish rate
 at 40 / 100 / 200 s of training, HRL with randomised skills and the flat DQN."""
+
+AUTHORS_REPOSITORY = (
+    "bilkentsyslab/Developing-Driving-Strategies-Efficiently-A-Skill-Based-Hierarchical-"
+    "Reinforcement-Learning-Approach"
+)
+"""The authors' GitHub repository (CC0): their code, stored runs and skill checkpoints."""
 
 SUMMARY_COLUMNS: tuple[str, ...] = (
     "agent",

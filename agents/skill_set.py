@@ -144,7 +144,7 @@ class SkillSet:
         The box the actor's squashed output [-1, 1] is mapped onto, as SB3 maps it onto the
         env's box; the action is then clipped to the env's box. None (default): the env's box.
         Skills from an implementation that scales its tanh otherwise keep their exact actions:
-        the authors' DIAYN multiplies both entries by the first upper bound, so their merge
+        the authors' high level multiplies both entries by the first upper bound, so their merge
         probability is tanh(u) in [-1, 1], not a map onto [-0.1, 1.1].
     discriminator
         The DIAYN discriminator (maps ``obs_dim`` entries to ``n_skills`` logits), or ``None``.
@@ -180,15 +180,13 @@ class SkillSet:
             raise ValueError("action_low and action_high must be 1-D arrays of one shape")
         if (actor_action_low is None) != (actor_action_high is None):
             raise ValueError("actor_action_low and actor_action_high: give both or neither")
-        self.actor_action_low = (
-            self.action_low.copy()
+        box = (
+            (action_low, action_high)
             if actor_action_low is None
-            else np.asarray(actor_action_low, dtype=np.float32).copy()
+            else (actor_action_low, actor_action_high)
         )
-        self.actor_action_high = (
-            self.action_high.copy()
-            if actor_action_high is None
-            else np.asarray(actor_action_high, dtype=np.float32).copy()
+        self.actor_action_low, self.actor_action_high = (
+            np.asarray(bound, dtype=np.float32).copy() for bound in box
         )
         shapes = {self.actor_action_low.shape, self.actor_action_high.shape}
         if shapes != {self.action_low.shape} or not np.all(

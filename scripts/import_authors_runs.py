@@ -44,16 +44,18 @@ import pandas as pd
 
 from agents.cli import spec_configs
 from agents.config import DQN_PROFILES
-from agents.curves import FIG5_PLOT_FILE, plot_fig5, run_dir, summarise_fig5
+from agents.curves import (
+    AUTHORS_REPOSITORY,
+    FIG5_PLOT_FILE,
+    plot_fig5,
+    run_dir,
+    summarise_fig5,
+)
 from agents.records import CONFIG_FILE, EVAL_COLUMNS, EVAL_FILE
 from sumo_merge.files import atomic_write
 
 REPO = Path(__file__).resolve().parent.parent
 R1_SPEC = REPO / "experiments" / "r1-authors-as-coded.toml"
-AUTHORS_REPOSITORY = (
-    "bilkentsyslab/Developing-Driving-Strategies-Efficiently-A-Skill-Based-Hierarchical-"
-    "Reinforcement-Learning-Approach"
-)
 PREFIXES = {"dqn": "baseline", "hrl": "hrl16"}
 """The authors' file prefix of each agent."""
 ARRAYS = ("test_times", "test_episode_finish_rate", "test_episode_reward", "training_times")

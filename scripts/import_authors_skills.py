@@ -38,16 +38,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from agents.curves import AUTHORS_REPOSITORY
 from agents.diagnostics import skill_diagnostics
 from agents.networks import Discriminator, build_actor
 from agents.records import jsonable
 from agents.skill_set import SHIPPED_SKILL_SETS_DIR, SkillSet
 from sumo_merge import ScenarioConfig, SumoMergeEnv
 
-AUTHORS_REPOSITORY = (
-    "bilkentsyslab/Developing-Driving-Strategies-Efficiently-A-Skill-Based-Hierarchical-"
-    "Reinforcement-Learning-Approach"
-)
 N_SKILLS = 10
 """Skills in their checkpoints (``carry/main.py``: ``n_skills = 10``)."""
 HIDDEN = (64, 64)
@@ -95,8 +92,8 @@ def skill_set_from_checkpoint(path: Path, scenario: ScenarioConfig) -> SkillSet:
     checkpoint = load_checkpoint(path)
     env = SumoMergeEnv(scenario)  # builds the spaces; no simulation starts
     low, high = env.action_space.low, env.action_space.high
-    env.close()
     obs_dim = int(env.observation_space.shape[0])
+    env.close()
     actor = build_actor(obs_dim, N_SKILLS, low, high, list(HIDDEN), "ReLU")
     layers = {"hidden1": "latent_pi.0", "hidden2": "latent_pi.2", "mu": "mu", "log_std": "log_std"}
     actor.load_state_dict(

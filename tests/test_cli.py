@@ -574,6 +574,19 @@ def _assert_only_the_clock_is_modelled(config, base, costs=None) -> None:
         assert config.template(agent) == modelled
 
 
+def _modelled_costs(config, agents=None) -> dict[str, dict[str, float]]:
+    """The ``modelled_*`` fields of ``config``'s templates, per agent (``config.agents`` unless
+    ``agents`` is given)."""
+    return {
+        agent: {
+            k: v
+            for k, v in dataclasses.asdict(config.template(agent)).items()
+            if k.startswith("modelled_")
+        }
+        for agent in agents or config.agents
+    }
+
+
 def _assert_default_profile_runs_are(zoo_spec, config, scenario) -> None:
     """The ``default`` profile's runs of ``zoo_spec`` are ``config``'s runs of the same seeds
     (same records): those folders, copied in, are skipped as finished."""
@@ -631,14 +644,7 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
         r1_scenario, r1_config = spec_configs(EXPERIMENTS / "r1-authors-as-coded.toml")
         assert scenario == r1_scenario
         assert (config.seeds, config.agents) == (r1_config.seeds, r1_config.agents)
-        fitted = {  # the fits: tests/agents/test_clock.py
-            agent: {
-                k: v
-                for k, v in dataclasses.asdict(config.template(agent)).items()
-                if k.startswith("modelled_")
-            }
-            for agent in config.agents
-        }
+        fitted = _modelled_costs(config)  # the fits: tests/agents/test_clock.py
         _assert_only_the_clock_is_modelled(config, r1_config, fitted)
     if spec.stem.endswith("-authors-clock") and spec.stem != "r1-authors-clock":
         # a CPU-time experiment on r1-authors-clock's time axis, nothing else changed
@@ -646,15 +652,7 @@ def test_every_shipped_experiment_spec_builds_its_configs(spec):
         _, r1_clock = spec_configs(EXPERIMENTS / "r1-authors-clock.toml")
         assert scenario == base_scenario
         assert (config.seeds, config.agents) == (base.seeds, base.agents)
-        costs = {
-            agent: {
-                k: v
-                for k, v in dataclasses.asdict(r1_clock.template(agent)).items()
-                if k.startswith("modelled_")
-            }
-            for agent in config.agents
-        }
-        _assert_only_the_clock_is_modelled(config, base, costs)
+        _assert_only_the_clock_is_modelled(config, base, _modelled_costs(r1_clock, config.agents))
     other_skill_set = {  # the high level of another spec on other skills, nothing else
         "r4-unrandomised-skills": ("r1-authors-as-coded.toml", "authors-plain"),
         "r4-paper-unrandomised-skills": ("r2-modelled.toml", "paper-plain"),
