@@ -240,8 +240,17 @@ def cmd_fig5(args: argparse.Namespace) -> int:
 
     if args.spec is not None and args.config is not None:
         raise OptionError("fig5: give an experiment spec or --config, not both")
-    if args.summarise_only and args.finish_only:
-        raise OptionError("fig5: --summarise-only or --finish-only, not both")
+    modes = [
+        flag
+        for flag, given in (
+            ("--summarise-only", args.summarise_only),
+            ("--finish-only", args.finish_only),
+            ("--status", args.status),
+        )
+        if given
+    ]
+    if len(modes) > 1:
+        raise OptionError(f"fig5: {' or '.join(modes)}, not both")
     if args.spec is not None:
         args.config = args.spec
     if args.out_dir is None:
@@ -250,7 +259,7 @@ def cmd_fig5(args: argparse.Namespace) -> int:
     if args.workers is not None:
         check_count("--workers", args.workers)
     ray = fig5_ray_backend(args)
-    if ray is not None and not (args.summarise_only or args.finish_only):
+    if ray is not None and not modes:
         from .ray_backend import import_ray
 
         try:
@@ -261,6 +270,8 @@ def cmd_fig5(args: argparse.Namespace) -> int:
     check_tables(args, tables, (SCENARIO_TABLE, "fig5", "dqn", "hrl"))
     scenario = scenario_from_options(args, tables)
     config = fig5_from_options(args, tables)
+    if args.status:
+        return print_fig5_status(config, scenario, args.out_dir)
     if args.summarise_only:
         from .experiment import summarise_experiment
 
@@ -296,6 +307,24 @@ def cmd_fig5(args: argparse.Namespace) -> int:
         )
     else:
         print(f"Fig. 5 written to {png} (curves in {png.parent / 'fig5_summary.csv'})")
+    return 0
+
+
+def print_fig5_status(config: Fig5Config, scenario: ScenarioConfig, out_dir: Path) -> int:
+    """``fig5 --status``: one line per run (:func:`agents.experiment.fig5_status`), then the
+    count of runs in each state."""
+    from .experiment import fig5_status
+
+    table = fig5_status(config, scenario, out_dir)
+    counts = table["state"].value_counts()
+    if not table["profile"].any():
+        table = table.drop(columns="profile")
+    shown = table.astype(object).where(table.notna(), "-")
+    for column, form in (("training_time_s", "{:.1f}"), ("last_finish_rate", "{:.2f}")):
+        shown[column] = [v if v == "-" else form.format(v) for v in shown[column]]
+    print(shown.to_string(index=False))
+    states = ", ".join(f"{n} {state}" for state, n in counts.items())
+    print(f"{out_dir}: {len(table)} runs: {states}")
     return 0
 
 
@@ -551,6 +580,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--summarise-only",
         action="store_true",
         help="train nothing: rebuild the tables and the figure from the runs' eval.csv files",
+    )
+    p.add_argument(
+        "--status",
+        action="store_true",
+        help="train nothing, write nothing: print where each run stands (finished, snapshots "
+        "left to evaluate, unfinished with its training time so far, not started); safe while "
+        "the experiment runs",
     )
     p.add_argument(
         "--finish-only",

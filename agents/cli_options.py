@@ -172,7 +172,7 @@ def read_toml(path: Path | None) -> dict[str, Any]:
     if path is None:
         return {}
     if not path.is_file():
-        raise OptionError(f"--config: file not found: {path}")
+        raise OptionError(f"{path}: no such file (expected a TOML config or experiment spec)")
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:

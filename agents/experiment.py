@@ -43,7 +43,9 @@ Choices
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
+import math
 import multiprocessing
 import os
 import tempfile
@@ -80,7 +82,16 @@ from .curves import (
 )
 from .diagnostics import ROLLOUT_PNG, evaluate_snapshots, rollout
 from .evaluation import DEFAULT_START_METHOD
-from .records import CONFIG_FILE, MODEL_FILE, read_run_record, settings_differences, write_json
+from .records import (
+    CHECKPOINT_FILE,
+    CONFIG_FILE,
+    EVAL_FILE,
+    MODEL_FILE,
+    read_run_record,
+    settings_differences,
+    snapshot_paths,
+    write_json,
+)
 from .skill_set import SkillSet
 from .train import DQN_RUN_FILES, is_finished_run, train_dqn, train_hrl
 
@@ -88,6 +99,7 @@ __all__ = [
     "Fig5Plan",
     "Fig5Run",
     "experiment_parts",
+    "fig5_status",
     "finish_fig5",
     "plan_fig5",
     "run_fig5",
@@ -118,6 +130,13 @@ def _check_finished_run(folder: Path, expected: Mapping[str, Any]) -> None:
         )
 
 
+def budget_label(config: DqnSettings) -> str:
+    """A run's budget in words: ``"200 s"`` or ``"5000 steps"``."""
+    if config.budget_s is not None:
+        return f"{config.budget_s:g} s"
+    return f"{config.budget_steps} steps"
+
+
 @dataclass(frozen=True)
 class Fig5Run:
     """One (seed, agent) run of the experiment that still has to be trained (picklable: a
@@ -139,10 +158,8 @@ class Fig5Run:
 
     @property
     def budget(self) -> str:
-        """The run's budget, for the log: ``"200 s"`` or ``"5000 steps"``."""
-        if self.config.budget_s is not None:
-            return f"{self.config.budget_s:g} s"
-        return f"{self.config.budget_steps} steps"
+        """The run's budget, for the log (:func:`budget_label`)."""
+        return budget_label(self.config)
 
     @property
     def evaluates_snapshots(self) -> bool:
@@ -258,6 +275,108 @@ def plan_fig5(
         tuple(todo),
         tuple(part for _, part, _ in parts),
     )
+
+
+STATUS_COLUMNS = (
+    "profile",
+    "agent",
+    "seed",
+    "state",
+    "training_time_s",
+    "budget",
+    "env_steps",
+    "snapshots",
+    "rows",
+    "last_finish_rate",
+    "folder",
+)
+"""Columns of :func:`fig5_status`."""
+RUN_STATES = ("finished", "evaluating", "unfinished", "not started", "other settings")
+"""The states of a run in :func:`fig5_status`: ``finished`` (trained, every snapshot evaluated;
+skipped by the next call), ``evaluating`` (trained, snapshots left to evaluate: the next call
+evaluates them), ``unfinished`` (started, not trained to its budget: ``--resume`` continues it
+from its checkpoint), ``not started``, ``other settings`` (a finished run of other settings: the
+next call refuses the experiment)."""
+
+
+def _read_rows(folder: Path) -> pd.DataFrame | None:
+    try:
+        return pd.read_csv(folder / EVAL_FILE)
+    except (FileNotFoundError, pd.errors.EmptyDataError, pd.errors.ParserError):
+        return None
+
+
+def _run_status(folder: Path, expected: Mapping[str, Any]) -> dict[str, Any]:
+    """The :data:`STATUS_COLUMNS` of one run folder (bar its labels), read-only."""
+    rows = _read_rows(folder)
+    n_rows = 0 if rows is None else len(rows)
+    last = rows.iloc[-1] if n_rows else None
+    checkpoint: dict[str, Any] = {}
+    meta = folder / Path(CHECKPOINT_FILE).with_suffix(".json")
+    if meta.is_file():
+        try:
+            checkpoint = json.loads(meta.read_text(encoding="utf-8"))
+        except (OSError, ValueError):  # being replaced this instant (atomic writes): no figure
+            checkpoint = {}
+    training_s = checkpoint.get("clock", {}).get("training_time_s", math.nan)
+    env_steps = checkpoint.get("run", {}).get("env_steps")  # low-level steps, as eval.csv's
+    if last is not None and not last["training_time_s"] < training_s:  # NaN: no checkpoint
+        training_s, env_steps = float(last["training_time_s"]), int(last["env_steps"])
+    n_snapshots = len(snapshot_paths(folder))
+    if is_finished_run(folder):
+        try:
+            _check_finished_run(folder, expected)
+        except ValueError:
+            state = "other settings"
+        else:
+            state = "evaluating" if n_snapshots > n_rows else "finished"
+    elif _holds_a_run(folder) or n_snapshots:
+        state = "unfinished"
+    else:
+        state = "not started"
+    return {
+        "state": state,
+        "training_time_s": training_s,
+        "env_steps": env_steps,
+        "snapshots": n_snapshots,
+        "rows": n_rows,
+        "last_finish_rate": math.nan if last is None else float(last["finish_rate"]),
+    }
+
+
+def fig5_status(
+    config: Fig5Config, scenario: ScenarioConfig, out_dir: str | os.PathLike[str]
+) -> pd.DataFrame:
+    """Where each run of the experiment in ``out_dir`` stands, one row per run in run order.
+
+    Read-only (it writes nothing and takes no run folder over), so it may be called while the
+    experiment trains. Columns :data:`STATUS_COLUMNS`: the run's driver profile (empty without
+    profiles), agent and seed; its state (:data:`RUN_STATES`); its training time and env steps
+    so far (from its last evaluation row or its checkpoint, whichever is later; empty before
+    either exists); its budget (``"200 s"`` or ``"5000 steps"``); its snapshot files and
+    ``eval.csv`` rows; the finish rate of its last row; its folder.
+    """
+    if not isinstance(config, Fig5Config):
+        raise TypeError(f"config must be a Fig5Config, got {type(config).__name__}")
+    records = []
+    for seed in config.seeds:
+        for label, part, scen in experiment_parts(config, scenario, out_dir):
+            for agent in config.agents:
+                run_config = config.run_config(agent, seed)
+                folder = run_dir(part, agent, seed)
+                status = _run_status(folder, _run_record(run_config, agent, scen))
+                records.append(
+                    {
+                        "profile": label or "",
+                        "agent": agent,
+                        "seed": seed,
+                        "budget": budget_label(run_config),
+                        "folder": str(folder),
+                        **status,
+                    }
+                )
+    table = pd.DataFrame.from_records(records, columns=list(STATUS_COLUMNS))
+    return table.astype({"training_time_s": float, "env_steps": "Int64", "last_finish_rate": float})
 
 
 def summarise_experiment(config: Fig5Config, out_dir: str | os.PathLike[str]) -> Path:

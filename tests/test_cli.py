@@ -482,6 +482,8 @@ def _fails_with(argv: list[str], message: str, capsys) -> str:
         (["train-dqn", "--vtype-file", "missing.add.xml"], "missing.add.xml"),
         (["train-hrl", "--skill-set", "."], "'.': no skill set of that name"),
         (["demo", "--gui"], "--gui: sumo-gui needs a display"),
+        (["fig5", "missing.toml"], "missing.toml: no such file (expected a TOML config"),
+        (["train-dqn", "--config", "missing.toml"], "missing.toml: no such file"),
     ],
 )
 def test_bad_input_fails_before_any_work(argv, message, tmp_path, capsys, monkeypatch):
@@ -752,6 +754,25 @@ def test_finish_only_writes_what_a_stopped_experiment_has_not_yet(tmp_path, caps
     _fails_with(
         ["fig5", str(spec), "--finish-only", "--summarise-only", "--out-dir", str(out)],
         "fig5: --summarise-only or --finish-only, not both",
+        capsys,
+    )
+
+    # --status reads where each run stands, and writes nothing
+    before = sorted(out.rglob("*"))
+    assert main(["fig5", str(spec), "--status", "--out-dir", str(out)]) == 0
+    header, *rows, total = capsys.readouterr().out.splitlines()
+    assert header.split()[:4] == ["profile", "agent", "seed", "state"]
+    assert [row.split()[:5] for row in rows] == [
+        ["cautious", "dqn", "0", "finished", "1.0"],
+        ["speedy", "dqn", "0", "finished", "1.0"],
+        ["cautious", "dqn", "1", "not", "started"],
+        ["speedy", "dqn", "1", "not", "started"],
+    ]
+    assert total == f"{out}: 4 runs: 2 finished, 2 not started"
+    assert sorted(out.rglob("*")) == before
+    _fails_with(
+        ["fig5", str(spec), "--status", "--summarise-only", "--out-dir", str(out)],
+        "fig5: --summarise-only or --status, not both",
         capsys,
     )
 

@@ -27,7 +27,13 @@ from agents.curves import (
     running_average,
     summarise_fig5,
 )
-from agents.experiment import plan_fig5, run_fig5, summarise_experiment, write_profile_skills
+from agents.experiment import (
+    fig5_status,
+    plan_fig5,
+    run_fig5,
+    summarise_experiment,
+    write_profile_skills,
+)
 from agents.records import EVAL_COLUMNS, file_digests, machine
 from agents.skill_set import SkillSet
 from agents.train import train_dqn, train_skills
@@ -407,9 +413,24 @@ def test_run_fig5_end_to_end(tmp_path, tiny_skills):
         str(tiny_skills.path), {"seeds": (0, 1)}, budget_s=1.5, eval_every_s=0.5, eval_episodes=1
     )
     out = tmp_path / "fig5"
+    status = fig5_status(config, ScenarioConfig(), out)
+    assert status[["agent", "seed"]].values.tolist() == [
+        ["dqn", 0],
+        ["hrl", 0],
+        ["dqn", 1],
+        ["hrl", 1],
+    ]
+    assert (status["state"] == "not started").all() and not out.exists()  # read-only
     figure = run_fig5(config, ScenarioConfig(), out)
 
     assert figure == out / "fig5.png" and figure.read_bytes()[:8] == PNG_SIGNATURE
+    status = fig5_status(config, ScenarioConfig(), out).set_index(["agent", "seed"])
+    assert (status["state"] == "finished").all() and (status["budget"] == "1.5 s").all()
+    assert (status["rows"] == status["snapshots"]).all() and (status["rows"] >= 2).all()
+    assert (status["training_time_s"] >= 1.5).all()
+    last = pd.read_csv(out / "hrl" / "seed_1" / "eval.csv").iloc[-1]
+    assert status.loc[("hrl", 1), "env_steps"] == last["env_steps"]
+    assert status.loc[("hrl", 1), "last_finish_rate"] == last["finish_rate"]
     record = json.loads((out / "fig5_config.json").read_text())
     assert Fig5Config.from_dict(record["config"]) == config
     assert ScenarioConfig.from_dict(record["scenario"]) == ScenarioConfig()
@@ -467,6 +488,13 @@ def test_run_fig5_end_to_end(tmp_path, tiny_skills):
     shutil.rmtree(out / "hrl" / "seed_0")
     with pytest.raises(FileExistsError, match=f"{unfinished} holds an unfinished run.*resume=True"):
         run_fig5(config, ScenarioConfig(), out)
+    status = fig5_status(config, ScenarioConfig(), out).set_index(["agent", "seed"])["state"]
+    assert status.to_dict() == {
+        ("dqn", 0): "finished",
+        ("hrl", 0): "not started",
+        ("dqn", 1): "unfinished",
+        ("hrl", 1): "finished",
+    }
     assert not (out / "hrl" / "seed_0").exists()
     run_fig5(config, ScenarioConfig(), out, resume=True)
     assert (unfinished / "model.zip").is_file() and (out / "hrl" / "seed_0" / "model.zip").is_file()
@@ -495,6 +523,8 @@ def test_run_fig5_end_to_end(tmp_path, tiny_skills):
     other = dataclasses.replace(config, dqn=dataclasses.replace(config.dqn, budget_s=2.0))
     with pytest.raises(ValueError, match=r"config\.budget_s: saved 1\.5, now 2\.0"):
         run_fig5(other, ScenarioConfig(), out)
+    status = fig5_status(other, ScenarioConfig(), out)
+    assert status["state"].tolist() == ["other settings", "finished"] * 2
     with pytest.raises(ValueError, match=r"scenario\.n_highway_cars: saved 5, now 3"):
         run_fig5(config, ScenarioConfig(n_highway_cars=3), out)
 
