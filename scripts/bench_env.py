@@ -8,6 +8,11 @@ Python logic, the same vehicles, re-inserted as often as the env resets), their 
 loop and ratio with libsumo's C functions called directly (as the env does), that loop reading
 through subscriptions instead of getters (and its speed relative to the getters), reset time
 and RSS growth over ``--resets`` resets. Rounds alternate bare loop and env; the median is kept.
+
+``breakdown``: for each traffic layout, where an env step's time goes: SUMO's simulation step,
+its getters and its ``setSpeed`` calls (each timed around the call, in a second run), and the
+rest (the env's Python: Algorithm 1, observation, reward, info), from an untimed run; and the
+speed the env would have if that Python cost nothing, the bound that SUMO's own calls set.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import platform
 import statistics
 import sys
 import time
+from typing import Any
 
 import gymnasium as gym
 import libsumo
@@ -147,6 +153,76 @@ def env_loop(env: gym.Env, steps: int, seed: int) -> tuple[float, float]:
     return steps / elapsed, steps / episodes
 
 
+BREAKDOWN_TRAFFIC = ("paper", "dense", "authors")
+"""Traffic layouts of the breakdown: the paper preset, the dense one, the authors' (as the
+authors' scenario profile has it)."""
+
+
+def _timed(call: Any, totals: dict[str, float], key: str) -> Any:
+    """``call`` with its time added to ``totals[key]``."""
+    clock = time.perf_counter
+
+    def timed(*args: Any) -> Any:
+        start = clock()
+        out = call(*args)
+        totals[key] += clock() - start
+        return out
+
+    return timed
+
+
+def _counting_vehicles(sim_step: Any, totals: dict[str, float]) -> Any:
+    """``sim_step`` followed by adding SUMO's vehicle count to ``totals["vehicles"]``."""
+
+    def step() -> None:
+        sim_step()
+        totals["vehicles"] += libsumo.vehicle.getIDCount()
+
+    return step
+
+
+def step_breakdown(traffic: str, steps: int, seed: int) -> dict[str, float]:
+    """Microseconds per env step (random actions, resets included) of the env and of SUMO's own
+    calls in it: ``simulationStep``, the position and speed getters, ``setSpeed``; and the mean
+    number of vehicles in SUMO after a step.
+
+    The SUMO calls are timed by wrapping the libsumo functions the backend holds (private
+    attributes of :class:`sumo_merge.sumo_backend.SumoBackend`, bound at its start); the wrappers'
+    own cost is outside the timed calls but inside that run's total, so the env's total comes
+    from a second, untimed run of the same steps and seed. ``python_us`` is the difference.
+    """
+    totals = {"sumo_step": 0.0, "getters": 0.0, "set_speed": 0.0, "vehicles": 0.0}
+    wrapped = (
+        ("_sim_step", "sumo_step"),
+        ("_get_position", "getters"),
+        ("_get_speed", "getters"),
+        ("_set_speed", "set_speed"),
+    )
+    per_step: dict[str, float] = {}
+    for timed in (False, True):
+        env = SumoMergeEnv(ScenarioConfig(traffic=traffic))
+        try:
+            env.reset(seed=seed)  # starts SUMO: the backend binds its libsumo calls here
+            if timed:
+                backend = env._backend  # a benchmark instrumenting private attributes
+                for attribute, key in wrapped:
+                    setattr(backend, attribute, _timed(getattr(backend, attribute), totals, key))
+                backend._sim_step = _counting_vehicles(backend._sim_step, totals)
+            elapsed = env_loop(env, steps, seed)[0]
+        finally:
+            env.close()
+        if not timed:
+            per_step["env_us"] = 1e6 / elapsed
+    per_step["mean_vehicles"] = totals.pop("vehicles") / steps
+    for key, total in totals.items():
+        per_step[f"{key}_us"] = total / steps * 1e6
+    sumo_us = sum(per_step[f"{key}_us"] for key in ("sumo_step", "getters", "set_speed"))
+    per_step["python_us"] = per_step["env_us"] - sumo_us
+    per_step["sumo_share"] = sumo_us / per_step["env_us"]
+    per_step["steps_per_s_without_python"] = 1e6 / sumo_us
+    return per_step
+
+
 def reset_soak(resets: int, seed: int) -> dict[str, float]:
     """Reset time and RSS growth over ``resets`` resets (after 1000 warm-up resets)."""
     env = SumoMergeEnv()
@@ -202,6 +278,10 @@ def main(argv: list[str] | None = None) -> int:
         env.close()
     soak = reset_soak(args.resets, args.seed)
     med = statistics.median
+    breakdowns = {
+        traffic: [step_breakdown(traffic, args.steps, args.seed + r) for r in range(args.rounds)]
+        for traffic in BREAKDOWN_TRAFFIC
+    }
     result = {
         "python": platform.python_version(),
         "libsumo": libsumo.__version__ if hasattr(libsumo, "__version__") else "unknown",
@@ -224,6 +304,10 @@ def main(argv: list[str] | None = None) -> int:
         "reset_ms_p95": soak["reset_ms_p95"],
         "rss_growth_mb_over_resets": soak["rss_growth_mb"],
         "resets": args.resets,
+        "breakdown_us_per_step": {
+            traffic: {key: med(r[key] for r in rounds) for key in rounds[0]}
+            for traffic, rounds in breakdowns.items()
+        },
         "targets": TARGETS,
     }
     result["targets_met"] = {

@@ -20,6 +20,7 @@ from sumo_merge import (
     read_fcd,
 )
 from sumo_merge.observation import OBSERVATION_NAMES, neighbours
+from tests.conftest import load_script
 from tests.sumo_merge.conftest import act, start
 
 pytestmark = pytest.mark.sumo  # every test here but one runs a real SUMO simulation
@@ -728,3 +729,14 @@ def test_bad_initial_state_is_refused_and_the_env_stays_usable(make_env, state, 
         env.reset(options={"initial": state})
     _, info = start(env, ego_lane="highway", ego_x_m=10.0, ego_speed_mps=10.0)
     assert info["ego_x_m"] == 10.0
+
+
+def test_bench_env_breakdown_times_sumo_s_own_calls_inside_env_steps():
+    """``scripts/bench_env.py``'s breakdown wraps the libsumo calls the backend holds: each
+    kind of call is seen, and the bound without Python is SUMO's calls' time alone."""
+    breakdown = load_script("bench_env").step_breakdown("dense", 300, 0)
+    parts = [breakdown[f"{key}_us"] for key in ("sumo_step", "getters", "set_speed")]
+    assert all(part > 0.0 for part in parts), breakdown
+    assert breakdown["env_us"] > 0.0
+    assert breakdown["steps_per_s_without_python"] == pytest.approx(1e6 / sum(parts))
+    assert breakdown["python_us"] == pytest.approx(breakdown["env_us"] - sum(parts))
