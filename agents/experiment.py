@@ -216,6 +216,20 @@ def experiment_parts(
     ]
 
 
+def _experiment_runs(
+    config: Fig5Config, parts: list[tuple[str | None, Path, ScenarioConfig]]
+) -> list[tuple[str | None, str, int, Path, DqnSettings, ScenarioConfig]]:
+    """``(profile label, agent, seed, folder, run config, scenario)`` of every run of the
+    experiment's ``parts`` (:func:`experiment_parts`), in run order: by seed, then profile, then
+    agent (see the module's choices)."""
+    return [
+        (label, agent, seed, run_dir(part, agent, seed), config.run_config(agent, seed), scen)
+        for seed in config.seeds
+        for label, part, scen in parts
+        for agent in config.agents
+    ]
+
+
 def _holds_a_run(folder: Path) -> bool:
     """Whether a run was started in ``folder`` (any of the files by which its trainer knows one)."""
     return any((folder / name).exists() for name in DQN_RUN_FILES)
@@ -245,12 +259,7 @@ def plan_fig5(
         SkillSet.check_folder(config.template("hrl").skill_set, what="Fig5Config.hrl.skill_set")
     out = Path(out_dir)
     parts = experiment_parts(config, scenario, out)
-    plan = [
-        (label, agent, seed, run_dir(part, agent, seed), config.run_config(agent, seed), scen)
-        for seed in config.seeds
-        for label, part, scen in parts
-        for agent in config.agents
-    ]
+    plan = _experiment_runs(config, parts)
     finished = {folder: is_finished_run(folder) for *_, folder, _, _ in plan}
     for _, agent, _, folder, run_config, scen in plan:  # fail before training anything
         if finished[folder]:
@@ -358,23 +367,19 @@ def fig5_status(
     """
     if not isinstance(config, Fig5Config):
         raise TypeError(f"config must be a Fig5Config, got {type(config).__name__}")
-    records = []
-    for seed in config.seeds:
-        for label, part, scen in experiment_parts(config, scenario, out_dir):
-            for agent in config.agents:
-                run_config = config.run_config(agent, seed)
-                folder = run_dir(part, agent, seed)
-                status = _run_status(folder, _run_record(run_config, agent, scen))
-                records.append(
-                    {
-                        "profile": label or "",
-                        "agent": agent,
-                        "seed": seed,
-                        "budget": budget_label(run_config),
-                        "folder": str(folder),
-                        **status,
-                    }
-                )
+    records = [
+        {
+            "profile": label or "",
+            "agent": agent,
+            "seed": seed,
+            "budget": budget_label(run_config),
+            "folder": str(folder),
+            **_run_status(folder, _run_record(run_config, agent, scen)),
+        }
+        for label, agent, seed, folder, run_config, scen in _experiment_runs(
+            config, experiment_parts(config, scenario, out_dir)
+        )
+    ]
     table = pd.DataFrame.from_records(records, columns=list(STATUS_COLUMNS))
     return table.astype({"training_time_s": float, "env_steps": "Int64", "last_finish_rate": float})
 
