@@ -9,10 +9,10 @@ loop and ratio with libsumo's C functions called directly (as the env does), tha
 through subscriptions instead of getters (and its speed relative to the getters), reset time
 and RSS growth over ``--resets`` resets. Rounds alternate bare loop and env; the median is kept.
 
-``breakdown``: for each traffic layout, where an env step's time goes: SUMO's simulation step,
-its getters and its ``setSpeed`` calls (each timed around the call, in a second run), and the
-rest (the env's Python: Algorithm 1, observation, reward, info), from an untimed run; and the
-speed the env would have if that Python cost nothing, the bound that SUMO's own calls set.
+``breakdown_us_per_step``: for each of those scenarios, where an env step's time goes: SUMO's
+simulation step, its getters and its ``setSpeed`` calls (each timed around the call), and the
+rest (the env's Python: Algorithm 1, observation, reward, info), in one run; and the speed the env would have if that Python cost nothing, the bound that SUMO's own calls
+set. Of the rounds, the one with the median SUMO share is printed whole.
 """
 
 from __future__ import annotations
@@ -153,22 +153,43 @@ def env_loop(env: gym.Env, steps: int, seed: int) -> tuple[float, float]:
     return steps / elapsed, steps / episodes
 
 
-BREAKDOWN_TRAFFIC = ("paper", "dense", "authors")
-"""Traffic layouts of the breakdown: the paper preset, the dense one, the authors' (as the
-authors' scenario profile has it)."""
+BREAKDOWN_SCENARIOS = {
+    "paper": ScenarioConfig(traffic="paper"),
+    "dense": ScenarioConfig(traffic="dense"),
+    "authors": ScenarioConfig.from_profile("authors"),
+}
+"""Scenarios of the breakdown, those of the env loops above: the paper and dense presets, and
+the authors' scenario profile."""
 
 
 def _timed(call: Any, totals: dict[str, float], key: str) -> Any:
-    """``call`` with its time added to ``totals[key]``."""
+    """``call`` with its time added to ``totals[key]`` and its count to ``totals["calls"]``."""
     clock = time.perf_counter
 
     def timed(*args: Any) -> Any:
         start = clock()
         out = call(*args)
         totals[key] += clock() - start
+        totals["calls"] += 1
         return out
 
     return timed
+
+
+def _wrapper_cost_s(calls: int = 200_000) -> float:
+    """Seconds a :func:`_timed` wrapper adds to each call outside its timed window: wrapped
+    calls of a no-op minus the no-op's own calls and minus what the wrapper timed."""
+    totals = {"noop": 0.0, "calls": 0.0}
+    wrapped = _timed(len, totals, "noop")
+    start = time.perf_counter()
+    for _ in range(calls):
+        wrapped(EGO_ID)
+    with_wrapper = time.perf_counter() - start
+    start = time.perf_counter()
+    for _ in range(calls):
+        len(EGO_ID)
+    bare = time.perf_counter() - start
+    return max(0.0, (with_wrapper - bare - totals["noop"]) / calls)
 
 
 def _counting_vehicles(sim_step: Any, totals: dict[str, float]) -> Any:
@@ -177,50 +198,63 @@ def _counting_vehicles(sim_step: Any, totals: dict[str, float]) -> Any:
     def step() -> None:
         sim_step()
         totals["vehicles"] += libsumo.vehicle.getIDCount()
+        totals["calls"] += 1  # the count's own call, outside every timed window
 
     return step
 
 
-def step_breakdown(traffic: str, steps: int, seed: int) -> dict[str, float]:
+def step_breakdown(scenario: ScenarioConfig, steps: int, seed: int) -> dict[str, float]:
     """Microseconds per env step (random actions, resets included) of the env and of SUMO's own
     calls in it: ``simulationStep``, the position and speed getters, ``setSpeed``; and the mean
     number of vehicles in SUMO after a step.
 
     The SUMO calls are timed by wrapping the libsumo functions the backend holds (private
-    attributes of :class:`sumo_merge.sumo_backend.SumoBackend`, bound at its start); the wrappers'
-    own cost is outside the timed calls but inside that run's total, so the env's total comes
-    from a second, untimed run of the same steps and seed. ``python_us`` is the difference.
+    attributes of :class:`sumo_merge.sumo_backend.SumoBackend`, bound at its start), in the same
+    run as the env's total, so that a host whose speed drifts cannot split them. What the
+    wrappers add outside their timed windows (:func:`_wrapper_cost_s` per call, and the vehicle
+    count's call) is taken off the total; ``python_us`` is the rest of it.
     """
-    totals = {"sumo_step": 0.0, "getters": 0.0, "set_speed": 0.0, "vehicles": 0.0}
+    totals = {"sumo_step": 0.0, "getters": 0.0, "set_speed": 0.0, "vehicles": 0.0, "calls": 0.0}
     wrapped = (
         ("_sim_step", "sumo_step"),
         ("_get_position", "getters"),
         ("_get_speed", "getters"),
         ("_set_speed", "set_speed"),
     )
-    per_step: dict[str, float] = {}
-    for timed in (False, True):
-        env = SumoMergeEnv(ScenarioConfig(traffic=traffic))
-        try:
-            env.reset(seed=seed)  # starts SUMO: the backend binds its libsumo calls here
-            if timed:
-                backend = env._backend  # a benchmark instrumenting private attributes
-                for attribute, key in wrapped:
-                    setattr(backend, attribute, _timed(getattr(backend, attribute), totals, key))
-                backend._sim_step = _counting_vehicles(backend._sim_step, totals)
-            elapsed = env_loop(env, steps, seed)[0]
-        finally:
-            env.close()
-        if not timed:
-            per_step["env_us"] = 1e6 / elapsed
-    per_step["mean_vehicles"] = totals.pop("vehicles") / steps
+    env = SumoMergeEnv(scenario)
+    try:
+        env.reset(seed=seed)  # starts SUMO: the backend binds its libsumo calls here
+        backend = env._backend  # a benchmark instrumenting private attributes
+        for attribute, key in wrapped:
+            setattr(backend, attribute, _timed(getattr(backend, attribute), totals, key))
+        backend._sim_step = _counting_vehicles(backend._sim_step, totals)
+        steps_per_s = env_loop(env, steps, seed)[0]
+    finally:
+        env.close()
+    overhead_s = totals.pop("calls") * _wrapper_cost_s()
+    per_step = {
+        "env_us": (steps / steps_per_s - overhead_s) / steps * 1e6,
+        "mean_vehicles": totals.pop("vehicles") / steps,
+    }
     for key, total in totals.items():
         per_step[f"{key}_us"] = total / steps * 1e6
-    sumo_us = sum(per_step[f"{key}_us"] for key in ("sumo_step", "getters", "set_speed"))
+    sumo_us = sum(per_step[f"{key}_us"] for key in totals)
     per_step["python_us"] = per_step["env_us"] - sumo_us
     per_step["sumo_share"] = sumo_us / per_step["env_us"]
     per_step["steps_per_s_without_python"] = 1e6 / sumo_us
     return per_step
+
+
+def median_round(rounds: list[dict[str, float]]) -> dict[str, float]:
+    """The round of :func:`step_breakdown` whose SUMO share is the median (the lower one of an
+    even count), whole, so that its figures add up; with the range of the share over the rounds.
+    """
+    ordered = sorted(rounds, key=lambda r: r["sumo_share"])
+    return {
+        **ordered[(len(ordered) - 1) // 2],
+        "sumo_share_min": ordered[0]["sumo_share"],
+        "sumo_share_max": ordered[-1]["sumo_share"],
+    }
 
 
 def reset_soak(resets: int, seed: int) -> dict[str, float]:
@@ -279,8 +313,8 @@ def main(argv: list[str] | None = None) -> int:
     soak = reset_soak(args.resets, args.seed)
     med = statistics.median
     breakdowns = {
-        traffic: [step_breakdown(traffic, args.steps, args.seed + r) for r in range(args.rounds)]
-        for traffic in BREAKDOWN_TRAFFIC
+        name: [step_breakdown(scenario, args.steps, args.seed + r) for r in range(args.rounds)]
+        for name, scenario in BREAKDOWN_SCENARIOS.items()
     }
     result = {
         "python": platform.python_version(),
@@ -305,8 +339,7 @@ def main(argv: list[str] | None = None) -> int:
         "rss_growth_mb_over_resets": soak["rss_growth_mb"],
         "resets": args.resets,
         "breakdown_us_per_step": {
-            traffic: {key: med(r[key] for r in rounds) for key in rounds[0]}
-            for traffic, rounds in breakdowns.items()
+            name: median_round(rounds) for name, rounds in breakdowns.items()
         },
         "targets": TARGETS,
     }

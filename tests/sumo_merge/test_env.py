@@ -734,7 +734,8 @@ def test_bad_initial_state_is_refused_and_the_env_stays_usable(make_env, state, 
 def test_bench_env_breakdown_times_sumo_s_own_calls_inside_env_steps():
     """``scripts/bench_env.py``'s breakdown wraps the libsumo calls the backend holds: each
     kind of call is seen, and the bound without Python is SUMO's calls' time alone."""
-    breakdown = load_script("bench_env").step_breakdown("dense", 300, 0)
+    bench_env = load_script("bench_env")
+    breakdown = bench_env.step_breakdown(bench_env.BREAKDOWN_SCENARIOS["dense"], 300, 0)
     parts = [breakdown[f"{key}_us"] for key in ("sumo_step", "getters", "set_speed")]
     assert all(part > 0.0 for part in parts), breakdown
     assert breakdown["env_us"] > 0.0
