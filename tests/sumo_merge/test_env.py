@@ -733,11 +733,11 @@ def test_bad_initial_state_is_refused_and_the_env_stays_usable(make_env, state, 
 
 def test_bench_env_breakdown_times_sumo_s_own_calls_inside_env_steps():
     """``scripts/bench_env.py``'s breakdown wraps the libsumo calls the backend holds: each
-    kind of call is seen, and the bound without Python is SUMO's calls' time alone."""
+    kind of call is seen, the vehicles are counted, and SUMO's calls are a part of the step."""
     bench_env = load_script("bench_env")
     breakdown = bench_env.step_breakdown(bench_env.BREAKDOWN_SCENARIOS["dense"], 300, 0)
     parts = [breakdown[f"{key}_us"] for key in ("sumo_step", "getters", "set_speed")]
     assert all(part > 0.0 for part in parts), breakdown
-    assert breakdown["env_us"] > 0.0
+    assert breakdown["mean_vehicles"] > 5.0  # dense traffic: the ego and about a dozen cars
+    assert 0.0 < sum(parts) < breakdown["env_us"]  # the env's Python costs something
     assert breakdown["steps_per_s_without_python"] == pytest.approx(1e6 / sum(parts))
-    assert breakdown["python_us"] == pytest.approx(breakdown["env_us"] - sum(parts))
