@@ -65,6 +65,7 @@ __all__ = [
     "plot_fig5",
     "plot_fig5_experiments",
     "plot_profiles",
+    "read_run_eval",
     "run_dir",
     "running_average",
     "summarise_fig5",
@@ -244,7 +245,7 @@ def _read_eval(path: Path) -> pd.DataFrame:
     return df.sort_values("training_time_s", kind="stable").reset_index(drop=True)
 
 
-def _read_run_eval(folder: Path) -> pd.DataFrame | None:
+def read_run_eval(folder: Path) -> pd.DataFrame | None:
     """A run folder's evaluation rows, None when it has no ``eval.csv`` or no rows yet."""
     path = folder / EVAL_FILE
     if not path.is_file() or path.stat().st_size == 0:
@@ -257,7 +258,7 @@ def has_evaluation_rows(out_dir: str | os.PathLike[str], config: Fig5Config) -> 
     """Whether any run of ``config`` under ``out_dir`` (``<agent>/seed_<k>``) has an evaluation
     row: what :func:`summarise_fig5` needs to summarise that folder."""
     return any(
-        _read_run_eval(run_dir(out_dir, agent, seed)) is not None
+        read_run_eval(run_dir(out_dir, agent, seed)) is not None
         for agent in config.agents
         for seed in config.seeds
     )
@@ -385,7 +386,7 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> Fig5T
     for agent in config.agents:
         for seed in config.seeds:
             folder = run_dir(out, agent, seed)
-            df = _read_run_eval(folder)
+            df = read_run_eval(folder)
             if df is None:
                 continue
             t = df["training_time_s"].to_numpy(dtype=float)
@@ -649,7 +650,7 @@ def summarise_profiles(out_dir: str | os.PathLike[str], config: Fig5Config) -> p
         for agent in config.agents:
             times, totals, finals = [], [], []
             for seed in config.seeds:
-                df = _read_run_eval(run_dir(part, agent, seed))
+                df = read_run_eval(run_dir(part, agent, seed))
                 if df is None:
                     continue
                 t = df["training_time_s"].to_numpy(dtype=float)

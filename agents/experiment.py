@@ -43,7 +43,6 @@ Choices
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import math
 import multiprocessing
@@ -76,6 +75,7 @@ from .curves import (
     has_evaluation_rows,
     plot_fig5,
     plot_profiles,
+    read_run_eval,
     run_dir,
     summarise_fig5,
     summarise_profiles,
@@ -85,8 +85,8 @@ from .evaluation import DEFAULT_START_METHOD
 from .records import (
     CHECKPOINT_FILE,
     CONFIG_FILE,
-    EVAL_FILE,
     MODEL_FILE,
+    read_json,
     read_run_record,
     settings_differences,
     snapshot_paths,
@@ -308,23 +308,19 @@ from its checkpoint), ``not started``, ``other settings`` (a finished run of oth
 next call refuses the experiment)."""
 
 
-def _read_rows(folder: Path) -> pd.DataFrame | None:
-    try:
-        return pd.read_csv(folder / EVAL_FILE)
-    except (FileNotFoundError, pd.errors.EmptyDataError, pd.errors.ParserError):
-        return None
-
-
 def _run_status(folder: Path, expected: Mapping[str, Any]) -> dict[str, Any]:
     """The :data:`STATUS_COLUMNS` of one run folder (bar its labels), read-only."""
-    rows = _read_rows(folder)
+    try:
+        rows = read_run_eval(folder)
+    except pd.errors.ParserError:  # a row being appended this instant: no figure
+        rows = None
     n_rows = 0 if rows is None else len(rows)
     last = rows.iloc[-1] if n_rows else None
     checkpoint: dict[str, Any] = {}
     meta = folder / Path(CHECKPOINT_FILE).with_suffix(".json")
     if meta.is_file():
         try:
-            checkpoint = json.loads(meta.read_text(encoding="utf-8"))
+            checkpoint = read_json(meta)
         except (OSError, ValueError):  # being replaced this instant (atomic writes): no figure
             checkpoint = {}
     training_s = checkpoint.get("clock", {}).get("training_time_s", math.nan)
