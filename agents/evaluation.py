@@ -24,6 +24,7 @@ worker imports the main module: a script that trains must keep its top-level cod
 
 from __future__ import annotations
 
+import io
 import json
 import multiprocessing
 import os
@@ -156,8 +157,12 @@ def run_policy_episodes(
 
 
 # ------------------------------------------------------------------------------- snapshots
-SNAPSHOT_FORMAT_VERSION = 1
-"""Version of the snapshot file format; :meth:`PolicySnapshot.load` refuses other versions."""
+SNAPSHOT_FORMAT_VERSION = 2
+"""Version of the snapshot file format :meth:`PolicySnapshot.save` writes. Version 2 holds the
+weights as one packed array; :meth:`PolicySnapshot.load` also reads version 1 (an array per
+weight and bias), so snapshots of an older checkout can still be evaluated."""
+READABLE_SNAPSHOT_VERSIONS = (1, 2)
+"""Snapshot format versions :meth:`PolicySnapshot.load` reads; it refuses others."""
 
 
 @dataclass(frozen=True)
@@ -167,7 +172,11 @@ class PolicySnapshot:
     What an evaluation row needs besides the episodes' results: the point's index in the
     evaluation schedule, the training time, env steps, agent steps and training episodes at that
     instant, the run's wall time, and the reset seeds of the episodes to run. Saved as one
-    ``.npz`` file (the weights as arrays, the rest as a JSON string; loaded without pickle).
+    ``.npz`` file of two members, loaded without pickle: ``weights``, every linear layer's weight
+    matrix (row-major, ``(in, out)``) and bias, one after the other in forward order, in one
+    float32 array; and ``meta``, a JSON string with the rest and the layers (a linear layer's
+    ``[in, out]``, a leaky ReLU's slope). One packed array instead of an array per weight makes
+    the file's archive several times cheaper to write (the README's snapshot benchmark).
     """
 
     index: int
@@ -180,43 +189,90 @@ class PolicySnapshot:
     policy: GreedyQPolicy
 
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the snapshot atomically to ``path`` (a ``.npz`` file)."""
-        arrays: dict[str, np.ndarray] = {}
-        kinds = []
-        for i, (kind, params) in enumerate(self.policy.q_net.layers):
-            kinds.append([kind, [float(p) for p in params] if kind == "leaky_relu" else []])
+        """Write the snapshot atomically to ``path`` (a ``.npz`` file, format version 2)."""
+        packed: list[np.ndarray] = []
+        layers = []
+        for kind, params in self.policy.q_net.layers:
             if kind == "linear":
-                arrays[f"w{i}"], arrays[f"b{i}"] = params
+                weight, bias = params
+                packed += (weight.ravel(), bias)
+                layers.append([kind, [int(n) for n in weight.shape]])
+            else:
+                layers.append([kind, [float(p) for p in params]])
         meta = {
             "format_version": SNAPSHOT_FORMAT_VERSION,
-            "layers": kinds,
+            "layers": layers,
             **{f.name: getattr(self, f.name) for f in fields(self) if f.name != "policy"},
         }
         meta["seeds"] = list(self.seeds)
-        arrays["meta"] = np.array(json.dumps(meta))
-        return atomic_write_stream(path, lambda f: np.savez(f, **arrays))
+        weights = np.concatenate(packed) if packed else np.zeros(0, np.float32)
+        # The archive is built in memory and written in one call (zipfile's small writes and
+        # seeks on the file itself cost more than building it).
+        archive = io.BytesIO()
+        np.savez(archive, weights=weights.astype(np.float32), meta=np.array(json.dumps(meta)))
+        data = archive.getbuffer()
+        return atomic_write_stream(path, lambda f: f.write(data))
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> PolicySnapshot:
-        """Read a snapshot; ``ValueError`` naming the file if it is not one of this format."""
+        """Read a snapshot; ``ValueError`` naming the file if it is not one of these formats."""
         try:
             with np.load(path, allow_pickle=False) as data:
                 meta = json.loads(str(data["meta"]))
-                if meta.get("format_version") != SNAPSHOT_FORMAT_VERSION:
-                    raise ValueError(f"format_version {meta.get('format_version')!r}")
-                layers: list[tuple[str, tuple[Any, ...]]] = []
-                for i, (kind, params) in enumerate(meta["layers"]):
-                    if kind == "linear":
-                        layers.append((kind, (data[f"w{i}"], data[f"b{i}"])))
-                    elif kind == "leaky_relu":
-                        layers.append((kind, (np.float32(params[0]),)))
-                    else:
-                        layers.append((kind, ()))
+                version = meta.get("format_version")
+                if version not in READABLE_SNAPSHOT_VERSIONS:
+                    raise ValueError(
+                        f"format_version {version!r}, expected one of {READABLE_SNAPSHOT_VERSIONS}"
+                    )
+                if version == 1:
+                    layers = _version_1_layers(meta["layers"], data)
+                else:
+                    layers = _unpacked_layers(meta["layers"], data["weights"])
         except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as exc:
             raise ValueError(f"{path}: not a policy snapshot ({exc})") from exc
         values = {f.name: meta[f.name] for f in fields(cls) if f.name != "policy"}
         values["seeds"] = tuple(int(s) for s in values["seeds"])
         return cls(**values, policy=GreedyQPolicy(NumpyMlp(layers)))
+
+
+def _unpacked_layers(
+    described: list[list[Any]], weights: np.ndarray
+) -> list[tuple[str, tuple[Any, ...]]]:
+    """:class:`NumpyMlp` layers from a version-2 snapshot's layer list and packed weights."""
+    layers: list[tuple[str, tuple[Any, ...]]] = []
+    offset = 0
+    for kind, params in described:
+        if kind == "linear":
+            n_in, n_out = (int(n) for n in params)
+            end = offset + n_in * n_out + n_out
+            if end > weights.size:
+                raise ValueError(f"weights: {weights.size} values, the layers need more")
+            matrix = weights[offset : offset + n_in * n_out].reshape(n_in, n_out)
+            layers.append((kind, (matrix, weights[offset + n_in * n_out : end])))
+            offset = end
+        else:
+            layers.append(_activation_layer(kind, params))
+    if offset != weights.size:
+        raise ValueError(f"weights: {weights.size} values, the layers use {offset}")
+    return layers
+
+
+def _version_1_layers(described: list[list[Any]], data: Any) -> list[tuple[str, tuple[Any, ...]]]:
+    """:class:`NumpyMlp` layers of a version-1 snapshot (arrays ``w{i}``, ``b{i}`` per layer)."""
+    return [
+        (kind, (data[f"w{i}"], data[f"b{i}"]))
+        if kind == "linear"
+        else _activation_layer(kind, params)
+        for i, (kind, params) in enumerate(described)
+    ]
+
+
+def _activation_layer(kind: str, params: list[Any]) -> tuple[str, tuple[Any, ...]]:
+    if kind == "leaky_relu":
+        return kind, (np.float32(params[0]),)
+    if kind == "tanh":
+        return kind, ()
+    raise ValueError(f"layer kind {kind!r}, expected 'linear', 'leaky_relu' or 'tanh'")
 
 
 def evaluation_seeds(

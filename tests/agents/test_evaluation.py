@@ -3,6 +3,7 @@ the same rows either way; a killed evaluation resumes where it stopped."""
 
 from __future__ import annotations
 
+import json
 import shutil
 
 import numpy as np
@@ -12,8 +13,8 @@ import pytest
 from agents.config import DqnConfig
 from agents.diagnostics import evaluate_snapshots
 from agents.dqn import build_dqn, make_flat_env
-from agents.evaluation import PolicySnapshot
-from agents.networks import GreedyQPolicy
+from agents.evaluation import SNAPSHOT_FORMAT_VERSION, PolicySnapshot
+from agents.networks import GreedyQPolicy, NumpyMlp
 from agents.records import EVAL_COLUMNS, CsvLog, snapshot_paths
 from agents.train import train_dqn
 from sumo_merge import ScenarioConfig
@@ -39,6 +40,58 @@ def test_a_snapshot_round_trip_keeps_the_greedy_actions(tmp_path):
     (tmp_path / "bad.npz").write_bytes(b"not a snapshot")
     with pytest.raises(ValueError, match=r"bad\.npz: not a policy snapshot"):
         PolicySnapshot.load(tmp_path / "bad.npz")
+
+
+def _snapshot_of_random_net(seed: int = 0) -> PolicySnapshot:
+    rng = np.random.default_rng(seed)
+    layers = [
+        ("linear", (rng.standard_normal((12, 8), dtype=np.float32), rng.random(8, np.float32))),
+        ("leaky_relu", (np.float32(0.01),)),
+        ("linear", (rng.standard_normal((8, 6), dtype=np.float32), rng.random(6, np.float32))),
+    ]
+    return PolicySnapshot(5, 1.0, 30, 30, 1, 1.5, (9,), GreedyQPolicy(NumpyMlp(layers)))
+
+
+def test_a_snapshot_is_two_archive_members_and_a_version_1_file_still_loads(tmp_path):
+    snapshot = _snapshot_of_random_net()
+    path = snapshot.save(tmp_path / "v2.npz")
+    with np.load(path) as data:
+        assert sorted(data.files) == ["meta", "weights"]
+        assert data["weights"].size == 12 * 8 + 8 + 8 * 6 + 6
+        assert json.loads(str(data["meta"]))["format_version"] == SNAPSHOT_FORMAT_VERSION == 2
+
+    # version 1, as the code before the packed format wrote it: an array per weight and bias
+    meta = {
+        "format_version": 1,
+        "layers": [["linear", []], ["leaky_relu", [0.01]], ["linear", []]],
+        "index": 5, "training_time_s": 1.0, "env_steps": 30, "agent_steps": 30,
+        "episodes": 1, "wall_time_s": 1.5, "seeds": [9],
+    }  # fmt: skip
+    (w0, b0), _, (w2, b2) = (params for _, params in snapshot.policy.q_net.layers)
+    np.savez(tmp_path / "v1.npz", w0=w0, b0=b0, w2=w2, b2=b2, meta=np.array(json.dumps(meta)))
+    obs = np.random.default_rng(1).random((10, 12), dtype=np.float32)
+    for loaded in (PolicySnapshot.load(path), PolicySnapshot.load(tmp_path / "v1.npz")):
+        assert (loaded.index, loaded.seeds, loaded.wall_time_s) == (5, (9,), 1.5)
+        for o in obs:
+            np.testing.assert_array_equal(loaded.policy.q_values(o), snapshot.policy.q_values(o))
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"format_version": 3}, r"format_version 3, expected one of \(1, 2\)"),
+        ({"layers": [["linear", [12, 8]]]}, r"weights: 158 values, the layers use 104"),
+        ({"layers": [["linear", [12, 80]]]}, r"weights: 158 values, the layers need more"),
+        ({"layers": [["softmax", []]]}, r"layer kind 'softmax'"),
+    ],
+)
+def test_a_snapshot_whose_meta_does_not_fit_is_refused_naming_the_file(tmp_path, change, message):
+    path = _snapshot_of_random_net().save(tmp_path / "s.npz")
+    with np.load(path) as data:
+        weights, meta = data["weights"], {**json.loads(str(data["meta"])), **change}
+    np.savez(path, weights=weights, meta=np.array(json.dumps(meta)))
+    with pytest.raises(ValueError, match=r"s\.npz: not a policy snapshot \(" + message):
+        PolicySnapshot.load(path)
 
 
 def test_snapshot_rows_do_not_depend_on_workers_and_resume_after_a_kill(tmp_path):
