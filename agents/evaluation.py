@@ -175,8 +175,9 @@ class PolicySnapshot:
     ``.npz`` file of two members, loaded without pickle: ``weights``, every linear layer's weight
     matrix (row-major, ``(in, out)``) and bias, one after the other in forward order, in one
     float32 array; and ``meta``, a JSON string with the rest and the layers (a linear layer's
-    ``[in, out]``, a leaky ReLU's slope). One packed array instead of an array per weight makes
-    the file's archive several times cheaper to write (the README's snapshot benchmark).
+    ``[in, out]``, a leaky ReLU's slope). One packed array instead of an array per weight and bias
+    (format version 1) because the archive's cost grows with its members (the README's
+    benchmarks, "On the slowest host").
     """
 
     index: int
@@ -206,8 +207,8 @@ class PolicySnapshot:
         }
         meta["seeds"] = list(self.seeds)
         weights = np.concatenate(packed) if packed else np.zeros(0, np.float32)
-        # The archive is built in memory and written in one call (zipfile's small writes and
-        # seeks on the file itself cost more than building it).
+        # Built in memory and written in one call, not through zipfile's small writes and seeks
+        # on the file itself.
         archive = io.BytesIO()
         np.savez(archive, weights=weights.astype(np.float32), meta=np.array(json.dumps(meta)))
         data = archive.getbuffer()
