@@ -762,12 +762,15 @@ def test_finish_only_writes_what_a_stopped_experiment_has_not_yet(tmp_path, caps
     assert main(["fig5", str(spec), "--status", "--out-dir", str(out)]) == 0
     header, *rows, total = capsys.readouterr().out.splitlines()
     assert header.split()[:4] == ["profile", "agent", "seed", "state"]
-    assert [row.split()[:5] for row in rows] == [
-        ["cautious", "dqn", "0", "finished", "1.0"],
-        ["speedy", "dqn", "0", "finished", "1.0"],
-        ["cautious", "dqn", "1", "not", "started"],
-        ["speedy", "dqn", "1", "not", "started"],
+    assert [row.split()[:4] for row in rows] == [
+        ["cautious", "dqn", "0", "finished"],
+        ["speedy", "dqn", "0", "finished"],
+        ["cautious", "dqn", "1", "not"],
+        ["speedy", "dqn", "1", "not"],
     ]
+    # training time: the 1 s budget, or a step past it (the step that crossed it ends first)
+    assert all(1.0 <= float(row.split()[4]) < 1.5 for row in rows[:2])
+    assert [row.split()[4] for row in rows[2:]] == ["started", "started"]
     assert total == f"{out}: 4 runs: 2 finished, 2 not started"
     assert sorted(out.rglob("*")) == before
     _fails_with(
