@@ -206,11 +206,11 @@ class PolicySnapshot:
             **{f.name: getattr(self, f.name) for f in fields(self) if f.name != "policy"},
         }
         meta["seeds"] = list(self.seeds)
-        weights = np.concatenate(packed) if packed else np.zeros(0, np.float32)
+        weights = np.concatenate(packed or [np.zeros(0)], dtype=np.float32)
         # Built in memory and written in one call, not through zipfile's small writes and seeks
         # on the file itself.
         archive = io.BytesIO()
-        np.savez(archive, weights=weights.astype(np.float32), meta=np.array(json.dumps(meta)))
+        np.savez(archive, weights=weights, meta=np.array(json.dumps(meta)))
         data = archive.getbuffer()
         return atomic_write_stream(path, lambda f: f.write(data))
 
