@@ -388,8 +388,10 @@ def skill_choices(
             continue
         config = agent_config_from_record(record, folder / CONFIG_FILE)
         assert isinstance(config, HrlConfig)
-        policy = GreedyQPolicy.from_model(BudgetDQN.load_for_inference(folder / MODEL_FILE))
         env = agent_env_fn(config, run_scenario(folder))()
+        policy = GreedyQPolicy.from_model(
+            BudgetDQN.load_for_inference(folder / MODEL_FILE, env, config)
+        )
         n_skills = int(env.action_space.n)
         decisions = np.zeros(n_skills, dtype=np.int64)
         used_in = np.zeros(n_skills, dtype=np.int64)

@@ -7,7 +7,8 @@
   A step budget is SB3's ``total_timesteps``, made exact by :class:`StepBudgetCallback`.
 * :class:`PeriodicEvaluation`: every ``eval_every_s`` of training time (and at 0 s) pauses the
   clock, runs the evaluation episodes and appends one row to ``eval.csv`` at once.
-* :class:`PeriodicCheckpoint`: calls a save function every ``every_s`` of training time.
+* :class:`PeriodicCheckpoint`: calls a save function every ``every_s`` of training time (at the
+  start of a rollout).
 * :class:`TrainingTimeProgressBar`: a tqdm bar over training seconds (time budgets; step budgets
   use SB3's ``progress_bar``).
 """
@@ -328,6 +329,11 @@ class PeriodicEvaluation(BaseCallback):
 class PeriodicCheckpoint(BaseCallback):
     """Calls ``save_fn()`` (clock paused) every ``every_s`` seconds of training time.
 
+    The clock is read, and the checkpoint written, at the start of each rollout: there the
+    previous rollout's transitions are stored and its gradient steps taken, so the checkpoint
+    holds nothing in flight and a run resumed from it continues exactly
+    (:mod:`agents.checkpoints`).
+
     Parameters
     ----------
     clock
@@ -353,11 +359,13 @@ class PeriodicCheckpoint(BaseCallback):
         self.save_fn = save_fn
         self.next_index = max(1, int(next_index))
 
-    def _on_step(self) -> bool:
+    def _on_rollout_start(self) -> None:
         if self.every_s is not None:
             elapsed = self.clock.elapsed_s
             if due(elapsed, self.next_index, self.every_s):
                 self.next_index = next_index(elapsed, self.every_s, self.next_index)
                 with self.clock.paused():
                     self.save_fn()
+
+    def _on_step(self) -> bool:
         return True

@@ -176,18 +176,10 @@ def evaluate(
         SkillSet.check_folder(config.skill_set, what=f"the skill set of {model_path}")
     if scenario is None:
         scenario = run_scenario(folder)
-    model = BudgetDQN.load_for_inference(model_path)
     env_fn = agent_env_fn(config, scenario, skills_object)
-    probe = env_fn()  # SUMO starts at reset: building the env only checks its spaces
+    probe = env_fn()  # SUMO starts at reset: building the env only gives its spaces
     try:
-        if probe.action_space != model.action_space or (
-            probe.observation_space.shape != model.observation_space.shape
-        ):
-            raise ValueError(
-                f"{model_path}: the model acts in {model.action_space} on observations "
-                f"{model.observation_space.shape}, the {kind!r} env in {probe.action_space} on "
-                f"{probe.observation_space.shape}: a model of another kind or skill set?"
-            )
+        model = BudgetDQN.load_for_inference(model_path, probe, config)
     finally:
         probe.close()
     policy = GreedyQPolicy.from_model(model)

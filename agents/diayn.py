@@ -51,6 +51,7 @@ from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv, VecNormalize
 from sumo_merge import BinnedObservation, ScenarioConfig, SumoMergeEnv
 from sumo_merge.validation import is_int
 
+from .checkpoints import EpisodeRecorder
 from .config import DISCRIMINATOR_INPUTS, DiaynConfig
 from .networks import (
     DISCRIMINATOR_NET_ARCH,
@@ -92,7 +93,6 @@ class DiaynReplayBuffer(ReplayBuffer):
     It stores transitions as SB3's ``ReplayBuffer`` does (with the env's reward). When a
     ``relabel`` function is attached (:class:`DIAYN` attaches its own), ``sample()`` passes the
     batch through it before returning, so ``SAC.train`` consumes the relabelled batch unchanged.
-    The hook is not pickled (``save_replay_buffer`` stays model-free).
     """
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
@@ -103,11 +103,6 @@ class DiaynReplayBuffer(ReplayBuffer):
     def sample(self, batch_size: int, env: VecNormalize | None = None) -> ReplayBufferSamples:
         samples = super().sample(batch_size, env=env)
         return samples if self.relabel is None else self.relabel(samples)
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state["relabel"] = None
-        return state
 
 
 class DIAYN(SAC):
@@ -292,12 +287,6 @@ class DIAYN(SAC):
         state_dicts, variables = super()._get_torch_save_params()
         return [*state_dicts, "discriminator", "discriminator_optimizer"], variables
 
-    def load_replay_buffer(self, *args: Any, **kwargs: Any) -> None:
-        super().load_replay_buffer(*args, **kwargs)
-        if not isinstance(self.replay_buffer, DiaynReplayBuffer):
-            raise ValueError("DIAYN needs a DiaynReplayBuffer")
-        self.replay_buffer.relabel = self.relabel
-
     # ------------------------------------------------------------------ DIAYN
     def split_observation(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(states (n, obs_dim), skills (n,) int64)`` of observations ``(n, obs_dim + n_skills)``."""
@@ -397,12 +386,20 @@ def make_skill_env(config: DiaynConfig, scenario: ScenarioConfig) -> SkillObserv
     return SkillObservation(env, config.n_skills)
 
 
+def make_recorded_skill_env(config: DiaynConfig, scenario: ScenarioConfig) -> EpisodeRecorder:
+    """:func:`make_skill_env` in an :class:`agents.checkpoints.EpisodeRecorder` (what a
+    checkpoint needs to rebuild the episode in progress)."""
+    return EpisodeRecorder(make_skill_env(config, scenario))
+
+
 def make_skill_vec_env(config: DiaynConfig, scenario: ScenarioConfig) -> gym.Env | VecEnv:
-    """The training env: :func:`make_skill_env`, or ``config.n_envs`` of them in worker processes
-    (libsumo runs one simulation per process)."""
+    """The training env: :func:`make_recorded_skill_env`, or ``config.n_envs`` of them in worker
+    processes (libsumo runs one simulation per process)."""
     if config.n_envs == 1:
-        return make_skill_env(config, scenario)
-    return SubprocVecEnv([partial(make_skill_env, config, scenario) for _ in range(config.n_envs)])
+        return make_recorded_skill_env(config, scenario)
+    return SubprocVecEnv(
+        [partial(make_recorded_skill_env, config, scenario) for _ in range(config.n_envs)]
+    )
 
 
 def build_diayn(config: DiaynConfig, env: gym.Env | VecEnv, verbose: int = 0) -> DIAYN:
@@ -483,7 +480,10 @@ class DiaynEpisodeLog(BaseCallback):
     ``max_episodes`` finished episodes (counting those before a resume).
 
     The episode's pseudo-reward sum is evaluated in one batch at the episode's end with the
-    discriminator of that moment (one forward pass per episode instead of one per step).
+    discriminator of that moment (one forward pass per episode instead of one per step). A
+    checkpoint that falls due at an episode's end is written at the next rollout's start (where
+    nothing is in flight, :mod:`agents.checkpoints`); the episodes in progress then are part of
+    it (:meth:`state`, :meth:`restore`).
     """
 
     def __init__(
@@ -503,13 +503,52 @@ class DiaynEpisodeLog(BaseCallback):
         self.session_episodes = 0
         self._next_obs: list[list[np.ndarray]] = []
         self._env_reward: list[float] = []
+        self._restored: tuple[dict[str, Any], dict[str, np.ndarray]] | None = None
+        self._checkpoint_due = False
         self._t0 = time.perf_counter()
+
+    def state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """The episodes in progress and the discriminator's statistics since the last episode's
+        end, as ``(json, arrays)`` for :func:`agents.checkpoints.save_checkpoint`'s ``extra``."""
+        model: DIAYN = self.model  # type: ignore[assignment]
+        width = model.obs_dim + model.n_skills
+        arrays = {
+            f"next_obs_{i}": np.asarray(obs, dtype=np.float32).reshape(len(obs), width)
+            for i, obs in enumerate(self._next_obs)
+        }
+        meta = {
+            "env_reward": list(self._env_reward),
+            "discriminator_stats": [list(s) for s in model._discriminator_stats],
+        }
+        return meta, arrays
+
+    def restore(self, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+        """Continue from :meth:`state` (applied when training starts)."""
+        self._restored = (meta, arrays)
 
     def _on_training_start(self) -> None:
         n = self.training_env.num_envs
         self._next_obs = [[] for _ in range(n)]
         self._env_reward = [0.0] * n
+        if self._restored is not None:
+            meta, arrays = self._restored
+            self._restored = None
+            if len(meta["env_reward"]) != n:
+                raise ValueError(
+                    f"a checkpoint of {len(meta['env_reward'])} envs, this run has {n}"
+                )
+            self._next_obs = [list(arrays[f"next_obs_{i}"]) for i in range(n)]
+            self._env_reward = [float(r) for r in meta["env_reward"]]
+            model: DIAYN = self.model  # type: ignore[assignment]
+            model._discriminator_stats = [
+                (float(a), float(b)) for a, b in meta["discriminator_stats"]
+            ]
         self._t0 = time.perf_counter()
+
+    def _on_rollout_start(self) -> None:
+        if self._checkpoint_due and self.checkpoint is not None:
+            self._checkpoint_due = False
+            self.checkpoint(self.episodes)
 
     def _on_step(self) -> bool:
         model: DIAYN = self.model  # type: ignore[assignment]
@@ -543,6 +582,6 @@ class DiaynEpisodeLog(BaseCallback):
             self.episodes += 1
             self.session_episodes += 1
             self._next_obs[i], self._env_reward[i] = [], 0.0
-            if self.checkpoint is not None and self.episodes % self.checkpoint_every == 0:
-                self.checkpoint(self.episodes)
+            if self.episodes % self.checkpoint_every == 0:
+                self._checkpoint_due = True
         return self.max_episodes is None or self.episodes < self.max_episodes

@@ -30,9 +30,8 @@ make_flat_env
 build_dqn
     A :class:`BudgetDQN` with the paper's settings (3 x 64 leaky-ReLU Q network, Xavier init).
 BudgetDQN
-    SB3's DQN with the time-budget hooks above.
-CompactReplayBuffer
-    SB3's replay buffer, pickled without its unused tail (smaller checkpoints).
+    SB3's DQN with the time-budget hooks above; saved models load without unpickling
+    (:meth:`BudgetDQN.load_for_inference`).
 """
 
 from __future__ import annotations
@@ -41,14 +40,12 @@ import os
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
-import torch
 from stable_baselines3 import DQN
-from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sumo_merge import ActionVariant, DiscreteActions, ScenarioConfig, SumoMergeEnv
 
+from .checkpoints import load_sb3_weights
 from .clock import TrainingClock
 from .config import DqnSettings
 from .networks import QPolicy, apply_xavier_init, dqn_policy_kwargs
@@ -56,7 +53,6 @@ from .networks import QPolicy, apply_xavier_init, dqn_policy_kwargs
 __all__ = [
     "LEARNING_NOT_STARTED",
     "BudgetDQN",
-    "CompactReplayBuffer",
     "build_dqn",
     "make_flat_env",
 ]
@@ -84,40 +80,6 @@ def make_flat_env(
         ``DiscreteActions(SumoMergeEnv(scenario), variant)``; SUMO starts at its first reset.
     """
     return DiscreteActions(SumoMergeEnv(scenario), variant)
-
-
-class CompactReplayBuffer(ReplayBuffer):
-    """SB3's :class:`~stable_baselines3.common.buffers.ReplayBuffer`, pickled without its empty tail.
-
-    A buffer of 10^6 transitions that holds 3 x 10^5 of them pickles (``save_replay_buffer``) only
-    the filled rows; unpickling re-allocates the full capacity (zeros), so sampling and adding
-    behave exactly as before. Only the pickled form differs.
-    """
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        filled = self.buffer_size if self.full else self.pos
-        trimmed = []
-        if filled < self.buffer_size:
-            for name, value in self.__dict__.items():
-                if (
-                    isinstance(value, np.ndarray)
-                    and value.ndim >= 1
-                    and value.shape[0] == self.buffer_size
-                ):
-                    state[name] = value[:filled]
-                    trimmed.append((name, value.shape, value.dtype.str))
-        state["_compact_trimmed"] = trimmed
-        return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        state = dict(state)
-        for name, shape, dtype in state.pop("_compact_trimmed", []):
-            full = np.zeros(shape, dtype=np.dtype(dtype))
-            part = state[name]
-            full[: len(part)] = part
-            state[name] = full
-        self.__dict__.update(state)
 
 
 class BudgetDQN(DQN):
@@ -188,20 +150,18 @@ class BudgetDQN(DQN):
         return [*super()._excluded_save_params(), "training_clock"]
 
     @classmethod
-    def load_for_inference(cls, path: str | os.PathLike[str]) -> BudgetDQN:
-        """A saved model (``model.zip`` or a checkpoint) on the CPU, without its replay buffer.
+    def load_for_inference(
+        cls, path: str | os.PathLike[str], env: GymEnv, config: DqnSettings
+    ) -> BudgetDQN:
+        """A saved model (``model.zip`` or a checkpoint) on the CPU, for acting.
 
-        Raises ``ValueError`` naming the file when it is not a saved DQN (a truncated or foreign
-        zip, another algorithm's model).
+        The model is built anew by :func:`build_dqn` on ``env`` with ``config`` (the run's
+        settings, from its ``config.json``), and only the weights are read from the file
+        (:func:`agents.checkpoints.load_sb3_weights`: nothing is unpickled). Raises
+        ``ValueError`` naming the file when it is not a saved DQN of these spaces and layers.
         """
-        try:
-            model = cls.load(path, device="cpu")
-        except Exception as exc:  # SB3 raises many kinds for a broken or foreign zip
-            raise ValueError(
-                f"{path}: not a saved DQN model ({type(exc).__name__}: {exc})"
-            ) from exc
-        if not isinstance(getattr(getattr(model, "policy", None), "q_net", None), torch.nn.Module):
-            raise ValueError(f"{path}: not a saved DQN model (no Q network)")
+        model = build_dqn(env, config)
+        load_sb3_weights(model, path, "DQN model")
         return model
 
 
@@ -267,7 +227,6 @@ def build_dqn(
         exploration_fraction=config.exploration_fraction,
         exploration_initial_eps=config.exploration_initial_eps,
         exploration_final_eps=config.exploration_final_eps,
-        replay_buffer_class=CompactReplayBuffer,
         policy_kwargs=dqn_policy_kwargs(config.net_arch, config.activation),
         tensorboard_log=tensorboard_log,
         seed=config.seed,

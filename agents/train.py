@@ -9,19 +9,22 @@ Output folder of the DQN learners (:func:`train_dqn`, :func:`train_hrl`)
 -----------------------------------------------------------------------
 ``config.json`` (kind, config, scenario, seed, versions, machine), ``eval.csv``
 (:data:`agents.records.EVAL_COLUMNS`), ``checkpoint.zip`` + ``checkpoint.json`` +
-``checkpoint_replay_buffer_<steps>.pkl``, ``model.zip`` (final model), ``tb/`` (SB3's TensorBoard
+``checkpoint_state_<steps>.npz`` (:mod:`agents.checkpoints`), ``model.zip`` (final model; loaded
+without unpickling, its weights into a model built from ``config.json``), ``tb/`` (SB3's TensorBoard
 logs), ``snapshots/`` (with ``evaluation="snapshots"``, the default). Every ``eval_every_s`` of
 training time the greedy policy is evaluated on ``eval_episodes`` episodes (which ones:
 ``eval_seeds``): from a snapshot written then and evaluated after training (or by
 :func:`agents.diagnostics.evaluate_snapshots` elsewhere), or inline by a worker process while
 training pauses (:mod:`agents.evaluation`).
 
-Resuming (``resume=True``) continues the step count, the training clock (so epsilon continues from
-the elapsed training time), the counters and the evaluation schedule; rows of ``eval.csv`` (and
+Resuming (``resume=True``) continues exactly where the last checkpoint was taken: the weights,
+optimiser states, replay buffer, step counts, every random generator and the env's episode in
+progress are restored (:mod:`agents.checkpoints`), so with a step budget or the modelled clock a
+killed and resumed run ends with the weights and rows of one never stopped. (With a wall or CPU
+clock the training time, and so the evaluation schedule and epsilon, depend on the machine's
+speed in any run.) The training clock and the counters continue; rows of ``eval.csv`` (and
 snapshots) made after the checkpoint describe a discarded model and move to
-``eval.discarded.csv`` (``snapshots.discarded/``). The resumed
-session reseeds SB3 and the env with a seed derived from (seed, session): the run is
-reproducible, but not identical to an uninterrupted one. A run killed before its first checkpoint
+``eval.discarded.csv`` (``snapshots.discarded/``). A run killed before its first checkpoint
 starts again from scratch. ``resume`` on a folder holding no run is an error, in every trainer.
 
 Output folder of :func:`train_skills`
@@ -42,7 +45,6 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 import pandas as pd
 import torch
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
@@ -59,11 +61,11 @@ from .callbacks import (
     TrainingTimeProgressBar,
     TrainingTracker,
 )
-from .checkpoints import load_checkpoint, save_checkpoint
+from .checkpoints import EpisodeRecorder, checkpoint_run_state, load_checkpoint, save_checkpoint
 from .clock import ModelledTime, TrainingClock, TrainingCounters, training_time_fn
 from .config import DiaynConfig, DqnConfig, DqnSettings, HrlConfig
-from .diayn import DIAYN, DiaynEpisodeLog, build_diayn, make_skill_vec_env, skill_set_from_model
-from .dqn import BudgetDQN, build_dqn, make_flat_env
+from .diayn import DiaynEpisodeLog, build_diayn, make_skill_vec_env, skill_set_from_model
+from .dqn import build_dqn, make_flat_env
 from .evaluation import (
     DEFAULT_START_METHOD,
     discard_snapshots,
@@ -143,10 +145,6 @@ def is_finished_run(folder: str | os.PathLike[str]) -> bool:
     return False
 
 
-def _session_seed(seed: int, session: int) -> int:
-    return int(np.random.SeedSequence([seed, session]).generate_state(1)[0])
-
-
 def _check_scenario(scenario: ScenarioConfig) -> None:
     """Read the scenario's SUMO files (no simulation starts): bad files fail before any folder,
     process or model is made."""
@@ -198,7 +196,7 @@ def _train_dqn_learner(
         raise TypeError(f"scenario must be a ScenarioConfig, got {type(scenario).__name__}")
     # Building the env reads the scenario's files and the skill set (SUMO starts at its first
     # reset): bad input fails here, before any folder, process or model is made.
-    train_env = env_fn()
+    train_env = EpisodeRecorder(env_fn())
     try:
         with run_folder(out_dir, DQN_RUN_FILES, resume=resume) as out:
             model_file = _train_dqn_into(
@@ -257,10 +255,9 @@ def _train_dqn_into(
         resumed = checkpoint.is_file()
         time_fn = training_time_fn(config)
         if resumed:
-            model, state = load_checkpoint(
+            model, state, _ = load_checkpoint(
                 checkpoint,
-                train_env,
-                model_class=BudgetDQN,
+                partial(build_dqn, train_env, config, str(out / TENSORBOARD_DIR)),
                 time_fn=time_fn,
                 wall_fn=time.perf_counter,
             )
@@ -276,8 +273,6 @@ def _train_dqn_into(
                 log.truncate(kept, out / EVAL_DISCARDED_FILE)
             else:
                 log.truncate(int(run["eval_rows"]), out / EVAL_DISCARDED_FILE)
-            model.tensorboard_log = str(out / TENSORBOARD_DIR)
-            model.set_random_seed(_session_seed(config.seed, session))
             if run.get("complete"):
                 if not model_file.is_file():
                     atomic_write_stream(model_file, model.save)
@@ -315,7 +310,7 @@ def _train_dqn_into(
             snapshot_dir=out / SNAPSHOT_DIR if snapshots else None,
         )
 
-        def save(complete: bool) -> dict[str, Any]:
+        def save(complete: bool, exact: bool = True) -> dict[str, Any]:
             run_state = {
                 "session": session,
                 "env_steps": counters.env_steps,
@@ -326,7 +321,7 @@ def _train_dqn_into(
                 "complete": complete,
             }
             return save_checkpoint(
-                model, checkpoint, {**now, "seed": config.seed, "run": run_state}
+                model, checkpoint, {**now, "seed": config.seed, "run": run_state}, exact=exact
             )
 
         checkpointer = PeriodicCheckpoint(
@@ -355,7 +350,7 @@ def _train_dqn_into(
         else:
             complete = model.num_timesteps >= config.budget_steps
         with clock.paused():
-            save(complete)
+            save(complete, exact=False)  # after learn(): the last counted step is not stored
             atomic_write_stream(model_file, model.save)
         return model_file
     finally:
@@ -530,22 +525,28 @@ def _train_skills_into(
     env = make_skill_vec_env(config, scenario)
     start = time.perf_counter()
     try:
+        restored = None
         if checkpoint_path.is_file():  # only with resume (run_folder)
-            model, state = load_checkpoint(checkpoint_path, env, model_class=DIAYN)
+            state = checkpoint_run_state(checkpoint_path)
             # Fields added since the checkpoint was written take their defaults.
             saved = {**state, "config": DiaynConfig.from_dict(state.get("config", {})).to_dict()}
             check_same_settings(out, saved, run_doc)
+            model, state, restored = load_checkpoint(
+                checkpoint_path, partial(build_diayn, config, env)
+            )
             # Rows logged after the checkpoint belong to a discarded model.
             log_file.truncate(int(state["episodes"]), out / TRAINING_LOG_DISCARDED_FILE)
-            model.set_random_seed(config.seed + int(state["episodes"]))
         else:
             log_file.truncate(0, out / TRAINING_LOG_DISCARDED_FILE)
             model = build_diayn(config, env)
 
-        def checkpoint(done: int) -> None:
-            save_checkpoint(model, checkpoint_path, {**run_doc, "episodes": done})
+        def checkpoint(done: int, exact: bool = True) -> None:
+            state = {**run_doc, "episodes": done}
+            save_checkpoint(model, checkpoint_path, state, extra=log.state(), exact=exact)
 
         log = DiaynEpisodeLog(episodes, log_file, checkpoint, config.checkpoint_every_episodes)
+        if restored is not None:
+            log.restore(*restored)
         remaining = budget_steps - int(model.num_timesteps)
         if remaining > 0 and (episodes is None or log.episodes < episodes):
             model.learn(
@@ -554,7 +555,7 @@ def _train_skills_into(
                 progress_bar=progress_bar,
                 reset_num_timesteps=False,
             )
-        checkpoint(log.episodes)  # the final checkpoint
+        checkpoint(log.episodes, exact=False)  # the final one: the last counted step is not stored
         wall_time_s = time.perf_counter() - start
     finally:
         env.close()

@@ -58,11 +58,12 @@ import numpy as np
 import pandas as pd
 import torch
 
+from agents.checkpoints import read_sb3_data
 from agents.cli import spec_configs
 from agents.cli_options import OptionError
 from agents.clock import modelled_seconds
 from agents.config import MODELLED_COST_FIELDS, DqnSettings
-from agents.dqn import LEARNING_NOT_STARTED, BudgetDQN, build_dqn
+from agents.dqn import LEARNING_NOT_STARTED, build_dqn
 from agents.records import EVAL_FILE, MODEL_FILE, read_run_record
 from agents.train import agent_env_fn, train_dqn, train_hrl
 from sumo_merge import ScenarioConfig
@@ -134,12 +135,12 @@ def check(agent: str, config: DqnSettings, scenario: ScenarioConfig, costs: dict
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
         (train_hrl if agent == "hrl" else train_dqn)(run, scenario, out)
-        model = BudgetDQN.load(out / MODEL_FILE, device="cpu")
+        saved = read_sb3_data(out / MODEL_FILE)  # the counters, read as JSON
         last = pd.read_csv(out / EVAL_FILE).iloc[-1]
     counts = {
         "env_steps": int(last["env_steps"]),
-        "agent_steps": int(model.num_timesteps),
-        "gradient_steps": int(model._n_updates),
+        "agent_steps": int(saved["num_timesteps"]),
+        "gradient_steps": int(saved["_n_updates"]),
     }
     return {
         "measured_cpu_s": float(last["training_time_s"]),

@@ -14,6 +14,7 @@ import torch
 from stable_baselines3.common.logger import configure
 
 import sumo_merge
+from agents.checkpoints import load_sb3_weights
 from agents.config import DIAYN_PROFILES, DiaynConfig, apply_diayn_profile
 from agents.diagnostics import SKILLS_SUMMARY_COLUMNS, SKILLS_SUMMARY_FILE, skill_diagnostics
 from agents.diayn import (
@@ -248,7 +249,12 @@ def test_skill_set_acts_like_the_model_and_sb3_save_keeps_the_discriminator(mode
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-6)  # numpy copy vs SB3's torch
 
     model.save(tmp_path / "diayn.zip")
-    restored = DIAYN.load(tmp_path / "diayn.zip", device="cpu")
+    env = make_skill_env(TINY, ScenarioConfig())
+    try:
+        restored = build_diayn(dataclasses.replace(TINY, seed=TINY.seed + 1), env)
+        load_sb3_weights(restored, tmp_path / "diayn.zip")  # weights only, nothing unpickled
+    finally:
+        env.close()
     assert restored.n_skills == N_SKILLS
     for name, value in model.discriminator.state_dict().items():
         assert torch.equal(value, restored.discriminator.state_dict()[name])

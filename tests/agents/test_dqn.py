@@ -21,6 +21,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import configure
 
 from agents.callbacks import TimeBudgetCallback, TrainingTracker
+from agents.checkpoints import read_sb3_data
 from agents.clock import TrainingClock, TrainingCounters
 from agents.config import DqnConfig, HrlConfig, apply_profiles
 from agents.diagnostics import evaluate
@@ -221,10 +222,11 @@ def test_epsilon_and_learning_start_follow_training_time(flat_env):
 
 
 def test_save_load_gives_the_same_greedy_actions(flat_env, tmp_path):
-    model = build_dqn(flat_env, DqnConfig(budget_s=None, budget_steps=256, buffer_size=10_000))
+    config = DqnConfig(budget_s=None, budget_steps=256, buffer_size=10_000)
+    model = build_dqn(flat_env, config)
     model.learn(256)
     model.save(tmp_path / "model.zip")
-    loaded = BudgetDQN.load(tmp_path / "model.zip", device="cpu")
+    loaded = BudgetDQN.load_for_inference(tmp_path / "model.zip", flat_env, config)
     space = flat_env.observation_space
     space.seed(7)
     observations = np.stack([space.sample() for _ in range(50)])
@@ -297,7 +299,7 @@ def test_killed_run_resumes_its_step_count_and_rows(tmp_path):
     final = json.loads((out / "checkpoint.json").read_text())
     assert final["run"]["complete"] and final["run"]["session"] == 1
     assert final["num_timesteps"] == 3000  # continued from the checkpoint, not restarted
-    assert BudgetDQN.load(model_path, device="cpu").num_timesteps == 3000
+    assert read_sb3_data(model_path)["num_timesteps"] == 3000
     rows = pd.read_csv(out / "eval.csv")
     kept = state["run"]["eval_rows"]
     pd.testing.assert_frame_equal(rows.iloc[:kept], old_rows.iloc[:kept])
@@ -310,9 +312,8 @@ def test_killed_run_resumes_its_step_count_and_rows(tmp_path):
     discarded = len(old_rows) - kept
     if discarded:
         assert len(pd.read_csv(out / "eval.discarded.csv")) == discarded
-    assert sorted(p.name for p in out.glob("checkpoint_replay_buffer_*.pkl")) == [
-        "checkpoint_replay_buffer_3000.pkl"
-    ]
+    assert sorted(p.name for p in out.glob("checkpoint_*.npz")) == ["checkpoint_state_3000.npz"]
+    assert not list(out.glob("*.pkl"))
     assert (out / "config.json").is_file() and (out / "tb").is_dir()
     df = evaluate(model_path, ScenarioConfig(), episodes=2, seed=40, kind="dqn")
     assert list(df.columns) == list(EPISODE_COLUMNS) and df["seed"].tolist() == [40, 41]
@@ -327,7 +328,8 @@ def test_killed_snapshot_run_resumes_and_evaluates_every_kept_snapshot(tmp_path)
     _kill_at_first_checkpoint(out, "snapshots")
     state = json.loads((out / "checkpoint.json").read_text())
     assert state["run"]["eval_rows"] is None and not (out / "eval.csv").exists()
-    before = sorted(p.name for p in (out / "snapshots").iterdir())
+    # (a temporary file of a snapshot being written when the kill came is removed on resume)
+    before = sorted(p.name for p in (out / "snapshots").glob("snapshot_*.npz"))
     assert before  # snapshots written during training, no episode run yet
     train_dqn(config, ScenarioConfig(), out, resume=True)
     kept = [n for n in before if int(n[9:16]) < state["run"]["eval_next_index"]]

@@ -41,10 +41,10 @@ def tiny_config() -> Fig5Config:
 
 
 def run_files(out: Path) -> list[str]:
-    """Every run folder's files and folders, relative to ``out`` (the replay buffer's name holds
-    the run's step count: ``<steps>``)."""
+    """Every run folder's files and folders, relative to ``out`` (the checkpoint state file's name
+    holds the run's step count: ``<steps>``)."""
     names = (p.relative_to(out).as_posix() for p in out.glob("*/seed_*/*"))
-    return sorted(re.sub(r"_buffer_\d+\.pkl$", "_buffer_<steps>.pkl", n) for n in names)
+    return sorted(re.sub(r"_state_\d+\.npz$", "_state_<steps>.npz", n) for n in names)
 
 
 def eval_rows(run: Path, skip: tuple[str, ...] = ()) -> list[dict]:
