@@ -1,9 +1,14 @@
 """sumo-merge: the highway on-ramp merge of Gurses et al. on Eclipse SUMO, as a Gymnasium env.
 
 ``import sumo_merge`` registers ``"SumoMerge-v0"``. This package never imports torch or agents.
+The names that need libsumo, pandas or matplotlib (the env, the scripted policies, the FCD
+tools) are imported on first use (:data:`LAZY_NAMES`), so that reading configs and a command
+line's ``--help`` load none of them.
 """
 
+from importlib import import_module
 from importlib.metadata import PackageNotFoundError, version
+from typing import TYPE_CHECKING, Any
 
 from gymnasium.envs.registration import register, registry
 
@@ -16,9 +21,7 @@ from .config import (
     scenario_profile_names,
 )
 from .driver_model import DriverAction
-from .env import InitialState, SumoMergeEnv
 from .episodes import EPISODE_COLUMNS, EpisodeSummary, MergeTracker, run_episode
-from .fcd import export_trajectories, merge_events, plot_time_space, read_fcd
 from .names import (
     ACTION_VARIANTS,
     EGO_ID,
@@ -32,9 +35,40 @@ from .names import (
 )
 from .network import RoadEdges, RoadGeometry, ScenarioError, load_geometry
 from .observation import OBSERVATION_NAMES, RAW_OBSERVATION_NAMES
-from .policies import GapAcceptancePolicy, reference_policy, reference_rates
 from .validation import config_from_dict, config_to_dict
 from .wrappers import BinnedObservation, DiscreteActions
+
+if TYPE_CHECKING:
+    from .env import InitialState, SumoMergeEnv
+    from .fcd import export_trajectories, merge_events, plot_time_space, read_fcd
+    from .policies import GapAcceptancePolicy, reference_policy, reference_rates
+
+LAZY_NAMES: dict[str, str] = {
+    "InitialState": "env",
+    "SumoMergeEnv": "env",
+    "export_trajectories": "fcd",
+    "merge_events": "fcd",
+    "plot_time_space": "fcd",
+    "read_fcd": "fcd",
+    "GapAcceptancePolicy": "policies",
+    "reference_policy": "policies",
+    "reference_rates": "policies",
+}
+"""Public names imported from their module on first use (the module they live in)."""
+
+
+def __getattr__(name: str) -> Any:
+    module = LAZY_NAMES.get(name)
+    if module is None:
+        raise AttributeError(f"module 'sumo_merge' has no attribute {name!r}")
+    value = getattr(import_module(f".{module}", __name__), name)
+    globals()[name] = value  # once imported, an ordinary attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(LAZY_NAMES))
+
 
 ENV_ID = "SumoMerge-v0"
 

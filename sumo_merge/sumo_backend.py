@@ -29,7 +29,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import libsumo
 import sumolib
 
 from .names import SUMO_INTERFACES, LaneRole, SumoInterface
@@ -206,7 +205,8 @@ class SumoBackend:
         self._sim_step = sim.simulationStep
         self._arrived_number = sim.simulation.getArrivedNumber
         self._arrived_ids = sim.simulation.getArrivedIDList
-        if sim is libsumo and hasattr(libsumo, "_libsumo"):
+        libsumo = sys.modules.get("libsumo")
+        if libsumo is not None and sim is libsumo and hasattr(libsumo, "_libsumo"):
             # libsumo's Python API is SWIG's shadow layer: every call above is a Python function
             # that only forwards to the C one (and simulationStep also runs TraCI step listeners,
             # of which this package adds none). The per-car calls bind the C functions themselves.
@@ -241,6 +241,8 @@ class SumoBackend:
         args = ["-n", str(self.geometry.net_file), "-a", str(self.vtype_file)]
         args += sumo_options(self.dt_s, seed, self.fcd_path, self.fcd_precision)
         if self.interface == "libsumo":
+            import libsumo  # here, not at the top: reading configs and --help never load SUMO
+
             cmd = ["sumo", *args]
             try:
                 libsumo.start(cmd)

@@ -104,16 +104,31 @@ def _subcommands() -> list[str]:
     return sorted(action.choices)
 
 
-@pytest.mark.parametrize("argv", [["--help"], *([c, "--help"] for c in _subcommands())])
-def test_help_imports_neither_torch_nor_sb3(argv):
+HEAVY_MODULES = ("torch", "stable_baselines3", "pandas", "matplotlib", "libsumo")
+"""What ``--help`` and an argument error must not wait for."""
+
+
+@pytest.mark.parametrize(
+    ("argv", "code"),
+    [
+        (["--help"], 0),
+        *(([c, "--help"], 0) for c in _subcommands()),
+        (["train-dqn", "--no-such-option"], 2),
+        (["train-dqn", "--budget-steps", "many"], 2),
+        (["fig5", "--seeds"], 2),
+    ],
+)
+def test_help_and_argument_errors_import_no_heavy_module(argv, code):
     code = (
         "import sys\n"
         "from agents.cli import main\n"
         "try:\n"
         f"    main({argv!r})\n"
         "except SystemExit as exc:\n"
-        "    assert exc.code == 0, exc.code\n"
-        "loaded = [m for m in ('torch', 'stable_baselines3') if m in sys.modules]\n"
+        f"    assert exc.code == {code}, exc.code\n"
+        "else:\n"
+        "    sys.exit('no exit')\n"
+        f"loaded = [m for m in {HEAVY_MODULES!r} if m in sys.modules]\n"
         "sys.exit(f'imported {loaded}' if loaded else 0)\n"
     )
     result = subprocess.run(

@@ -88,10 +88,20 @@ def test_validation_imports_nothing_from_the_package():
     assert package_imports(PACKAGE / "validation.py") == set()
 
 
+def _module_level(tree: ast.Module) -> set[ast.stmt]:
+    """The statements of a module's top level, and of its ``if TYPE_CHECKING:`` blocks (imports
+    for type checkers only, still layered)."""
+    found = set(tree.body)
+    for node in tree.body:
+        if isinstance(node, ast.If) and ast.unparse(node.test) == "TYPE_CHECKING":
+            found.update(node.body)
+    return found
+
+
 def test_no_function_level_relative_imports():
     for path in sorted(PACKAGE.rglob("*.py")):
         tree = ast.parse(path.read_text(encoding="utf-8"))
-        top_level = set(tree.body)
+        top_level = _module_level(tree)
         for node in ast.walk(tree):
             if isinstance(node, ast.ImportFrom) and node.level > 0:
                 assert node in top_level, f"{path.name}:{node.lineno}: relative import in a body"
