@@ -23,11 +23,14 @@ from .observation import (
     raw,
     slot,
 )
+from .render import RoadPicture
 from .reward import make_reward
-from .sumo_backend import SumoBackend
+from .sumo_backend import SumoBackend, display_problem
 from .traffic import traffic_layout
 from .validation import check_choice, check_number, check_real
 
+RENDER_MODES = ("rgb_array", "human")
+"""The env's render modes (see the class docstring)."""
 LANE_CHANGE_PROB_RANGE = (-0.1, 1.1)
 """Range of the ego's lane-change probability action l_p."""
 RAMP_END_TOLERANCE_M = 1e-9
@@ -185,6 +188,13 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     env that is never closed is closed when it is garbage-collected or the interpreter exits, so
     its FCD file is always complete (only a crash cuts it: ``read_fcd(path, partial=True)``).
 
+    ## Rendering
+    ``render_mode="rgb_array"``: ``render()`` returns a top-down ``uint8`` frame of the road and
+    its cars (:mod:`sumo_merge.render`; ``metadata["render_fps"]`` is one frame per step), what
+    Gymnasium's ``RecordVideo`` records. ``render_mode="human"``: SUMO's own viewer, sumo-gui,
+    shows every step (over TraCI, whatever ``sumo_interface`` says; needs a display, refused in
+    ``__init__`` without one); ``render()`` then returns None.
+
     ## Info
     ``ego_x_m``, ``ego_speed_mps``, ``ego_lane`` ("ramp" | "highway"), ``merged``, ``collision``,
     ``finished``, ``sim_time_s`` (since the episode start), ``reward_terms`` (unweighted) and
@@ -196,12 +206,22 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     from the state only. The running episode number (also in the FCD file) is :attr:`episode`.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES)}
 
-    def __init__(self, config: ScenarioConfig | None = None) -> None:
+    def __init__(
+        self, config: ScenarioConfig | None = None, render_mode: str | None = None
+    ) -> None:
         self.config = config = config if config is not None else ScenarioConfig()
         if not isinstance(config, ScenarioConfig):
             raise TypeError(f"config must be a ScenarioConfig, got {type(config).__name__}")
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(
+                f"render_mode = {render_mode!r}: expected None or one of {list(RENDER_MODES)}"
+            )
+        if render_mode == "human" and display_problem() is not None:
+            raise ValueError(f"render_mode = 'human': {display_problem()}")
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": 1.0 / config.dt_s}
         self.geometry = load_geometry(config.net_file, config.edges)
         self.vehicle_types = load_vehicle_types(config.vtype_file)
         p = config.driver
@@ -224,8 +244,8 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             config.dt_s,
             fcd_path=config.fcd_path,
             fcd_precision=config.fcd_precision,
-            interface=config.sumo_interface,
-            gui=config.gui,
+            interface="traci" if render_mode == "human" else config.sumo_interface,
+            gui=config.gui or render_mode == "human",
         )
         self._traffic = traffic_layout(config)
         # Constants of the hot loop, looked up once.
@@ -269,6 +289,14 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._steps = 0
         self._next_car = 0
         self._entry_gap_m = math.inf
+        self._picture = RoadPicture(
+            self.road_length_m,
+            self.ramp_end_m,
+            self.merge_start_m,
+            self._len_ego,
+            self._len_hw,
+        )
+        self._background: np.ndarray | None = None
 
     # ------------------------------------------------------------------ properties
     @property
@@ -521,6 +549,17 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         )
         self._entry_gap_m = self._traffic.entry_gap(self.np_random)
         return vid
+
+    def render(self) -> np.ndarray | None:
+        """The current frame with ``render_mode="rgb_array"`` (the road alone before the first
+        reset); None otherwise (``"human"``: sumo-gui shows the run itself)."""
+        if self.render_mode != "rgb_array":
+            return None
+        if self._background is None:
+            self._background = self._picture.background()
+        if self._episode < 0:
+            return self._background.copy()
+        return self._picture.frame(self._background, self._ego_x, self._ego_on_ramp, self._hw_x)
 
     def close(self) -> None:
         """End the SUMO simulation (completes the FCD file). Safe to call twice; without it, SUMO

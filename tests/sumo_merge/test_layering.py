@@ -20,6 +20,7 @@ LAYERS: tuple[str, ...] = (
     "reward",  # the reward terms
     "driver_model",  # the six actions and Algorithm 1
     "traffic",  # the traffic presets as TrafficLayout objects
+    "render",  # top-down frames of the road (numpy)
     "sumo_backend",  # the only module that talks to SUMO
     "netbuild",  # netconvert
     "env",  # SumoMergeEnv
