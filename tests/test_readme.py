@@ -1,4 +1,4 @@
-"""The README's Python example runs as written (in a temporary folder)."""
+"""The README's Python examples run as written (in a temporary folder)."""
 
 from __future__ import annotations
 
@@ -10,17 +10,30 @@ import pytest
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
+def _python_blocks() -> list[str]:
+    return re.findall(r"```python\n(.*?)```", README.read_text(encoding="utf-8"), re.S)
+
+
 @pytest.mark.sumo
 def test_readme_python_example_runs(tmp_path, monkeypatch):
-    block = re.search(r"```python\n(.*?)```", README.read_text(encoding="utf-8"), re.S)
-    assert block is not None
+    block = _python_blocks()[0]
     monkeypatch.chdir(tmp_path)
-    exec(compile(block.group(1), str(README), "exec"), {})
+    exec(compile(block, str(README), "exec"), {})
     assert {p.name for p in (tmp_path / "runs").iterdir()} == {
         "fcd.xml",
         "trajectories.parquet",
         "time_space.png",
     }
+
+
+@pytest.mark.sumo
+def test_readme_train_your_own_algorithm_example_runs(tmp_path, monkeypatch, capsys):
+    block = _python_blocks()[1]
+    assert "PPO" in block and len(block.strip().splitlines()) <= 16
+    monkeypatch.chdir(tmp_path)
+    exec(compile(block, str(README), "exec"), {})
+    printed = capsys.readouterr().out.strip().splitlines()[-1]
+    assert set(eval(printed)) == {"merged", "collision", "finished"}  # the episode's outcome
 
 
 def test_readme_starts_with_the_two_commands():
