@@ -41,3 +41,25 @@ def test_readme_starts_with_the_two_commands():
     assert lines[0] == "```bash" and lines[3] == "```"
     assert lines[1].endswith("sumo-merge quickstart") and "pip install" in lines[1]
     assert lines[2].endswith("python -m pytest -q")
+
+
+@pytest.mark.parametrize("package", ["sumo_merge", "agents"])
+def test_readme_layout_lists_every_module_in_layer_order(package):
+    """The README's Layout lists each package's modules in the order its layering test enforces,
+    so the two cannot drift apart."""
+    from tests.agents import test_layering as agents_layering
+    from tests.sumo_merge import test_layering as sumo_merge_layering
+
+    layers = {"sumo_merge": sumo_merge_layering.LAYERS, "agents": agents_layering.LAYERS}[package]
+    line = re.search(rf"^- `{package}` \([^)]*\): (.*)$", README.read_text(encoding="utf-8"), re.M)
+    assert line is not None, f"no Layout line for {package}"
+    assert line.group(1).split(" -> ") == [m for m in layers if m != "__init__"]
+
+
+@pytest.mark.parametrize("doc", ["README.md", "docs/BENCHMARKS.md", "docs/SCENARIOS.md"])
+def test_relative_links_resolve(doc):
+    path = README.parent / doc
+    targets = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", path.read_text(encoding="utf-8"))
+    local = [t for t in targets if "://" not in t]
+    missing = [t for t in local if not (path.parent / t).exists()]
+    assert not missing, f"{doc}: links to missing files {missing}"
