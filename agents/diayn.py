@@ -402,9 +402,15 @@ def make_skill_vec_env(config: DiaynConfig, scenario: ScenarioConfig) -> gym.Env
     )
 
 
-def build_diayn(config: DiaynConfig, env: gym.Env | VecEnv, verbose: int = 0) -> DIAYN:
+def build_diayn(
+    config: DiaynConfig,
+    env: gym.Env | VecEnv,
+    verbose: int = 0,
+    tensorboard_log: str | None = None,
+) -> DIAYN:
     """The DIAYN model of ``config`` on ``env`` with :func:`sac_policy_kwargs` and the config's
-    initialisation (Xavier normal, or the authors' He normal)."""
+    initialisation (Xavier normal, or the authors' He normal); SB3's TensorBoard logs go to
+    ``tensorboard_log`` (None: none)."""
     model = DIAYN(
         DIAYN_POLICY,
         env,
@@ -428,6 +434,7 @@ def build_diayn(config: DiaynConfig, env: gym.Env | VecEnv, verbose: int = 0) ->
         seed=config.seed,
         device=DEVICE,
         verbose=verbose,
+        tensorboard_log=tensorboard_log,
     )
     return apply_he_init(model) if config.weight_init == "he_normal" else apply_xavier_init(model)
 
@@ -545,6 +552,9 @@ class DiaynEpisodeLog(BaseCallback):
             ]
         self._t0 = time.perf_counter()
 
+    def _on_training_end(self) -> None:
+        self.logger.dump(self.num_timesteps)  # SB3 dumps every few episodes: the rest, now
+
     def _on_rollout_start(self) -> None:
         if self._checkpoint_due and self.checkpoint is not None:
             self._checkpoint_due = False
@@ -562,13 +572,19 @@ class DiaynEpisodeLog(BaseCallback):
                 continue
             batch = torch.as_tensor(np.asarray(self._next_obs[i], dtype=np.float32))
             loss, accuracy, _ = model.pop_discriminator_stats()
+            pseudo_reward_sum = float(model.pseudo_reward(batch).sum())
+            skill = int(info["skill"])
+            # TensorBoard (SB3's logger, dumped every few episodes): each skill's own curves.
+            self.logger.record_mean(f"skills/env_return_skill_{skill:02d}", self._env_reward[i])
+            self.logger.record_mean(f"skills/pseudo_return_skill_{skill:02d}", pseudo_reward_sum)
+            self.logger.record_mean(f"skills/finished_skill_{skill:02d}", float(info["finished"]))
             self.log.append(
                 {
                     "episode": self.episodes,
                     "total_steps": self.num_timesteps,
                     "steps": len(self._next_obs[i]),
-                    "skill": int(info["skill"]),
-                    "pseudo_reward_sum": float(model.pseudo_reward(batch).sum()),
+                    "skill": skill,
+                    "pseudo_reward_sum": pseudo_reward_sum,
                     "env_reward_sum": self._env_reward[i],
                     "merged": bool(info["merged"]),
                     "collision": bool(info["collision"]),

@@ -30,8 +30,10 @@ starts again from scratch. ``resume`` on a folder holding no run is an error, in
 Output folder of :func:`train_skills`
 -------------------------------------
 ``skill_set/`` (the :class:`agents.skill_set.SkillSet`, with the discriminator), ``training_log.csv``
-(one row per finished episode, :data:`agents.records.TRAINING_LOG_COLUMNS`), ``checkpoint.zip``
-(+ ``checkpoint.json`` and the replay buffer) every ``checkpoint_every_episodes`` and at the end.
+(one row per finished episode, :data:`agents.records.TRAINING_LOG_COLUMNS`), ``tb/`` (SB3's
+TensorBoard logs with the discriminator's loss and accuracy and each skill's returns and finish
+rate, ``skills/*_skill_<z>``), ``checkpoint.zip``
+(+ ``checkpoint.json`` and the state file) every ``checkpoint_every_episodes`` and at the end.
 """
 
 from __future__ import annotations
@@ -520,6 +522,7 @@ def _train_skills_into(
         "scenario": scenario.to_dict(),
     }
     run_doc[FILE_DIGESTS_KEY] = file_digests(run_doc)
+    tensorboard = str(out / TENSORBOARD_DIR)
     threads = torch.get_num_threads()
     torch.set_num_threads(config.torch_threads)
     env = make_skill_vec_env(config, scenario)
@@ -532,13 +535,13 @@ def _train_skills_into(
             saved = {**state, "config": DiaynConfig.from_dict(state.get("config", {})).to_dict()}
             check_same_settings(out, saved, run_doc)
             model, state, restored = load_checkpoint(
-                checkpoint_path, partial(build_diayn, config, env)
+                checkpoint_path, partial(build_diayn, config, env, tensorboard_log=tensorboard)
             )
             # Rows logged after the checkpoint belong to a discarded model.
             log_file.truncate(int(state["episodes"]), out / TRAINING_LOG_DISCARDED_FILE)
         else:
             log_file.truncate(0, out / TRAINING_LOG_DISCARDED_FILE)
-            model = build_diayn(config, env)
+            model = build_diayn(config, env, tensorboard_log=tensorboard)
 
         def checkpoint(done: int, exact: bool = True) -> None:
             state = {**run_doc, "episodes": done}
@@ -554,6 +557,7 @@ def _train_skills_into(
                 callback=CallbackList([log, StepBudgetCallback(budget_steps)]),
                 progress_bar=progress_bar,
                 reset_num_timesteps=False,
+                tb_log_name="DIAYN",
             )
         checkpoint(log.episodes, exact=False)  # the final one: the last counted step is not stored
         wall_time_s = time.perf_counter() - start

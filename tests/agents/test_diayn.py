@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 import torch
 from stable_baselines3.common.logger import configure
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 import sumo_merge
 from agents.checkpoints import load_sb3_weights
@@ -274,6 +275,15 @@ def test_tiny_training_run_writes_a_loadable_skill_set_and_diagnostics(tmp_path)
     assert log["discriminator_loss"].notna().any()  # training started after 100 steps
     assert skills.metadata["training"]["env_steps"] >= steps
     assert skills.metadata["training"]["gradient_steps"] > 0
+
+    # TensorBoard: the discriminator's accuracy and each skill's own returns
+    (run,) = (tmp_path / "tb").iterdir()
+    events = EventAccumulator(str(run))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    assert "train/discriminator_accuracy" in tags
+    played = {f"skills/env_return_skill_{z:02d}" for z in log["skill"].unique()}
+    assert played <= tags and {t for t in tags if t.startswith("skills/env_return")} == played
 
     loaded = SkillSet.load(tmp_path / SKILL_SET_DIR)
     assert loaded.metadata["diayn_config"]["learning_starts_steps"] == TINY.learning_starts_steps
