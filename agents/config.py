@@ -192,7 +192,7 @@ class DqnSettings(_Serialisable):
     not bend, so runs trained side by side get the same budget; or "wall" (wall time minus
     evaluations and checkpoints: the paper's training time, IV-B, the same on an otherwise idle
     machine). On the development machine two runs side by side did as many env steps per CPU
-    second as one alone, within 3 % (docs/RESULTS.md). Or "modelled": fixed seconds per unit of
+    second as one alone, within 3 % (docs/results/workers-check/README.md). Or "modelled": fixed seconds per unit of
     work (the ``modelled_*`` fields below; :mod:`agents.clock`), the same on every machine and
     under any load, so that a seed trains the same run everywhere [ours]."""
     modelled_env_step_s: float = 1.26e-4

@@ -56,7 +56,17 @@ def test_readme_layout_lists_every_module_in_layer_order(package):
     assert line.group(1).split(" -> ") == [m for m in layers if m != "__init__"]
 
 
-@pytest.mark.parametrize("doc", ["README.md", "docs/BENCHMARKS.md", "docs/SCENARIOS.md"])
+DOCS = (
+    "README.md",
+    "docs/BENCHMARKS.md",
+    "docs/SCENARIOS.md",
+    "docs/RESULTS.md",
+    "docs/results/README.md",
+    "experiments/README.md",
+)
+
+
+@pytest.mark.parametrize("doc", DOCS)
 def test_relative_links_resolve(doc):
     path = README.parent / doc
     targets = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", path.read_text(encoding="utf-8"))
