@@ -24,7 +24,8 @@ TRAINERS = {
         from agents.config import DqnConfig
         from agents.train import train_dqn
         config = DqnConfig(budget_s=None, budget_steps=3000, buffer_size=20_000,
-                           checkpoint_every_s=0.3, eval_every_s=0.5, eval_episodes=1)
+                           checkpoint_every_s=0.3, eval_every_s=0.5, eval_episodes=1,
+                           eval_seeds="same")
         train_dqn(config, ScenarioConfig(), out, resume=resume)
     """,
     "hrl": """
@@ -32,7 +33,7 @@ TRAINERS = {
         from agents.train import train_hrl
         config = HrlConfig(skill_set="paper-randomised", budget_s=None, budget_steps=400,
                            buffer_size=20_000, checkpoint_every_s=0.3, eval_every_s=0.5,
-                           eval_episodes=1)
+                           eval_episodes=1, eval_seeds="same")
         train_hrl(config, ScenarioConfig(), out, resume=resume)
     """,
     "skills": """
@@ -111,7 +112,8 @@ def test_a_killed_dqn_run_resumes_to_the_straight_runs_weights(tmp_path, trainer
     final = json.loads((killed / "checkpoint.json").read_text())
     assert final["run"]["complete"] and final["num_timesteps"] > at
     _assert_same_weights(tmp_path / "straight" / "model.zip", killed / "model.zip")
-    # The final evaluation (same weights, same episodes) gives the same outcome.
+    # The final evaluation (same weights, same episodes: the evaluation schedule follows CPU
+    # time, so the episodes are one set for every evaluation) gives the same outcome.
     outcome = ["env_steps", "agent_steps", "episodes", "mean_episode_reward", "finish_rate"]
     straight = pd.read_csv(tmp_path / "straight" / "eval.csv")
     resumed = pd.read_csv(killed / "eval.csv")
