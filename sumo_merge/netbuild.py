@@ -12,6 +12,8 @@ import sumolib
 
 from sumo_net import NET_DIR
 
+from .network import ScenarioError, check_net_file
+
 NETCONVERT_CONFIG = "merge.netccfg"
 """netconvert configuration inside the source folder; it names the sources and options."""
 NET_FILE_NAME = "merge.net.xml"
@@ -20,7 +22,10 @@ NET_FILE_NAME = "merge.net.xml"
 def build_network(src_dir: str | Path | None = None, out_dir: str | Path | None = None) -> Path:
     """Run ``netconvert -c merge.netccfg`` in ``src_dir`` and write ``out_dir/merge.net.xml``.
 
-    The build goes to a temporary file first and replaces the target atomically.
+    The build goes to a temporary file first and replaces the target atomically, and only once
+    its elements and values pass :func:`sumo_merge.network.check_net_file` (netconvert checks
+    its sources against SUMO's schema, which lets ``inf`` through): a bad build never replaces a
+    good network.
     """
     src = Path(src_dir) if src_dir is not None else NET_DIR
     out = Path(out_dir) if out_dir is not None else src
@@ -44,6 +49,11 @@ def build_network(src_dir: str | Path | None = None, out_dir: str | Path | None 
             raise RuntimeError(
                 f"netconvert failed on {cfg} (exit {proc.returncode}):\n{proc.stderr.strip()}"
             )
+        try:
+            check_net_file(tmp)
+        except ScenarioError as exc:
+            problem = str(exc).removeprefix(f"{tmp}: ")
+            raise ScenarioError(f"netconvert's network from {cfg}: {problem}") from exc
         shutil.move(tmp, target)
     finally:
         if os.path.exists(tmp):

@@ -11,11 +11,26 @@ The network must be a straight road along the x axis made of three edges (ids co
 * ``merge``: two lanes, the legal merge zone; the ramp lane ``merge_0`` dead-ends at its end,
   which is the ramp end.
 * ``exit``: one lane continuing the highway up to the road end.
+
+Both files are user-provided and SUMO reads them as they are: a value SUMO cannot handle (a lane
+length of ``nan``) crashes it without a message, and an element that is no part of a network or of
+a vehicle type (a detector with a ``file`` attribute) makes SUMO write files wherever it says.
+So before sumolib or SUMO see a file, :func:`check_net_file` and :func:`check_vtype_file` read
+every element and attribute: only the elements of a network (of vehicle types) are allowed, no
+``DOCTYPE`` (whose entities could pull in other files), every number must be finite and within the
+range SUMO's schema gives it (lengths, speeds and widths positive, coordinates and shapes finite,
+indices non-negative integers, ``sigma`` in [0, 1], ...). A bad value raises
+:class:`ScenarioError` naming the file, the element (``lane 'approach_0'``, line) and the
+attribute.
 """
 
 from __future__ import annotations
 
+import math
+import re
+import xml.parsers.expat
 import xml.sax
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -114,9 +129,334 @@ def _fail(path: Path, element: str, problem: str) -> ScenarioError:
     return ScenarioError(f"{path}: {element}: {problem}")
 
 
-def _read_net(path: Path) -> sumolib.net.Net:
+# ------------------------------------------------------------------ values of the SUMO files
+_Rule = Callable[[str], str | None]
+"""Checks one attribute value: None if it is good, else what was expected."""
+
+
+def _number(text: str) -> float | None:
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+def _real(low: float = -math.inf, *, low_open: bool = False, high: float = math.inf) -> _Rule:
+    """A rule: a finite number in the range (``low`` excluded when ``low_open``)."""
+    if low == -math.inf:
+        expected = "a finite number"
+    elif high < math.inf:
+        expected = f"a number in [{low:g}, {high:g}]"
+    else:
+        expected = f"a finite number {'>' if low_open else '>='} {low:g}"
+
+    def check(text: str) -> str | None:
+        value = _number(text)
+        ok = value is not None and math.isfinite(value) and value <= high
+        ok = ok and (value > low if low_open else value >= low)
+        return None if ok else expected
+
+    return check
+
+
+_positive = _real(0.0, low_open=True)
+_non_negative = _real(0.0)
+_finite = _real()
+_unit = _real(0.0, high=1.0)
+
+
+def _index(text: str) -> str | None:
+    return None if re.fullmatch(r"\+?[0-9]+", text.strip()) else "an integer >= 0"
+
+
+def _integer(text: str) -> str | None:
+    return None if re.fullmatch(r"[+-]?[0-9]+", text.strip()) else "an integer"
+
+
+def _coordinates(text: str, sizes: tuple[int, ...]) -> bool:
+    parts = text.split(",")
+    return len(parts) in sizes and _finite_all(parts)
+
+
+def _finite_all(parts: list[str]) -> bool:
+    values = [_number(p) for p in parts]
+    return all(v is not None and math.isfinite(v) for v in values)
+
+
+def _position(text: str) -> str | None:
+    return None if _coordinates(text, (2, 3)) else "a point x,y of finite numbers"
+
+
+def _boundary(text: str) -> str | None:
+    return None if _coordinates(text, (4,)) else "four finite numbers x0,y0,x1,y1"
+
+
+def _shape_of(minimum: int) -> _Rule:
+    def check(text: str) -> str | None:
+        points = text.split()
+        if len(points) >= minimum and all(_coordinates(p, (2, 3)) for p in points):
+            return None
+        least = f"at least {minimum} " if minimum else ""
+        return f"{least}points x,y[,z] of finite numbers, separated by spaces"
+
+    return check
+
+
+def _distribution(text: str) -> str | None:
+    """A number >= 0 or a distribution ``name(a,b,...)`` of finite numbers (``speedFactor``)."""
+    if _non_negative(text) is None:
+        return None
+    match = re.fullmatch(r"\s*[A-Za-z_]+\((.*)\)\s*", text)
+    if match and _finite_all(match.group(1).split(",")):
+        return None
+    return "a finite number >= 0 or a distribution such as norm(1,0.1) of finite numbers"
+
+
+NET_VALUES: Mapping[str, Mapping[str, _Rule]] = {
+    "net": {
+        "junctionCornerDetail": _integer,
+        "junctionLinkDetail": _integer,
+        "limitTurnSpeed": _finite,
+        "internalJunctionsVehicleWidth": _finite,
+    },
+    "location": {"netOffset": _position, "convBoundary": _boundary, "origBoundary": _boundary},
+    "type": {
+        "priority": _integer,
+        "numLanes": _index,
+        "speed": _positive,
+        "friction": _positive,
+        "width": _positive,
+        "sidewalkWidth": _positive,
+        "bikeLaneWidth": _positive,
+    },
+    "restriction": {"speed": _positive},
+    "edge": {"priority": _integer, "length": _positive, "shape": _shape_of(2), "distance": _finite},
+    "lane": {
+        "index": _index,
+        "speed": _positive,
+        "friction": _positive,
+        "length": _positive,
+        "endOffset": _non_negative,
+        "width": _positive,
+        "shape": _shape_of(2),
+        "outlineShape": _shape_of(0),
+    },
+    "stopOffset": {"value": _non_negative},
+    "junction": {
+        "x": _finite,
+        "y": _finite,
+        "z": _finite,
+        "shape": _shape_of(0),
+        "radius": _non_negative,
+    },
+    "request": {"index": _index},
+    "connection": {
+        "fromLane": _index,
+        "toLane": _index,
+        "contPos": _finite,
+        "visibility": _finite,
+        "speed": _finite,
+        "length": _finite,
+        "shape": _shape_of(0),
+        "linkIndex": _integer,
+        "linkIndex2": _integer,
+    },
+    "tlLogic": {"offset": _finite},
+    "phase": {
+        "duration": _positive,
+        "minDur": _non_negative,
+        "maxDur": _non_negative,
+        "earliestEnd": _finite,
+        "latestEnd": _finite,
+        "vehext": _non_negative,
+        "yellow": _non_negative,
+        "red": _non_negative,
+    },
+    "taz": {"shape": _shape_of(0)},
+    "tazSource": {"weight": _non_negative},
+    "tazSink": {"weight": _non_negative},
+    "neigh": {},
+    "param": {},
+    "prohibition": {},
+    "roundabout": {},
+    "condition": {},
+    "assignment": {},
+    "function": {},
+    "conflict": {},
+}
+"""The elements of a SUMO network file (``net_file.xsd``) and the checks of their numeric
+attributes (the schema's ranges; lane widths and lengths positive)."""
+
+_VTYPE_POSITIVE = (
+    "length maxSpeed desiredMaxSpeed accel decel emergencyDecel apparentDecel width height mass "
+    "actionStepLength maxSpeedLat lcAccelLat Mbegin Mflatness jerkmax massFactor maxPower "
+    "maxTraction sigmaStep stepping tPersDrive tPersEstimate tpreview"
+)
+_VTYPE_NON_NEGATIVE = (
+    "minGap tau speedDev probability minGapLat boardingDuration loadingDuration scale "
+    "jmAdvance jmCrossingGap jmDriveRedSpeed jmIgnoreFoeSpeed jmStoplineGap jmStoplineGapMinor "
+    "lcAssertive lcCooperativeMinSpeed lcCooperativeRoundabout lcImpatience lcLaneDiscipline "
+    "lcLookaheadLeft lcMaxDistLatStanding lcMaxSpeedLatStanding lcOvertakeRight lcPushyGap "
+    "lcSigma lcSpeedGainLookahead lcSpeedGainRemainTime lcSpeedGainRight lcSpeedGainUrgency "
+    "lcStrategicLookahead lcTimeToImpatience lcTurnAlignmentDistance epsilonacc sigmaerror "
+    "sigmagap sigmaleader speedFactorPremature startupDelay taccmax treaction"
+)
+VTYPE_VALUES: Mapping[str, _Rule] = {
+    **dict.fromkeys(_VTYPE_POSITIVE.split(), _positive),
+    **dict.fromkeys(_VTYPE_NON_NEGATIVE.split(), _non_negative),
+    **dict.fromkeys(("sigma", "jmSigmaMinor", "ccoolness"), _unit),
+    **dict.fromkeys(("jmIgnoreFoeProb", "jmIgnoreJunctionFoeProb"), _unit),
+    **dict.fromkeys(("personCapacity", "containerCapacity"), _index),
+    "speedFactor": _distribution,
+}
+"""Checks of a ``<vType>``'s numeric attributes (the ranges of SUMO's ``vTypeType`` schema;
+``sigma`` and the probabilities in [0, 1]). Every other attribute that holds a number must hold a
+finite one."""
+
+VTYPE_FILE_ROOTS = ("additional", "routes")
+"""Root elements of a vehicle-type file (SUMO reads it as an additional file)."""
+VTYPE_FILE_ELEMENTS = frozenset({"vType", "vTypeDistribution", "param"})
+"""What a vehicle-type file may hold besides its root (and ``carFollowing-*`` models): nothing
+that SUMO would add to the simulation (vehicles, routes) or that would write files (detectors,
+``edgeData``)."""
+
+_NAME_ATTRIBUTES = frozenset(
+    {
+        "id",
+        "refId",
+        "from",
+        "to",
+        "name",
+        "type",
+        "lane",
+        "edge",
+        "via",
+        "tl",
+        "programID",
+        "incLanes",
+        "intLanes",
+        "prohibitor",
+        "prohibited",
+        "nodes",
+        "edges",
+        "bidi",
+        "crossingEdges",
+        "key",
+        "value",
+        "color",
+        "vTypes",
+    }
+)
+"""Attributes that name things (ids, references, free text): never read as numbers, so a name
+such as "inf" is no infinite number."""
+
+
+def _element(tag: str, attrs: Mapping[str, str], line: int) -> str:
+    ident = attrs.get("id")
+    return f"{tag} {ident!r} (line {line})" if ident is not None else f"<{tag}> (line {line})"
+
+
+def _check_values(
+    path: Path,
+    what: str,
+    roots: tuple[str, ...],
+    allowed: Callable[[str], bool],
+    rules: Callable[[str], Mapping[str, _Rule]],
+) -> None:
+    """Read every element of the XML file ``path`` and raise :class:`ScenarioError` at the first
+    element that is not ``allowed`` or attribute that fails its rule (or, for attributes without
+    one, holds a non-finite number). ``what`` names the kind of file for the messages."""
+    parser = xml.parsers.expat.ParserCreate()
+    depth = 0
+
+    def start(tag: str, attrs: dict[str, str]) -> None:
+        nonlocal depth
+        line = parser.CurrentLineNumber
+        if depth == 0 and tag not in roots:
+            expected = " or ".join(f"<{r}>" for r in roots)
+            raise _fail(path, f"<{tag}> (line {line})", f"not {what}: expected the root {expected}")
+        if depth > 0 and not allowed(tag):
+            raise _fail(
+                path,
+                _element(tag, attrs, line),
+                f"not an element of {what}; such a file holds no other elements (SUMO would act "
+                "on them: add vehicles, write output files)",
+            )
+        depth += 1
+        checks = rules(tag)
+        for name, value in attrs.items():
+            rule = checks.get(name)
+            if rule is not None:
+                expected = rule(value)
+            elif name in _NAME_ATTRIBUTES or ":" in name:
+                expected = None
+            else:
+                number = _number(value)
+                infinite = number is not None and not math.isfinite(number)
+                expected = "a finite number" if infinite else None
+            if expected is not None:
+                raise _fail(
+                    path, _element(tag, attrs, line), f"{name} = {value!r}: expected {expected}"
+                )
+
+    def end(tag: str) -> None:
+        nonlocal depth
+        depth -= 1
+
+    def doctype(name: str, *args: object) -> None:
+        raise _fail(
+            path,
+            f"<!DOCTYPE {name}> (line {parser.CurrentLineNumber})",
+            f"{what} needs no DOCTYPE (its entities could read other files); remove it",
+        )
+
+    parser.StartElementHandler = start
+    parser.EndElementHandler = end
+    parser.StartDoctypeDeclHandler = doctype
+    try:
+        with open(path, "rb") as f:
+            parser.ParseFile(f)
+    except xml.parsers.expat.ExpatError as exc:
+        raise _fail(path, "file", f"malformed XML ({exc})") from exc
+
+
+def _readable_file(path: Path, what: str) -> None:
+    if path.is_dir():
+        raise IsADirectoryError(f"{what} {path} is a folder, expected a file")
     if not path.is_file():
-        raise FileNotFoundError(f"SUMO network file not found: {path}")
+        raise FileNotFoundError(f"{what} not found: {path}")
+
+
+def check_net_file(net_file: str | Path) -> None:
+    """Refuse a network file with elements that are not a network's or values SUMO cannot take
+    (module docstring): :class:`ScenarioError` naming the file, the element and the attribute."""
+    path = Path(net_file)
+    _readable_file(path, "SUMO network file")
+    _check_values(
+        path,
+        "a SUMO network",
+        ("net",),
+        lambda tag: tag in NET_VALUES,
+        lambda tag: NET_VALUES.get(tag, {}),
+    )
+
+
+def check_vtype_file(vtype_file: str | Path) -> None:
+    """Refuse a vehicle-type file with other elements than vehicle types or values SUMO cannot
+    take (module docstring): :class:`ScenarioError` naming the file, the vType and the attribute."""
+    path = Path(vtype_file)
+    _readable_file(path, "SUMO vehicle-type file")
+    _check_values(
+        path,
+        "a SUMO vehicle-type file",
+        VTYPE_FILE_ROOTS,
+        lambda tag: tag in VTYPE_FILE_ELEMENTS or tag.startswith("carFollowing-"),
+        lambda tag: VTYPE_VALUES if tag == "vType" else {},
+    )
+
+
+def _read_net(path: Path) -> sumolib.net.Net:
+    check_net_file(path)
     try:
         return sumolib.net.readNet(str(path), withInternal=False)
     except xml.sax.SAXException as exc:
@@ -166,9 +506,9 @@ def load_geometry(net_file: str | Path, edges: RoadEdges | None = None) -> RoadG
     Raises
     ------
     FileNotFoundError
-        The file does not exist.
+        The file does not exist (``IsADirectoryError``: it is a folder).
     ScenarioError
-        Malformed XML, unknown edge ids, wrong lane counts, missing connections, a ramp that is
+        Elements or values SUMO must not see (:func:`check_net_file`), malformed XML, unknown edge ids, wrong lane counts, missing connections, a ramp that is
         longer than the road, a merge zone of non-positive length, lane changes not blocked before
         the merge zone, or lanes not laid along the x axis. The message names file and element.
     """
@@ -269,10 +609,10 @@ class VehicleTypes:
 def load_vehicle_types(
     vtype_file: str | Path, ego_type: str = EGO_TYPE, highway_type: str = HIGHWAY_TYPE
 ) -> VehicleTypes:
-    """Read the vehicle lengths from a SUMO additional file holding ``<vType>`` elements."""
+    """Read the vehicle lengths from a SUMO additional file holding ``<vType>`` elements (checked
+    first by :func:`check_vtype_file`)."""
     path = Path(vtype_file)
-    if not path.is_file():
-        raise FileNotFoundError(f"SUMO vehicle-type file not found: {path}")
+    check_vtype_file(path)
     try:
         vtypes = {vt.id: vt for vt in sumolib.xml.parse(str(path), "vType")}
     except xml.sax.SAXException as exc:

@@ -8,6 +8,7 @@ edit), every kind of bad network (rejected with a message naming the file and th
 
 from __future__ import annotations
 
+import re
 import shutil
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
@@ -22,6 +23,8 @@ from sumo_merge.netbuild import build_network
 from sumo_merge.network import (
     RoadEdges,
     ScenarioError,
+    check_net_file,
+    check_vtype_file,
     load_geometry,
     load_vehicle_types,
 )
@@ -370,16 +373,16 @@ def test_ramp_longer_than_road(tmp_path: Path) -> None:
 
 
 def test_merge_zone_of_zero_length(tmp_path: Path) -> None:
-    # merge_0 of length 0: the ramp ends where the merge zone starts.
+    # merge_0 of length 0: the ramp ends where the merge zone starts. A lane's length must be
+    # positive, so the value check refuses it before the geometry is read.
     net_file = hand_edit_net(
         tmp_path,
         'length="148.00" shape="65.00,-4.80 213.00,-4.80"',
         'length="0.00" shape="65.00,-4.80 65.00,-4.80"',
     )
     message = error_of(net_file)
-    assert str(net_file) in message
-    assert "edge 'merge'" in message
-    assert "merge start 65.0 m is not before ramp end 65.0 m" in message
+    assert message.startswith(f"{net_file}: lane 'merge_0' (line ")
+    assert "length = '0.00': expected a finite number > 0" in message
 
 
 def test_lane_not_along_x(net_src: Path) -> None:
@@ -400,6 +403,90 @@ def test_lane_length_not_its_x_extent(tmp_path: Path) -> None:
     message = error_of(net_file)
     assert str(net_file) in message
     assert "'exit_0'" in message
+
+
+# ----------------------------------------------------------------- values SUMO must not see
+BAD_NUMBERS = ("nan", "inf", "-inf", "", "abc")
+"""Values no numeric attribute of a SUMO file may hold."""
+
+
+def edited_net(tmp_path: Path, tag: str, element_id: str | None, attr: str, value: str) -> Path:
+    """A copy of the committed network with one attribute of one element set to ``value``."""
+    path = tmp_path / "edited.net.xml"
+    shutil.copy(DEFAULT_NET_FILE, path)
+
+    def edit(root: ET.Element) -> None:
+        element = find(root, tag, id=element_id) if element_id else find(root, tag)
+        element.set(attr, value)
+
+    edit_xml(path, edit)
+    return path
+
+
+NET_VALUE_CASES = [
+    ("lane", "approach_0", "length", (*BAD_NUMBERS, "-65", "0")),
+    ("lane", "exit_0", "speed", (*BAD_NUMBERS, "-1", "0")),
+    ("lane", "merge_1", "width", (*BAD_NUMBERS, "-3.2", "0")),
+    ("lane", "merge_0", "shape", ("0.00,nan 65.00,-4.80", "65.00,-4.80 inf,-4.80", "65,-4.8", "")),
+    ("lane", "approach_1", "index", ("-1", "1.5", "x", "")),
+    ("junction", "end", "x", BAD_NUMBERS),
+    ("junction", "ramp_end", "shape", ("213.00,nan 213.00,-6.40",)),
+    ("location", None, "netOffset", ("nan,0.00", "0.00", "")),
+    ("location", None, "convBoundary", ("0.00,0.00,inf,0.00", "0,0,263")),
+]
+
+
+@pytest.mark.parametrize(
+    ("tag", "element_id", "attr", "value"),
+    [(t, i, a, v) for t, i, a, values in NET_VALUE_CASES for v in values],
+)
+def test_bad_network_values_are_named_before_sumo_reads_them(
+    tmp_path: Path, tag: str, element_id: str | None, attr: str, value: str
+) -> None:
+    net_file = edited_net(tmp_path, tag, element_id, attr, value)
+    message = error_of(net_file)
+    element = f"{tag} {element_id!r}" if element_id else f"<{tag}>"
+    assert message.startswith(f"{net_file}: {element} (line "), message
+    assert f"{attr} = {value!r}: expected " in message, message
+
+
+def test_a_network_sumo_would_crash_on_is_refused(tmp_path: Path) -> None:
+    # Every lane length "nan": before the checks, SUMO died of a segmentation fault (exit 139).
+    text = DEFAULT_NET_FILE.read_text(encoding="utf-8")
+    path = tmp_path / "nan.net.xml"
+    path.write_text(re.sub(r'length="[^"]*"', 'length="nan"', text), encoding="utf-8")
+    with pytest.raises(ScenarioError, match=r"lane 'approach_0' \(line \d+\): length = 'nan'"):
+        sumo_merge.SumoMergeEnv(sumo_merge.ScenarioConfig(net_file=path))
+
+
+def test_a_network_with_a_detector_is_refused(tmp_path: Path) -> None:
+    # An additional element in a network makes SUMO write a file wherever its "file" says.
+    outside = tmp_path / "outside.xml"
+    path = tmp_path / "detector.net.xml"
+    shutil.copy(DEFAULT_NET_FILE, path)
+    detector = {"id": "d", "lane": "exit_0", "pos": "1", "period": "1", "file": str(outside)}
+    edit_xml(path, lambda root: root.append(ET.Element("e1Detector", detector)))
+    message = error_of(path)
+    assert f"{path}: e1Detector 'd' (line " in message
+    assert "not an element of a SUMO network" in message
+
+
+def test_a_doctype_is_refused(tmp_path: Path) -> None:
+    text = DEFAULT_NET_FILE.read_text(encoding="utf-8")
+    doctype = '<!DOCTYPE net [<!ENTITY ext SYSTEM "file:///etc/hostname">]>\n<net '
+    path = tmp_path / "doctype.net.xml"
+    path.write_text(text.replace("<net ", doctype, 1), encoding="utf-8")
+    assert "<!DOCTYPE net>" in error_of(path)
+
+
+def test_a_folder_given_as_the_network(tmp_path: Path) -> None:
+    with pytest.raises(IsADirectoryError, match="is a folder, expected a file"):
+        load_geometry(tmp_path)
+
+
+def test_the_network_checks_let_every_committed_value_through() -> None:
+    check_net_file(DEFAULT_NET_FILE)
+    check_vtype_file(DEFAULT_VTYPE_FILE)
 
 
 # ---------------------------------------------------------------------------- vehicle types
@@ -443,3 +530,58 @@ def test_missing_vtype_file(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError) as info:
         load_vehicle_types(missing)
     assert str(missing) in str(info.value)
+
+
+VTYPE_VALUE_CASES = [
+    ("length", (*BAD_NUMBERS, "-5", "0")),
+    ("maxSpeed", (*BAD_NUMBERS, "-1", "0")),
+    ("accel", (*BAD_NUMBERS, "-10", "0")),
+    ("decel", (*BAD_NUMBERS, "-10", "0")),
+    ("emergencyDecel", ("nan", "inf", "0")),
+    ("minGap", (*BAD_NUMBERS, "-1")),
+    ("sigma", (*BAD_NUMBERS, "-0.1", "1.5")),
+    ("tau", (*BAD_NUMBERS, "-1")),
+    ("speedDev", ("nan", "-0.1")),
+    ("speedFactor", ("nan", "-1", "norm(1,nan)")),
+    ("lcStrategic", ("nan", "inf")),
+]
+
+
+@pytest.mark.parametrize("type_id", ["ego", "highway"])
+@pytest.mark.parametrize(
+    ("attr", "value"), [(a, v) for a, values in VTYPE_VALUE_CASES for v in values]
+)
+def test_bad_vtype_values_are_named_before_sumo_reads_them(
+    tmp_path: Path, type_id: str, attr: str, value: str
+) -> None:
+    path = write_vtypes(tmp_path, lambda root: find(root, "vType", id=type_id).set(attr, value))
+    with pytest.raises(ScenarioError) as info:
+        load_vehicle_types(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: vType {type_id!r} (line "), message
+    assert f"{attr} = {value!r}: expected " in message, message
+
+
+@pytest.mark.parametrize(
+    ("tag", "attrs"),
+    [
+        ("edgeData", {"id": "e", "file": "/tmp/outside.xml"}),
+        ("vehicle", {"id": "intruder", "type": "highway", "depart": "0", "route": "r"}),
+        ("include", {"href": "other.xml"}),
+    ],
+)
+def test_a_vtype_file_holds_only_vehicle_types(tmp_path: Path, tag: str, attrs: dict) -> None:
+    path = write_vtypes(tmp_path, lambda root: root.append(ET.Element(tag, attrs)))
+    with pytest.raises(ScenarioError, match="not an element of a SUMO vehicle-type file"):
+        load_vehicle_types(path)
+
+
+def test_good_vtype_values_pass(tmp_path: Path) -> None:
+    values = {"sigma": "0.5", "tau": "1.0", "speedFactor": "normc(1,0.1,0.2,2)", "vClass": "taxi"}
+
+    def edit(root: ET.Element) -> None:
+        for key, value in values.items():
+            find(root, "vType", id="ego").set(key, value)
+
+    path = write_vtypes(tmp_path, edit)
+    assert load_vehicle_types(path).ego_length_m == VEHICLE_LENGTH_M
