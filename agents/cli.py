@@ -15,9 +15,10 @@ import datetime
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from sumo_merge import ScenarioConfig
-from sumo_merge.config import SCENARIO_PROFILE_KEY
+from sumo_merge.config import FCD_PATH_FIELD, SCENARIO_PROFILE_KEY, fcd_path_inside
 
 from .cli_options import (
     SCENARIO_TABLE,
@@ -31,6 +32,7 @@ from .cli_options import (
     check_tables,
     config_fields,
     fig5_from_options,
+    file_fcd_path,
     learner_from_options,
     overrides,
     read_toml,
@@ -46,6 +48,46 @@ from .config import (
     Fig5Config,
     HrlConfig,
 )
+
+if TYPE_CHECKING:
+    from .skill_set import SkillSet
+
+
+def skill_set_scenario(skill_set: SkillSet, out_dir: Path) -> ScenarioConfig:
+    """The scenario a skill set records, its ``fcd_path`` a file name inside ``out_dir`` (as a
+    run record's: :func:`agents.records.run_scenario`)."""
+    from .skill_set import METADATA_FILE
+
+    scenario = skill_set.scenario()
+    if scenario.fcd_path is None:
+        return scenario
+    folder = Path(skill_set.path)
+    where = f"{folder / METADATA_FILE}: scenario.{FCD_PATH_FIELD}"
+    try:
+        fcd = fcd_path_inside(scenario.fcd_path, out_dir, where, record_dir=folder.parent)
+    except ValueError as exc:
+        raise OptionError(str(exc)) from exc
+    return dataclasses.replace(scenario, fcd_path=fcd)
+
+
+def refuse_fcd(scenario: ScenarioConfig, args: argparse.Namespace, tables: dict, why: str) -> None:
+    """``OptionError`` when ``scenario`` writes an FCD file and the command runs several
+    simulations (``why``) that would each write, or all at once, that one file."""
+    if scenario.fcd_path is None:
+        return
+    given = file_fcd_path(args, tables)
+    where = given[1] if given is not None else f"the recorded scenario.{FCD_PATH_FIELD}"
+    raise OptionError(
+        f"{where}: {args.command} writes no FCD file ({why}, and each would write this one "
+        "file): remove it; rollout writes the FCD file of an agent's or a skill's episodes"
+    )
+
+
+def fig5_scenario(args: argparse.Namespace, tables: dict) -> ScenarioConfig:
+    """The scenario of ``fig5``, which writes no FCD file (:func:`refuse_fcd`)."""
+    scenario = scenario_from_options(args, tables)
+    refuse_fcd(scenario, args, tables, "its runs train at once")
+    return scenario
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -111,7 +153,8 @@ def _train_dqn_agent(args: argparse.Namespace, table: str) -> int:
 
         skill_set = SkillSet.load(config.skill_set)
         if "scenario" in skill_set.metadata:
-            scenario = recorded_scenario(args, tables, skill_set.scenario(), "the skill set")
+            recorded = skill_set_scenario(skill_set, args.out_dir)
+            scenario = recorded_scenario(args, tables, recorded, "the skill set")
         else:
             scenario = scenario_from_options(args, tables)
     else:
@@ -137,6 +180,9 @@ QUICKSTART_TRAFFIC = "authors"
 names no scenario: the authors' layout (a car always beside or behind the ego, inflow), with
 everything else as the paper writes it. On the paper's own preset a uniformly random policy
 finishes most episodes, so no agent can show learning."""
+
+QUICKSTART_SIMULATIONS = "it trains, evaluates and runs reference drivers one after another"
+"""Why the quickstart writes no FCD file (:func:`refuse_fcd`)."""
 
 
 def cmd_quickstart(args: argparse.Namespace) -> int:
@@ -166,14 +212,16 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     out = args.out_dir
     if out is None:  # a fresh folder per run, so that the README's command can be run again
         stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d-%H%M%S")
-        out = Path("runs/quickstart") / stamp
+        out = args.out_dir = Path("runs/quickstart") / stamp
     if args.skill_steps is None:
         name = args.skill_set or QUICKSTART_SKILL_SET
         try:
             skill_set = SkillSet.load(name)
         except (FileNotFoundError, ValueError) as exc:
             raise OptionError(f"--skill-set {exc}") from exc
-        scenario = recorded_scenario(args, tables, skill_set.scenario(), "the skill set")
+        recorded = skill_set_scenario(skill_set, out)
+        scenario = recorded_scenario(args, tables, recorded, "the skill set")
+        refuse_fcd(scenario, args, tables, QUICKSTART_SIMULATIONS)
         print(f"[1/3] skills: {name!r} ({skill_set.n_skills} skills, trained beforehand)")
         skill_path = name
     else:
@@ -184,6 +232,7 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
             else {"traffic": QUICKSTART_TRAFFIC}
         )
         scenario = scenario_from_options(args, tables, base)
+        refuse_fcd(scenario, args, tables, QUICKSTART_SIMULATIONS)
         print(f"[1/3] DIAYN skills: {args.skill_steps} env steps (the paper: 10,000 episodes)")
         skill_set = train_skills(
             DiaynConfig(seed=args.seed),
@@ -268,7 +317,7 @@ def cmd_fig5(args: argparse.Namespace) -> int:
             raise OptionError(f"{ray.flag}: {exc}") from None
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE, "fig5", "dqn", "hrl"))
-    scenario = scenario_from_options(args, tables)
+    scenario = fig5_scenario(args, tables)
     config = fig5_from_options(args, tables)
     if args.status:
         return print_fig5_status(config, scenario, args.out_dir)
@@ -339,7 +388,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     if not args.model.is_file():
         raise FileNotFoundError(f"no model at {args.model}")
-    scenario = recorded_scenario(args, tables, run_scenario(args.model.parent), "the run")
+    recorded = run_scenario(args.model.parent, args.out_dir)
+    scenario = recorded_scenario(args, tables, recorded, "the run")
     out = args.out_dir / "evaluation.csv"
     args.out_dir.mkdir(parents=True, exist_ok=True)
     df = evaluate(
@@ -358,8 +408,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         f"\n{len(df)} episodes: mean reward {df['reward'].mean():.1f}, finish rate "
         f"{df['finished'].mean():.2f}, collision rate {df['collision'].mean():.2f}; wrote {out}"
     )
-    if args.references:
-        _print_references(scenario, args.episodes, args.seed, discrete=kind_of(args) == "dqn")
+    if args.references:  # no FCD of theirs: it would replace the agent's
+        references = dataclasses.replace(scenario, fcd_path=None)
+        _print_references(references, args.episodes, args.seed, discrete=kind_of(args) == "dqn")
     return 0
 
 
@@ -389,6 +440,7 @@ def cmd_baselines(args: argparse.Namespace) -> int:
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE,))
     scenario = scenario_from_options(args, tables)
+    refuse_fcd(scenario, args, tables, "it runs one policy after another")
     from .diagnostics import baselines
 
     table = baselines(scenario, args.episodes, args.seed, skill_set=args.skill_set)
@@ -417,9 +469,10 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     if args.model is not None:
         if not args.model.is_file():
             raise FileNotFoundError(f"no model at {args.model}")
-        recorded, what = run_scenario(args.model.parent), "the run"
+        recorded, what = run_scenario(args.model.parent, args.out_dir), "the run"
     else:
-        recorded, what = SkillSet.load(args.skill_set).scenario(), "the skill set"
+        recorded = skill_set_scenario(SkillSet.load(args.skill_set), args.out_dir)
+        what = "the skill set"
     summary = rollout(
         recorded_scenario(args, tables, recorded, what),
         args.out_dir,
@@ -697,8 +750,9 @@ def spec_configs(spec: str | os.PathLike[str]) -> tuple[ScenarioConfig, Fig5Conf
     input raises :class:`OptionError` or ``ValueError`` naming the spec's file and field."""
     args = build_parser().parse_args(["fig5", str(spec)])
     args.config = args.spec
+    args.out_dir = FIG5_OUT_DIR / args.spec.stem
     tables = read_toml(args.config)
-    return scenario_from_options(args, tables), fig5_from_options(args, tables)
+    return fig5_scenario(args, tables), fig5_from_options(args, tables)
 
 
 def main(argv: list[str] | None = None) -> int:

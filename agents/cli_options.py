@@ -26,7 +26,13 @@ from pathlib import Path
 from typing import Any
 
 from sumo_merge import ScenarioConfig
-from sumo_merge.config import SCENARIO_PROFILE_KEY, scenario_profile_names
+from sumo_merge.config import (
+    FCD_PATH_FIELD,
+    SCENARIO_PROFILE_KEY,
+    fcd_path_inside,
+    scenario_profile,
+    scenario_profile_names,
+)
 from sumo_merge.sumo_backend import display_problem, sumo_binary
 from sumo_merge.validation import config_from_dict
 
@@ -235,7 +241,7 @@ def add_common_options(
 
 def scenario_overrides(args: argparse.Namespace, tables: dict[str, Any]) -> dict[str, Any]:
     """The scenario values the TOML file and the flags set (over the defaults or a record)."""
-    values = {**dict(tables.get(SCENARIO_TABLE, {})), **overrides(args, ScenarioConfig)}
+    values = {**_toml_table(args, tables, SCENARIO_TABLE), **overrides(args, ScenarioConfig)}
     if args.profile is not None:
         values["reward"] = args.profile
     if args.scenario_profile is not None:
@@ -243,15 +249,45 @@ def scenario_overrides(args: argparse.Namespace, tables: dict[str, Any]) -> dict
     return values
 
 
+def file_fcd_path(args: argparse.Namespace, tables: dict[str, Any]) -> tuple[Any, str] | None:
+    """The ``fcd_path`` that the TOML file's ``[scenario]`` table or the scenario profile it or
+    ``--scenario-profile`` names gives, and the file and field it comes from (None: neither
+    names one; a profile that cannot be read is left to the scenario's own error)."""
+    table = _toml_table(args, tables, SCENARIO_TABLE)
+    if FCD_PATH_FIELD in table:
+        return table[FCD_PATH_FIELD], f"{args.config} [{SCENARIO_TABLE}]: {FCD_PATH_FIELD}"
+    profile = args.scenario_profile or table.get(SCENARIO_PROFILE_KEY)
+    if not isinstance(profile, str | Path):
+        return None
+    try:
+        profile_table, label = scenario_profile(profile)
+    except (OSError, ValueError):
+        return None
+    if FCD_PATH_FIELD in profile_table:
+        return profile_table[FCD_PATH_FIELD], f"{label}: {FCD_PATH_FIELD}"
+    return None
+
+
 def scenario_from_options(
     args: argparse.Namespace, tables: dict[str, Any], base: dict[str, Any] | None = None
 ) -> ScenarioConfig:
-    """The scenario: ``base`` (defaults if None), then the TOML table, then the flags."""
+    """The scenario: ``base`` (defaults if None), then the TOML table, then the flags.
+
+    An ``fcd_path`` of the TOML table or of a scenario profile is a file name inside
+    ``--out-dir`` (:func:`sumo_merge.config.fcd_path_inside`: absolute paths and ``..`` are
+    refused); ``base``, a run's or skill set's record, comes with its own already placed there.
+    """
     source = f"{args.config} [{SCENARIO_TABLE}]" if args.config else "scenario options"
+    values = {**(base or {}), **scenario_overrides(args, tables)}
+    given = file_fcd_path(args, tables)
+    if given is not None:  # a file's FCD output goes into the output folder, nowhere else
+        value, where = given
+        try:
+            values[FCD_PATH_FIELD] = fcd_path_inside(value, args.out_dir, where)
+        except ValueError as exc:
+            raise OptionError(str(exc)) from exc
     try:
-        scenario = ScenarioConfig.from_dict(
-            {**(base or {}), **scenario_overrides(args, tables)}, source=source
-        )
+        scenario = ScenarioConfig.from_dict(values, source=source)
     except (TypeError, ValueError) as exc:
         raise OptionError(str(exc) if source in str(exc) else f"{source}: {exc}") from exc
     problem = display_problem() if scenario.gui else None

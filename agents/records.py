@@ -35,6 +35,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from sumo_merge import ScenarioConfig
+from sumo_merge.config import FCD_PATH_FIELD, fcd_path_inside
 from sumo_merge.files import atomic_write_stream
 from sumo_merge.validation import config_to_dict
 
@@ -485,17 +486,31 @@ def _recorded_file(record: Mapping[str, Any], name: str, where: Path) -> str:
     raise ValueError(f"{where}: scenario.{name} {value} does not exist ({why})")
 
 
-def run_scenario(folder: str | os.PathLike[str]) -> ScenarioConfig:
+def run_scenario(
+    folder: str | os.PathLike[str], out_dir: str | os.PathLike[str] | None = None
+) -> ScenarioConfig:
     """The scenario a run was trained on, from its ``config.json`` (its network and vehicle
-    types found again if the checkout that trained it is gone: :func:`_recorded_file`)."""
+    types found again if the checkout that trained it is gone: :func:`_recorded_file`).
+
+    The record's ``fcd_path`` is a file name inside ``out_dir`` (default: the run folder), never
+    a place of the record's choosing (:func:`sumo_merge.config.fcd_path_inside`)."""
     record = read_run_record(folder)
     path = Path(folder) / CONFIG_FILE
     if "scenario" not in record:
         raise ValueError(f"{path}: no recorded scenario (give the scenario options)")
+    if not isinstance(record["scenario"], Mapping):
+        raise ValueError(f"{path}: scenario: expected a JSON object, got {record['scenario']!r}")
     scenario = dict(record["scenario"])
     for name in ("net_file", "vtype_file"):
         if name in scenario:
             scenario[name] = _recorded_file(record, name, path)
+    if scenario.get(FCD_PATH_FIELD) is not None:
+        scenario[FCD_PATH_FIELD] = fcd_path_inside(
+            scenario[FCD_PATH_FIELD],
+            folder if out_dir is None else out_dir,
+            f"{path}: scenario.{FCD_PATH_FIELD}",
+            record_dir=folder,
+        )
     return ScenarioConfig.from_dict(scenario, source=str(path))
 
 

@@ -6,6 +6,7 @@ raises ``ValueError`` at construction, naming the field and the expected range.
 
 from __future__ import annotations
 
+import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
@@ -185,6 +186,48 @@ def load_profile(name_or_path: str | Path) -> RewardWeights:
         )
     with resources.as_file(resources.files("sumo_merge.profiles") / f"{name_or_path}.toml") as p:
         return RewardWeights.from_toml(p)
+
+
+FCD_PATH_FIELD = "fcd_path"
+"""The :class:`ScenarioConfig` field naming SUMO's FCD output: the one path a scenario writes."""
+
+
+def fcd_path_inside(
+    value: object,
+    out_dir: str | Path | None,
+    where: str,
+    *,
+    record_dir: str | Path | None = None,
+) -> Path | None:
+    """The FCD output file that a file names (a TOML ``[scenario]`` table, a scenario profile, a
+    run's ``config.json``), inside the output folder ``out_dir``.
+
+    A downloaded file must not choose where a command writes, so its ``fcd_path`` is a file name
+    relative to ``out_dir`` (None: the working directory, for a profile read by the Python API):
+    an absolute path, one with a ``..`` part or an empty one raises ``ValueError`` naming
+    ``where`` (file and field). ``record_dir``: the folder of a run record, whose own FCD file
+    (recorded as an absolute or working-directory path inside that folder) counts as the file
+    name relative to it. None stays None. A path the user gives in code or on the command line
+    is not a file's, and is taken as given.
+    """
+    if value is None:
+        return None
+    if not isinstance(value, str | os.PathLike):
+        raise ValueError(f"{where} = {value!r}: expected a relative file name or none")
+    path = Path(value)
+    if record_dir is not None:
+        folder = Path(record_dir).resolve()
+        full = path if path.is_absolute() else Path.cwd() / path
+        if full.resolve().is_relative_to(folder):
+            path = full.resolve().relative_to(folder)
+    if path.is_absolute() or ".." in path.parts or not path.parts:
+        folder = "the working directory" if out_dir is None else str(out_dir)
+        raise ValueError(
+            f"{where} = {os.fspath(value)!r}: expected a relative file name without '..', of a "
+            f"file in {folder}: a file does not choose where a command writes (make it a "
+            "relative name, or remove it)"
+        )
+    return path if out_dir is None else Path(out_dir) / path
 
 
 SCENARIO_PROFILE_KEY = "scenario_profile"
@@ -373,7 +416,8 @@ class ScenarioConfig:
         scenario profile (:func:`scenario_profile`) instead of the defaults: the other keys
         override its values, and a ``driver`` / ``reward`` / ``edges`` table overrides only the
         keys it names (``{"scenario_profile": "authors", "traffic": "paper"}`` is the authors'
-        scenario with the paper's traffic).
+        scenario with the paper's traffic). A profile's ``fcd_path`` is a relative file name
+        (:func:`fcd_path_inside`).
         """
         if not isinstance(data, Mapping):
             return config_from_dict(cls, data, source)  # raises: not a mapping
@@ -386,6 +430,9 @@ class ScenarioConfig:
                 )
             base, label = scenario_profile(profile)
             cls.from_dict(base, source=label)  # a bad profile names its own file
+            if FCD_PATH_FIELD in base:  # relative to the working directory, never elsewhere
+                where = f"{label}: {FCD_PATH_FIELD}"
+                base[FCD_PATH_FIELD] = fcd_path_inside(base[FCD_PATH_FIELD], None, where)
             source = f"{source} (over {label})"
             for name, value in base.items():
                 if name not in kwargs:

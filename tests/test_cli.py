@@ -799,3 +799,94 @@ def test_fig5_on_ray_without_ray_installed_is_one_line(flags, tmp_path, capsys, 
     message = f"sumo-merge fig5: error: {flags[0]}: Ray is not installed (pip install -e '.[ray]')"
     _fails_with(["fig5", *flags, "--out-dir", str(out)], message, capsys)
     assert not out.exists() or not any(out.iterdir())
+
+
+# ------------------------------------------------------- paths a downloaded file gives
+def _downloaded_run(dqn_dir: Path, where: Path, fcd_path: str) -> Path:
+    """A copy of a trained run whose ``config.json`` names ``fcd_path`` as its FCD output."""
+    shutil.copytree(dqn_dir, where, ignore=shutil.ignore_patterns("tb", "*.pkl", ".*"))
+    record = json.loads((where / "config.json").read_text())
+    record["scenario"]["fcd_path"] = fcd_path
+    (where / "config.json").write_text(json.dumps(record))
+    return where
+
+
+@pytest.mark.parametrize("kind", ["absolute", "dotdot"])
+def test_a_runs_record_cannot_write_outside_the_output_folder(
+    dqn_dir, tmp_path, capsys, monkeypatch, kind
+):
+    monkeypatch.chdir(tmp_path)
+    outside = tmp_path / "outside"
+    fcd = str(outside / "x.fcd.xml") if kind == "absolute" else "../../outside/x.fcd.xml"
+    run = _downloaded_run(dqn_dir, tmp_path / "runs" / "downloaded", fcd)
+    record = run / "config.json"
+    for argv in (
+        ["evaluate", str(run / "model.zip"), "--episodes", "1", "--no-references"],
+        ["rollout", "--model", str(run / "model.zip")],
+        ["behaviour", str(run), "--episodes", "1"],
+    ):
+        err = _fails_with([*argv, "--out-dir", str(tmp_path / "out")], str(record), capsys)
+        assert f"scenario.fcd_path = {fcd!r}: expected a relative file name without '..'" in err
+    assert not outside.exists() and not (tmp_path / "out").exists()
+
+
+def test_a_runs_relative_fcd_path_lands_in_the_output_folder(dqn_dir, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    run = _downloaded_run(dqn_dir, tmp_path / "downloaded", "sub/x.fcd.xml")
+    out = tmp_path / "ev"
+    argv = ["evaluate", str(run / "model.zip"), "--episodes", "1", "--no-references"]
+    assert main([*argv, "--out-dir", str(out)]) == 0
+    assert read_fcd(out / "sub" / "x.fcd.xml")["episode"].nunique() == 1
+    assert not (tmp_path / "sub").exists()
+
+
+def test_a_toml_fcd_path_stays_in_the_output_folder(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    config = tmp_path / "run.toml"
+    out = tmp_path / "dqn"
+    train = ["train-dqn", "--config", str(config), "--budget-steps", "30", "--eval-episodes", "1"]
+    train += ["--no-progress", "--out-dir", str(out)]
+    for bad in (str(tmp_path / "elsewhere.fcd.xml"), "../elsewhere.fcd.xml"):
+        config.write_text(f'[scenario]\nfcd_path = "{bad}"\n')
+        err = _fails_with(train, f"{config} [scenario]: fcd_path = {bad!r}: expected a", capsys)
+        assert str(out) in err
+    assert not out.exists() and not (tmp_path / "elsewhere.fcd.xml").exists()
+    config.write_text('[scenario]\nfcd_path = "training.fcd.xml"\n')
+    assert main(train) == 0
+    assert len(read_fcd(out / "training.fcd.xml")) > 0
+    assert not (tmp_path / "training.fcd.xml").exists()
+
+
+def test_a_scenario_profiles_fcd_path_is_refused_outside(tmp_path, capsys):
+    profile = tmp_path / "profile.toml"
+    profile.write_text(f'[scenario]\nfcd_path = "{tmp_path / "x.fcd.xml"}"\n')
+    argv = ["demo", "--scenario-profile", str(profile), "--out-dir", str(tmp_path / "out")]
+    _fails_with(argv, f"{profile}: fcd_path = '{tmp_path / 'x.fcd.xml'}': expected", capsys)
+
+
+@pytest.mark.parametrize("command", ["fig5", "baselines"])
+def test_commands_of_many_simulations_write_no_fcd_file(tmp_path, capsys, command):
+    spec = tmp_path / "spec.toml"
+    fig5 = '[fig5]\nagents = ["dqn"]\n' if command == "fig5" else ""
+    spec.write_text(f'[scenario]\nfcd_path = "x.fcd.xml"\n{fig5}')
+    argv = [command, str(spec)] if command == "fig5" else [command, "--config", str(spec)]
+    err = _fails_with([*argv, "--out-dir", str(tmp_path / "out")], "writes no FCD file", capsys)
+    assert f"{spec} [scenario]: fcd_path" in err
+    if command == "fig5":
+        with pytest.raises(ValueError, match="writes no FCD file"):
+            spec_configs(spec)
+
+
+def test_a_skill_sets_record_cannot_write_outside_the_output_folder(skills_dir, tmp_path, capsys):
+    skills = tmp_path / "downloads" / "skill_set"  # a path outside its training folder
+    shutil.copytree(skills_dir / "skill_set", skills)
+    meta = json.loads((skills / "skill_set.json").read_text())
+    meta["scenario"]["fcd_path"] = str(tmp_path / "outside.fcd.xml")
+    (skills / "skill_set.json").write_text(json.dumps(meta))
+    out = tmp_path / "hrl"
+    _fails_with(
+        ["train-hrl", "--skill-set", str(skills), "--budget-steps", "5", "--out-dir", str(out)],
+        f"{skills / 'skill_set.json'}: scenario.fcd_path = '{tmp_path / 'outside.fcd.xml'}'",
+        capsys,
+    )
+    assert not (tmp_path / "outside.fcd.xml").exists() and not out.exists()

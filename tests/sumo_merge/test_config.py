@@ -19,7 +19,7 @@ from sumo_merge import (
     profile_names,
     scenario_profile_names,
 )
-from sumo_merge.config import NGSIM_MEAN_HEADWAY_M, NGSIM_MEAN_SPEED_MPS
+from sumo_merge.config import NGSIM_MEAN_HEADWAY_M, NGSIM_MEAN_SPEED_MPS, fcd_path_inside
 from sumo_merge.sumo_backend import display_problem
 
 NAN = float("nan")
@@ -353,6 +353,57 @@ def test_scenario_profile_by_path_and_errors(tmp_path: Path) -> None:
         ScenarioConfig.from_profile(nested)
     with pytest.raises(ValueError, match=r"over scenario profile 'authors'.*'speed_limit'"):
         ScenarioConfig.from_profile("authors", speed_limit=3)
+
+
+# ------------------------------------------------------- the FCD file a file names
+@pytest.mark.parametrize("name", ["run.fcd.xml", "sub/run.fcd.xml", "./run.fcd.xml"])
+def test_a_file_names_its_fcd_output_inside_the_output_folder(tmp_path: Path, name: str) -> None:
+    assert fcd_path_inside(name, tmp_path / "out", "x.toml: fcd_path") == (
+        tmp_path / "out" / Path(name)
+    )
+    assert fcd_path_inside(None, tmp_path, "x.toml: fcd_path") is None
+
+
+@pytest.mark.parametrize(
+    "name", ["/etc/passwd.fcd.xml", "../run.fcd.xml", "sub/../../run.fcd.xml", ".", ""]
+)
+def test_a_file_cannot_place_its_fcd_output_elsewhere(tmp_path: Path, name: str) -> None:
+    with pytest.raises(ValueError) as info:
+        fcd_path_inside(name, tmp_path / "out", "x.toml [scenario]: fcd_path")
+    message = str(info.value)
+    assert message.startswith(f"x.toml [scenario]: fcd_path = {name!r}: expected a relative file")
+    assert str(tmp_path / "out") in message
+
+
+def test_a_non_path_fcd_path_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"^r\.json: fcd_path = 5: expected a relative file name"):
+        fcd_path_inside(5, tmp_path, "r.json: fcd_path")
+
+
+def test_a_records_own_fcd_file_is_found_relative_to_its_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A run trained into tmp/run recorded its FCD file as tmp/run/sub/x.xml (absolute, or
+    # relative to the working directory): read back, it is "sub/x.xml" inside the new folder.
+    run, out = tmp_path / "run", tmp_path / "evaluation"
+    monkeypatch.chdir(tmp_path)
+    for recorded in (run / "sub" / "x.xml", Path("run/sub/x.xml")):
+        assert fcd_path_inside(recorded, out, "w", record_dir=run) == out / "sub" / "x.xml"
+    with pytest.raises(ValueError, match="expected a relative file name"):
+        fcd_path_inside(tmp_path / "elsewhere.xml", out, "w", record_dir=run)
+
+
+def test_a_scenario_profile_names_its_fcd_file_relative_to_the_working_directory(
+    tmp_path: Path,
+) -> None:
+    profile = tmp_path / "fcd.toml"
+    profile.write_text('[scenario]\nfcd_path = "runs/x.fcd.xml"\n', encoding="utf-8")
+    assert ScenarioConfig.from_profile(profile).fcd_path == Path("runs/x.fcd.xml")
+    profile.write_text(f'[scenario]\nfcd_path = "{tmp_path / "x.xml"}"\n', encoding="utf-8")
+    with pytest.raises(ValueError, match=rf"^{profile}: fcd_path = '{tmp_path / 'x.xml'}'"):
+        ScenarioConfig.from_profile(profile)
+    # Given in code, any path is the caller's own choice.
+    assert ScenarioConfig(fcd_path=tmp_path / "x.xml").fcd_path == tmp_path / "x.xml"
 
 
 def test_a_driver_profile_with_a_headway_shape_is_pointed_to_the_scenario(tmp_path: Path) -> None:
