@@ -5,6 +5,10 @@ Subcommands: ``quickstart`` (the main job), ``demo``, ``train-skills``, ``train-
 from the dataclass defaults, then a TOML file (``--config run.toml`` with tables ``[scenario]``,
 ``[diayn]``, ``[dqn]``, ``[hrl]``, ``[fig5]``), then the command line. ``sumo-merge SUBCOMMAND --help`` lists every option with its
 meaning. Parsing imports neither torch nor stable-baselines3: each handler imports what it runs.
+
+Exit status: 0 done; 1 the quickstart's agent did not beat random driving; 2 bad input, or a
+file that cannot be read or written (one line names it); 3 a file did not fit on the disk (free
+space, then run the same command, with ``--resume`` where it trains); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import errno
 import os
 import sys
 from pathlib import Path
@@ -19,6 +24,7 @@ from typing import TYPE_CHECKING
 
 from sumo_merge import ScenarioConfig
 from sumo_merge.config import FCD_PATH_FIELD, SCENARIO_PROFILE_KEY, fcd_path_inside
+from sumo_merge.files import NO_SPACE_ERRNOS, atomic_write, disk_full, no_space_error
 
 from .cli_options import (
     SCENARIO_TABLE,
@@ -29,6 +35,7 @@ from .cli_options import (
     add_profile_flags,
     check_count,
     check_out_dir,
+    check_seed_option,
     check_tables,
     config_fields,
     fig5_from_options,
@@ -94,6 +101,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from sumo_merge.demo import print_summary, run_demo
 
     check_count("--episodes", args.episodes)
+    check_seed_option("--seed", args.seed, args.episodes)
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE,))
     flags = overrides(args, ScenarioConfig)
@@ -193,6 +201,7 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     uniformly random policy does on the same episodes: such a quickstart has shown nothing.
     """
     check_count("--episodes", args.episodes)
+    check_seed_option("--seed", args.seed)
     if args.skill_steps is not None:
         check_count("--skill-steps", args.skill_steps)
         if args.skill_set is not None:
@@ -249,7 +258,8 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     print(f"[3/3] {args.episodes} greedy test episodes, and random driving on the same ones")
     seed = hrl.eval_seed + 10_000_000  # disjoint from every evaluation during training
     df = evaluate(model_path, scenario, episodes=args.episodes, seed=seed, kind="hrl")
-    df.to_csv(out / "quickstart_evaluation.csv", index=False)
+    table = out / "quickstart_evaluation.csv"
+    atomic_write(table, lambda tmp: df.to_csv(tmp, index=False))
     random = reference_rates(scenario, "random", args.episodes, seed)
     merge = reference_rates(scenario, "merge", args.episodes, seed)
     finish = float(df["finished"].mean())
@@ -379,6 +389,7 @@ def print_fig5_status(config: Fig5Config, scenario: ScenarioConfig, out_dir: Pat
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     check_count("--episodes", args.episodes)
+    check_seed_option("--seed", args.seed, args.episodes)
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE,))
     from sumo_merge import export_trajectories
@@ -387,7 +398,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from .records import run_scenario
 
     if not args.model.is_file():
-        raise FileNotFoundError(f"no model at {args.model}")
+        folder = " (a folder: give the model.zip in it)" if args.model.is_dir() else ""
+        raise FileNotFoundError(f"no model at {args.model}{folder}")
     recorded = run_scenario(args.model.parent, args.out_dir)
     scenario = recorded_scenario(args, tables, recorded, "the run")
     out = args.out_dir / "evaluation.csv"
@@ -402,6 +414,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         skill_set=args.skill_set,
         steps_per_skill=args.steps_per_skill,
     )
+    if scenario.fcd_path is not None and disk_full(scenario.fcd_path):
+        raise no_space_error(scenario.fcd_path)  # SUMO stops writing it without a word
     export_trajectories(df, out)  # atomic CSV write
     print(df.to_string(index=False))
     print(
@@ -437,6 +451,7 @@ def _print_references(scenario: ScenarioConfig, episodes: int, seed: int, discre
 def cmd_baselines(args: argparse.Namespace) -> int:
     """The reference policies on a scenario: what an agent must beat."""
     check_count("--episodes", args.episodes)
+    check_seed_option("--seed", args.seed, args.episodes)
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE,))
     scenario = scenario_from_options(args, tables)
@@ -456,6 +471,7 @@ def cmd_baselines(args: argparse.Namespace) -> int:
 
 def cmd_rollout(args: argparse.Namespace) -> int:
     check_count("--episodes", args.episodes)
+    check_seed_option("--seed", args.seed, args.episodes)
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE,))
     from .diagnostics import rollout
@@ -468,7 +484,8 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         )
     if args.model is not None:
         if not args.model.is_file():
-            raise FileNotFoundError(f"no model at {args.model}")
+            folder = " (a folder: give the model.zip in it)" if args.model.is_dir() else ""
+            raise FileNotFoundError(f"no model at {args.model}{folder}")
         recorded, what = run_scenario(args.model.parent, args.out_dir), "the run"
     else:
         recorded = skill_set_scenario(SkillSet.load(args.skill_set), args.out_dir)
@@ -509,7 +526,7 @@ def cmd_behaviour(args: argparse.Namespace) -> int:
     """Driving behaviour of trained runs side by side: every run's greedy episodes on the same
     seeds, on the scenario it was trained on; one row per run and one per kind and profile."""
     check_count("--episodes", args.episodes)
-    check_count("--seed", args.seed, minimum=0)
+    check_seed_option("--seed", args.seed, args.episodes)
     from .behaviour import aggregate_runs, behaviour_episodes, summarise_runs, write_behaviour
 
     episodes = behaviour_episodes(args.runs, episodes=args.episodes, seed=args.seed)
@@ -544,7 +561,14 @@ def _add_training_flags(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="sumo-merge", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="sumo-merge",
+        description=__doc__.splitlines()[0],
+        epilog="exit status: 0 done; 1 the quickstart's agent did not beat random driving; 2 bad "
+        "input, or a file that cannot be read or written; 3 a file did not fit on the disk "
+        "(free space, then run the same command, with --resume where it trains); 130 "
+        "interrupted",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND")
 
     p = sub.add_parser("demo", help="a scripted driver on the default scenario (FCD + PNG)")
@@ -755,6 +779,28 @@ def spec_configs(spec: str | os.PathLike[str]) -> tuple[ScenarioConfig, Fig5Conf
     return fig5_scenario(args, tables), fig5_from_options(args, tables)
 
 
+EXIT_BAD_INPUT = 2
+"""Exit status of bad input (an option, a file, a setting) and of a file that cannot be read or
+written (no permission, a folder where a file belongs): one line names it."""
+EXIT_NO_SPACE = 3
+"""Exit status when a file does not fit on the disk or in the quota: nothing is left
+half-written, and the same command (with ``--resume`` where it trains) goes on once there is
+room."""
+
+
+def os_error_exit(args: argparse.Namespace, exc: OSError) -> tuple[int, str]:
+    """The exit status and the one-line message of an ``OSError`` (a full disk, a file that
+    cannot be written): :data:`EXIT_NO_SPACE` or :data:`EXIT_BAD_INPUT`."""
+    if exc.errno in NO_SPACE_ERRNOS:
+        what = "no space left on device" if exc.errno == errno.ENOSPC else "disk quota exceeded"
+        where = f" writing {exc.filename}" if exc.filename is not None else ""
+        again = "with --resume" if hasattr(args, "resume") else "again"
+        return EXIT_NO_SPACE, f"{what}{where}: free space and run the same command {again}"
+    if exc.errno is not None and exc.filename is not None:
+        return EXIT_BAD_INPUT, f"{exc.filename}: {exc.strerror}"
+    return EXIT_BAD_INPUT, str(exc)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -763,7 +809,10 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except (OptionError, FileNotFoundError, FileExistsError, ValueError) as exc:
         # Bad input (options, files, settings): every such error names what it is about.
-        parser.exit(2, f"{parser.prog} {args.command}: error: {exc}\n")
+        parser.exit(EXIT_BAD_INPUT, f"{parser.prog} {args.command}: error: {exc}\n")
+    except OSError as exc:  # a full disk, a file that cannot be written: no traceback either
+        status, message = os_error_exit(args, exc)
+        parser.exit(status, f"{parser.prog} {args.command}: error: {message}\n")
     except KeyboardInterrupt:
         print("interrupted: the last checkpoint and the evaluation CSV are kept", file=sys.stderr)
         return 130

@@ -34,7 +34,7 @@ from sumo_merge.config import (
     scenario_profile_names,
 )
 from sumo_merge.sumo_backend import display_problem, sumo_binary
-from sumo_merge.validation import config_from_dict
+from sumo_merge.validation import check_seed, config_from_dict
 
 from .config import (
     AGENTS,
@@ -177,10 +177,16 @@ def read_toml(path: Path | None) -> dict[str, Any]:
     """The tables of a TOML config file ({} without a file)."""
     if path is None:
         return {}
+    if path.is_dir():
+        raise OptionError(f"{path}: a folder, expected a TOML config or experiment spec file")
     if not path.is_file():
         raise OptionError(f"{path}: no such file (expected a TOML config or experiment spec)")
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise OptionError(
+            f"{path}: not UTF-8 text (byte {exc.start}); TOML files are UTF-8"
+        ) from exc
     except tomllib.TOMLDecodeError as exc:
         raise OptionError(f"{path}: not valid TOML ({exc})") from exc
 
@@ -400,6 +406,15 @@ def check_out_dir(path: Path | None) -> None:
 def check_count(name: str, value: int, minimum: int = 1) -> None:
     if value < minimum:
         raise OptionError(f"{name} = {value}: expected an integer >= {minimum}")
+
+
+def check_seed_option(name: str, value: int, episodes: int = 1) -> None:
+    """Refuse a seed option (:func:`sumo_merge.validation.check_seed`: an integer >= 0 whose
+    ``episodes`` episode seeds ``value + k`` stay in numpy's seed range), naming the option."""
+    try:
+        check_seed(name, value, episodes)
+    except ValueError as exc:
+        raise OptionError(str(exc)) from None
 
 
 # --------------------------------------------------------------------------- subcommands

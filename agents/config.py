@@ -23,6 +23,7 @@ from typing import Any, Literal, Self
 from sumo_merge import ACTION_VARIANTS, ActionVariant
 from sumo_merge.config import load_profile
 from sumo_merge.validation import (
+    SEED_LIMIT,
     check_bool,
     check_choice,
     check_int,
@@ -30,6 +31,7 @@ from sumo_merge.validation import (
     config_from_dict,
     config_to_dict,
     fail,
+    is_int,
 )
 from sumo_merge.wrappers import DEFAULT_BINS
 
@@ -261,9 +263,9 @@ class DqnSettings(_Serialisable):
             )
         check_real(self, "eval_every_s", 0.0, low_open=True)
         check_int(self, "eval_episodes", 1)
-        check_int(self, "eval_seed", 0)
+        check_int(self, "eval_seed", 0, SEED_LIMIT - 1)
         check_real(self, "checkpoint_every_s", 0.0, low_open=True, allow_none=True)
-        check_int(self, "seed", 0)
+        check_int(self, "seed", 0, SEED_LIMIT - 1)
         check_int(self, "torch_threads", 1)
 
 
@@ -458,12 +460,12 @@ class DiaynConfig(_Serialisable):
             ("train_freq", 1),
             ("gradient_steps", 1),
             ("learning_starts_steps", 0),
-            ("seed", 0),
             ("torch_threads", 1),
             ("n_envs", 1),
             ("checkpoint_every_episodes", 1),
         ):
             check_int(self, name, minimum)
+        check_int(self, "seed", 0, SEED_LIMIT - 1)
         check_int(self, "n_bins", 2, allow_none=True)
         for name in ("learning_rate", "tau"):
             check_real(self, name, 0.0, 1.0, low_open=True)
@@ -545,7 +547,7 @@ class Fig5Config(_Serialisable):
     ``"hrl"`` is one of the ``agents``."""
     seeds: tuple[int, ...] = tuple(range(10))
     """Seeds of the repeated runs, one run per seed and agent (paper IV-C: 10 runs); distinct
-    integers >= 0. A list is stored as a tuple."""
+    integers in [0, 2**32 - 1] (numpy's seeds). A list is stored as a tuple."""
     agents: tuple[str, ...] = AGENTS
     """Agents to train: a non-empty subset of ``("dqn", "hrl")``, in this order of training within
     a seed. A list is stored as a tuple."""
@@ -585,10 +587,10 @@ class Fig5Config(_Serialisable):
         if (
             not isinstance(seeds, tuple)
             or not seeds
-            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds)
+            or not all(is_int(s) and 0 <= s < SEED_LIMIT for s in seeds)
             or len(set(seeds)) != len(seeds)
         ):
-            fail(self, "seeds", "a non-empty tuple of distinct integers >= 0")
+            fail(self, "seeds", f"a non-empty tuple of distinct integers in [0, {SEED_LIMIT - 1}]")
         agents = self.agents
         if (
             not isinstance(agents, tuple)

@@ -34,8 +34,8 @@ from sumo_merge import (
     reference_rates,
     run_episode,
 )
-from sumo_merge.files import atomic_write
-from sumo_merge.validation import is_int
+from sumo_merge.files import atomic_write, disk_full, no_space_error
+from sumo_merge.validation import check_seed, is_int
 
 from .config import AGENTS, DqnConfig, HrlConfig
 from .dqn import BudgetDQN, build_dqn
@@ -136,6 +136,7 @@ def evaluate(
         raise ValueError(f"kind = {kind!r}: expected 'dqn' or 'hrl'")
     if not is_int(episodes) or episodes < 1:
         raise ValueError(f"episodes = {episodes!r}: expected an integer >= 1")
+    check_seed("seed", seed, episodes)
     model_path = Path(model_path)
     if not model_path.is_file():
         raise FileNotFoundError(f"no model at {model_path}")
@@ -278,6 +279,7 @@ def baselines(
     generator of ``seed``), and each skill k alone ("skill k": what the high level could get by
     finding the best single skill). Returns one row per policy, columns :data:`BASELINE_COLUMNS`.
     """
+    check_seed("seed", seed, episodes)
     rows = []
     for policy, discrete in (
         ("random", False),
@@ -321,6 +323,17 @@ def _write_csv(df: pd.DataFrame, path: Path) -> Path:
     return atomic_write(path, lambda tmp: df.to_csv(tmp, index=False))
 
 
+def _read_own_fcd(path: Path, lane_roles: dict[str, str]) -> pd.DataFrame:
+    """The FCD file this module's roll-outs just wrote; ``OSError(ENOSPC)`` naming it when SUMO
+    could not finish it on a full disk (SUMO stops writing without a word)."""
+    try:
+        return read_fcd(path, lane_roles=lane_roles)
+    except ValueError as exc:
+        if disk_full(path):
+            raise no_space_error(path) from exc
+        raise
+
+
 def _nanmean(values: list[float]) -> float:
     finite = [v for v in values if not math.isnan(v)]
     return float(np.mean(finite)) if finite else math.nan
@@ -357,6 +370,7 @@ def skill_diagnostics(
     """
     if not is_int(episodes_per_skill) or episodes_per_skill < 1:
         raise ValueError(f"episodes_per_skill must be an integer >= 1, got {episodes_per_skill!r}")
+    check_seed("seed", seed, episodes_per_skill)
     chosen = list(range(skill_set.n_skills)) if skills is None else [int(z) for z in skills]
     for z in chosen:
         if not 0 <= z < skill_set.n_skills:
@@ -436,7 +450,7 @@ def skill_diagnostics(
     summary_df = pd.DataFrame(summary, columns=list(SKILLS_SUMMARY_COLUMNS))
     _write_csv(summary_df, out_dir / SKILLS_SUMMARY_FILE)
 
-    fcd = read_fcd(fcd_path, lane_roles=base.geometry.lane_roles)
+    fcd = _read_own_fcd(fcd_path, base.geometry.lane_roles)
     geometry = base.geometry
     for z in chosen:
         first = episodes_df[episodes_df["skill"] == z].iloc[0]
@@ -476,6 +490,7 @@ def rollout(
         raise ValueError("rollout: give either --model (with --kind) or --skill-set (with --skill)")
     if episodes < 1:
         raise ValueError(f"rollout: --episodes must be >= 1, got {episodes}")
+    check_seed("rollout: seed", seed, episodes)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if skill_set is not None:
@@ -497,7 +512,7 @@ def rollout(
     summary = evaluate(model, with_fcd, episodes=episodes, seed=seed, kind=kind)
     kind = str(read_run_record(model.parent).get("kind", kind))
     geometry = load_geometry(scenario.net_file, scenario.edges)
-    df = read_fcd(fcd, lane_roles=geometry.lane_roles)
+    df = _read_own_fcd(fcd, geometry.lane_roles)
     if label is None:
         label = f"{kind.upper()} agent {model.parent.name}"
     for episode in sorted(df["episode"].dropna().unique()):
@@ -510,5 +525,5 @@ def rollout(
             episode=int(episode),
             title=f"{label}, seed {seed + int(episode)}",
         )
-    summary.to_csv(out_dir / "rollout.csv", index=False)
+    _write_csv(summary, out_dir / "rollout.csv")
     return summary

@@ -9,7 +9,8 @@ every trainer:
   one, and ``resume`` refuses a folder that holds none (the same in every trainer).
 * :func:`settings_differences`: one "was this run made with the same settings?" check, used to
   resume a run and to skip a finished one in an experiment.
-* :class:`CsvLog`: rows appended one by one (open, append, close), so a killed run keeps every row.
+* :class:`CsvLog`: rows appended one by one (open, append, close), so a killed run keeps every row;
+  a row that does not fit on the disk is taken back whole.
 
 Torch-free (versions are read from the installed distributions).
 """
@@ -21,6 +22,7 @@ import csv
 import dataclasses
 import fcntl
 import hashlib
+import io
 import json
 import logging
 import math
@@ -561,12 +563,20 @@ class CsvLog:
             )
         new = not self.path.is_file() or self.path.stat().st_size == 0
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.path, "a", newline="", encoding="utf-8") as f:
-            writer = csv.writer(f)
-            if new:
-                writer.writerow(self.columns)
-            writer.writerow([_csv_value(row[c]) for c in self.columns])
-            f.flush()
+        text = io.StringIO(newline="")
+        writer = csv.writer(text)
+        if new:
+            writer.writerow(self.columns)
+        writer.writerow([_csv_value(row[c]) for c in self.columns])
+        data = memoryview(text.getvalue().encode("utf-8"))
+        with open(self.path, "ab", buffering=0) as f:  # unbuffered: a failed write is known here
+            end = os.fstat(f.fileno()).st_size
+            try:
+                while data:
+                    data = data[f.write(data) :]
+            except OSError as exc:  # a full disk: no half row left behind
+                f.truncate(end)
+                raise OSError(exc.errno, exc.strerror, str(self.path)) from exc
         self.n_rows += 1
 
     def truncate(self, n_rows: int, discarded: str | os.PathLike[str] | None = None) -> int:

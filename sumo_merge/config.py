@@ -149,12 +149,7 @@ class RewardWeights:
     def from_toml(cls, path: str | Path) -> RewardWeights:
         """Load a driver profile: a TOML file with a ``[reward]`` table of these fields."""
         path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"driver profile not found: {path}")
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: not valid TOML ({exc})") from exc
+        data = _read_toml(path, "driver profile")
         table = data.get("reward")
         if not isinstance(table, dict):
             raise ValueError(f"{path}: expected a [reward] table with the fields of RewardWeights")
@@ -236,10 +231,17 @@ SCENARIO_PROFILE_KEY = "scenario_profile"
 
 
 def _read_toml(path: Path, what: str) -> dict[str, Any]:
+    """The tables of the TOML file ``path`` (a ``what``); errors name the file."""
+    if path.is_dir():
+        raise IsADirectoryError(f"{what} {path} is a folder, expected a TOML file")
     if not path.is_file():
         raise FileNotFoundError(f"{what} not found: {path}")
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"{path}: not UTF-8 text (byte {exc.start}); TOML files are UTF-8"
+        ) from exc
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: not valid TOML ({exc})") from exc
 

@@ -15,8 +15,10 @@ from .config import ScenarioConfig
 from .env import SumoMergeEnv
 from .episodes import run_episode
 from .fcd import export_trajectories, plot_time_space, read_fcd
+from .files import disk_full, no_space_error
 from .names import TRAFFIC_PRESETS
 from .policies import reference_policy
+from .validation import check_seed
 
 FCD_FILE = "demo.fcd.xml"
 CSV_FILE = "demo_fcd.csv"
@@ -32,10 +34,13 @@ def run_demo(out_dir: Path, episodes: int, seed: int, scenario: ScenarioConfig) 
     gap-acceptance policy; return one summary dict per episode and write FCD, CSV and PNG.
 
     The FCD file is written to ``out_dir`` (``scenario.fcd_path`` is replaced); the rest of the
-    scenario is used as given, ``gui`` included (sumo-gui over TraCI; needs a display).
+    scenario is used as given, ``gui`` included (sumo-gui over TraCI; needs a display). Episode
+    seeds are numpy's (:func:`sumo_merge.validation.check_seed`); an FCD file that SUMO could not
+    finish on a full disk is ``OSError(ENOSPC)`` naming it.
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    check_seed("seed", seed, episodes)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fcd_path = out_dir / FCD_FILE
@@ -57,7 +62,12 @@ def run_demo(out_dir: Path, episodes: int, seed: int, scenario: ScenarioConfig) 
             )
     finally:
         env.close()
-    df = read_fcd(fcd_path, lane_roles=env.geometry.lane_roles)
+    try:
+        df = read_fcd(fcd_path, lane_roles=env.geometry.lane_roles)
+    except ValueError as exc:  # SUMO stops writing on a full disk without a word
+        if disk_full(fcd_path):
+            raise no_space_error(fcd_path) from exc
+        raise
     export_trajectories(df, out_dir / CSV_FILE)
     g = env.geometry
     plot_time_space(
@@ -105,10 +115,17 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    try:
+        check_seed("--seed", args.seed, args.episodes)
+    except ValueError as exc:
+        parser.error(str(exc))
     scenario = ScenarioConfig(traffic=args.traffic)
     if args.gui:
         scenario = dataclasses.replace(scenario, sumo_interface="traci", gui=True)
-    rows = run_demo(args.out_dir, args.episodes, args.seed, scenario)
+    try:
+        rows = run_demo(args.out_dir, args.episodes, args.seed, scenario)
+    except OSError as exc:  # a full disk, an output folder that cannot be written
+        parser.exit(2, f"{parser.prog}: error: {exc}\n")
     print_summary(rows, args.out_dir)
     return 0
 

@@ -20,11 +20,13 @@ from pathlib import PurePath
 from typing import Any, NoReturn, TypeVar
 
 __all__ = [
+    "SEED_LIMIT",
     "check_bool",
     "check_choice",
     "check_int",
     "check_number",
     "check_real",
+    "check_seed",
     "config_from_dict",
     "config_to_dict",
     "fail",
@@ -130,6 +132,26 @@ def check_int(
     else:
         expected = "an integer"
     fail(obj, name, _or_none(expected, allow_none))
+
+
+SEED_LIMIT = 2**32
+"""Seeds are integers in [0, 2**32 - 1]: numpy's legacy seed range (``np.random.seed``, which
+stable-baselines3's ``set_random_seed`` calls, and the authors' ``np.random.seed``)."""
+
+
+def check_seed(label: str, value: object, count: int = 1) -> None:
+    """Raise ``ValueError("label = value: expected an integer in [0, high]")`` unless ``value`` and
+    the ``count - 1`` seeds after it (one per episode: ``value + k``) are seeds (:data:`SEED_LIMIT`).
+
+    ``label`` names the field or option (``"--seed"``, ``"DqnConfig.seed"``).
+    """
+    high = SEED_LIMIT - max(int(count), 1)
+    if is_int(value) and 0 <= value <= high:
+        return
+    episodes = ""
+    if count > 1:
+        episodes = f" (episode k of {count} is seeded {label} + k: all below 2**32)"
+    raise ValueError(f"{label} = {value!r}: expected an integer in [0, {high}]{episodes}")
 
 
 def check_bool(obj: object, name: str) -> None:

@@ -890,3 +890,149 @@ def test_a_skill_sets_record_cannot_write_outside_the_output_folder(skills_dir, 
         capsys,
     )
     assert not (tmp_path / "outside.fcd.xml").exists() and not out.exists()
+
+
+# --------------------------------------------------------------------------- seeds
+@pytest.mark.parametrize("seed", ["-1", str(2**32)])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["demo"],
+        ["evaluate", "MODEL"],
+        ["rollout", "--model", "MODEL"],
+        ["baselines"],
+        ["behaviour", "RUN"],
+        ["quickstart"],
+    ],
+    ids=lambda argv: argv[0],
+)
+def test_a_seed_numpy_cannot_take_is_named_before_any_work(dqn_dir, tmp_path, capsys, argv, seed):
+    argv = [str(dqn_dir / "model.zip") if a == "MODEL" else a for a in argv]
+    argv = [str(dqn_dir) if a == "RUN" else a for a in argv]
+    out = tmp_path / "out"
+    _fails_with(
+        [*argv, "--seed", seed, "--out-dir", str(out)],
+        f"--seed = {seed}: expected an integer in [0, 4294967",  # less the episodes' seeds
+        capsys,
+    )
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("flag", ["--seed", "--eval-seed"])
+def test_a_learners_seed_beyond_numpys_range_is_named(tmp_path, capsys, flag):
+    field = flag.removeprefix("--").replace("-", "_")
+    _fails_with(
+        ["train-dqn", flag, str(2**32), "--out-dir", str(tmp_path / "out")],
+        f"DqnConfig.{field} = 4294967296: expected an integer in [0, 4294967295]",
+        capsys,
+    )
+
+
+def test_the_episode_seeds_after_the_first_are_counted(dqn_dir, tmp_path, capsys):
+    _fails_with(
+        ["evaluate", str(dqn_dir / "model.zip"), "--seed", str(2**32 - 1), "--episodes", "2"]
+        + ["--out-dir", str(tmp_path / "out")],
+        "--seed = 4294967295: expected an integer in [0, 4294967294]",
+        capsys,
+    )
+
+
+# --------------------------------------------------------------------------- a full disk
+def _fails_for_a_full_disk(argv: list[str], file: Path, capsys) -> None:
+    """``main(argv)`` exits 3 with one line naming ``file`` and what to do."""
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 3, err
+    assert f"error: no space left on device writing {file}: free space and run" in err, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.fixture
+def small_disk(tmp_path) -> Path:
+    """A 1 MiB tmpfs (skipped where this process may not mount one: it needs root)."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mount = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=1M", "tmpfs", str(disk)], capture_output=True
+    )
+    if mount.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here ({mount.stderr.decode().strip()})")
+    yield disk
+    subprocess.run(["umount", str(disk)], check=True)
+
+
+def test_a_full_disk_stops_training_with_one_line_and_resumes(small_disk, capsys):
+    out = small_disk / "dqn"
+    argv = ["train-dqn", "--out-dir", str(out), "--budget-steps", "3000", "--eval-episodes", "1"]
+    argv += ["--checkpoint-every-s", "0.5", "--eval-every-s", "1", "--no-progress"]
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 3, err
+    assert re.fullmatch(
+        rf"sumo-merge train-dqn: error: no space left on device writing {out}/\S+: free space "
+        "and run the same command with --resume\n",
+        err,
+    ), err
+    subprocess.run(["mount", "-o", "remount,size=64M", str(small_disk)], check=True)
+    assert main([*argv, "--resume"]) == 0
+    assert pd.read_csv(out / "eval.csv")["env_steps"].iloc[-1] == 3000
+    assert not list(out.glob(".*.tmp"))
+
+
+def test_a_full_disk_under_the_fcd_file_is_named(small_disk, capsys):
+    subprocess.run(["mount", "-o", "remount,size=64k", str(small_disk)], check=True)
+    out = small_disk / "demo"
+    _fails_for_a_full_disk(
+        ["demo", "--episodes", "3", "--out-dir", str(out)], out / "demo.fcd.xml", capsys
+    )
+
+
+def test_an_injected_full_disk_is_one_line(tmp_path, capsys, monkeypatch):
+    """The same without a mount: the result table's write fails as a full disk does."""
+    from sumo_merge import files
+
+    def no_room(fd: int) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(files.os, "fsync", no_room)
+    out = tmp_path / "out"
+    argv = ["demo", "--episodes", "1", "--max-episode-s", "2", "--out-dir", str(out)]
+    _fails_for_a_full_disk(argv, out / "demo_fcd.csv", capsys)
+    assert not list(out.glob(".*.tmp"))
+
+
+def test_an_output_file_that_cannot_be_written_is_one_line(dqn_dir, tmp_path, capsys):
+    out = tmp_path / "ev"
+    (out / "evaluation.csv").mkdir(parents=True)
+    argv = ["evaluate", str(dqn_dir / "model.zip"), "--episodes", "1", "--no-references"]
+    _fails_with([*argv, "--out-dir", str(out)], f"{out / 'evaluation.csv'}: Is a directory", capsys)
+
+
+# --------------------------------------------------------------------------- other bad input
+def test_unreadable_tomls_and_records_are_one_line(dqn_dir, tmp_path, capsys):
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes(b'[scenario]\ntraffic = "pa\xff\xfeper"\n')
+    out = ["--out-dir", str(tmp_path / "out")]
+    for argv in (
+        ["demo", "--config", str(latin)],
+        ["fig5", str(latin)],
+        ["demo", "--scenario-profile", str(latin)],
+        ["demo", "--profile", str(latin)],
+    ):
+        _fails_with([*argv, *out], f"{latin}: not UTF-8 text (byte 24)", capsys)
+    _fails_with(["demo", "--config", str(tmp_path), *out], f"{tmp_path}: a folder", capsys)
+    scenario5 = tmp_path / "scenario5.toml"
+    scenario5.write_text("scenario = 5\n")
+    _fails_with(["demo", "--config", str(scenario5), *out], "[scenario] must be a table", capsys)
+    _fails_with(["demo", "--net-file", str(tmp_path), *out], f"{tmp_path} is a folder", capsys)
+    run = tmp_path / "run"
+    shutil.copytree(dqn_dir, run, ignore=shutil.ignore_patterns("tb", "*.pkl", ".*"))
+    record = json.loads((run / "config.json").read_text())
+    (run / "config.json").write_text(json.dumps({**record, "scenario": 5}))
+    for argv in (["evaluate", str(run / "model.zip")], ["behaviour", str(run)]):
+        _fails_with(
+            [*argv, *out], f"{run / 'config.json'}: scenario: expected a JSON object", capsys
+        )
+    _fails_with(["evaluate", str(run), *out], "a folder: give the model.zip in it", capsys)

@@ -29,6 +29,28 @@ from agents.records import (
 from sumo_merge import ScenarioConfig
 
 
+def test_a_row_that_does_not_fit_on_the_disk_is_taken_back_whole(tmp_path):
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mount = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(disk)], capture_output=True
+    )
+    if mount.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here ({mount.stderr.decode().strip()})")
+    try:
+        log = CsvLog(disk / "eval.csv", columns=("a", "b"))
+        log.append({"a": 1, "b": 2})
+        with open(disk / "filler", "wb") as f:  # the disk full to the last page but one
+            f.write(b"\0" * (64 * 1024 - 2 * 4096))
+        with pytest.raises(OSError) as info:
+            log.append({"a": "x" * 10_000, "b": 3})
+        assert info.value.filename == str(disk / "eval.csv")
+        assert (disk / "eval.csv").read_text() == "a,b\n1,2\n"  # no half row
+        assert log.n_rows == 1 and len(CsvLog(disk / "eval.csv", ("a", "b")).read()) == 1
+    finally:
+        subprocess.run(["umount", str(disk)], check=True)
+
+
 def test_eval_log_appends_and_truncates(tmp_path):
     log = CsvLog(tmp_path / "eval.csv", columns=("a", "b"))
     for k in range(4):

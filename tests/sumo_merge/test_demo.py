@@ -33,3 +33,15 @@ def test_run_demo_takes_a_scenario_and_writes_its_fcd_into_out_dir(tmp_path):
     assert df["vehicle_id"].nunique() > 10  # the dense preset, as the scenario asked
     with pytest.raises(ValueError, match="episodes"):
         run_demo(tmp_path / "none", 0, 0, scenario)
+
+
+@pytest.mark.parametrize(("seed", "episodes"), [(-1, 1), (2**32, 1), (2**32 - 1, 2)])
+def test_a_seed_numpy_cannot_take_is_refused_before_sumo_starts(tmp_path, capsys, seed, episodes):
+    argv = ["--out-dir", str(tmp_path / "out"), "--seed", str(seed), "--episodes", str(episodes)]
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and f"--seed = {seed}: expected an integer in [0, " in err
+    assert "Traceback" not in err and not (tmp_path / "out").exists()
+    with pytest.raises(ValueError, match=rf"^seed = {seed}: expected an integer"):
+        run_demo(tmp_path / "out", episodes, seed, ScenarioConfig())

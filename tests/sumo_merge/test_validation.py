@@ -16,11 +16,13 @@ import pytest
 import sumo_merge
 from sumo_merge import validation
 from sumo_merge.validation import (
+    SEED_LIMIT,
     check_bool,
     check_choice,
     check_int,
     check_number,
     check_real,
+    check_seed,
     config_from_dict,
     config_to_dict,
     fail,
@@ -257,3 +259,25 @@ def test_scenario_configs_use_the_shared_message_shape(
     with pytest.raises(ValueError) as info:
         getattr(sumo_merge, cls)(**kwargs)
     assert str(info.value) == f"{cls}.{expected}"
+
+
+# ----------------------------------------------------------------------------------- seeds
+@pytest.mark.parametrize(("value", "count"), [(0, 1), (SEED_LIMIT - 1, 1), (SEED_LIMIT - 5, 5)])
+def test_check_seed_accepts_numpys_seeds(value: int, count: int) -> None:
+    check_seed("--seed", value, count)
+
+
+@pytest.mark.parametrize("value", [-1, SEED_LIMIT, 2**64, 1.0, True, "3", None])
+def test_check_seed_refuses_what_numpy_cannot_seed(value: Any) -> None:
+    with pytest.raises(ValueError) as info:
+        check_seed("--seed", value)
+    assert str(info.value) == f"--seed = {value!r}: expected an integer in [0, {SEED_LIMIT - 1}]"
+
+
+def test_check_seed_counts_the_episode_seeds_after_it() -> None:
+    with pytest.raises(ValueError) as info:
+        check_seed("--seed", SEED_LIMIT - 2, 3)
+    assert str(info.value) == (
+        f"--seed = {SEED_LIMIT - 2}: expected an integer in [0, {SEED_LIMIT - 3}] (episode k of 3 "
+        "is seeded --seed + k: all below 2**32)"
+    )
