@@ -5,6 +5,10 @@ Subcommands: ``quickstart`` (the main job), ``demo``, ``train-skills``, ``train-
 from the dataclass defaults, then a TOML file (``--config run.toml`` with tables ``[scenario]``,
 ``[diayn]``, ``[dqn]``, ``[hrl]``, ``[fig5]``), then the command line. ``sumo-merge SUBCOMMAND --help`` lists every option with its
 meaning. Parsing imports neither torch nor stable-baselines3: each handler imports what it runs.
+
+Exit status: 0 done; 1 the quickstart's agent did not beat random driving; 2 bad input, or a
+file that cannot be read or written (one line names it); 3 a file did not fit on the disk (free
+space, then run the same command, with ``--resume`` where it trains); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -12,12 +16,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime
+import errno
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from sumo_merge import ScenarioConfig
-from sumo_merge.config import SCENARIO_PROFILE_KEY
+from sumo_merge.config import FCD_PATH_FIELD, SCENARIO_PROFILE_KEY, fcd_path_inside
+from sumo_merge.files import NO_SPACE_ERRNOS, atomic_write, disk_full, no_space_error
 
 from .cli_options import (
     SCENARIO_TABLE,
@@ -28,9 +35,11 @@ from .cli_options import (
     add_profile_flags,
     check_count,
     check_out_dir,
+    check_seed_option,
     check_tables,
     config_fields,
     fig5_from_options,
+    file_fcd_path,
     learner_from_options,
     overrides,
     read_toml,
@@ -47,11 +56,52 @@ from .config import (
     HrlConfig,
 )
 
+if TYPE_CHECKING:
+    from .skill_set import SkillSet
+
+
+def skill_set_scenario(skill_set: SkillSet, out_dir: Path) -> ScenarioConfig:
+    """The scenario a skill set records, its ``fcd_path`` a file name inside ``out_dir`` (as a
+    run record's: :func:`agents.records.run_scenario`)."""
+    from .skill_set import METADATA_FILE
+
+    scenario = skill_set.scenario()
+    if scenario.fcd_path is None:
+        return scenario
+    folder = Path(skill_set.path)
+    where = f"{folder / METADATA_FILE}: scenario.{FCD_PATH_FIELD}"
+    try:
+        fcd = fcd_path_inside(scenario.fcd_path, out_dir, where, record_dir=folder.parent)
+    except ValueError as exc:
+        raise OptionError(str(exc)) from exc
+    return dataclasses.replace(scenario, fcd_path=fcd)
+
+
+def refuse_fcd(scenario: ScenarioConfig, args: argparse.Namespace, tables: dict, why: str) -> None:
+    """``OptionError`` when ``scenario`` writes an FCD file and the command runs several
+    simulations (``why``) that would each write, or all at once, that one file."""
+    if scenario.fcd_path is None:
+        return
+    given = file_fcd_path(args, tables)
+    where = given[1] if given is not None else f"the recorded scenario.{FCD_PATH_FIELD}"
+    raise OptionError(
+        f"{where}: {args.command} writes no FCD file ({why}, and each would write this one "
+        "file): remove it; rollout writes the FCD file of an agent's or a skill's episodes"
+    )
+
+
+def fig5_scenario(args: argparse.Namespace, tables: dict) -> ScenarioConfig:
+    """The scenario of ``fig5``, which writes no FCD file (:func:`refuse_fcd`)."""
+    scenario = scenario_from_options(args, tables)
+    refuse_fcd(scenario, args, tables, "its runs train at once")
+    return scenario
+
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from sumo_merge.demo import print_summary, run_demo
 
     check_count("--episodes", args.episodes)
+    check_seed_option("--seed", args.seed, args.episodes)
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE,))
     flags = overrides(args, ScenarioConfig)
@@ -111,7 +161,8 @@ def _train_dqn_agent(args: argparse.Namespace, table: str) -> int:
 
         skill_set = SkillSet.load(config.skill_set)
         if "scenario" in skill_set.metadata:
-            scenario = recorded_scenario(args, tables, skill_set.scenario(), "the skill set")
+            recorded = skill_set_scenario(skill_set, args.out_dir)
+            scenario = recorded_scenario(args, tables, recorded, "the skill set")
         else:
             scenario = scenario_from_options(args, tables)
     else:
@@ -138,6 +189,9 @@ names no scenario: the authors' layout (a car always beside or behind the ego, i
 everything else as the paper writes it. On the paper's own preset a uniformly random policy
 finishes most episodes, so no agent can show learning."""
 
+QUICKSTART_SIMULATIONS = "it trains, evaluates and runs reference drivers one after another"
+"""Why the quickstart writes no FCD file (:func:`refuse_fcd`)."""
+
 
 def cmd_quickstart(args: argparse.Namespace) -> int:
     """The main job: the high-level DQN on a shipped skill set, against random driving.
@@ -147,6 +201,7 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     uniformly random policy does on the same episodes: such a quickstart has shown nothing.
     """
     check_count("--episodes", args.episodes)
+    check_seed_option("--seed", args.seed)
     if args.skill_steps is not None:
         check_count("--skill-steps", args.skill_steps)
         if args.skill_set is not None:
@@ -166,14 +221,16 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     out = args.out_dir
     if out is None:  # a fresh folder per run, so that the README's command can be run again
         stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d-%H%M%S")
-        out = Path("runs/quickstart") / stamp
+        out = args.out_dir = Path("runs/quickstart") / stamp
     if args.skill_steps is None:
         name = args.skill_set or QUICKSTART_SKILL_SET
         try:
             skill_set = SkillSet.load(name)
         except (FileNotFoundError, ValueError) as exc:
             raise OptionError(f"--skill-set {exc}") from exc
-        scenario = recorded_scenario(args, tables, skill_set.scenario(), "the skill set")
+        recorded = skill_set_scenario(skill_set, out)
+        scenario = recorded_scenario(args, tables, recorded, "the skill set")
+        refuse_fcd(scenario, args, tables, QUICKSTART_SIMULATIONS)
         print(f"[1/3] skills: {name!r} ({skill_set.n_skills} skills, trained beforehand)")
         skill_path = name
     else:
@@ -184,6 +241,7 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
             else {"traffic": QUICKSTART_TRAFFIC}
         )
         scenario = scenario_from_options(args, tables, base)
+        refuse_fcd(scenario, args, tables, QUICKSTART_SIMULATIONS)
         print(f"[1/3] DIAYN skills: {args.skill_steps} env steps (the paper: 10,000 episodes)")
         skill_set = train_skills(
             DiaynConfig(seed=args.seed),
@@ -200,7 +258,8 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     print(f"[3/3] {args.episodes} greedy test episodes, and random driving on the same ones")
     seed = hrl.eval_seed + 10_000_000  # disjoint from every evaluation during training
     df = evaluate(model_path, scenario, episodes=args.episodes, seed=seed, kind="hrl")
-    df.to_csv(out / "quickstart_evaluation.csv", index=False)
+    table = out / "quickstart_evaluation.csv"
+    atomic_write(table, lambda tmp: df.to_csv(tmp, index=False))
     random = reference_rates(scenario, "random", args.episodes, seed)
     merge = reference_rates(scenario, "merge", args.episodes, seed)
     finish = float(df["finished"].mean())
@@ -268,7 +327,7 @@ def cmd_fig5(args: argparse.Namespace) -> int:
             raise OptionError(f"{ray.flag}: {exc}") from None
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE, "fig5", "dqn", "hrl"))
-    scenario = scenario_from_options(args, tables)
+    scenario = fig5_scenario(args, tables)
     config = fig5_from_options(args, tables)
     if args.status:
         return print_fig5_status(config, scenario, args.out_dir)
@@ -330,6 +389,7 @@ def print_fig5_status(config: Fig5Config, scenario: ScenarioConfig, out_dir: Pat
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     check_count("--episodes", args.episodes)
+    check_seed_option("--seed", args.seed, args.episodes)
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE,))
     from sumo_merge import export_trajectories
@@ -338,8 +398,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from .records import run_scenario
 
     if not args.model.is_file():
-        raise FileNotFoundError(f"no model at {args.model}")
-    scenario = recorded_scenario(args, tables, run_scenario(args.model.parent), "the run")
+        folder = " (a folder: give the model.zip in it)" if args.model.is_dir() else ""
+        raise FileNotFoundError(f"no model at {args.model}{folder}")
+    recorded = run_scenario(args.model.parent, args.out_dir)
+    scenario = recorded_scenario(args, tables, recorded, "the run")
     out = args.out_dir / "evaluation.csv"
     args.out_dir.mkdir(parents=True, exist_ok=True)
     df = evaluate(
@@ -352,14 +414,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         skill_set=args.skill_set,
         steps_per_skill=args.steps_per_skill,
     )
+    if scenario.fcd_path is not None and disk_full(scenario.fcd_path):
+        raise no_space_error(scenario.fcd_path)  # SUMO stops writing it without a word
     export_trajectories(df, out)  # atomic CSV write
     print(df.to_string(index=False))
     print(
         f"\n{len(df)} episodes: mean reward {df['reward'].mean():.1f}, finish rate "
         f"{df['finished'].mean():.2f}, collision rate {df['collision'].mean():.2f}; wrote {out}"
     )
-    if args.references:
-        _print_references(scenario, args.episodes, args.seed, discrete=kind_of(args) == "dqn")
+    if args.references:  # no FCD of theirs: it would replace the agent's
+        references = dataclasses.replace(scenario, fcd_path=None)
+        _print_references(references, args.episodes, args.seed, discrete=kind_of(args) == "dqn")
     return 0
 
 
@@ -386,9 +451,11 @@ def _print_references(scenario: ScenarioConfig, episodes: int, seed: int, discre
 def cmd_baselines(args: argparse.Namespace) -> int:
     """The reference policies on a scenario: what an agent must beat."""
     check_count("--episodes", args.episodes)
+    check_seed_option("--seed", args.seed, args.episodes)
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE,))
     scenario = scenario_from_options(args, tables)
+    refuse_fcd(scenario, args, tables, "it runs one policy after another")
     from .diagnostics import baselines
 
     table = baselines(scenario, args.episodes, args.seed, skill_set=args.skill_set)
@@ -404,6 +471,7 @@ def cmd_baselines(args: argparse.Namespace) -> int:
 
 def cmd_rollout(args: argparse.Namespace) -> int:
     check_count("--episodes", args.episodes)
+    check_seed_option("--seed", args.seed, args.episodes)
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE,))
     from .diagnostics import rollout
@@ -416,10 +484,12 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         )
     if args.model is not None:
         if not args.model.is_file():
-            raise FileNotFoundError(f"no model at {args.model}")
-        recorded, what = run_scenario(args.model.parent), "the run"
+            folder = " (a folder: give the model.zip in it)" if args.model.is_dir() else ""
+            raise FileNotFoundError(f"no model at {args.model}{folder}")
+        recorded, what = run_scenario(args.model.parent, args.out_dir), "the run"
     else:
-        recorded, what = SkillSet.load(args.skill_set).scenario(), "the skill set"
+        recorded = skill_set_scenario(SkillSet.load(args.skill_set), args.out_dir)
+        what = "the skill set"
     summary = rollout(
         recorded_scenario(args, tables, recorded, what),
         args.out_dir,
@@ -456,7 +526,7 @@ def cmd_behaviour(args: argparse.Namespace) -> int:
     """Driving behaviour of trained runs side by side: every run's greedy episodes on the same
     seeds, on the scenario it was trained on; one row per run and one per kind and profile."""
     check_count("--episodes", args.episodes)
-    check_count("--seed", args.seed, minimum=0)
+    check_seed_option("--seed", args.seed, args.episodes)
     from .behaviour import aggregate_runs, behaviour_episodes, summarise_runs, write_behaviour
 
     episodes = behaviour_episodes(args.runs, episodes=args.episodes, seed=args.seed)
@@ -491,7 +561,14 @@ def _add_training_flags(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="sumo-merge", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="sumo-merge",
+        description=__doc__.splitlines()[0],
+        epilog="exit status: 0 done; 1 the quickstart's agent did not beat random driving; 2 bad "
+        "input, or a file that cannot be read or written; 3 a file did not fit on the disk "
+        "(free space, then run the same command, with --resume where it trains); 130 "
+        "interrupted",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND")
 
     p = sub.add_parser("demo", help="a scripted driver on the default scenario (FCD + PNG)")
@@ -697,8 +774,31 @@ def spec_configs(spec: str | os.PathLike[str]) -> tuple[ScenarioConfig, Fig5Conf
     input raises :class:`OptionError` or ``ValueError`` naming the spec's file and field."""
     args = build_parser().parse_args(["fig5", str(spec)])
     args.config = args.spec
+    args.out_dir = FIG5_OUT_DIR / args.spec.stem
     tables = read_toml(args.config)
-    return scenario_from_options(args, tables), fig5_from_options(args, tables)
+    return fig5_scenario(args, tables), fig5_from_options(args, tables)
+
+
+EXIT_BAD_INPUT = 2
+"""Exit status of bad input (an option, a file, a setting) and of a file that cannot be read or
+written (no permission, a folder where a file belongs): one line names it."""
+EXIT_NO_SPACE = 3
+"""Exit status when a file does not fit on the disk or in the quota: nothing is left
+half-written, and the same command (with ``--resume`` where it trains) goes on once there is
+room."""
+
+
+def os_error_exit(args: argparse.Namespace, exc: OSError) -> tuple[int, str]:
+    """The exit status and the one-line message of an ``OSError`` (a full disk, a file that
+    cannot be written): :data:`EXIT_NO_SPACE` or :data:`EXIT_BAD_INPUT`."""
+    if exc.errno in NO_SPACE_ERRNOS:
+        what = "no space left on device" if exc.errno == errno.ENOSPC else "disk quota exceeded"
+        where = f" writing {exc.filename}" if exc.filename is not None else ""
+        again = "with --resume" if hasattr(args, "resume") else "again"
+        return EXIT_NO_SPACE, f"{what}{where}: free space and run the same command {again}"
+    if exc.errno is not None and exc.filename is not None:
+        return EXIT_BAD_INPUT, f"{exc.filename}: {exc.strerror}"
+    return EXIT_BAD_INPUT, str(exc)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -709,7 +809,10 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except (OptionError, FileNotFoundError, FileExistsError, ValueError) as exc:
         # Bad input (options, files, settings): every such error names what it is about.
-        parser.exit(2, f"{parser.prog} {args.command}: error: {exc}\n")
+        parser.exit(EXIT_BAD_INPUT, f"{parser.prog} {args.command}: error: {exc}\n")
+    except OSError as exc:  # a full disk, a file that cannot be written: no traceback either
+        status, message = os_error_exit(args, exc)
+        parser.exit(status, f"{parser.prog} {args.command}: error: {message}\n")
     except KeyboardInterrupt:
         print("interrupted: the last checkpoint and the evaluation CSV are kept", file=sys.stderr)
         return 130

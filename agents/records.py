@@ -9,7 +9,8 @@ every trainer:
   one, and ``resume`` refuses a folder that holds none (the same in every trainer).
 * :func:`settings_differences`: one "was this run made with the same settings?" check, used to
   resume a run and to skip a finished one in an experiment.
-* :class:`CsvLog`: rows appended one by one (open, append, close), so a killed run keeps every row.
+* :class:`CsvLog`: rows appended one by one (open, append, close), so a killed run keeps every row;
+  a row that does not fit on the disk is taken back whole.
 
 Torch-free (versions are read from the installed distributions).
 """
@@ -21,6 +22,7 @@ import csv
 import dataclasses
 import fcntl
 import hashlib
+import io
 import json
 import logging
 import math
@@ -35,6 +37,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from sumo_merge import ScenarioConfig
+from sumo_merge.config import FCD_PATH_FIELD, fcd_path_inside
 from sumo_merge.files import atomic_write_stream
 from sumo_merge.validation import config_to_dict
 
@@ -485,17 +488,31 @@ def _recorded_file(record: Mapping[str, Any], name: str, where: Path) -> str:
     raise ValueError(f"{where}: scenario.{name} {value} does not exist ({why})")
 
 
-def run_scenario(folder: str | os.PathLike[str]) -> ScenarioConfig:
+def run_scenario(
+    folder: str | os.PathLike[str], out_dir: str | os.PathLike[str] | None = None
+) -> ScenarioConfig:
     """The scenario a run was trained on, from its ``config.json`` (its network and vehicle
-    types found again if the checkout that trained it is gone: :func:`_recorded_file`)."""
+    types found again if the checkout that trained it is gone: :func:`_recorded_file`).
+
+    The record's ``fcd_path`` is a file name inside ``out_dir`` (default: the run folder), never
+    a place of the record's choosing (:func:`sumo_merge.config.fcd_path_inside`)."""
     record = read_run_record(folder)
     path = Path(folder) / CONFIG_FILE
     if "scenario" not in record:
         raise ValueError(f"{path}: no recorded scenario (give the scenario options)")
+    if not isinstance(record["scenario"], Mapping):
+        raise ValueError(f"{path}: scenario: expected a JSON object, got {record['scenario']!r}")
     scenario = dict(record["scenario"])
     for name in ("net_file", "vtype_file"):
         if name in scenario:
             scenario[name] = _recorded_file(record, name, path)
+    if scenario.get(FCD_PATH_FIELD) is not None:
+        scenario[FCD_PATH_FIELD] = fcd_path_inside(
+            scenario[FCD_PATH_FIELD],
+            folder if out_dir is None else out_dir,
+            f"{path}: scenario.{FCD_PATH_FIELD}",
+            record_dir=folder,
+        )
     return ScenarioConfig.from_dict(scenario, source=str(path))
 
 
@@ -546,12 +563,20 @@ class CsvLog:
             )
         new = not self.path.is_file() or self.path.stat().st_size == 0
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.path, "a", newline="", encoding="utf-8") as f:
-            writer = csv.writer(f)
-            if new:
-                writer.writerow(self.columns)
-            writer.writerow([_csv_value(row[c]) for c in self.columns])
-            f.flush()
+        text = io.StringIO(newline="")
+        writer = csv.writer(text)
+        if new:
+            writer.writerow(self.columns)
+        writer.writerow([_csv_value(row[c]) for c in self.columns])
+        data = memoryview(text.getvalue().encode("utf-8"))
+        with open(self.path, "ab", buffering=0) as f:  # unbuffered: a failed write is known here
+            end = os.fstat(f.fileno()).st_size
+            try:
+                while data:
+                    data = data[f.write(data) :]
+            except OSError as exc:  # a full disk: no half row left behind
+                f.truncate(end)
+                raise OSError(exc.errno, exc.strerror, str(self.path)) from exc
         self.n_rows += 1
 
     def truncate(self, n_rows: int, discarded: str | os.PathLike[str] | None = None) -> int:
