@@ -45,13 +45,14 @@ from sumo_merge.validation import is_int
 
 from .config import HrlConfig
 from .diagnostics import evaluate
-from .dqn import BudgetDQN
+from .dqn import load_greedy_policy
 from .evaluation import run_policy_episodes
-from .networks import GreedyQPolicy
 from .records import (
     CONFIG_FILE,
     MODEL_FILE,
+    POLICY_FILE,
     agent_config_from_record,
+    final_policy_file,
     read_run_record,
     run_scenario,
 )
@@ -182,13 +183,18 @@ def _mean_sem(values: Any) -> tuple[float, float, int]:
 
 
 def _run_folder(folder: str | os.PathLike[str]) -> Path:
-    """The folder, checked to hold a trained run (``model.zip`` and ``config.json``)."""
+    """The folder, checked to hold a trained run (its final policy, ``policy.npz`` or
+    ``model.zip``, and ``config.json``)."""
     path = Path(folder)
-    for name in (MODEL_FILE, CONFIG_FILE):
-        if not (path / name).is_file():
-            raise FileNotFoundError(
-                f"{path}: no {name} (expected the output folder of train-dqn or train-hrl)"
-            )
+    if final_policy_file(path) is None:
+        raise FileNotFoundError(
+            f"{path}: no {MODEL_FILE} or {POLICY_FILE} (expected the output folder of train-dqn "
+            "or train-hrl)"
+        )
+    if not (path / CONFIG_FILE).is_file():
+        raise FileNotFoundError(
+            f"{path}: no {CONFIG_FILE} (expected the output folder of train-dqn or train-hrl)"
+        )
     return path
 
 
@@ -239,8 +245,8 @@ def behaviour_episodes(
     Parameters
     ----------
     run_folders
-        Output folders of ``train-dqn`` / ``train-hrl`` (``model.zip`` and ``config.json``);
-        all are checked before any episode runs.
+        Output folders of ``train-dqn`` / ``train-hrl`` (``config.json`` and ``policy.npz`` or
+        ``model.zip``); all are checked before any episode runs.
     scenario
         The evaluation scenario of every run; None: each run's own training scenario.
     episodes, seed
@@ -262,7 +268,8 @@ def behaviour_episodes(
     facts = [_run_facts(folder, scenario) for folder in folders]
     frames = []
     for folder, run in zip(folders, facts, strict=True):
-        df = evaluate(folder / MODEL_FILE, scenario, episodes, int(seed), start_method=start_method)
+        policy_file = final_policy_file(folder)
+        df = evaluate(policy_file, scenario, episodes, int(seed), start_method=start_method)
         for column in reversed(RUN_COLUMNS):
             df.insert(0, column, run[column])
         frames.append(df)
@@ -389,9 +396,7 @@ def skill_choices(
         config = agent_config_from_record(record, folder / CONFIG_FILE)
         assert isinstance(config, HrlConfig)
         env = agent_env_fn(config, run_scenario(folder))()
-        policy = GreedyQPolicy.from_model(
-            BudgetDQN.load_for_inference(folder / MODEL_FILE, env, config)
-        )
+        policy = load_greedy_policy(final_policy_file(folder), env, config)
         n_skills = int(env.action_space.n)
         decisions = np.zeros(n_skills, dtype=np.int64)
         used_in = np.zeros(n_skills, dtype=np.int64)

@@ -38,7 +38,7 @@ from sumo_merge.files import atomic_write, disk_full, no_space_error
 from sumo_merge.validation import check_seed, is_int
 
 from .config import AGENTS, DqnConfig, HrlConfig
-from .dqn import BudgetDQN, build_dqn
+from .dqn import build_dqn, load_greedy_policy
 from .evaluation import evaluate_pending_snapshots, run_policy_episodes
 from .hierarchical import SkillSetLike
 from .networks import GreedyQPolicy
@@ -111,7 +111,8 @@ def evaluate(
     Parameters
     ----------
     model_path
-        A ``model.zip`` (or checkpoint) of :func:`train_dqn` / :func:`train_hrl`.
+        A ``model.zip`` (or checkpoint) of :func:`train_dqn` / :func:`train_hrl`, or the
+        ``policy.npz`` (the final policy in the snapshot format) that a committed run keeps.
     scenario
         The evaluation scenario; None: the run's recorded one.
     episodes
@@ -180,10 +181,9 @@ def evaluate(
     env_fn = agent_env_fn(config, scenario, skills_object)
     probe = env_fn()  # SUMO starts at reset: building the env only gives its spaces
     try:
-        model = BudgetDQN.load_for_inference(model_path, probe, config)
+        policy = load_greedy_policy(model_path, probe, config)
     finally:
         probe.close()
-    policy = GreedyQPolicy.from_model(model)
     seeds = [int(seed) + k for k in range(episodes)]
     results = run_policy_episodes(env_fn, policy, seeds, start_method=start_method)
     return pd.DataFrame(results, columns=list(EPISODE_COLUMNS))

@@ -37,9 +37,11 @@ BudgetDQN
 from __future__ import annotations
 
 import os
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 from stable_baselines3 import DQN
 from stable_baselines3.common.type_aliases import GymEnv
 
@@ -48,12 +50,14 @@ from sumo_merge import ActionVariant, DiscreteActions, ScenarioConfig, SumoMerge
 from .checkpoints import load_sb3_weights
 from .clock import TrainingClock
 from .config import DqnSettings
-from .networks import QPolicy, apply_xavier_init, dqn_policy_kwargs
+from .evaluation import PolicySnapshot
+from .networks import GreedyQPolicy, QPolicy, apply_xavier_init, dqn_policy_kwargs
 
 __all__ = [
     "LEARNING_NOT_STARTED",
     "BudgetDQN",
     "build_dqn",
+    "load_greedy_policy",
     "make_flat_env",
 ]
 
@@ -163,6 +167,29 @@ class BudgetDQN(DQN):
         model = build_dqn(env, config)
         load_sb3_weights(model, path, "DQN model")
         return model
+
+
+def load_greedy_policy(
+    path: str | os.PathLike[str], env: GymEnv, config: DqnSettings
+) -> GreedyQPolicy:
+    """A run's greedy policy for ``env`` from its final policy file: a :data:`agents.records.
+    POLICY_FILE` (the snapshot format) or a ``model.zip`` / checkpoint (its weights, through
+    :meth:`BudgetDQN.load_for_inference`). Nothing is unpickled either way. ``ValueError``
+    naming the file when its network does not fit ``env``'s observations and actions."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        return GreedyQPolicy.from_model(BudgetDQN.load_for_inference(path, env, config))
+    policy = PolicySnapshot.load(path).policy
+    linear = [params[0] for kind, params in policy.q_net.layers if kind == "linear"]
+    n_in, n_out = (linear[0].shape[0], linear[-1].shape[1]) if linear else (0, 0)
+    obs_size = int(np.prod(env.observation_space.shape))
+    n_actions = int(getattr(env.action_space, "n", -1))
+    if (n_in, n_out) != (obs_size, n_actions):
+        raise ValueError(
+            f"{path}: a policy of {n_in} inputs and {n_out} actions, the env has {obs_size} "
+            f"observations and {n_actions} actions: a policy of another kind or skill set?"
+        )
+    return policy
 
 
 def build_dqn(

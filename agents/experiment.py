@@ -85,7 +85,7 @@ from .evaluation import DEFAULT_START_METHOD
 from .records import (
     CHECKPOINT_FILE,
     CONFIG_FILE,
-    MODEL_FILE,
+    final_policy_file,
     read_json,
     read_run_record,
     settings_differences,
@@ -434,7 +434,7 @@ def write_profile_behaviour(config: Fig5Config, plan: Fig5Plan) -> Path | None:
     episodes, each run on its own profile's scenario; runs named relative to the experiment's
     folder) in the experiment's folder; skipped when ``behaviour.csv`` already lists exactly
     these runs. Returns ``behaviour.csv``'s path (None without profiles or finished runs)."""
-    finished = [f for f in plan.folders if (f / MODEL_FILE).is_file()]
+    finished = [f for f in plan.folders if final_policy_file(f) is not None]
     if not config.profiles or not finished:
         return None
     out = plan.out_dir
@@ -470,12 +470,13 @@ def write_profile_pictures(config: Fig5Config, plan: Fig5Plan) -> list[Path]:
         for agent in config.agents:
             path = part / PROFILE_TIME_SPACE_PNG.format(agent=agent)
             run = run_dir(part, agent, seed)
-            if not path.is_file() and (run / MODEL_FILE).is_file():
+            policy_file = final_policy_file(run)
+            if not path.is_file() and policy_file is not None:
                 with tempfile.TemporaryDirectory(dir=part, prefix=".rollout-") as tmp:
                     rollout(
                         None,
                         Path(tmp),
-                        model=run / MODEL_FILE,
+                        model=policy_file,
                         episodes=1,
                         seed=BEHAVIOUR_SEED,
                         label=f"driver profile {label!r}, {agent.upper()} run seed_{seed}",

@@ -51,6 +51,7 @@ __all__ = [
     "EVAL_FILE",
     "FILE_DIGESTS_KEY",
     "MODEL_FILE",
+    "POLICY_FILE",
     "SKILL_SET_DIR",
     "SNAPSHOT_DIR",
     "TENSORBOARD_DIR",
@@ -63,6 +64,7 @@ __all__ = [
     "exclusive_lock",
     "file_digest",
     "file_digests",
+    "final_policy_file",
     "jsonable",
     "machine",
     "read_json",
@@ -88,7 +90,11 @@ was lost), moved aside when the run resumes."""
 CHECKPOINT_FILE = "checkpoint.zip"
 """The latest checkpoint (with ``checkpoint.json`` and the replay buffer beside it)."""
 MODEL_FILE = "model.zip"
-"""The final model of a DQN run."""
+"""The final model of a DQN run (stable-baselines3's format, with its optimiser state)."""
+POLICY_FILE = "policy.npz"
+"""The final greedy policy of a DQN run in the snapshot format (:class:`agents.evaluation.
+PolicySnapshot`: the Q network's weights and JSON, no optimiser, no pickle): what a committed
+run keeps instead of its ``model.zip``."""
 TENSORBOARD_DIR = "tb"
 """SB3's TensorBoard logs."""
 TRAINING_LOG_FILE = "training_log.csv"
@@ -148,6 +154,16 @@ FILE_DIGESTS_KEY = "file_digests"
 """Run-record key: the SHA-256 (hex) of each file that a path field of ``config`` or
 ``scenario`` names, by the field's dotted name (``"scenario.net_file"``); see
 :func:`file_digests`."""
+
+
+def final_policy_file(folder: str | os.PathLike[str]) -> Path | None:
+    """A DQN run's final policy: its :data:`POLICY_FILE`, else its :data:`MODEL_FILE`, else
+    None (a run not finished, or exported without its policy)."""
+    for name in (POLICY_FILE, MODEL_FILE):
+        path = Path(folder) / name
+        if path.is_file():
+            return path
+    return None
 
 
 def snapshot_name(index: int) -> str:

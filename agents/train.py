@@ -10,7 +10,8 @@ Output folder of the DQN learners (:func:`train_dqn`, :func:`train_hrl`)
 ``config.json`` (kind, config, scenario, seed, versions, machine), ``eval.csv``
 (:data:`agents.records.EVAL_COLUMNS`), ``checkpoint.zip`` + ``checkpoint.json`` +
 ``checkpoint_state_<steps>.npz`` (:mod:`agents.checkpoints`), ``model.zip`` (final model; loaded
-without unpickling, its weights into a model built from ``config.json``), ``tb/`` (SB3's TensorBoard
+without unpickling, its weights into a model built from ``config.json``), ``policy.npz`` (the final
+greedy policy in the snapshot format: what a committed run keeps), ``tb/`` (SB3's TensorBoard
 logs), ``snapshots/`` (with ``evaluation="snapshots"``, the default). Every ``eval_every_s`` of
 training time the greedy policy is evaluated on ``eval_episodes`` episodes (which ones:
 ``eval_seeds``): from a snapshot written then and evaluated after training (or by
@@ -67,14 +68,16 @@ from .checkpoints import EpisodeRecorder, checkpoint_run_state, load_checkpoint,
 from .clock import ModelledTime, TrainingClock, TrainingCounters, training_time_fn
 from .config import DiaynConfig, DqnConfig, DqnSettings, HrlConfig
 from .diayn import DiaynEpisodeLog, build_diayn, make_skill_vec_env, skill_set_from_model
-from .dqn import build_dqn, make_flat_env
+from .dqn import BudgetDQN, build_dqn, make_flat_env
 from .evaluation import (
     DEFAULT_START_METHOD,
+    PolicySnapshot,
     discard_snapshots,
     evaluate_pending_snapshots,
     make_eval_worker,
 )
 from .hierarchical import SkillSetLike, make_hrl_env
+from .networks import GreedyQPolicy
 from .records import (
     CHECKPOINT_FILE,
     CONFIG_FILE,
@@ -83,6 +86,7 @@ from .records import (
     EVAL_FILE,
     FILE_DIGESTS_KEY,
     MODEL_FILE,
+    POLICY_FILE,
     SKILL_SET_DIR,
     SNAPSHOT_DIR,
     TENSORBOARD_DIR,
@@ -112,7 +116,7 @@ __all__ = [
     "train_skills",
 ]
 
-DQN_RUN_FILES = (CHECKPOINT_FILE, EVAL_FILE, MODEL_FILE)
+DQN_RUN_FILES = (CHECKPOINT_FILE, EVAL_FILE, MODEL_FILE, POLICY_FILE)
 """Files whose presence means a folder holds a DQN run."""
 SKILL_RUN_FILES = (CHECKPOINT_FILE, TRAINING_LOG_FILE)
 """Files whose presence means a folder holds a skill-training run."""
@@ -167,6 +171,23 @@ def agent_env_fn(
         skills = skill_set if skill_set is not None else config.skill_set
         return partial(make_hrl_env, scenario, skills, config.steps_per_skill)
     raise TypeError(f"config must be a DqnConfig or HrlConfig, got {type(config).__name__}")
+
+
+def final_policy(
+    model: BudgetDQN, clock: TrainingClock, counters: TrainingCounters
+) -> PolicySnapshot:
+    """The run's final greedy policy as a snapshot (:data:`agents.records.POLICY_FILE`): its
+    counters at the end of training; index -1 and no episodes, since it is no evaluation point."""
+    return PolicySnapshot(
+        -1,
+        clock.elapsed_s,
+        counters.env_steps,
+        int(model.num_timesteps),
+        counters.episodes,
+        clock.wall_s,
+        (),
+        GreedyQPolicy.from_model(model),
+    )
 
 
 def _kind(config: DqnSettings) -> str:
@@ -278,6 +299,8 @@ def _train_dqn_into(
             if run.get("complete"):
                 if not model_file.is_file():
                     atomic_write_stream(model_file, model.save)
+                if not (out / POLICY_FILE).is_file():
+                    final_policy(model, clock, counters).save(out / POLICY_FILE)
                 return model_file
         else:
             log.truncate(0, out / EVAL_DISCARDED_FILE)  # rows of a run killed before a checkpoint
@@ -354,6 +377,7 @@ def _train_dqn_into(
         with clock.paused():
             save(complete, exact=False)  # after learn(): the last counted step is not stored
             atomic_write_stream(model_file, model.save)
+            final_policy(model, clock, counters).save(out / POLICY_FILE)
         return model_file
     finally:
         if eval_env is not None:

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Copy the finished runs of a fig5 experiment (their eval.csv and config.json; with --models also
-# the trained model.zip; never buffers, checkpoints or snapshots) into a folder meant for git, e.g.
+# the final greedy policy, policy.npz, in the snapshot format; never SB3's model.zip, buffers,
+# checkpoints or snapshots) into a folder meant for git, e.g.
 #   bash scripts/export_fig5_runs.sh runs/fig5/r1-authors-as-coded docs/results/r1-authors-as-coded
 # then rebuild its tables there with  sumo-merge fig5 --summarise-only SPEC --out-dir DEST.
 # Copied back into an experiment's out-dir on another machine (cp -r DEST/. runs/fig5/NAME/), the
@@ -28,6 +29,6 @@ for run in "$src"/*/seed_* "$src"/*/*/seed_*; do
     out="$dest/${run#"$src"/}"
     mkdir -p "$out"
     cp "$run/eval.csv" "$run/config.json" "$out/"
-    [ "$models" -eq 0 ] || cp "$run/model.zip" "$out/"
+    [ "$models" -eq 0 ] || cp "$run/policy.npz" "$out/"
     echo "$out"
 done

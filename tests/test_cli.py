@@ -192,8 +192,8 @@ def test_behaviour_bad_input_is_one_line(tmp_path, capsys):
     out = tmp_path / "out"
     _fails_with(
         ["behaviour", str(tmp_path / "nope"), "--out-dir", str(out)],
-        f"sumo-merge behaviour: error: {tmp_path / 'nope'}: no model.zip (expected the output "
-        "folder of train-dqn or train-hrl)",
+        f"sumo-merge behaviour: error: {tmp_path / 'nope'}: no model.zip or policy.npz (expected the "
+        "output folder of train-dqn or train-hrl)",
         capsys,
     )
     _fails_with(

@@ -100,10 +100,23 @@ def test_a_tampered_model_is_refused_by_every_command_that_acts_with_it(
     runs, kind, command, tmp_path, capsys
 ):
     run = _copy(runs[kind], tmp_path / "download")
+    (run / "policy.npz").unlink()  # a run folder holding only SB3's model (as before policy.npz)
     marker = tmp_path / "created-by-the-payload"
     _plant_in_zip(run / "model.zip", marker)
     argv = [a.format(model=run / "model.zip", run=run) for a in command]
     _refused([*argv, "--out-dir", str(tmp_path / "out")], run / "model.zip", marker, capsys)
+
+
+@pytest.mark.parametrize(
+    "command",
+    [["evaluate", "{policy}", "--episodes", "1"], ["behaviour", "{run}", "--episodes", "1"]],
+)
+def test_a_pickle_in_place_of_the_final_policy_is_refused(runs, command, tmp_path, capsys):
+    run = _copy(runs["dqn"], tmp_path / "download")
+    marker = tmp_path / "created-by-the-payload"
+    (run / "policy.npz").write_bytes(_payload(marker))
+    argv = [a.format(policy=run / "policy.npz", run=run) for a in command]
+    _refused([*argv, "--out-dir", str(tmp_path / "out")], run / "policy.npz", marker, capsys)
 
 
 @pytest.mark.parametrize(("kind", "options"), [("dqn", DQN_RUN), ("hrl", HRL_RUN)])

@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from stable_baselines3 import DQN
-from stable_baselines3.common.buffers import ReplayBuffer
 
 from agents.checkpoints import (
     EpisodeRecorder,
@@ -26,18 +25,11 @@ from agents.checkpoints import (
 from agents.clock import TrainingClock
 from agents.config import DqnConfig
 from agents.dqn import BudgetDQN, build_dqn, make_flat_env
-from agents.records import CONFIG_FILE, agent_config_from_record, read_run_record, run_scenario
-from agents.train import agent_env_fn
 from sumo_merge import ScenarioConfig
 from tests.conftest import FakeTime
 
 pytestmark = pytest.mark.sumo
 
-REPOSITORY = Path(__file__).resolve().parents[2]
-COMMITTED_MODELS = {
-    "dqn": REPOSITORY / "docs/results/r1-authors-clock/dqn/seed_0/model.zip",
-    "hrl": REPOSITORY / "docs/results/r1-authors-clock/hrl/seed_0/model.zip",
-}
 CONFIG = DqnConfig(budget_s=None, budget_steps=200, buffer_size=50_000)
 
 
@@ -124,27 +116,21 @@ def test_checkpoint_round_trip_and_atomicity(tmp_path, trained):
         loaded_env.close()
 
 
-@pytest.mark.parametrize("kind", sorted(COMMITTED_MODELS))
-def test_committed_models_pass_the_check_and_load_their_weights(kind):
-    """A committed run's model loads into one built from its config.json, and acts as the model
-    stable-baselines3's own (unpickling) loader gives."""
-    path = COMMITTED_MODELS[kind]
+def test_a_saved_model_loads_its_weights_into_a_model_built_from_its_settings(tmp_path, trained):
+    """``load_for_inference`` acts as the model stable-baselines3's own (unpickling) loader
+    gives, for a model trained and saved here; its zip's pickles pass the check."""
+    model, env = trained
+    path = tmp_path / "model.zip"
     plain = read_sb3_data(path)
-    assert plain["num_timesteps"] > 0 and "observation_space" not in plain  # pickles left out
-    record = read_run_record(path.parent)
-    config = agent_config_from_record(record, path.parent / CONFIG_FILE)
-    env = agent_env_fn(config, run_scenario(path.parent))()
-    try:
-        model = BudgetDQN.load_for_inference(path, env, config)
-        # a committed file: safe to unpickle here (its buffer class was renamed since)
-        trusted = DQN.load(path, device="cpu", custom_objects={"replay_buffer_class": ReplayBuffer})
-        env.observation_space.seed(3)
-        observations = np.stack([env.observation_space.sample() for _ in range(64)])
-    finally:
-        env.close()
-    ours, _ = model.predict(observations, deterministic=True)
+    assert plain["num_timesteps"] == 128 and "observation_space" not in plain  # pickles left out
+    loaded = BudgetDQN.load_for_inference(path, env, CONFIG)
+    trusted = DQN.load(path, device="cpu")  # written by this test: safe to unpickle here
+    env.observation_space.seed(3)
+    observations = np.stack([env.observation_space.sample() for _ in range(64)])
+    ours, _ = loaded.predict(observations, deterministic=True)
     theirs, _ = trusted.predict(observations, deterministic=True)
-    assert np.array_equal(ours, theirs)
+    original, _ = model.predict(observations, deterministic=True)
+    assert np.array_equal(ours, theirs) and np.array_equal(ours, original)
 
 
 def test_pickle_globals_reads_both_protocols_without_running_anything(tmp_path):

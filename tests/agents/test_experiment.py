@@ -438,7 +438,7 @@ def test_run_fig5_end_to_end(tmp_path, tiny_skills):
     for agent in ("dqn", "hrl"):
         for seed in (0, 1):
             run = out / agent / f"seed_{seed}"
-            for name in ("config.json", "eval.csv", "model.zip"):
+            for name in ("config.json", "eval.csv", "model.zip", "policy.npz"):
                 assert (run / name).is_file(), run / name
             saved = json.loads((run / "config.json").read_text())
             assert saved["kind"] == agent and saved["config"]["seed"] == seed
@@ -722,7 +722,7 @@ def test_an_experiment_over_driver_profiles(tmp_path):
     assert (out / "behaviour.csv").stat().st_mtime_ns == stamp  # not recomputed
     assert {p: path.stat().st_mtime_ns for p, path in pictures.items()} == picture_stamps
 
-    # exported with their models, the runs are whole: copied to another out-dir (another
+    # exported with their final policies, the runs are whole: copied to another out-dir (another
     # machine's), they are skipped, and the tables come out the same
     export = tmp_path / "export"
     script = REPO / "scripts" / "export_fig5_runs.sh"
@@ -731,7 +731,7 @@ def test_an_experiment_over_driver_profiles(tmp_path):
     assert files == [
         f"{profile}/dqn/seed_0/{name}"
         for profile in ("cautious", "hasty")
-        for name in ("config.json", "eval.csv", "model.zip")
+        for name in ("config.json", "eval.csv", "policy.npz")
     ]
     again = tmp_path / "again"
     shutil.copytree(export, again)
