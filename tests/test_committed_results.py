@@ -1,0 +1,70 @@
+"""Every committed experiment's tables rebuild byte for byte from its runs' eval.csv files
+(`sumo-merge fig5 SPEC --summarise-only`), and committed runs hold no SB3 zips, buffers,
+checkpoints or snapshots."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from agents.cli import main
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+RESULTS = REPOSITORY / "docs" / "results"
+SPECS = sorted(
+    p for p in (REPOSITORY / "experiments").glob("*.toml") if (RESULTS / p.stem).is_dir()
+)
+TABLES = (
+    "fig5_summary.csv",
+    "fig5_summary_env_steps.csv",
+    "fig5_milestones.csv",
+    "fig5_runs.csv",
+    "profiles_summary.csv",
+)
+
+
+def _has_tables(folder: Path) -> bool:
+    return any((folder / table).is_file() for table in TABLES)
+
+
+def test_every_experiment_spec_has_committed_results():
+    assert len(SPECS) >= 25
+
+
+@pytest.mark.parametrize("spec", SPECS, ids=[p.stem for p in SPECS])
+def test_summarise_only_rebuilds_the_committed_tables(spec, tmp_path, capsys):
+    committed = RESULTS / spec.stem
+    out = tmp_path / spec.stem
+    keep = {"eval.csv", "config.json", "fig5_config.json"}
+    shutil.copytree(
+        committed,
+        out,
+        ignore=lambda folder, names: [
+            n for n in names if not (Path(folder, n).is_dir() or n in keep)
+        ],
+    )
+    # an experiment run twice (e.g. one worker and two) keeps each run in a sub-folder
+    parts = [out] if _has_tables(committed) else [d for d in sorted(out.iterdir()) if d.is_dir()]
+    assert parts and all(_has_tables(committed / p.relative_to(out)) for p in parts)
+    for part in parts:
+        assert main(["fig5", str(spec), "--summarise-only", "--out-dir", str(part)]) == 0
+    capsys.readouterr()
+    compared = 0
+    for table in TABLES:
+        for rebuilt in sorted(out.rglob(table)):
+            original = committed / rebuilt.relative_to(out)
+            assert original.is_file(), f"{original}: rebuilt but not committed"
+            assert rebuilt.read_bytes() == original.read_bytes(), original
+            compared += 1
+    assert compared >= 3
+
+
+def test_committed_runs_hold_no_binary_training_artefacts():
+    found = [
+        p.relative_to(REPOSITORY)
+        for pattern in ("model.zip", "checkpoint*", "*.pkl", "snapshots")
+        for p in RESULTS.rglob(pattern)
+    ]
+    assert not found, f"training artefacts under docs/results: {found[:5]}"
