@@ -537,7 +537,8 @@ def _read_state_file(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]
         with np.load(path, allow_pickle=False) as data:
             arrays = {name: data[name] for name in data.files}
     except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
-        raise ValueError(f"{path}: not a checkpoint state file ({exc})") from exc
+        why = "it holds a pickle, which is never loaded" if "pickle" in str(exc) else str(exc)
+        raise ValueError(f"{path}: not a checkpoint state file ({why})") from exc
     if META_MEMBER not in arrays:
         raise ValueError(f"{path}: not a checkpoint state file (no {META_MEMBER!r})")
     try:
