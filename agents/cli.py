@@ -683,7 +683,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--ray",
         action="store_true",
-        help="run on a new local Ray instance instead: every training run and every run's "
+        help="run on a new local Ray instance instead (listening on 127.0.0.1 only, no "
+        "dashboard; a cluster of your own via --ray-address for more): every training run and "
+        "every run's "
         "snapshot evaluation is a one-CPU Ray task, as many at once as there are cores (needs "
         "pip install -e '.[ray]')",
     )

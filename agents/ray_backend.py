@@ -23,6 +23,12 @@ layout and the files of the local backend's.
   pay the interpreter start and the imports of torch, SB3 and libsumo twice a run.
 * A failed task fails the experiment with the task's own exception; the tasks still queued or
   running are cancelled (their runs resume with ``resume=True``, like a killed local run).
+* A local instance (no ``address``) listens on ``127.0.0.1`` only and starts no dashboard
+  (:data:`LOCAL_RAY_INIT`): it serves this machine's experiment, and nothing on the network
+  needs to reach it. Ray's own default is the machine's network address, every interface for
+  some of its services, and a dashboard whenever its packages are installed. Where it listens
+  is logged. For a dashboard, start a cluster with one (``ray start --head
+  --include-dashboard=true``) and pass its address.
 * ``ray`` is imported only when a function here runs: the package imports without Ray
   (``pip install -e '.[ray]'`` installs it).
 """
@@ -46,7 +52,14 @@ from .diagnostics import evaluate_snapshots
 from .experiment import Fig5Run, finish_fig5, plan_fig5
 from .records import EVAL_COLUMNS, EVAL_FILE, CsvLog, snapshot_paths
 
-__all__ = ["RAY_INSTALL_HINT", "TASK_OPTIONS", "import_ray", "run_fig5_on_ray"]
+__all__ = [
+    "LOCAL_RAY_HOST",
+    "LOCAL_RAY_INIT",
+    "RAY_INSTALL_HINT",
+    "TASK_OPTIONS",
+    "import_ray",
+    "run_fig5_on_ray",
+]
 
 log = logging.getLogger(__name__)
 
@@ -54,6 +67,11 @@ RAY_INSTALL_HINT = "pip install -e '.[ray]'"
 """How to install Ray into this project's environment."""
 TASK_OPTIONS: Mapping[str, Any] = {"num_cpus": 1}
 """``ray.remote`` options of the training and the evaluation tasks: one CPU each."""
+LOCAL_RAY_HOST = "127.0.0.1"
+"""The only address a local Ray instance listens on."""
+LOCAL_RAY_INIT: Mapping[str, Any] = {"address": "local", "include_dashboard": False}
+"""``ray.init``'s arguments for a local instance (bound to :data:`LOCAL_RAY_HOST` besides,
+by :func:`_start_local_ray`)."""
 
 
 def import_ray() -> Any:
@@ -63,6 +81,39 @@ def import_ray() -> Any:
     except ImportError as exc:
         raise ModuleNotFoundError(f"Ray is not installed ({RAY_INSTALL_HINT})", name="ray") from exc
     return ray
+
+
+def _start_local_ray(ray: Any) -> str:
+    """``ray.init(**LOCAL_RAY_INIT)`` listening on :data:`LOCAL_RAY_HOST` only; returns the
+    address of its control store (GCS), which it logs.
+
+    Ray resolves a local instance's node address to the machine's network address, so that
+    other nodes could join it, unless its support of clusters is off (Ray's switch for the
+    systems it runs no clusters on, ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER``, read when Ray is
+    imported). That switch is turned off while the instance starts: its services then bind to
+    the loopback address. A Ray without that switch would listen where it chooses; the log line
+    says where, and a warning says so."""
+    constants = getattr(getattr(ray, "_private", None), "ray_constants", None)
+    switch = getattr(constants, "ENABLE_RAY_CLUSTER", None)
+    if switch is not None:
+        constants.ENABLE_RAY_CLUSTER = False
+    try:
+        ray.init(**LOCAL_RAY_INIT)
+    finally:
+        if switch is not None:
+            constants.ENABLE_RAY_CLUSTER = switch
+    address = str(ray.get_runtime_context().gcs_address)
+    host = address.rpartition(":")[0]
+    if host != LOCAL_RAY_HOST:
+        log.warning(
+            "local Ray instance listening on %s, not on %s only: this Ray version binds where "
+            "it chooses (no dashboard)",
+            address,
+            LOCAL_RAY_HOST,
+        )
+    else:
+        log.info("local Ray instance on %s only (GCS %s), no dashboard", LOCAL_RAY_HOST, address)
+    return address
 
 
 # ---------------------------------------------------------------------------------------- tasks
@@ -170,7 +221,8 @@ def run_fig5_on_ray(
         scenario) must be the same path on every node of a cluster: a shared file system.
     address
         None: this process's Ray connection if it has one (``ray.init`` called before),
-        otherwise a new local Ray instance, shut down at the end. An address (``"auto"``,
+        otherwise a new local Ray instance on ``127.0.0.1`` only, without a dashboard
+        (:data:`LOCAL_RAY_INIT`), shut down at the end. An address (``"auto"``,
         ``"host:6379"``, ``"ray://host:10001"``): ``ray.init(address=address)``, disconnected at
         the end.
 
@@ -201,8 +253,10 @@ def run_fig5_on_ray(
         if folder not in training and _has_unevaluated_snapshots(folder)
     ]
     if plan.todo or unevaluated:  # else no task: no Ray either
-        if not connected:
-            ray.init(address=address if address is not None else "local")
+        if not connected and address is None:
+            _start_local_ray(ray)
+        elif not connected:
+            ray.init(address=address)
         try:
             _execute(ray, plan.todo, unevaluated)
         finally:

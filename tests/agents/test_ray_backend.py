@@ -8,15 +8,63 @@ import shutil
 from pathlib import Path
 
 import pandas as pd
+import psutil
 import pytest
 
 from agents.config import DqnConfig, Fig5Config
 from agents.experiment import run_fig5
-from agents.ray_backend import _evaluate_task, _task_frame, run_fig5_on_ray
+from agents.ray_backend import LOCAL_RAY_HOST, _evaluate_task, _task_frame, run_fig5_on_ray
 from agents.records import EVAL_COLUMNS
 from sumo_merge import ScenarioConfig, SumoMergeEnv
 
 ray = pytest.importorskip("ray")
+
+
+LOOPBACK = {LOCAL_RAY_HOST, "::ffff:127.0.0.1"}
+"""How a socket bound to the loopback address shows (IPv4, or IPv4 mapped on an IPv6 socket)."""
+
+
+def _listening_addresses(processes: list[psutil.Process]) -> set[str]:
+    """The addresses ``processes`` listen on (TCP)."""
+    pids = {p.pid for p in processes}
+    return {
+        c.laddr.ip
+        for c in psutil.net_connections(kind="tcp")
+        if c.status == psutil.CONN_LISTEN and c.pid in pids
+    }
+
+
+@pytest.mark.sumo
+def test_a_local_ray_instance_listens_on_the_loopback_address_only(tmp_path, monkeypatch):
+    """run_fig5_on_ray's own local instance (no address, no connection yet): no dashboard, and
+    every socket Ray's processes listen on is bound to 127.0.0.1 (Ray's default is the machine's
+    network address, and every interface for some services). Runs before the module's Ray
+    instance is started."""
+    assert not ray.is_initialized(), "this test must run before the module's ray_instance"
+    seen: dict = {}
+    real_init = ray.init
+
+    def init(**kwargs):
+        context = real_init(**kwargs, num_cpus=1)
+        ours = psutil.Process().children(recursive=True)
+        seen.update(
+            kwargs=kwargs,
+            gcs=ray.get_runtime_context().gcs_address,
+            nodes={n["NodeManagerAddress"] for n in ray.nodes()},
+            listening=_listening_addresses(ours),
+            processes=len(ours),
+        )
+        return context
+
+    monkeypatch.setattr(ray, "init", init)
+    config = Fig5Config(agents=("dqn",), seeds=(0,), dqn=tiny_config().dqn)
+    run_fig5_on_ray(config, ScenarioConfig(), tmp_path / "out")
+    assert not ray.is_initialized()  # its own instance: shut down at the end
+    assert seen["kwargs"] == {"address": "local", "include_dashboard": False}
+    assert seen["gcs"].startswith(f"{LOCAL_RAY_HOST}:") and seen["nodes"] == {LOCAL_RAY_HOST}
+    assert seen["processes"] >= 2 and seen["listening"]  # the GCS and the raylet at least
+    assert seen["listening"] <= LOOPBACK, seen["listening"]
+    assert (tmp_path / "out" / "fig5.png").is_file()
 
 
 @pytest.fixture(scope="module")
