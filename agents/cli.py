@@ -49,6 +49,7 @@ from .cli_options import (
 )
 from .config import (
     AGENTS,
+    MAX_SEEDS,
     DiaynConfig,
     DqnConfig,
     DqnSettings,
@@ -648,7 +649,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_dataclass_options(p, DqnConfig, skip=config_fields(DqnSettings))
     add_dataclass_options(p, HrlConfig, skip=config_fields(DqnSettings))
     add_profile_flags(p)
-    p.add_argument("--seeds", type=int, default=None, help="run seeds 0..N-1 (default: 10)")
+    p.add_argument(
+        "--seeds",
+        type=int,
+        default=None,
+        help=f"run seeds 0..N-1 (default: 10; at most {MAX_SEEDS})",
+    )
     p.add_argument(
         "--agents", nargs="+", choices=AGENTS, default=None, help="agents to train (default: both)"
     )

@@ -41,6 +41,7 @@ from .config import (
     DIAYN_PROFILES,
     DQN_PROFILES,
     EVAL_PROTOCOLS,
+    MAX_SEEDS,
     DiaynConfig,
     DqnConfig,
     DqnSettings,
@@ -432,6 +433,8 @@ def fig5_from_options(args: argparse.Namespace, tables: dict[str, Any]) -> Fig5C
     flags = overrides(args, Fig5Config)
     if args.seeds is not None:
         check_count("--seeds", args.seeds)
+        if args.seeds > MAX_SEEDS:  # before building the seeds: a mistyped count is no list
+            raise OptionError(f"--seeds = {args.seeds}: expected at most {MAX_SEEDS} seeds")
         flags["seeds"] = tuple(range(args.seeds))
     if args.agents is not None:
         flags["agents"] = tuple(args.agents)

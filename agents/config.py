@@ -43,6 +43,7 @@ __all__ = [
     "DIAYN_PROFILES",
     "DQN_PROFILES",
     "EVAL_PROTOCOLS",
+    "MAX_SEEDS",
     "MODELLED_COST_FIELDS",
     "OPERATIONAL_FIELDS",
     "Agent",
@@ -529,6 +530,14 @@ def apply_diayn_profile(values: Mapping[str, Any]) -> dict[str, Any]:
     return {**DIAYN_PROFILES[profile], **out}
 
 
+MAX_SEEDS = 10_000
+"""Most seeds a :class:`Fig5Config` takes (a thousand times the paper's 10 runs). Every seed is
+a run of every agent (and driver profile) that the experiment plans, checks, records in
+``fig5_config.json`` and lists in ``fig5 --status`` at once, so the count must stay one a run
+of runs can hold: a mistyped count (an extra few zeros) is refused by name instead of exhausting
+the memory."""
+
+
 @dataclass(frozen=True)
 class Fig5Config(_Serialisable):
     """The Fig. 5 experiment (paper IV-C): both agents over seeds, from one template each.
@@ -547,7 +556,8 @@ class Fig5Config(_Serialisable):
     ``"hrl"`` is one of the ``agents``."""
     seeds: tuple[int, ...] = tuple(range(10))
     """Seeds of the repeated runs, one run per seed and agent (paper IV-C: 10 runs); distinct
-    integers in [0, 2**32 - 1] (numpy's seeds). A list is stored as a tuple."""
+    integers in [0, 2**32 - 1] (numpy's seeds), at most :data:`MAX_SEEDS` of them. A list is
+    stored as a tuple."""
     agents: tuple[str, ...] = AGENTS
     """Agents to train: a non-empty subset of ``("dqn", "hrl")``, in this order of training within
     a seed. A list is stored as a tuple."""
@@ -584,6 +594,10 @@ class Fig5Config(_Serialisable):
             if isinstance(getattr(self, name), list):
                 object.__setattr__(self, name, tuple(getattr(self, name)))
         seeds = self.seeds
+        if isinstance(seeds, tuple) and len(seeds) > MAX_SEEDS:
+            raise ValueError(
+                f"Fig5Config.seeds: {len(seeds)} seeds, expected at most {MAX_SEEDS} (MAX_SEEDS)"
+            )
         if (
             not isinstance(seeds, tuple)
             or not seeds
