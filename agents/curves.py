@@ -21,6 +21,7 @@ axis, and :func:`summarise_fig5` warns when one experiment mixes them.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
@@ -51,6 +52,7 @@ __all__ = [
     "FIG5_PLOT_FILE",
     "FIG5_RUNS_FILE",
     "FIG5_SUMMARY_FILE",
+    "LEFT_OUT_COLUMNS",
     "MILESTONES_S",
     "MILESTONE_COLUMNS",
     "PROFILES_PLOT_FILE",
@@ -67,6 +69,7 @@ __all__ = [
     "plot_profiles",
     "read_run_eval",
     "run_dir",
+    "run_eval_rows",
     "running_average",
     "summarise_fig5",
     "summarise_profiles",
@@ -167,6 +170,9 @@ error of the mean of the training time at which they first did (over the runs th
 none), the first grid time at which the mean curve did (NaN: not reached), the training time of
 all the runs together (s; what training every run of this agent for this profile cost), and the
 mean +- SEM finish rate at the end of the budget."""
+LEFT_OUT_COLUMNS: tuple[str, ...] = ("agent", "seed", "folder", "reason")
+"""Columns of :attr:`Fig5Tables.left_out`: a run of the experiment that has no evaluation rows
+and why (:func:`run_eval_rows`)."""
 UNKNOWN_CPU = "unknown"
 """``cpu`` of a run whose record names no machine."""
 
@@ -238,20 +244,39 @@ def _step_resample(times_s: np.ndarray, values: np.ndarray, grid_s: np.ndarray) 
 
 
 def _read_eval(path: Path) -> pd.DataFrame:
-    df = pd.read_csv(path)
+    try:
+        df = pd.read_csv(path)
+    except pd.errors.EmptyDataError:  # blank lines only: no header either
+        return pd.DataFrame(columns=list(EVAL_COLUMNS))
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise ValueError(f"{path}: not a table of evaluation rows ({first_line})") from None
     missing = [c for c in ("training_time_s", "mean_episode_reward", "finish_rate") if c not in df]
     if missing:
         raise ValueError(f"{path}: missing column(s) {missing} (expected {list(EVAL_COLUMNS)})")
     return df.sort_values("training_time_s", kind="stable").reset_index(drop=True)
 
 
-def read_run_eval(folder: Path) -> pd.DataFrame | None:
-    """A run folder's evaluation rows, None when it has no ``eval.csv`` or no rows yet."""
+def run_eval_rows(folder: Path) -> tuple[pd.DataFrame | None, str]:
+    """A run folder's evaluation rows, or None and why it has none: ``"no eval.csv"``,
+    ``"eval.csv is empty (0 bytes)"`` or ``"eval.csv has its header but no rows"`` (a run
+    resumed from scratch, or whose rows were all discarded). The reason is ``""`` with rows.
+    ``ValueError`` naming the file when it is not a table of evaluation rows."""
     path = folder / EVAL_FILE
-    if not path.is_file() or path.stat().st_size == 0:
-        return None
+    if not path.is_file():
+        return None, f"no {EVAL_FILE}"
+    if path.stat().st_size == 0:
+        return None, f"{EVAL_FILE} is empty (0 bytes)"
     df = _read_eval(path)
-    return None if df.empty else df
+    if df.empty:
+        return None, f"{EVAL_FILE} has its header but no rows"
+    return df, ""
+
+
+def read_run_eval(folder: Path) -> pd.DataFrame | None:
+    """A run folder's evaluation rows, None when it has no ``eval.csv`` or no rows yet
+    (:func:`run_eval_rows` says which)."""
+    return run_eval_rows(folder)[0]
 
 
 def has_evaluation_rows(out_dir: str | os.PathLike[str], config: Fig5Config) -> bool:
@@ -311,6 +336,12 @@ class Fig5Tables:
     """``fig5_milestones.csv`` (:data:`MILESTONE_COLUMNS`)."""
     runs: pd.DataFrame
     """``fig5_runs.csv`` (:data:`RUN_COLUMNS`)."""
+    left_out: pd.DataFrame = dataclasses.field(
+        default_factory=lambda: pd.DataFrame(columns=list(LEFT_OUT_COLUMNS))
+    )
+    """The experiment's runs without evaluation rows, left out of the curves
+    (:data:`LEFT_OUT_COLUMNS`); not written to a file (each is logged), counted in the figure's
+    legend."""
 
 
 def _run_cpu(folder: Path) -> str:
@@ -348,7 +379,10 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> Fig5T
     ``0, grid_step_env_steps, ...`` up to the largest env-step count of any run (see the module
     docstring); then per agent and grid point the number of runs measured there, the mean and
     the error of the mean (``std(ddof=1) / sqrt(n)``, NaN for n = 1) over those runs. Runs
-    without an ``eval.csv`` are left out (a partial experiment can be summarised); runs whose
+    without evaluation rows (no ``eval.csv``, an empty one, or its header alone:
+    :func:`run_eval_rows`) are left out, so that a partial experiment can be summarised, but not
+    silently: a warning names each and why, another counts them per agent, the tables list them
+    (:attr:`Fig5Tables.left_out`) and the figure's legend counts them; runs whose
     ``env_steps`` column is empty (imported records that do not count them, such as the authors'
     stored high-level runs) are on the time grid only.
 
@@ -382,12 +416,16 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> Fig5T
     grid = _grid(config.budget_s, config.resolved_grid_step_s)
     milestones = np.asarray(MILESTONES_S, dtype=float)
     runs: list[tuple[str, int, pd.DataFrame, np.ndarray, np.ndarray]] = []
-    run_rows = []
+    run_rows, left_out = [], []
     for agent in config.agents:
         for seed in config.seeds:
             folder = run_dir(out, agent, seed)
-            df = read_run_eval(folder)
+            df, reason = run_eval_rows(folder)
             if df is None:
+                log.warning("%s: left out of the summary: %s", folder, reason)
+                left_out.append(
+                    {"agent": agent, "seed": seed, "folder": str(folder), "reason": reason}
+                )
                 continue
             t = df["training_time_s"].to_numpy(dtype=float)
             reward = running_average(t, df["mean_episode_reward"], config.running_average_s)
@@ -459,7 +497,19 @@ def summarise_fig5(out_dir: str | os.PathLike[str], config: Fig5Config) -> Fig5T
         runs=pd.DataFrame(run_rows, columns=list(RUN_COLUMNS)).astype(
             {"env_steps": "Int64", "episodes": "Int64"}
         ),
+        left_out=pd.DataFrame(left_out, columns=list(LEFT_OUT_COLUMNS)),
     )
+    for agent in config.agents:
+        n_left = sum(row["agent"] == agent for row in left_out)
+        if n_left:
+            log.warning(
+                "%s: the %s curves average %d of the experiment's %d runs (%d left out)",
+                out,
+                agent,
+                len(config.seeds) - n_left,
+                len(config.seeds),
+                n_left,
+            )
     for name, frame in (
         (FIG5_SUMMARY_FILE, tables.time),
         (FIG5_ENV_STEP_SUMMARY_FILE, tables.env_steps),
@@ -510,7 +560,7 @@ def plot_fig5(
     (left, the paper's axis) and against low-level env steps (right).
 
     One line per agent (the mean over runs) with a shaded band of mean +- error of the mean; the
-    legend gives the number of runs. Against env steps a curve is drawn only where all of the
+    legend gives the number of runs, and of the runs left out for want of evaluation rows. Against env steps a curve is drawn only where all of the
     agent's runs are measured (runs reach different step counts in the same time; a tail over
     fewer runs would jump). PNG, drawn on a matplotlib ``Figure`` (Agg, no pyplot state) and
     written atomically.
@@ -596,6 +646,9 @@ def plot_fig5_experiments(
                 x = rows[x_name].to_numpy(dtype=float)
                 color = AGENT_COLORS.get(agent)
                 label = f"{AGENT_LABELS.get(agent, agent)}, {n_max} run{'s' if n_max != 1 else ''}"
+                n_left = int((tables.left_out["agent"] == agent).sum())
+                if n_left:
+                    label += f" ({n_left} left out: no evaluation rows)"
                 if experiment:
                     label += f", {experiment}"
                 for row, stat in enumerate(("reward", "finish_rate")):

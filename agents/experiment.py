@@ -75,8 +75,8 @@ from .curves import (
     has_evaluation_rows,
     plot_fig5,
     plot_profiles,
-    read_run_eval,
     run_dir,
+    run_eval_rows,
     summarise_fig5,
     summarise_profiles,
 )
@@ -85,6 +85,7 @@ from .evaluation import DEFAULT_START_METHOD
 from .records import (
     CHECKPOINT_FILE,
     CONFIG_FILE,
+    EVAL_FILE,
     MODEL_FILE,
     read_json,
     read_run_record,
@@ -230,6 +231,15 @@ def _experiment_runs(
     ]
 
 
+def _is_finished(folder: Path) -> bool:
+    """:func:`agents.train.is_finished_run`, its error on an ``eval.csv`` that is not text
+    naming the file."""
+    try:
+        return is_finished_run(folder)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{folder / EVAL_FILE}: not a table of evaluation rows ({exc})") from None
+
+
 def _holds_a_run(folder: Path) -> bool:
     """Whether a run was started in ``folder`` (any of the files by which its trainer knows one)."""
     return any((folder / name).exists() for name in DQN_RUN_FILES)
@@ -260,7 +270,7 @@ def plan_fig5(
     out = Path(out_dir)
     parts = experiment_parts(config, scenario, out)
     plan = _experiment_runs(config, parts)
-    finished = {folder: is_finished_run(folder) for *_, folder, _, _ in plan}
+    finished = {folder: _is_finished(folder) for *_, folder, _, _ in plan}
     for _, agent, _, folder, run_config, scen in plan:  # fail before training anything
         if finished[folder]:
             _check_finished_run(folder, _run_record(run_config, agent, scen))
@@ -308,12 +318,16 @@ from its checkpoint), ``not started``, ``other settings`` (a finished run of oth
 next call refuses the experiment)."""
 
 
-def _run_status(folder: Path, expected: Mapping[str, Any]) -> dict[str, Any]:
-    """The :data:`STATUS_COLUMNS` of one run folder (bar its labels), read-only."""
+def _run_status(folder: Path, expected: Mapping[str, Any]) -> tuple[dict[str, Any], str]:
+    """The :data:`STATUS_COLUMNS` of one run folder (bar its labels), read-only, and why its
+    ``eval.csv`` gives no rows when it exists but does (else ``""``)."""
     try:
-        rows = read_run_eval(folder)
-    except pd.errors.ParserError:  # a row being appended this instant: no figure
-        rows = None
+        rows, reason = run_eval_rows(folder)
+    except ValueError as exc:  # unreadable, or a row being appended this instant: no figure
+        rows, reason = None, str(exc).removeprefix(f"{folder / EVAL_FILE}: ")
+        reason = f"{EVAL_FILE} unreadable: {reason}"
+    if not (folder / EVAL_FILE).is_file():
+        reason = ""  # no rows yet: the state says why
     n_rows = 0 if rows is None else len(rows)
     last = rows.iloc[-1] if n_rows else None
     checkpoint: dict[str, Any] = {}
@@ -328,7 +342,11 @@ def _run_status(folder: Path, expected: Mapping[str, Any]) -> dict[str, Any]:
     if last is not None and not last["training_time_s"] < training_s:  # NaN: no checkpoint
         training_s, env_steps = float(last["training_time_s"]), int(last["env_steps"])
     n_snapshots = len(snapshot_paths(folder))
-    if is_finished_run(folder):
+    try:
+        finished = _is_finished(folder)
+    except ValueError:  # an unreadable eval.csv, reported by the caller
+        finished = False
+    if finished:
         try:
             _check_finished_run(folder, expected)
         except ValueError:
@@ -346,7 +364,7 @@ def _run_status(folder: Path, expected: Mapping[str, Any]) -> dict[str, Any]:
         "snapshots": n_snapshots,
         "rows": n_rows,
         "last_finish_rate": math.nan if last is None else float(last["finish_rate"]),
-    }
+    }, reason
 
 
 def fig5_status(
@@ -360,22 +378,29 @@ def fig5_status(
     so far (from its last evaluation row or its checkpoint, whichever is later; empty before
     either exists); its budget (``"200 s"`` or ``"5000 steps"``); its snapshot files and
     ``eval.csv`` rows; the finish rate of its last row; its folder.
+
+    A run whose ``eval.csv`` exists but gives no rows (empty, its header alone, unreadable) is
+    left out of a summary: a warning names it and why (its row shows no figures).
     """
     if not isinstance(config, Fig5Config):
         raise TypeError(f"config must be a Fig5Config, got {type(config).__name__}")
-    records = [
-        {
-            "profile": label or "",
-            "agent": agent,
-            "seed": seed,
-            "budget": budget_label(run_config),
-            "folder": str(folder),
-            **_run_status(folder, _run_record(run_config, agent, scen)),
-        }
-        for label, agent, seed, folder, run_config, scen in _experiment_runs(
-            config, experiment_parts(config, scenario, out_dir)
+    records = []
+    for label, agent, seed, folder, run_config, scen in _experiment_runs(
+        config, experiment_parts(config, scenario, out_dir)
+    ):
+        status, no_rows = _run_status(folder, _run_record(run_config, agent, scen))
+        if no_rows:
+            log.warning("%s: no evaluation rows, a summary leaves it out: %s", folder, no_rows)
+        records.append(
+            {
+                "profile": label or "",
+                "agent": agent,
+                "seed": seed,
+                "budget": budget_label(run_config),
+                "folder": str(folder),
+                **status,
+            }
         )
-    ]
     table = pd.DataFrame.from_records(records, columns=list(STATUS_COLUMNS))
     return table.astype({"training_time_s": float, "env_steps": "Int64", "last_finish_rate": float})
 

@@ -217,6 +217,76 @@ def test_summary_grid_step_and_missing_runs(hand_runs):
         summarise_fig5(out / "nothing", config)
 
 
+def test_runs_without_rows_are_left_out_by_name(hand_runs, caplog, tmp_path):
+    """An empty or header-only eval.csv, or none, leaves its run out of the curves, never
+    silently: a warning per run and per agent, the tables' list, the figure's legend; --status
+    names the runs whose eval.csv gives no rows."""
+    out, config = hand_runs
+    more = dataclasses.replace(config, seeds=(0, 1, 2, 3, 4))
+    (out / "dqn/seed_2").mkdir()
+    (out / "dqn/seed_2/eval.csv").write_text("")
+    (out / "dqn/seed_3").mkdir()
+    (out / "dqn/seed_3/eval.csv").write_text(",".join(EVAL_COLUMNS) + "\n")
+    (out / "hrl/seed_2").mkdir()
+    (out / "hrl/seed_2/eval.csv").write_text("\n\n")
+    with caplog.at_level("WARNING", logger="agents.curves"):
+        tables = summarise_fig5(out, more)
+    assert tables.left_out.to_dict("records") == [
+        {
+            "agent": "dqn",
+            "seed": 2,
+            "folder": str(out / "dqn/seed_2"),
+            "reason": "eval.csv is empty (0 bytes)",
+        },
+        {
+            "agent": "dqn",
+            "seed": 3,
+            "folder": str(out / "dqn/seed_3"),
+            "reason": "eval.csv has its header but no rows",
+        },
+        {"agent": "dqn", "seed": 4, "folder": str(out / "dqn/seed_4"), "reason": "no eval.csv"},
+        {
+            "agent": "hrl",
+            "seed": 2,
+            "folder": str(out / "hrl/seed_2"),
+            "reason": "eval.csv has its header but no rows",
+        },
+        {"agent": "hrl", "seed": 3, "folder": str(out / "hrl/seed_3"), "reason": "no eval.csv"},
+        {"agent": "hrl", "seed": 4, "folder": str(out / "hrl/seed_4"), "reason": "no eval.csv"},
+    ]
+    messages = [r.getMessage() for r in caplog.records]
+    assert f"{out / 'dqn/seed_2'}: left out of the summary: eval.csv is empty (0 bytes)" in messages
+    assert f"{out}: the dqn curves average 2 of the experiment's 5 runs (3 left out)" in messages
+    assert f"{out}: the hrl curves average 2 of the experiment's 5 runs (3 left out)" in messages
+    assert len(messages) == 8
+    assert tables.time["n_runs"].max() == 2  # the curves: the runs with rows
+    pd.testing.assert_frame_equal(tables.time, summarise_fig5(out, config).time)
+    figure = plot_fig5(tables, tmp_path / "left_out.png")
+    assert figure.read_bytes()[:8] == PNG_SIGNATURE
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="agents.experiment"):
+        status = fig5_status(more, ScenarioConfig(), out)
+    assert [r.getMessage() for r in caplog.records] == [
+        f"{out / 'dqn/seed_2'}: no evaluation rows, a summary leaves it out: eval.csv is empty "
+        "(0 bytes)",
+        f"{out / 'hrl/seed_2'}: no evaluation rows, a summary leaves it out: eval.csv has its "
+        "header but no rows",
+        f"{out / 'dqn/seed_3'}: no evaluation rows, a summary leaves it out: eval.csv has its "
+        "header but no rows",
+    ]
+    assert status["rows"].tolist() == [5, 5, 4, 3, 0, 0, 0, 0, 0, 0]
+    (out / "dqn/seed_3/eval.csv").write_bytes(b"\xff\xfe garbage\n")
+    with pytest.raises(ValueError, match=r"dqn/seed_3/eval\.csv: not a table of evaluation rows"):
+        summarise_fig5(out, more)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="agents.experiment"):
+        fig5_status(more, ScenarioConfig(), out)  # read-only: reports, does not stop
+    assert (
+        "dqn/seed_3: no evaluation rows, a summary leaves it out: eval.csv unreadable: not a table"
+        in caplog.text
+    )
+
+
 def test_milestones_against_the_authors(tmp_path):
     times = [0, 20, 40, 60, 100, 150, 200.5]
     _write_eval(tmp_path / "dqn/seed_0", times, [0] * 7, [0, 0, 0.2, 0.3, 0.4, 0.5, 0.7])

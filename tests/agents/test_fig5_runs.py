@@ -9,9 +9,11 @@ import sys
 import time
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from agents.config import MAX_SEEDS, DqnConfig, Fig5Config
+from agents.records import EVAL_COLUMNS
 
 REPO = Path(__file__).resolve().parents[2]
 MEMORY_LIMIT_BYTES = 3 * 2**30
@@ -78,3 +80,43 @@ def test_the_seed_bound_is_the_configs():
     assert len(Fig5Config(agents=("dqn",), seeds=tuple(range(MAX_SEEDS))).seeds) == MAX_SEEDS
     with pytest.raises(ValueError, match=rf"Fig5Config\.seeds: {MAX_SEEDS + 1} seeds, expected"):
         Fig5Config(agents=("dqn",), dqn=DqnConfig(), seeds=list(range(MAX_SEEDS + 1)))
+
+
+# ---------------------------------------------------------------------------- runs left out
+def test_summarise_only_and_status_name_the_runs_they_leave_out(tmp_path):
+    """An empty or a header-only eval.csv: one stderr line per run and why, and the count of
+    runs the curves average; the summary's n_runs counts only the run with rows."""
+    spec = tiny_spec(tmp_path, seeds="[0, 1, 2, 3]", budget_s=2.0, eval_every_s=1.0)
+    out = tmp_path / "out"
+    header = ",".join(EVAL_COLUMNS)
+    for seed in range(3):
+        (out / "dqn" / f"seed_{seed}").mkdir(parents=True)
+    (out / "dqn/seed_0/eval.csv").write_text(
+        f"{header}\n0.0,0,0,0,-10.0,0.0,1.0,0.0,0.1\n1.0,10,10,1,-5.0,0.5,0.5,1.0,0.1\n"
+    )
+    (out / "dqn/seed_1/eval.csv").write_text("")
+    (out / "dqn/seed_2/eval.csv").write_text(f"{header}\n")
+    result = sumo_merge("fig5", str(spec), "--summarise-only", "--out-dir", str(out), cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr.splitlines() == [
+        f"{out}/dqn/seed_1: left out of the summary: eval.csv is empty (0 bytes)",
+        f"{out}/dqn/seed_2: left out of the summary: eval.csv has its header but no rows",
+        f"{out}/dqn/seed_3: left out of the summary: no eval.csv",
+        f"{out}: the dqn curves average 1 of the experiment's 4 runs (3 left out)",
+    ]
+    assert pd.read_csv(out / "fig5_summary.csv")["n_runs"].max() == 1
+    result = sumo_merge("fig5", str(spec), "--status", "--out-dir", str(out), cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr.splitlines() == [
+        f"{out}/dqn/seed_1: no evaluation rows, a summary leaves it out: eval.csv is empty "
+        "(0 bytes)",
+        f"{out}/dqn/seed_2: no evaluation rows, a summary leaves it out: eval.csv has its "
+        "header but no rows",
+    ]
+    assert result.stdout.splitlines()[-1] == f"{out}: 4 runs: 3 unfinished, 1 not started"
+    (out / "dqn/seed_2/eval.csv").write_bytes(b"\xff\xfe not text\n")
+    result = sumo_merge("fig5", str(spec), "--summarise-only", "--out-dir", str(out), cwd=tmp_path)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert result.stderr.splitlines()[-1].startswith(
+        f"sumo-merge fig5: error: {out}/dqn/seed_2/eval.csv: not a table of evaluation rows ("
+    )
