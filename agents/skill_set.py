@@ -17,6 +17,7 @@ File format of a saved :class:`SkillSet` (a directory)
     JSON values, paths as strings), ``training`` (episodes, env steps, wall time),
     ``versions`` (sumo-merge, stable-baselines3, torch), ``machine`` (the one that saved it:
     :func:`agents.records.machine`).
+    ``integrity`` (last): the digests that bind the metadata to the weights (see below).
 ``actor.pt``
     ``torch.save`` of the actor's ``state_dict`` (tensors only: loads with
     ``torch.load(path, weights_only=True)``).
@@ -25,6 +26,20 @@ File format of a saved :class:`SkillSet` (a directory)
 
 Every file is written to a temporary file in the same directory and moved into place with
 :func:`os.replace`.
+
+Integrity
+---------
+A skill set is only right with the metadata it was saved with: the same weights read with
+``n_bins = 3`` instead of 10, or on another recorded scenario, act without an error and wrongly.
+So :meth:`SkillSet.save` writes ``integrity``: ``algorithm`` (``"sha256"``), ``weights`` (each
+weights file's SHA-256) and ``fields`` (per metadata field, the SHA-256 of the field's name and
+JSON value together with the weights' digests). :meth:`SkillSet.load` recomputes them and
+refuses a set whose weights file or whose field (named) differs: an edited ``skill_set.json``
+or weights file, or a metadata file copied beside other weights. The digests catch edits and
+mix-ups, not forgery: they hold no secret, and whoever rewrites a file can rewrite them (the
+weights never run code either way: they load as tensors only). A set saved before digests
+were recorded loads with a warning; :func:`add_digest` (``python scripts/ship_skill_set.py
+--add-digest FOLDER``) records them for the set as it stands.
 
 Shipped skill sets
 ------------------
@@ -37,7 +52,9 @@ a TOML file) a shipped set's name, a skill-set folder or a ``train-skills`` outp
 
 from __future__ import annotations
 
+import hashlib
 import json
+import logging
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -60,13 +77,16 @@ from .networks import (
     OneSkillActor,
     build_actor,
 )
-from .records import SKILL_SET_DIR, jsonable, machine, read_json, versions
+from .records import SKILL_SET_DIR, file_digest, jsonable, machine, read_json, versions
 
 __all__ = [
+    "INTEGRITY_KEY",
     "SHIPPED_SKILL_SETS_DIR",
     "SKILL_SET_FORMAT",
     "SKILL_SET_FORMAT_VERSION",
     "SkillSet",
+    "add_digest",
+    "reseal_after_edit",
     "resolve_skill_set",
     "shipped_skill_sets",
 ]
@@ -83,10 +103,18 @@ SKILL_INTERFACE_FIELDS: tuple[str, ...] = ("dt_s", "observation", "accel_clip")
 the observation encoding, the clipping of its acceleration): an env must have the skill set's
 values of these. Traffic, reward, driver and the flat DQN's discrete actions (``action_sampler``,
 ``action_scale``) may differ: skills are reused across them."""
+INTEGRITY_KEY = "integrity"
+"""Key of ``skill_set.json``'s digests (see the module docstring, "Integrity")."""
+INTEGRITY_ALGORITHM = "sha256"
+ADD_DIGEST_COMMAND = "python scripts/ship_skill_set.py --add-digest"
+"""The command that records the digests of a set saved without them (:func:`add_digest`)."""
 ACTOR_FILE = "actor.pt"
 DISCRIMINATOR_FILE = "discriminator.pt"
 ACTOR_CLASS = f"{Actor.__module__}.{Actor.__qualname__}"
 """The actor is SB3's SAC actor; recorded in the metadata, never imported from it."""
+
+
+log = logging.getLogger(__name__)
 
 
 def shipped_skill_sets() -> list[str]:
@@ -424,12 +452,15 @@ class SkillSet:
             **self._actor_box_metadata(),
             "actor": actor_meta,
             "discriminator": disc_meta,
-            **{k: v for k, v in self.metadata.items() if k not in ("versions", "machine")},
+            **{
+                k: v
+                for k, v in self.metadata.items()
+                if k not in ("versions", "machine", INTEGRITY_KEY)
+            },
             "versions": versions(),
             "machine": machine(),
         }
-        text = json.dumps(jsonable(doc), indent=2, allow_nan=False) + "\n"
-        atomic_write(folder / METADATA_FILE, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+        _write_metadata(folder, jsonable(doc))
         self.path = folder
         return folder
 
@@ -460,15 +491,23 @@ class SkillSet:
         ``path`` is a shipped set's name or a folder (:func:`resolve_skill_set`).
 
         Nothing is unpickled: the network classes are fixed (SB3's SAC ``Actor``, this project's
-        :class:`agents.networks.Discriminator`) and the activation is looked up by name.
+        :class:`agents.networks.Discriminator`) and the activation is looked up by name. The
+        metadata and the weights must be the ones saved together (their digests, see the module
+        docstring); a set saved before digests were recorded loads with a warning.
 
         Raises
         ------
         FileNotFoundError
             If ``path`` has no ``skill_set.json`` or a weights file is missing.
         ValueError
-            If the metadata is not a skill set of this format version or the weights do not fit.
+            If the metadata is not a skill set of this format version, the weights do not fit,
+            or a weights file or a metadata field (named) is not the one saved with the set.
         """
+        return cls._load(path, seed, verify=True)
+
+    @classmethod
+    def _load(cls, path: str | os.PathLike[str], seed: int | None, *, verify: bool) -> SkillSet:
+        """:meth:`load`, checking the digests only when ``verify``."""
         folder = resolve_skill_set(path)
         meta_path = folder / METADATA_FILE
         doc = read_json(meta_path)
@@ -523,6 +562,7 @@ class SkillSet:
                 "actor_action_high",
                 "actor",
                 "discriminator",
+                INTEGRITY_KEY,
             }
         }
         try:
@@ -541,6 +581,8 @@ class SkillSet:
             )
         except ValueError as exc:
             raise ValueError(f"{meta_path}: {exc}") from exc
+        if verify:
+            _check_integrity(doc, folder)
         skill_set.path = folder
         return skill_set
 
@@ -565,3 +607,151 @@ def _load_weights(module: torch.nn.Module, path: Path) -> None:
         raise ValueError(
             f"{path}: not the weights this skill set's metadata describes ({first_line})"
         ) from exc
+
+
+# ------------------------------------------------------------------------------------ integrity
+def _weights_files(doc: Mapping[str, Any]) -> list[str]:
+    """The weights files a skill set's metadata names (the actor's, the discriminator's)."""
+    names = []
+    for key in ("actor", "discriminator"):
+        network = doc.get(key)
+        if isinstance(network, Mapping) and isinstance(network.get("weights_file"), str):
+            names.append(network["weights_file"])
+    return sorted(names)
+
+
+def _field_digest(name: str, value: Any, weights: Mapping[str, str]) -> str:
+    """SHA-256 of a metadata field's name and JSON value with the weights' digests."""
+    text = json.dumps(
+        {"field": name, "value": value, "weights": dict(weights)},
+        sort_keys=True,
+        separators=(",", ":"),
+        allow_nan=False,
+    )
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _integrity_record(doc: Mapping[str, Any], folder: Path) -> dict[str, Any]:
+    """The ``integrity`` entry of ``doc`` (a skill set's metadata as JSON values) and the
+    weights files in ``folder``."""
+    weights = {name: file_digest(folder / name) for name in _weights_files(doc)}
+    fields = {
+        name: _field_digest(name, value, weights)
+        for name, value in doc.items()
+        if name != INTEGRITY_KEY
+    }
+    return {"algorithm": INTEGRITY_ALGORITHM, "weights": weights, "fields": fields}
+
+
+def _write_metadata(folder: Path, doc: Mapping[str, Any]) -> None:
+    """Write ``skill_set.json`` (written last: its presence marks a complete save) from ``doc``
+    with the ``integrity`` of the weights files already in ``folder``. The digests are of the
+    values as a reader parses them back from the file."""
+    parsed = json.loads(json.dumps({k: v for k, v in doc.items() if k != INTEGRITY_KEY}))
+    parsed[INTEGRITY_KEY] = _integrity_record(parsed, folder)
+    text = json.dumps(parsed, indent=2, allow_nan=False) + "\n"
+    atomic_write(folder / METADATA_FILE, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+_WARNED_WITHOUT_DIGEST: set[Path] = set()
+"""Folders of sets without digests warned about by this process (one warning each)."""
+
+
+def _check_integrity(doc: Mapping[str, Any], folder: Path) -> None:
+    """Refuse (``ValueError``, naming the file or the fields) a set whose weights files or
+    metadata fields are not the ones its ``integrity`` was recorded for; warn once about a set
+    without one."""
+    meta_path = folder / METADATA_FILE
+    record = doc.get(INTEGRITY_KEY)
+    if record is None:
+        if folder not in _WARNED_WITHOUT_DIGEST:
+            _WARNED_WITHOUT_DIGEST.add(folder)
+            log.warning(
+                "%s: no integrity digests (saved before they were recorded): its metadata is not "
+                "checked against its weights; record them with: %s %s",
+                meta_path,
+                ADD_DIGEST_COMMAND,
+                folder,
+            )
+        return
+    if not (
+        isinstance(record, Mapping)
+        and record.get("algorithm") == INTEGRITY_ALGORITHM
+        and isinstance(record.get("weights"), Mapping)
+        and isinstance(record.get("fields"), Mapping)
+    ):
+        raise ValueError(
+            f"{meta_path}: {INTEGRITY_KEY}: not a record of {INTEGRITY_ALGORITHM} digests "
+            "(expected algorithm, weights, fields)"
+        )
+    expected = _integrity_record(doc, folder)
+    saved_weights, weights = dict(record["weights"]), expected["weights"]
+    for name in sorted(set(saved_weights) | set(weights)):
+        saved, now = saved_weights.get(name), weights.get(name)
+        if saved != now:
+            what = (
+                "the metadata names no such weights file"
+                if now is None
+                else f"sha256 {now[:12]}..., saved with {str(saved)[:12]}..."
+                if saved is not None
+                else "no digest was saved for it"
+            )
+            raise ValueError(
+                f"{folder / name}: not the weights file saved with {meta_path} ({what}): the "
+                "weights were changed or replaced after the set was saved"
+            )
+    saved_fields, fields = dict(record["fields"]), expected["fields"]
+    edited = [n for n in fields if n in saved_fields and saved_fields[n] != fields[n]]
+    added = [n for n in fields if n not in saved_fields]
+    removed = [n for n in saved_fields if n not in fields]
+    problems = []
+    if edited and len(edited) == len(fields):
+        problems.append(
+            "every field's digest differs (the metadata was saved with other weights, or "
+            "its digests were edited)"
+        )
+    elif edited:
+        problems.append(f"{', '.join(edited)} edited")
+    if added:
+        problems.append(f"{', '.join(added)} added")
+    if removed:
+        problems.append(f"{', '.join(removed)} removed")
+    if problems:
+        raise ValueError(
+            f"{meta_path}: {'; '.join(problems)} after the set was saved (the digests bound to "
+            "its weights differ): restore the saved metadata, or train or import the set again"
+        )
+
+
+def add_digest(path: str | os.PathLike[str]) -> bool:
+    """Record the integrity digests of a skill set saved without them, for its metadata and
+    weights as they stand (the set must load); returns True when it wrote them, False when the
+    set has them already and they hold. Only the ``integrity`` entry is added to
+    ``skill_set.json``; the weights files are not touched.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``path`` names no skill set.
+    ValueError
+        If the set does not load, or has digests that do not hold (they are not replaced: the
+        edit they reveal is the point).
+    """
+    folder = resolve_skill_set(path)
+    doc = read_json(folder / METADATA_FILE)
+    if isinstance(doc, dict) and INTEGRITY_KEY in doc:
+        SkillSet.load(folder)  # raises naming what differs
+        return False
+    SkillSet._load(folder, None, verify=False)  # the metadata must describe these weights
+    _write_metadata(folder, doc)
+    return True
+
+
+def reseal_after_edit(path: str | os.PathLike[str]) -> None:
+    """Record the digests of a set whose metadata this package's own tools have just edited
+    on purpose (:mod:`scripts.ship_skill_set` drops the package's own network paths from a
+    copy whose digests it checked first). Not for sets of unknown history: use
+    :func:`add_digest`, which keeps digests that do not hold."""
+    folder = resolve_skill_set(path)
+    SkillSet._load(folder, None, verify=False)
+    _write_metadata(folder, read_json(folder / METADATA_FILE))

@@ -8,7 +8,14 @@ skill), so that ``--skill-set <name>`` finds it. The checkpoint, the replay buff
 file of the diagnostics stay behind. The run must be finished (its skill set saved) and the
 shipped folder must not exist yet (``--replace`` overwrites it). The recorded scenario's
 ``net_file`` and ``vtype_file`` are dropped where they are this package's own files, so that the
-shipped set reads the network of wherever the package is installed.
+shipped set reads the network of wherever the package is installed; the set's integrity
+digests (checked when the run's set is loaded) are then recorded again for that copy.
+
+python scripts/ship_skill_set.py --add-digest agents/skill_sets/*/skill_set
+
+Records the integrity digests (:func:`agents.skill_set.add_digest`) of skill sets saved before
+they were: metadata as it stands, weights untouched. A set whose digests exist but do not hold
+is refused, not re-sealed.
 """
 
 from __future__ import annotations
@@ -20,7 +27,13 @@ from pathlib import Path
 
 from agents.diagnostics import SKILLS_SUMMARY_FILE
 from agents.records import SKILL_SET_DIR, TRAINING_LOG_FILE, read_json, same_file, write_json
-from agents.skill_set import SHIPPED_SKILL_SETS_DIR, SkillSet
+from agents.skill_set import (
+    METADATA_FILE,
+    SHIPPED_SKILL_SETS_DIR,
+    SkillSet,
+    add_digest,
+    reseal_after_edit,
+)
 from sumo_merge.config import DEFAULT_NET_FILE, DEFAULT_VTYPE_FILE
 
 DIAGNOSTICS_DIR = "diagnostics"
@@ -56,7 +69,8 @@ def ship(run: Path, name: str, replace: bool = False) -> Path:
     staging = target.with_name(f".{name}.tmp")
     shutil.rmtree(staging, ignore_errors=True)
     shutil.copytree(run / SKILL_SET_DIR, staging / SKILL_SET_DIR)
-    _portable_scenario(staging / SKILL_SET_DIR / "skill_set.json")
+    _portable_scenario(staging / SKILL_SET_DIR / METADATA_FILE)
+    reseal_after_edit(staging / SKILL_SET_DIR)  # the source's digests were checked by load
     shutil.copy2(run / TRAINING_LOG_FILE, staging / TRAINING_LOG_FILE)
     diagnostics = run / DIAGNOSTICS_DIR
     if diagnostics.is_dir():
@@ -69,14 +83,39 @@ def ship(run: Path, name: str, replace: bool = False) -> Path:
     return target
 
 
+def add_digests(folders: list[Path]) -> None:
+    """:func:`agents.skill_set.add_digest` of each folder, one line each."""
+    for folder in folders:
+        written = add_digest(folder)
+        print(
+            f"{folder}: {'digests recorded' if written else 'digests already recorded, and hold'}"
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run", type=Path, help="a finished train-skills output folder")
-    parser.add_argument("name", help="name of the shipped set (agents/skill_sets/<name>)")
+    parser.add_argument("run", type=Path, nargs="?", help="a finished train-skills output folder")
+    parser.add_argument(
+        "name", nargs="?", help="name of the shipped set (agents/skill_sets/<name>)"
+    )
     parser.add_argument("--replace", action="store_true", help="overwrite a shipped set")
+    parser.add_argument(
+        "--add-digest",
+        type=Path,
+        nargs="+",
+        metavar="FOLDER",
+        help="instead: record the integrity digests of skill sets saved without them",
+    )
     args = parser.parse_args(argv)
+    if args.add_digest is not None and (args.run is not None or args.replace):
+        parser.error("--add-digest takes skill-set folders only (no RUN NAME, no --replace)")
+    if args.add_digest is None and args.name is None:
+        parser.error("give RUN NAME, or --add-digest FOLDER...")
     try:
-        ship(args.run, args.name, args.replace)
+        if args.add_digest is not None:
+            add_digests(args.add_digest)
+        else:
+            ship(args.run, args.name, args.replace)
     except (FileNotFoundError, FileExistsError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

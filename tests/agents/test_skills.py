@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch
 
+import agents.records
 import agents.skill_set
 import sumo_merge
 from agents.networks import Discriminator, build_actor, xavier_init_
@@ -480,3 +481,123 @@ def test_a_weights_file_needing_unpickling_is_refused_without_advice_to_unpickle
     with pytest.raises(ValueError, match=r"actor\.pt: not the weights") as info:
         SkillSet.load(folder)
     assert "weights_only" not in str(info.value) and info.value.__cause__ is None
+
+
+# ------------------------------------------------------------------------- SkillSet integrity
+def _edit_metadata(folder: Path, edit) -> None:
+    meta = folder / "skill_set.json"
+    doc = json.loads(meta.read_text(encoding="utf-8"))
+    edit(doc)
+    meta.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+
+
+def test_a_saved_skill_set_binds_its_metadata_to_its_weights(tmp_path):
+    """Every field of skill_set.json and every weights file is checked on load: an edit that
+    still builds the networks (n_bins 10 -> 3, the recorded scenario) is refused by name."""
+    skills = _random_skill_set()
+    skills.metadata["scenario"] = {"dt_s": 0.1, "traffic": "authors"}
+    folder = skills.save(tmp_path / "skills")
+    doc = json.loads((folder / "skill_set.json").read_text())
+    integrity = doc["integrity"]
+    assert list(doc)[-1] == "integrity" and integrity["algorithm"] == "sha256"
+    assert set(integrity["weights"]) == {"actor.pt", "discriminator.pt"}
+    assert set(integrity["fields"]) == set(doc) - {"integrity"}
+    assert SkillSet.load(folder).n_bins == N_BINS
+    cases = {
+        "n_bins": (lambda d: d.update(n_bins=3), r"skill_set\.json: n_bins edited after the set"),
+        "scenario": (
+            lambda d: d["scenario"].update(traffic="paper"),
+            r"skill_set\.json: scenario edited after the set was saved",
+        ),
+        "two": (
+            lambda d: d.update(n_bins=3, obs_dim=OBS_DIM, training={"episodes": 4}),
+            r": n_bins, training edited after",
+        ),
+        "added": (lambda d: d.update(note="x"), r": note added after the set was saved"),
+        "removed": (lambda d: d.pop("training"), r": training removed after the set was saved"),
+        "digest": (
+            lambda d: d["integrity"]["fields"].update(n_skills="0" * 64),
+            r": n_skills edited after",
+        ),
+        "record": (lambda d: d.update(integrity=[]), r"integrity: not a record of sha256"),
+    }
+    original = (folder / "skill_set.json").read_bytes()
+    for case, (edit, message) in cases.items():
+        _edit_metadata(folder, edit)
+        with pytest.raises(ValueError, match=message):
+            SkillSet.load(folder)
+        (folder / "skill_set.json").write_bytes(original)
+        assert SkillSet.load(folder).n_bins == N_BINS, case
+    # other weights of the same shapes: the file is named
+    actor = (folder / "actor.pt").read_bytes()
+    _random_skill_set(seed=7).save(tmp_path / "other")
+    (folder / "actor.pt").write_bytes((tmp_path / "other/actor.pt").read_bytes())
+    with pytest.raises(ValueError, match=r"actor\.pt: not the weights file saved with .*sha256"):
+        SkillSet.load(folder)
+    (folder / "actor.pt").write_bytes(actor)
+    # metadata copied beside other weights, with their digests: every field differs
+    other = json.loads((tmp_path / "other/skill_set.json").read_text())
+    _edit_metadata(folder, lambda d: d["integrity"].update(weights=other["integrity"]["weights"]))
+    for name in ("actor.pt", "discriminator.pt"):
+        (folder / name).write_bytes((tmp_path / "other" / name).read_bytes())
+    with pytest.raises(ValueError, match="every field's digest differs"):
+        SkillSet.load(folder)
+    # the ship script's converter never re-seals digests that do not hold
+    module = load_script("ship_skill_set")
+    assert module.main(["--add-digest", str(folder)]) == 2
+
+
+def test_a_skill_set_saved_without_digests_loads_with_a_warning_until_they_are_added(
+    tmp_path, caplog
+):
+    folder = _random_skill_set().save(tmp_path / "old")
+    sealed = (folder / "skill_set.json").read_bytes()
+    _edit_metadata(folder, lambda d: d.pop("integrity"))
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    obs, z = _inputs()
+    expected = _random_skill_set().act_batch(obs, z, True)
+    with caplog.at_level("WARNING", logger="agents.skill_set"):
+        assert np.array_equal(SkillSet.load(folder).act_batch(obs, z, True), expected)
+        SkillSet.load(folder)  # one warning per folder and process
+    assert [r.getMessage() for r in caplog.records] == [
+        f"{folder / 'skill_set.json'}: no integrity digests (saved before they were recorded): "
+        "its metadata is not checked against its weights; record them with: "
+        f"python scripts/ship_skill_set.py --add-digest {folder}"
+    ]
+    module = load_script("ship_skill_set")
+    assert module.main(["--add-digest", str(folder)]) == 0
+    after = {p.name: p.read_bytes() for p in folder.iterdir()}
+    assert after["actor.pt"] == before["actor.pt"]
+    assert after["discriminator.pt"] == before["discriminator.pt"]
+    doc = json.loads(after["skill_set.json"])
+    assert {k: v for k, v in doc.items() if k != "integrity"} == json.loads(
+        before["skill_set.json"]
+    )
+    assert after["skill_set.json"] == sealed  # the digests save() records, byte for byte
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="agents.skill_set"):
+        assert np.array_equal(SkillSet.load(folder).act_batch(obs, z, True), expected)
+    assert caplog.records == []
+    assert agents.skill_set.add_digest(folder) is False  # recorded already, and they hold
+    assert (folder / "skill_set.json").read_bytes() == after["skill_set.json"]
+    _edit_metadata(folder, lambda d: d.update(n_bins=3))
+    with pytest.raises(ValueError, match="n_bins edited"):
+        agents.skill_set.add_digest(folder)
+    for argv in (["--add-digest"], [], ["--add-digest", str(folder), "--replace"]):
+        with pytest.raises(SystemExit) as exit_info:
+            module.main(argv)
+        assert exit_info.value.code == 2
+
+
+def test_every_shipped_skill_set_has_digests_that_hold(caplog):
+    """The shipped sets' digests were added to their metadata only (their weights are the
+    committed bytes); each loads without a warning."""
+    names = shipped_skill_sets()
+    assert len(names) >= 11
+    with caplog.at_level("WARNING", logger="agents.skill_set"):
+        for name in names:
+            skills = SkillSet.load(name)
+            doc = json.loads((skills.path / "skill_set.json").read_text())
+            for file, digest in doc["integrity"]["weights"].items():
+                assert agents.records.file_digest(skills.path / file) == digest
+    assert caplog.records == []
