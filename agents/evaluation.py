@@ -24,10 +24,12 @@ worker imports the main module: a script that trains must keep its top-level cod
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import multiprocessing
 import os
+import signal
 import sys
 import time
 import zipfile
@@ -48,7 +50,6 @@ from .records import (
     EVAL_COLUMNS,
     EVAL_FILE,
     EVAL_LOCK_FILE,
-    SNAPSHOTS_DISCARDED_DIR,
     CsvLog,
     exclusive_lock,
     snapshot_paths,
@@ -342,7 +343,11 @@ _WORKER_RUNNER: EpisodeRunner | None = None
 
 
 def _init_snapshot_worker(factory: _RunnerFactory) -> None:
+    """A snapshot worker of :func:`evaluate_snapshot_files`' pool: its env, and Ctrl-C left to
+    the parent (a terminal sends SIGINT to the whole process group; a pool worker that took it
+    would die with a traceback and be replaced while the parent stops the pool anyway)."""
     global _WORKER_RUNNER
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _WORKER_RUNNER = factory()
 
 
@@ -363,7 +368,8 @@ def evaluate_snapshot_files(
     ``workers`` 1 with ``start_method`` None runs the episodes in this process (which must not
     hold a live SumoMergeEnv); otherwise ``workers`` processes, each with its own env, evaluate
     snapshots in parallel (the rows still come in order). Each snapshot's episodes are reset
-    with its own seeds, so the rows do not depend on how many workers ran them.
+    with its own seeds, so the rows do not depend on how many workers ran them. Ctrl-C, or
+    closing the iterator, terminates the workers: the rows yielded so far are those measured.
     """
     if workers == 1 and start_method is None:
         runner = EpisodeRunner(env_fn())
@@ -405,21 +411,27 @@ def evaluate_pending_snapshots(
             rows = evaluate_snapshot_files(
                 env_fn, pending, workers=workers, start_method=start_method
             )
-            for row in rows:
-                log.append(row)
-                written += 1
+            with contextlib.closing(rows):  # an interrupted evaluation stops its workers now
+                for row in rows:
+                    log.append(row)
+                    written += 1
         return written
 
 
 def discard_snapshots(folder: str | os.PathLike[str], from_index: int) -> int:
-    """Move the snapshots of evaluations ``from_index`` on (a lost model's, when a killed run
-    resumes from its checkpoint) to ``snapshots.discarded/``; returns how many are kept."""
+    """Delete the snapshots of evaluations ``from_index`` on; returns how many are kept.
+
+    They are the policies of a lost model: a killed run resumes from its checkpoint, taken
+    before them (or from scratch, ``from_index`` 0), and trains new ones under the same indices.
+    The rows already measured from them are kept by the trainer (``eval.discarded.csv``); the
+    policies themselves serve nothing more, and a folder of them left in the run (as
+    ``snapshots.discarded/`` once was) would be taken for part of it. A snapshot file that is
+    not one (:meth:`PolicySnapshot.load` refuses it) is not deleted: ``ValueError`` names it.
+    """
     kept = 0
     for path in snapshot_paths(folder):
         if PolicySnapshot.load(path).index >= from_index:
-            aside = Path(folder) / SNAPSHOTS_DISCARDED_DIR / path.name
-            aside.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(path, aside)
+            path.unlink()
         else:
             kept += 1
     return kept

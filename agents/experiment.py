@@ -34,6 +34,12 @@ Choices
   ``resume=True``, which continues it from its last checkpoint.
 * Each run is its agent's template (``Fig5Config.dqn`` / ``hrl``) with the run's seed; by
   default both templates hold the paper's DQN settings and evaluate on the same episodes.
+* Ctrl-C stops the experiment at any stage, within seconds, and leaves it resumable: the
+  runs and evaluations under way end as a killed run does (last checkpoint and evaluation rows
+  kept: ``resume=True`` continues), the runs not started yet never start. Worker processes
+  ignore SIGINT (a terminal sends it to them too) and are stopped by the parent with SIGTERM,
+  which ends their job as Ctrl-C would; one that does not stop within :data:`STOP_GRACE_S` is
+  killed. A failed run stops the others the same way.
 * What to train is decided once, by :func:`plan_fig5` (checks, skips, resumes), and the
   summary is made once, by :func:`finish_fig5`; :func:`run_fig5` executes the plan's runs in
   this process or a local process pool, :func:`agents.ray_backend.run_fig5_on_ray` as Ray
@@ -42,15 +48,22 @@ Choices
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import functools
 import logging
 import math
 import multiprocessing
+import multiprocessing.connection
 import os
+import signal
+import sys
 import tempfile
-from collections.abc import Mapping
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import time
+import traceback
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
@@ -552,46 +565,170 @@ def finish_fig5(config: Fig5Config, scenario: ScenarioConfig, plan: Fig5Plan) ->
 
 
 # ----------------------------------------------------------------------------------- execution
+INTERRUPTED_EXIT_CODE = 130
+"""Exit code of a worker process stopped by a stop request (and of ``sumo-merge`` on Ctrl-C)."""
+STOP_GRACE_S = 20.0
+"""How long a stopped worker process gets to end its run in order (its trainer closes its
+envs; files are written atomically, so a kill loses no more than the run's last seconds)
+before it is killed."""
+
+
+def _stop_requested(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+def _worker_main(job: Callable[[], object], errors: Connection) -> None:
+    """What every worker process runs: ``job``, its failure sent to the parent.
+
+    Ctrl-C is the parent's to handle: a terminal sends SIGINT to the whole process group, and a
+    worker that took it itself would end with a traceback (multiprocessing prints one for a
+    ``KeyboardInterrupt``), or leave its pipe to the parent half-written. So SIGINT is ignored
+    here, and the parent's stop request, SIGTERM, raises ``KeyboardInterrupt`` instead: the job
+    ends as a Ctrl-C ends it in one process (its trainer closes its envs; the last checkpoint
+    and the evaluation rows so far stay), and the process exits quietly with
+    :data:`INTERRUPTED_EXIT_CODE`."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _stop_requested)
+    try:
+        job()
+    except KeyboardInterrupt:
+        sys.exit(INTERRUPTED_EXIT_CODE)
+    except BaseException as exc:
+        trace = traceback.format_exc()
+        try:
+            errors.send((exc, trace))
+        except Exception:  # an exception that does not pickle: its type and message
+            errors.send((RuntimeError(f"{type(exc).__name__}: {exc}"), trace))
+        sys.exit(1)
+    finally:
+        errors.close()
+
+
+@dataclass
+class _Worker:
+    """A worker process running one job (:func:`_worker_main`), seen from the parent."""
+
+    tag: str
+    process: multiprocessing.process.BaseProcess
+    errors: Connection
+    """The parent's end of the pipe the job's failure comes through."""
+    error: tuple[BaseException, str] | None = None
+    pipe_open: bool = True
+    """Until the job's one message (its failure) or the pipe's end has been read."""
+
+    @classmethod
+    def start(cls, tag: str, job: Callable[[], object]) -> _Worker:
+        context = multiprocessing.get_context(DEFAULT_START_METHOD)
+        reader, writer = context.Pipe(duplex=False)
+        process = context.Process(target=_worker_main, args=(job, writer), name=tag)
+        process.start()
+        writer.close()
+        return cls(tag, process, reader)
+
+    def read_error(self) -> None:
+        """Take the job's failure from the pipe if it sent one, without waiting."""
+        try:
+            if self.pipe_open and self.errors.poll():
+                self.pipe_open = False
+                self.error = self.errors.recv()
+        except (EOFError, OSError):  # ended without a failure to send
+            pass
+
+    def outcome(self) -> None:
+        """Wait for the process to end; then its job's exception raised here (with the worker's
+        traceback as a note), ``KeyboardInterrupt`` if a stop request (not ours) ended it,
+        nothing if it succeeded."""
+        while self.pipe_open and self.process.is_alive():  # a failure first: it may not fit
+            multiprocessing.connection.wait([self.process.sentinel, self.errors])  # the pipe
+            self.read_error()
+        self.process.join()
+        self.read_error()
+        self.errors.close()
+        code = self.process.exitcode
+        if code == 0:
+            return
+        if code == INTERRUPTED_EXIT_CODE:
+            raise KeyboardInterrupt
+        if self.error is not None:
+            exc, trace = self.error
+            exc.add_note(f"{self.tag}, in its worker process:\n{trace.rstrip()}")
+            raise exc
+        raise RuntimeError(f"{self.tag}: its worker process ended with exit code {code}")
+
+
+def _stop(workers: Iterable[_Worker]) -> None:
+    """Ask every live worker to stop (SIGTERM: see :func:`_worker_main`), wait for them up to
+    :data:`STOP_GRACE_S`, kill the ones still running."""
+    workers = [w for w in workers if w.process.is_alive()]
+    for worker in workers:
+        with contextlib.suppress(ProcessLookupError):
+            worker.process.terminate()
+    deadline = time.monotonic() + STOP_GRACE_S
+    for worker in workers:
+        worker.process.join(max(0.0, deadline - time.monotonic()))
+        if worker.process.is_alive():
+            log.warning("%s: its worker process did not stop; killed", worker.tag)
+            worker.process.kill()
+            worker.process.join()
+        worker.errors.close()
+
+
+def _run_in_workers(jobs: Sequence[tuple[str, Callable[[], object]]], workers: int) -> None:
+    """Run ``(tag, job)`` pairs, at most ``workers`` at once, each in a fresh worker process
+    (:func:`_worker_main`), in order of start. A failed job fails the call with the job's own
+    exception, and Ctrl-C (``KeyboardInterrupt`` here) stops it; either way the jobs still
+    running are stopped (:func:`_stop`) and the ones not started never start."""
+    waiting = list(jobs)
+    running: dict[Any, _Worker] = {}
+    try:
+        while waiting or running:
+            while waiting and len(running) < workers:
+                worker = _Worker.start(*waiting.pop(0))
+                running[worker.process.sentinel] = worker
+            pipes = {w.errors: w for w in running.values() if w.pipe_open}
+            for ready in multiprocessing.connection.wait([*running, *pipes]):
+                if ready in pipes:
+                    pipes[ready].read_error()
+                elif ready in running:
+                    worker = running.pop(ready)
+                    worker.outcome()
+                    log.info("%s: finished", worker.tag)
+    except BaseException:
+        _stop(running.values())
+        raise
+
+
 def _train_in_worker(run: Fig5Run) -> Path:
     """A pool worker's job: train the run, then evaluate its snapshots in the same process."""
     return run.train(evaluate_now=True)
 
 
-def _join(process: multiprocessing.process.BaseProcess | None) -> None:
-    """Wait for a background evaluation; its failure is the experiment's."""
-    if process is not None:
-        process.join()
-        if process.exitcode != 0:
-            raise RuntimeError(
-                f"the background snapshot evaluation failed (exit code {process.exitcode})"
-            )
-
-
 def _train_in_pool(todo: tuple[Fig5Run, ...], workers: int) -> None:
     """Whole runs in ``workers`` parallel processes, each evaluating its own snapshots."""
-    context = multiprocessing.get_context(DEFAULT_START_METHOD)
-    with ProcessPoolExecutor(workers, mp_context=context, max_tasks_per_child=1) as pool:
-        futures = {pool.submit(_train_in_worker, run): run.tag for run in todo}
-        for run in todo:
-            log.info("%s: queued for %d workers", run.tag, workers)
-        for future in as_completed(futures):
-            future.result()  # a failed run fails the experiment
-            log.info("%s: finished", futures[future])
+    for run in todo:
+        log.info("%s: queued for %d workers", run.tag, workers)
+    _run_in_workers([(run.tag, functools.partial(_train_in_worker, run)) for run in todo], workers)
 
 
 def _train_in_turn(todo: tuple[Fig5Run, ...], *, background: bool, progress_bar: bool) -> None:
     """One run after another in this process; with ``background``, each run's snapshots are
-    evaluated in another process while the next run trains."""
-    context = multiprocessing.get_context(DEFAULT_START_METHOD)
-    evaluator: multiprocessing.process.BaseProcess | None = None
-    for run in todo:
-        log.info("%s: training %s into %s", run.tag, run.budget, run.folder)
-        run.train(evaluate_now=not background, progress_bar=progress_bar)
-        if background:  # evaluate this run on the other core while the next one trains
-            _join(evaluator)
-            evaluator = context.Process(target=evaluate_snapshots, args=(run.folder,))
-            evaluator.start()
-    _join(evaluator)
+    evaluated in a worker process while the next run trains (one at a time)."""
+    evaluator: _Worker | None = None
+    try:
+        for run in todo:
+            log.info("%s: training %s into %s", run.tag, run.budget, run.folder)
+            run.train(evaluate_now=not background, progress_bar=progress_bar)
+            if background:  # evaluate this run on the other core while the next one trains
+                if evaluator is not None:
+                    evaluator.outcome()  # its failure is the experiment's
+                job = functools.partial(evaluate_snapshots, run.folder)
+                evaluator = _Worker.start(f"{run.tag}: snapshot evaluation", job)
+        if evaluator is not None:
+            evaluator.outcome()
+    except BaseException:
+        if evaluator is not None:
+            _stop([evaluator])
+        raise
 
 
 def run_fig5(

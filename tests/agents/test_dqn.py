@@ -321,7 +321,7 @@ def test_killed_run_resumes_its_step_count_and_rows(tmp_path):
 
 
 def test_killed_snapshot_run_resumes_and_evaluates_every_kept_snapshot(tmp_path):
-    """Snapshots after the checkpoint belong to a lost model: moved aside; every kept snapshot
+    """Snapshots after the checkpoint belong to a lost model: deleted; every kept snapshot
     and every new one gets exactly one row, in order."""
     out = tmp_path / "run"
     config = DqnConfig(**KILLED_CONFIG, evaluation="snapshots")
@@ -335,8 +335,7 @@ def test_killed_snapshot_run_resumes_and_evaluates_every_kept_snapshot(tmp_path)
     kept = [n for n in before if int(n[9:16]) < state["run"]["eval_next_index"]]
     after = sorted(p.name for p in (out / "snapshots").iterdir())
     assert after[: len(kept)] == kept and len(after) > len(kept)
-    aside = sorted(p.name for p in (out / "snapshots.discarded").glob("*.npz"))
-    assert aside == sorted(set(before) - set(kept))
+    assert not (out / "snapshots.discarded").exists()  # a lost model's policies: deleted
     rows = pd.read_csv(out / "eval.csv")
     assert len(rows) == len(after)
     assert rows["training_time_s"].is_monotonic_increasing

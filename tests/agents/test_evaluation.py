@@ -3,8 +3,14 @@ the same rows either way; a killed evaluation resumes where it stopped."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import os
 import shutil
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pandas as pd
@@ -13,7 +19,7 @@ import pytest
 from agents.config import DqnConfig
 from agents.diagnostics import evaluate_snapshots
 from agents.dqn import build_dqn, make_flat_env
-from agents.evaluation import SNAPSHOT_FORMAT_VERSION, PolicySnapshot
+from agents.evaluation import SNAPSHOT_FORMAT_VERSION, PolicySnapshot, discard_snapshots
 from agents.networks import GreedyQPolicy, NumpyMlp
 from agents.records import EVAL_COLUMNS, CsvLog, snapshot_paths
 from agents.train import train_dqn
@@ -110,3 +116,74 @@ def test_snapshot_rows_do_not_depend_on_workers_and_resume_after_a_kill(tmp_path
     assert evaluate_snapshots(again, workers=2) == len(full) - 2
     assert evaluate_snapshots(again) == 0  # nothing left
     pd.testing.assert_frame_equal(pd.read_csv(again / "eval.csv")[MEASURED], full[MEASURED])
+
+
+def test_discarded_snapshots_are_deleted_not_left_beside_the_run(tmp_path):
+    """A resumed run's snapshots from the lost model are deleted: no snapshots.discarded/."""
+    folder = tmp_path / "run"
+    for index in range(5):
+        snapshot = dataclasses.replace(_snapshot_of_random_net(), index=index)
+        snapshot.save(folder / "snapshots" / f"snapshot_{index:07d}.npz")
+    assert discard_snapshots(folder, 3) == 3
+    assert [p.name for p in snapshot_paths(folder)] == [f"snapshot_{i:07d}.npz" for i in range(3)]
+    assert sorted(p.name for p in folder.iterdir()) == ["snapshots"]
+    assert discard_snapshots(folder, 0) == 0 and snapshot_paths(folder) == []
+    (folder / "snapshots" / "snapshot_0000009.npz").write_bytes(b"not a snapshot")
+    with pytest.raises(ValueError, match=r"snapshot_0000009\.npz: not a policy snapshot"):
+        discard_snapshots(folder, 0)
+    assert (folder / "snapshots" / "snapshot_0000009.npz").is_file()
+
+
+INTERRUPTED_EVALUATION = """
+import functools, sys
+from pathlib import Path
+from agents.dqn import make_flat_env
+from agents.evaluation import evaluate_snapshot_files
+paths = sorted(Path(sys.argv[1]).glob("*.npz"))
+try:
+    for row in evaluate_snapshot_files(functools.partial(make_flat_env), paths, workers=2):
+        print("row", flush=True)
+except KeyboardInterrupt:
+    print("interrupted", flush=True)
+    sys.exit(130)
+"""
+
+
+def test_ctrl_c_stops_the_snapshot_workers_at_once_without_a_traceback(tmp_path):
+    """Ctrl-C reaches the whole process group: the pool's workers leave it to the parent, which
+    terminates them; nothing is left running and no worker prints a traceback."""
+    folder = tmp_path / "snapshots"
+    for index in range(40):
+        snapshot = dataclasses.replace(
+            _snapshot_of_random_net(), index=index, seeds=tuple(range(10 * index, 10 * index + 5))
+        )
+        snapshot.save(folder / f"snapshot_{index:07d}.npz")
+    process = subprocess.Popen(
+        [sys.executable, "-c", INTERRUPTED_EVALUATION, str(folder)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        assert process.stdout.readline() == "row\n"  # the workers are evaluating
+        sent = time.monotonic()
+        os.killpg(process.pid, signal.SIGINT)
+        out, err = process.communicate(timeout=60.0)
+        stopped_after = time.monotonic() - sent
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.communicate()
+    assert process.returncode == 130 and out.splitlines()[-1] == "interrupted", (out, err)
+    assert stopped_after < 10.0 and "Traceback" not in err, err
+    assert len(out.splitlines()) < 40  # stopped before the end
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(process.pid, 0)  # any process of the group still alive?
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        pytest.fail("processes of the evaluation are left running after Ctrl-C")
