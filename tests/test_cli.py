@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 
 from agents.cli import build_parser, main, spec_configs
+from agents.skill_set import add_digest
 from sumo_merge import ScenarioConfig, read_fcd
 
 pytestmark = pytest.mark.sumo
@@ -882,7 +883,9 @@ def test_a_skill_sets_record_cannot_write_outside_the_output_folder(skills_dir, 
     shutil.copytree(skills_dir / "skill_set", skills)
     meta = json.loads((skills / "skill_set.json").read_text())
     meta["scenario"]["fcd_path"] = str(tmp_path / "outside.fcd.xml")
+    del meta["integrity"]  # a downloaded set's digests are whatever its author recorded
     (skills / "skill_set.json").write_text(json.dumps(meta))
+    assert add_digest(skills)
     out = tmp_path / "hrl"
     _fails_with(
         ["train-hrl", "--skill-set", str(skills), "--budget-steps", "5", "--out-dir", str(out)],
