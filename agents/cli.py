@@ -49,6 +49,7 @@ from .cli_options import (
 )
 from .config import (
     AGENTS,
+    MAX_SEEDS,
     DiaynConfig,
     DqnConfig,
     DqnSettings,
@@ -648,7 +649,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_dataclass_options(p, DqnConfig, skip=config_fields(DqnSettings))
     add_dataclass_options(p, HrlConfig, skip=config_fields(DqnSettings))
     add_profile_flags(p)
-    p.add_argument("--seeds", type=int, default=None, help="run seeds 0..N-1 (default: 10)")
+    p.add_argument(
+        "--seeds",
+        type=int,
+        default=None,
+        help=f"run seeds 0..N-1 (default: 10; at most {MAX_SEEDS})",
+    )
     p.add_argument(
         "--agents", nargs="+", choices=AGENTS, default=None, help="agents to train (default: both)"
     )
@@ -683,7 +689,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--ray",
         action="store_true",
-        help="run on a new local Ray instance instead: every training run and every run's "
+        help="run on a new local Ray instance instead (listening on 127.0.0.1 only, no "
+        "dashboard; a cluster of your own via --ray-address for more): every training run and "
+        "every run's "
         "snapshot evaluation is a one-CPU Ray task, as many at once as there are cores (needs "
         "pip install -e '.[ray]')",
     )
