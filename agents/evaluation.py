@@ -50,6 +50,7 @@ from .records import (
     EVAL_COLUMNS,
     EVAL_FILE,
     EVAL_LOCK_FILE,
+    TENSORBOARD_DIR,
     CsvLog,
     exclusive_lock,
     snapshot_paths,
@@ -58,6 +59,7 @@ from .records import (
 __all__ = [
     "DEFAULT_START_METHOD",
     "EpisodeRunner",
+    "EvalScalars",
     "Policy",
     "PolicyFactory",
     "PolicySnapshot",
@@ -177,8 +179,7 @@ class PolicySnapshot:
     matrix (row-major, ``(in, out)``) and bias, one after the other in forward order, in one
     float32 array; and ``meta``, a JSON string with the rest and the layers (a linear layer's
     ``[in, out]``, a leaky ReLU's slope). One packed array instead of an array per weight and bias
-    (format version 1) because the archive's cost grows with its members (the README's
-    benchmarks, "On the slowest host").
+    (format version 1) because the archive's cost grows with its members (docs/BENCHMARKS.md).
     """
 
     index: int
@@ -231,7 +232,8 @@ class PolicySnapshot:
                 else:
                     layers = _unpacked_layers(meta["layers"], data["weights"])
         except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as exc:
-            raise ValueError(f"{path}: not a policy snapshot ({exc})") from exc
+            why = "it holds a pickle, which is never loaded" if "pickle" in str(exc) else exc
+            raise ValueError(f"{path}: not a policy snapshot ({why})") from exc
         values = {f.name: meta[f.name] for f in fields(cls) if f.name != "policy"}
         values["seeds"] = tuple(int(s) for s in values["seeds"])
         return cls(**values, policy=GreedyQPolicy(NumpyMlp(layers)))
@@ -411,11 +413,55 @@ def evaluate_pending_snapshots(
             rows = evaluate_snapshot_files(
                 env_fn, pending, workers=workers, start_method=start_method
             )
-            with contextlib.closing(rows):  # an interrupted evaluation stops its workers now
+            # an interrupted evaluation stops its workers now
+            with contextlib.closing(rows), EvalScalars(folder) as scalars:
                 for row in rows:
                     log.append(row)
+                    scalars.add(row)
                     written += 1
         return written
+
+
+EVAL_TENSORBOARD_DIR = "eval"
+"""Folder of the evaluation curves inside a run's TensorBoard folder."""
+
+
+class EvalScalars:
+    """TensorBoard curves of a run's evaluation rows, beside SB3's training logs: ``eval/
+    finish_rate``, ``eval/collision_rate`` and ``eval/return`` (the mean episode reward), each
+    at the row's env step, with the row's training time as its time (TensorBoard's "relative"
+    axis then reads seconds of training time). Written in ``tb/eval/`` of the run folder as the
+    rows are appended, so snapshots evaluated after training, or by a Fig. 5 worker, show too."""
+
+    TAGS = (
+        ("eval/finish_rate", "finish_rate"),
+        ("eval/collision_rate", "collision_rate"),
+        ("eval/return", "mean_episode_reward"),
+    )
+
+    def __init__(self, folder: Path) -> None:
+        self.log_dir = folder / TENSORBOARD_DIR / EVAL_TENSORBOARD_DIR
+        self._writer: Any = None
+
+    def __enter__(self) -> EvalScalars:
+        return self
+
+    def add(self, row: dict[str, Any]) -> None:
+        if self._writer is None:
+            from torch.utils.tensorboard import SummaryWriter  # tensorboard's, through torch
+
+            self._writer = SummaryWriter(log_dir=str(self.log_dir))
+        for tag, key in self.TAGS:
+            self._writer.add_scalar(
+                tag,
+                float(row[key]),
+                global_step=int(row["env_steps"]),
+                walltime=float(row["training_time_s"]),
+            )
+
+    def __exit__(self, *exc: object) -> None:
+        if self._writer is not None:
+            self._writer.close()
 
 
 def discard_snapshots(folder: str | os.PathLike[str], from_index: int) -> int:

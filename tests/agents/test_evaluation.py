@@ -15,6 +15,7 @@ import time
 import numpy as np
 import pandas as pd
 import pytest
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from agents.config import DqnConfig
 from agents.diagnostics import evaluate_snapshots
@@ -107,6 +108,14 @@ def test_snapshot_rows_do_not_depend_on_workers_and_resume_after_a_kill(tmp_path
     full = pd.read_csv(run / "eval.csv")
     assert len(full) == len(snapshot_paths(run)) >= 3
     assert full["agent_steps"].iloc[-1] == 600
+    # TensorBoard: one point per row, at its env step, with its training time as the time
+    events = EventAccumulator(str(run / "tb" / "eval"))
+    events.Reload()
+    finish = events.Scalars("eval/finish_rate")
+    assert [e.step for e in finish] == full["env_steps"].tolist()
+    assert [e.value for e in finish] == pytest.approx(full["finish_rate"].tolist())
+    assert [e.wall_time for e in finish] == pytest.approx(full["training_time_s"].tolist())
+    assert {"eval/collision_rate", "eval/return"} <= set(events.Tags()["scalars"])
 
     again = tmp_path / "again"
     shutil.copytree(run, again)
