@@ -43,8 +43,8 @@ were recorded loads with a warning; :func:`add_digest` (``python scripts/ship_sk
 
 Shipped skill sets
 ------------------
-``agents/skill_sets/<name>/`` holds a trained set as ``sumo-merge train-skills`` leaves it, less
-its checkpoint: ``skill_set/`` (the files above), ``training_log.csv`` and ``diagnostics/``.
+``agents/skill_sets/<name>/skill_set/`` holds a trained set (the files above); its training log
+and diagnostics (pictures, per-skill tables) are in the repository's ``docs/skill_sets/<name>/``.
 Wherever a skill set is asked for (:meth:`SkillSet.load`, ``--skill-set``, ``skill_set = ...`` in
 a TOML file) a shipped set's name, a skill-set folder or a ``train-skills`` output folder will do
 (:func:`resolve_skill_set`).

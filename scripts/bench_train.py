@@ -300,8 +300,9 @@ def bench_diayn_variant(
 def trained_episode_steps() -> dict[str, Any]:
     """Mean episode length of the shipped trained skill set's training: its first and its last
     :data:`TRAINED_LOG_EPISODES` episodes."""
-    folder = resolve_skill_set(TRAINED_SKILL_SET)
-    log = pd.read_csv(folder.parent / TRAINING_LOG_FILE)
+    resolve_skill_set(TRAINED_SKILL_SET)  # shipped
+    docs = Path(__file__).resolve().parents[1] / "docs" / "skill_sets" / TRAINED_SKILL_SET
+    log = pd.read_csv(docs / TRAINING_LOG_FILE)
     return {
         "skill_set": TRAINED_SKILL_SET,
         "episodes": len(log),

@@ -154,11 +154,13 @@ def main(argv: list[str] | None = None) -> int:
     staging = target.with_name(f".{args.name}.tmp")
     shutil.rmtree(staging, ignore_errors=True)
     skills.save(staging / "skill_set")
-    if args.diagnostics:
+    if args.diagnostics:  # in the repository (docs/skill_sets/<name>/), not the package
+        docs = Path(__file__).resolve().parents[1] / "docs" / "skill_sets" / args.name
+        shutil.rmtree(docs / "diagnostics", ignore_errors=True)
         summary = skill_diagnostics(
-            SkillSet.load(staging / "skill_set"), scenario, staging / "diagnostics"
+            SkillSet.load(staging / "skill_set"), scenario, docs / "diagnostics"
         )
-        (staging / "diagnostics" / "skills.fcd.xml").unlink(missing_ok=True)
+        (docs / "diagnostics" / "skills.fcd.xml").unlink(missing_ok=True)
         print(summary.to_string(index=False))
     shutil.rmtree(target, ignore_errors=True)
     staging.rename(target)

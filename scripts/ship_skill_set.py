@@ -2,10 +2,11 @@
 
 python scripts/ship_skill_set.py runs/skills/authors-randomised authors-randomised
 
-Writes ``agents/skill_sets/<name>/``: ``skill_set/`` (weights and metadata), ``training_log.csv``
-and ``diagnostics/`` (the per-skill summary and episodes tables and one time-space picture per
-skill), so that ``--skill-set <name>`` finds it. The checkpoint, the replay buffer and the FCD
-file of the diagnostics stay behind. The run must be finished (its skill set saved) and the
+Writes ``agents/skill_sets/<name>/skill_set/`` (weights and metadata: what the package ships, so
+that ``--skill-set <name>`` finds it) and ``docs/skill_sets/<name>/``: ``training_log.csv`` and
+``diagnostics/`` (the per-skill summary and episodes tables and one time-space picture per skill),
+which stay in the repository. The checkpoint, the replay buffer and the FCD file of the
+diagnostics stay behind. The run must be finished (its skill set saved) and the
 shipped folder must not exist yet (``--replace`` overwrites it). The recorded scenario's
 ``net_file`` and ``vtype_file`` are dropped where they are this package's own files, so that the
 shipped set reads the network of wherever the package is installed; the set's integrity
@@ -37,6 +38,8 @@ from agents.skill_set import (
 from sumo_merge.config import DEFAULT_NET_FILE, DEFAULT_VTYPE_FILE
 
 DIAGNOSTICS_DIR = "diagnostics"
+SKILL_SET_DOCS_DIR = Path(__file__).resolve().parents[1] / "docs" / "skill_sets"
+"""Where a shipped set's training log and diagnostics go: the repository, not the package."""
 SHIPPED_DIAGNOSTICS = (SKILLS_SUMMARY_FILE, "skills_episodes.csv", "skill_*_time_space.png")
 """What of the diagnostics folder is shipped (not the FCD file: it is rebuilt by a roll-out)."""
 
@@ -71,13 +74,16 @@ def ship(run: Path, name: str, replace: bool = False) -> Path:
     shutil.copytree(run / SKILL_SET_DIR, staging / SKILL_SET_DIR)
     _portable_scenario(staging / SKILL_SET_DIR / METADATA_FILE)
     reseal_after_edit(staging / SKILL_SET_DIR)  # the source's digests were checked by load
-    shutil.copy2(run / TRAINING_LOG_FILE, staging / TRAINING_LOG_FILE)
+    docs = SKILL_SET_DOCS_DIR / name
+    shutil.rmtree(docs, ignore_errors=True)
+    docs.mkdir(parents=True)
+    shutil.copy2(run / TRAINING_LOG_FILE, docs / TRAINING_LOG_FILE)
     diagnostics = run / DIAGNOSTICS_DIR
     if diagnostics.is_dir():
-        (staging / DIAGNOSTICS_DIR).mkdir()
+        (docs / DIAGNOSTICS_DIR).mkdir()
         for pattern in SHIPPED_DIAGNOSTICS:
             for file in sorted(diagnostics.glob(pattern)):
-                shutil.copy2(file, staging / DIAGNOSTICS_DIR / file.name)
+                shutil.copy2(file, docs / DIAGNOSTICS_DIR / file.name)
     staging.rename(target)
     print(f"{target}: {skills.n_skills} skills")
     return target

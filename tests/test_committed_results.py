@@ -68,3 +68,16 @@ def test_committed_runs_hold_no_binary_training_artefacts():
         for p in RESULTS.rglob(pattern)
     ]
     assert not found, f"training artefacts under docs/results: {found[:5]}"
+
+
+def test_shipped_skill_sets_are_weights_and_metadata_only():
+    """The package ships each set's skill_set/ (under 3 MB in all); its training log and
+    diagnostics live in docs/skill_sets/<name>/."""
+    shipped = REPOSITORY / "agents" / "skill_sets"
+    sets = sorted(p for p in shipped.iterdir() if p.is_dir())
+    assert len(sets) >= 11
+    for folder in sets:
+        assert sorted(p.name for p in folder.iterdir()) == ["skill_set"], folder
+        assert (REPOSITORY / "docs" / "skill_sets" / folder.name / "diagnostics").is_dir()
+    size = sum(p.stat().st_size for p in shipped.rglob("*") if p.is_file())
+    assert size < 3_000_000

@@ -63,6 +63,7 @@ DOCS = (
     "docs/RESULTS.md",
     "docs/results/README.md",
     "experiments/README.md",
+    "docs/skill_sets/README.md",
 )
 
 

@@ -306,6 +306,8 @@ def test_ship_script_copies_a_finished_run_without_its_checkpoint(tmp_path, monk
     shipped = tmp_path / "shipped"
     monkeypatch.setattr(agents.skill_set, "SHIPPED_SKILL_SETS_DIR", shipped)
     monkeypatch.setattr(module, "SHIPPED_SKILL_SETS_DIR", shipped)
+    docs = tmp_path / "docs"
+    monkeypatch.setattr(module, "SKILL_SET_DOCS_DIR", docs)
     run = tmp_path / "run"
     skills = _random_skill_set(3)
     other_checkout = tmp_path / "checkout" / "vtypes.add.xml"  # the same file, elsewhere
@@ -325,11 +327,14 @@ def test_ship_script_copies_a_finished_run_without_its_checkpoint(tmp_path, monk
     assert module.main([str(run), "demo"]) == 0
     target = shipped / "demo"
     assert sorted(p.relative_to(target).as_posix() for p in target.rglob("*") if p.is_file()) == [
-        "diagnostics/skill_00_time_space.png",
-        "diagnostics/skills_summary.csv",
         "skill_set/actor.pt",
         "skill_set/discriminator.pt",
         "skill_set/skill_set.json",
+    ]  # what the package ships; the log and the diagnostics stay in the repository
+    kept = docs / "demo"
+    assert sorted(p.relative_to(kept).as_posix() for p in kept.rglob("*") if p.is_file()) == [
+        "diagnostics/skill_00_time_space.png",
+        "diagnostics/skills_summary.csv",
         "training_log.csv",
     ]
     obs, z = _inputs()
