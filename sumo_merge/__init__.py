@@ -6,6 +6,7 @@ tools) are imported on first use (:data:`LAZY_NAMES`), so that reading configs a
 line's ``--help`` load none of them.
 """
 
+from collections.abc import Mapping
 from importlib import import_module
 from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING, Any
@@ -77,10 +78,26 @@ try:
 except PackageNotFoundError:  # run from a source tree that was not installed
     __version__ = "0+unknown"
 
+
+def make_sumo_merge_env(
+    config: ScenarioConfig | Mapping[str, Any] | None = None, render_mode: str | None = None
+) -> "SumoMergeEnv":
+    """The entry point of ``SumoMerge-v0``: a :class:`SumoMergeEnv` of ``config``, which may also
+    be a table of :class:`ScenarioConfig` fields (:meth:`ScenarioConfig.from_dict`). That is
+    what a spec becomes in JSON: ``EnvSpec.from_json(env.spec.to_json())`` makes the same env."""
+    if isinstance(config, Mapping):
+        config = ScenarioConfig.from_dict(config, source=f"{ENV_ID} config")
+    return __getattr__("SumoMergeEnv")(config, render_mode=render_mode)
+
+
+make_sumo_merge_env.metadata = {"render_modes": ["rgb_array", "human"]}  # type: ignore[attr-defined]
+"""``SumoMergeEnv.metadata``'s render modes, read by ``gymnasium.make`` from its entry point
+before the env module (and libsumo) is imported; a test keeps the two equal."""
+
 if ENV_ID not in registry:
     # Truncation comes from ScenarioConfig.max_episode_s inside the env, so a directly built
     # SumoMergeEnv and gymnasium.make agree; no TimeLimit wrapper on top.
-    register(id=ENV_ID, entry_point="sumo_merge.env:SumoMergeEnv")
+    register(id=ENV_ID, entry_point="sumo_merge:make_sumo_merge_env")
 
 __all__ = [
     "ACTION_VARIANTS",
@@ -115,6 +132,7 @@ __all__ = [
     "export_trajectories",
     "load_geometry",
     "load_profile",
+    "make_sumo_merge_env",
     "merge_events",
     "plot_time_space",
     "profile_names",

@@ -291,6 +291,10 @@ class ScenarioConfig:
     replace one piece of the paper's text by what the authors' released code ran; the defaults are
     the paper's. :meth:`from_profile` ``("authors")`` turns all of them on (with the constants of
     their code); :class:`sumo_merge.SumoMergeEnv`'s docstring tabulates what each one does.
+
+    Every value is JSON-able (the paths are stored as str): ``gymnasium.make("SumoMerge-v0",
+    config=...).spec.to_json()`` writes it, and ``EnvSpec.from_json`` reads it back as a table of
+    fields that the registered entry point rebuilds (:meth:`from_dict`).
     """
 
     dt_s: float = 0.1
@@ -335,7 +339,8 @@ class ScenarioConfig:
     max_episode_s: float = 100.0
     """Truncation after this much simulated time (authors: 1000 steps of 0.1 s)."""
     fcd_path: str | Path | None = None
-    """SUMO FCD output file (``--fcd-output``); None writes none."""
+    """SUMO FCD output file (``--fcd-output``); None writes none. Like ``net_file`` and
+    ``vtype_file``, a path-like is stored as a normalised str."""
     fcd_precision: int = 4
     """Decimal places of positions and speeds in the FCD file (SUMO ``--precision``)."""
     net_file: str | Path = DEFAULT_NET_FILE
@@ -400,7 +405,9 @@ class ScenarioConfig:
                 continue
             if not isinstance(value, str | Path) or not str(value):
                 fail(self, name, "a path" + (" or None" if name == "fcd_path" else ""))
-            object.__setattr__(self, name, Path(value))  # normalised: equal configs compare equal
+            # Normalised, so that equal configs compare equal; a str, so that the config is
+            # JSON-able as it is (Gymnasium's EnvSpec.to_json serialises gym.make's kwargs).
+            object.__setattr__(self, name, os.fspath(Path(value)))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON/TOML-able values of every field (paths as strings, nested tables)."""

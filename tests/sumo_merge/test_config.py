@@ -258,6 +258,18 @@ def test_scenario_dict_round_trip_through_json():
     cfg = ScenarioConfig(traffic="dense", fcd_path="runs/x.fcd.xml", min_speed_mps=0.0)
     assert ScenarioConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
     assert ScenarioConfig(net_file=str(cfg.net_file)) == ScenarioConfig()  # str paths normalised
+    assert ScenarioConfig(fcd_path=Path("runs/./x.fcd.xml")) == ScenarioConfig(
+        fcd_path="runs/x.fcd.xml"
+    )
+
+
+def test_a_scenario_is_json_as_it_is():
+    """Paths are stored as normalised str, so that what ``dataclasses.asdict`` gives (Gymnasium's
+    ``EnvSpec.to_json`` of ``gym.make``'s kwargs) is JSON, and reads back into the same config."""
+    cfg = ScenarioConfig.from_profile("authors", fcd_path=Path("runs") / "x.fcd.xml")
+    assert (cfg.fcd_path, type(cfg.net_file), type(cfg.vtype_file)) == ("runs/x.fcd.xml", str, str)
+    as_json = json.loads(json.dumps(dataclasses.asdict(cfg)))
+    assert ScenarioConfig.from_dict(as_json) == cfg
 
 
 def test_scenario_from_dict_profile_name_and_unknown_keys():
@@ -398,12 +410,12 @@ def test_a_scenario_profile_names_its_fcd_file_relative_to_the_working_directory
 ) -> None:
     profile = tmp_path / "fcd.toml"
     profile.write_text('[scenario]\nfcd_path = "runs/x.fcd.xml"\n', encoding="utf-8")
-    assert ScenarioConfig.from_profile(profile).fcd_path == Path("runs/x.fcd.xml")
+    assert ScenarioConfig.from_profile(profile).fcd_path == "runs/x.fcd.xml"
     profile.write_text(f'[scenario]\nfcd_path = "{tmp_path / "x.xml"}"\n', encoding="utf-8")
     with pytest.raises(ValueError, match=rf"^{profile}: fcd_path = '{tmp_path / 'x.xml'}'"):
         ScenarioConfig.from_profile(profile)
     # Given in code, any path is the caller's own choice.
-    assert ScenarioConfig(fcd_path=tmp_path / "x.xml").fcd_path == tmp_path / "x.xml"
+    assert ScenarioConfig(fcd_path=tmp_path / "x.xml").fcd_path == str(tmp_path / "x.xml")
 
 
 def test_a_driver_profile_with_a_headway_shape_is_pointed_to_the_scenario(tmp_path: Path) -> None:

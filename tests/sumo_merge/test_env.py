@@ -121,6 +121,32 @@ def test_wrapped_env_is_rebuilt_from_its_spec():
     again.close()
 
 
+def test_the_spec_of_any_config_round_trips_through_json():
+    """``env.spec.to_json()`` with a ScenarioConfig among gym.make's kwargs, read back by
+    ``EnvSpec.from_json``, makes the same env again (the entry point takes the JSON's table)."""
+    from gymnasium.envs.registration import EnvSpec
+
+    config = ScenarioConfig.from_profile(
+        "authors", fcd_path="runs/x.fcd.xml", reward="cautious", max_episode_s=5.0
+    )
+    env = DiscreteActions(gym.make(sumo_merge.ENV_ID, config=config), "authors")
+    try:
+        spec = EnvSpec.from_json(env.spec.to_json())
+        rebuilt = gym.make(spec)
+    finally:
+        env.close()
+    try:
+        assert rebuilt.unwrapped.config == config
+        assert isinstance(rebuilt, DiscreteActions) and rebuilt.variant == "authors"
+        assert rebuilt.spec.to_json() == env.spec.to_json()
+    finally:
+        rebuilt.close()
+    assert (
+        sumo_merge.make_sumo_merge_env.metadata["render_modes"]
+        == SumoMergeEnv.metadata["render_modes"]
+    )
+
+
 def test_gym_make_with_config_and_registration():
     assert sumo_merge.ENV_ID in gym.registry
     env = gym.make("SumoMerge-v0", config=ScenarioConfig(n_highway_cars=2, max_episode_s=5.0))
