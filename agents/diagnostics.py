@@ -56,6 +56,7 @@ __all__ = [
     "SKILLS_SUMMARY_COLUMNS",
     "SKILLS_SUMMARY_FILE",
     "baselines",
+    "best_single_skill",
     "evaluate",
     "evaluate_snapshots",
     "rollout",
@@ -301,13 +302,38 @@ def baselines(
                 run_policy_episodes(env_fn, lambda obs: int(rng.integers(n_skills)), seeds),
             )
         )
-        for z in range(n_skills):
-            rows.append(
-                _summary(
-                    f"skill {z}", "skills", run_policy_episodes(env_fn, lambda obs, z=z: z, seeds)
-                )
-            )
+        rows += single_skill_rows(hrl, scenario, episodes, seed)
     return pd.DataFrame(rows, columns=list(BASELINE_COLUMNS))
+
+
+def single_skill_rows(
+    config: HrlConfig, scenario: ScenarioConfig, episodes: int, seed: int
+) -> list[dict[str, Any]]:
+    """Each skill of ``config``'s skill set alone on the high level's env (``config``'s steps
+    per skill; the same skill at every decision), episode k reset with ``seed + k``: the same
+    episodes as an evaluation of the high level with that seed. One row per skill, ``"skill
+    k"``, with the columns of :data:`BASELINE_COLUMNS`: what the high level gets by finding the
+    best single skill."""
+    check_seed("seed", seed, episodes)
+    env_fn = agent_env_fn(config, scenario)
+    seeds = [int(seed) + k for k in range(episodes)]
+    n_skills = SkillSet.load(config.skill_set).n_skills
+    return [
+        _summary(f"skill {z}", "skills", run_policy_episodes(env_fn, lambda obs, z=z: z, seeds))
+        for z in range(n_skills)
+    ]
+
+
+def best_single_skill(
+    config: HrlConfig, scenario: ScenarioConfig, episodes: int, seed: int
+) -> tuple[int, dict[str, Any]]:
+    """The skill that, alone, finishes most of the episodes (:func:`single_skill_rows`; a tie goes
+    to the higher mean reward, then the lower index), and its row. Picked on the very episodes it
+    is scored on, it is the strongest single-skill policy there: what a high level must beat to
+    show more than having found one good skill."""
+    rows = single_skill_rows(config, scenario, episodes, seed)
+    best = max(range(len(rows)), key=lambda z: (rows[z]["finish_rate"], rows[z]["mean_reward"], -z))
+    return best, rows[best]
 
 
 # ------------------------------------------------------------------------------ skills
