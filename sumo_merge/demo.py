@@ -20,6 +20,8 @@ from .names import TRAFFIC_PRESETS
 from .policies import reference_policy
 from .validation import check_seed
 
+DEFAULT_OUT_DIR = Path("runs/demo")
+"""Where the demo writes without ``--out-dir``: under ``runs/``, as every ``sumo-merge`` command."""
 FCD_FILE = "demo.fcd.xml"
 CSV_FILE = "demo_fcd.csv"
 PLOT_FILE = "demo_time_space.png"
@@ -102,7 +104,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m sumo_merge.demo", description=__doc__.splitlines()[0]
     )
-    parser.add_argument("--out-dir", type=Path, default=Path("outputs/demo"), help="output folder")
+    parser.add_argument(
+        "--out-dir", type=Path, default=DEFAULT_OUT_DIR, help=f"output folder ({DEFAULT_OUT_DIR})"
+    )
     parser.add_argument("--episodes", type=int, default=5, help="number of episodes")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     parser.add_argument(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from sumo_merge import ScenarioConfig, read_fcd
-from sumo_merge.demo import main, run_demo
+from sumo_merge.demo import FCD_FILE, main, run_demo
 
 pytestmark = pytest.mark.sumo
 
@@ -19,6 +19,14 @@ def test_demo_writes_fcd_csv_png_and_a_summary(tmp_path, capsys):
     assert (tmp_path / "demo_time_space.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     df = read_fcd(tmp_path / "demo.fcd.xml")
     assert sorted(df["episode"].dropna().unique().tolist()) == [0, 1]
+
+
+def test_the_demo_writes_under_runs_by_default(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["--episodes", "1"]) == 0
+    assert f"wrote runs/demo/{FCD_FILE}" in capsys.readouterr().out
+    assert [p.name for p in tmp_path.iterdir()] == ["runs"]
+    assert (tmp_path / "runs" / "demo" / FCD_FILE).stat().st_size > 0
 
 
 def test_run_demo_takes_a_scenario_and_writes_its_fcd_into_out_dir(tmp_path):
