@@ -14,10 +14,13 @@ space, then run the same command, with ``--resume`` where it trains); 130 interr
 from __future__ import annotations
 
 import argparse
+import ast
 import dataclasses
 import datetime
 import errno
+import itertools
 import os
+import re
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -29,6 +32,7 @@ from sumo_merge.files import NO_SPACE_ERRNOS, atomic_write, disk_full, no_space_
 from .cli_options import (
     SCENARIO_TABLE,
     OptionError,
+    Origins,
     add_common_options,
     add_dataclass_options,
     add_diayn_profile_flag,
@@ -37,6 +41,7 @@ from .cli_options import (
     check_out_dir,
     check_seed_option,
     check_tables,
+    cli_message,
     config_fields,
     fig5_from_options,
     file_fcd_path,
@@ -45,6 +50,7 @@ from .cli_options import (
     read_toml,
     recorded_scenario,
     scenario_from_options,
+    scenario_line,
     scenario_overrides,
 )
 from .config import (
@@ -75,6 +81,17 @@ def skill_set_scenario(skill_set: SkillSet, out_dir: Path) -> ScenarioConfig:
     except ValueError as exc:
         raise OptionError(str(exc)) from exc
     return dataclasses.replace(scenario, fcd_path=fcd)
+
+
+def skill_set_record(skill_set: SkillSet) -> str:
+    """Where a skill set's scenario is recorded, for the scenario line: ``the shipped skill set
+    'authors-randomised'``, or its ``skill_set.json``."""
+    from .skill_set import METADATA_FILE, SHIPPED_SKILL_SETS_DIR
+
+    folder = Path(skill_set.path)
+    if folder.resolve().is_relative_to(SHIPPED_SKILL_SETS_DIR):
+        return f"the shipped skill set {folder.resolve().parent.name!r}"
+    return str(folder / METADATA_FILE)
 
 
 def refuse_fcd(scenario: ScenarioConfig, args: argparse.Namespace, tables: dict, why: str) -> None:
@@ -108,6 +125,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if flags.get("gui") and "sumo_interface" not in flags:
         setattr(args, "ScenarioConfig.sumo_interface", "traci")  # sumo-gui runs over TraCI
     scenario = scenario_from_options(args, tables)
+    print(scenario_line(args, tables, scenario))
     rows = run_demo(args.out_dir, args.episodes, args.seed, scenario)
     print_summary(rows, args.out_dir)
     return 0
@@ -124,6 +142,7 @@ def cmd_train_skills(args: argparse.Namespace) -> int:
     check_tables(args, tables, (SCENARIO_TABLE, "diayn"))
     scenario = scenario_from_options(args, tables)
     config = learner_from_options(args, tables, DiaynConfig, "diayn")
+    print(scenario_line(args, tables, scenario))
     skill_set = train_skills(
         config,
         scenario,
@@ -162,11 +181,13 @@ def _train_dqn_agent(args: argparse.Namespace, table: str) -> int:
         skill_set = SkillSet.load(config.skill_set)
         if "scenario" in skill_set.metadata:
             recorded = skill_set_scenario(skill_set, args.out_dir)
-            scenario = recorded_scenario(args, tables, recorded, "the skill set")
+            scenario = recorded_scenario(args, tables, recorded, skill_set_record(skill_set))
         else:
             scenario = scenario_from_options(args, tables)
+            print(scenario_line(args, tables, scenario))
     else:
         scenario = scenario_from_options(args, tables)
+        print(scenario_line(args, tables, scenario))
     out = train(config, scenario, args.out_dir, resume=args.resume, progress_bar=args.progress)
     print(f"{what} written to {out}")
     return 0
@@ -193,12 +214,59 @@ QUICKSTART_SIMULATIONS = "it trains, evaluates and runs reference drivers one af
 """Why the quickstart writes no FCD file (:func:`refuse_fcd`)."""
 
 
-def cmd_quickstart(args: argparse.Namespace) -> int:
-    """The main job: the high-level DQN on a shipped skill set, against random driving.
+def fresh_output_folder(base: Path, *, create: bool) -> Path:
+    """``base/<UTC time>`` (``-2``, ``-3``, ... after it when a folder of that second exists): a
+    folder of its own for each call of a command that the README has the user run again.
+    ``create``: make it now, so that no other call can take it."""
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d-%H%M%S")
+    for n in itertools.count(1):
+        folder = base / (stamp if n == 1 else f"{stamp}-{n}")
+        if folder.exists():
+            continue
+        if not create:
+            return folder
+        try:
+            folder.mkdir(parents=True)
+        except FileExistsError:  # another call took it meanwhile
+            continue
+        return folder
+    raise AssertionError("unreachable")
 
-    With ``--skill-steps N`` a small skill set of N env steps is trained first instead.
-    Exit status 1 when the trained agent does not finish more of the test episodes than the
-    uniformly random policy does on the same episodes: such a quickstart has shown nothing.
+
+QUICKSTART_OUT_DIR = Path("runs/quickstart")
+"""Where ``quickstart`` writes without ``--out-dir``: a new ``<UTC time>`` folder per call."""
+
+
+def quickstart_verdict(finish: float, best_skill: int, best_finish: float) -> str:
+    """The one sentence of what the quickstart's comparison shows: the trained high level
+    against the best of its skills driving alone on the same episodes (picked on those very
+    episodes, which favours the skill)."""
+    skill = f"skill {best_skill} alone, the best of the set on these episodes"
+    if finish > best_finish:
+        return (
+            f"the high level finishes more episodes than {skill}: it does more than pick one "
+            "good skill"
+        )
+    if finish == best_finish:
+        return (
+            f"the high level finishes as many episodes as {skill}: it found a good skill; it "
+            "does not beat driving with that one skill"
+        )
+    return (
+        f"the high level finishes fewer episodes than {skill}: one skill driving alone beats "
+        "it here"
+    )
+
+
+def cmd_quickstart(args: argparse.Namespace) -> int:
+    """The main job: the high-level DQN on a shipped skill set, against random driving,
+    always-Merge and the best of its skills alone, on the same episodes.
+
+    With ``--skill-steps N`` a small skill set of N env steps is trained first instead. The
+    budget counts modelled training time (:mod:`agents.clock`), so that the same command trains
+    and prints the same on every machine. Exit status 1 when the trained agent does not finish
+    more of the test episodes than the uniformly random policy does: such a quickstart has
+    shown nothing.
     """
     check_count("--episodes", args.episodes)
     check_seed_option("--seed", args.seed)
@@ -209,19 +277,23 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE,))
     try:
-        hrl = HrlConfig(skill_set="-", budget_s=args.hrl_budget_s, seed=args.seed)
+        hrl = HrlConfig(
+            skill_set="-", budget_s=args.hrl_budget_s, seed=args.seed, training_clock="modelled"
+        )
     except ValueError as exc:
-        raise OptionError(f"--hrl-budget-s: {exc}") from exc
+        flags = {"budget_s": "--hrl-budget-s", "seed": "--seed"}
+        origins = Origins(HrlConfig, "", flags, flag_fields=frozenset(flags))
+        message = origins.translate(str(exc)).replace(" or none", "")  # a number, never none
+        raise OptionError(message) from exc
     from sumo_merge import reference_rates
 
-    from .diagnostics import evaluate
+    from .diagnostics import best_single_skill, evaluate
     from .skill_set import SkillSet
     from .train import train_hrl, train_skills
 
     out = args.out_dir
     if out is None:  # a fresh folder per run, so that the README's command can be run again
-        stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d-%H%M%S")
-        out = args.out_dir = Path("runs/quickstart") / stamp
+        out = args.out_dir = fresh_output_folder(QUICKSTART_OUT_DIR, create=False)
     if args.skill_steps is None:
         name = args.skill_set or QUICKSTART_SKILL_SET
         try:
@@ -229,19 +301,18 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
         except (FileNotFoundError, ValueError) as exc:
             raise OptionError(f"--skill-set {exc}") from exc
         recorded = skill_set_scenario(skill_set, out)
-        scenario = recorded_scenario(args, tables, recorded, "the skill set")
+        scenario = recorded_scenario(args, tables, recorded, skill_set_record(skill_set))
         refuse_fcd(scenario, args, tables, QUICKSTART_SIMULATIONS)
         print(f"[1/3] skills: {name!r} ({skill_set.n_skills} skills, trained beforehand)")
         skill_path = name
     else:
         named = scenario_overrides(args, tables)
-        base = (
-            None
-            if {"traffic", SCENARIO_PROFILE_KEY} & set(named)
-            else {"traffic": QUICKSTART_TRAFFIC}
-        )
-        scenario = scenario_from_options(args, tables, base)
+        own = not {"traffic", SCENARIO_PROFILE_KEY} & set(named)
+        base = {"traffic": QUICKSTART_TRAFFIC} if own else None
+        label = "the quickstart's traffic for fresh skills" if own else None
+        scenario = scenario_from_options(args, tables, base, label)
         refuse_fcd(scenario, args, tables, QUICKSTART_SIMULATIONS)
+        print(scenario_line(args, tables, scenario, label))
         print(f"[1/3] DIAYN skills: {args.skill_steps} env steps (the paper: 10,000 episodes)")
         skill_set = train_skills(
             DiaynConfig(seed=args.seed),
@@ -251,28 +322,40 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
             progress_bar=args.progress,
         )
         skill_path = str(skill_set.path)
-    print(f"scenario: traffic {scenario.traffic!r}, actions {scenario.action_sampler!r}")
-    print(f"[2/3] high-level DQN on {skill_set.n_skills} skills: {args.hrl_budget_s} s of training")
+    print(
+        f"[2/3] high-level DQN on {skill_set.n_skills} skills: {args.hrl_budget_s} s of modelled "
+        "training time"
+    )
     hrl = dataclasses.replace(hrl, skill_set=skill_path)
     model_path = train_hrl(hrl, scenario, out / "hrl", progress_bar=args.progress)
-    print(f"[3/3] {args.episodes} greedy test episodes, and random driving on the same ones")
+    print(
+        f"[3/3] {args.episodes} greedy test episodes; random driving, always-Merge and each "
+        "skill alone on the same ones"
+    )
     seed = hrl.eval_seed + 10_000_000  # disjoint from every evaluation during training
     df = evaluate(model_path, scenario, episodes=args.episodes, seed=seed, kind="hrl")
     table = out / "quickstart_evaluation.csv"
     atomic_write(table, lambda tmp: df.to_csv(tmp, index=False))
     random = reference_rates(scenario, "random", args.episodes, seed)
     merge = reference_rates(scenario, "merge", args.episodes, seed)
+    best, skill_rates = best_single_skill(hrl, scenario, args.episodes, seed)
     finish = float(df["finished"].mean())
     print(
         f"high-level DQN after {args.hrl_budget_s} s: finish rate {finish:.2f}, "
         f"collision rate {df['collision'].mean():.2f}, mean episodic reward "
         f"{df['reward'].mean():.1f} over {len(df)} episodes; results in {out}"
     )
-    for label, rates in (("uniform random", random), ("always-Merge", merge)):
+    for label, rates in (
+        ("uniform random", random),
+        ("always-Merge", merge),
+        (f"best single skill (skill {best} alone)", skill_rates),
+    ):
         print(
             f"{label} on the same episodes: finish rate {rates['finish_rate']:.2f}, "
-            f"mean episodic reward {rates['mean_reward']:.1f}"
+            f"collision rate {rates['collision_rate']:.2f}, mean episodic reward "
+            f"{rates['mean_reward']:.1f}"
         )
+    print(quickstart_verdict(finish, best, skill_rates["finish_rate"]))
     if finish > random["finish_rate"]:
         print("the trained agent finishes more episodes than random driving")
         return 0
@@ -329,8 +412,9 @@ def cmd_fig5(args: argparse.Namespace) -> int:
     check_tables(args, tables, (SCENARIO_TABLE, "fig5", "dqn", "hrl"))
     scenario = fig5_scenario(args, tables)
     config = fig5_from_options(args, tables)
-    if args.status:
+    if args.status:  # the table alone, for a reader that parses it
         return print_fig5_status(config, scenario, args.out_dir)
+    print(scenario_line(args, tables, scenario))
     if args.summarise_only:
         from .experiment import summarise_experiment
 
@@ -387,22 +471,53 @@ def print_fig5_status(config: Fig5Config, scenario: ScenarioConfig, out_dir: Pat
     return 0
 
 
+EVALUATE_OUT_DIR = Path("runs/evaluate")
+"""Where ``evaluate`` writes without ``--out-dir``: a new ``<UTC time>`` folder per call."""
+EVALUATION_FILE = "evaluation.csv"
+
+
+def refuse_earlier_evaluation(out_dir: Path) -> None:
+    """``FileExistsError`` when ``out_dir`` holds an evaluation already: ``evaluate`` never
+    replaces one."""
+    table = out_dir / EVALUATION_FILE
+    if table.exists():
+        raise FileExistsError(
+            f"{table} exists (an earlier evaluate's): give another --out-dir, or none for a new "
+            f"folder under {EVALUATE_OUT_DIR}/"
+        )
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    """N greedy episodes of a saved agent, in a new folder per call (or an ``--out-dir`` that
+    holds no evaluation yet)."""
     check_count("--episodes", args.episodes)
     check_seed_option("--seed", args.seed, args.episodes)
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE,))
-    from sumo_merge import export_trajectories
-
-    from .diagnostics import evaluate
-    from .records import run_scenario
-
     if not args.model.is_file():
         folder = " (a folder: give the model.zip in it)" if args.model.is_dir() else ""
         raise FileNotFoundError(f"no model at {args.model}{folder}")
+    if args.out_dir is not None:
+        refuse_earlier_evaluation(args.out_dir)
+        return _evaluate(args, tables)
+    args.out_dir = fresh_output_folder(EVALUATE_OUT_DIR, create=True)
+    try:
+        return _evaluate(args, tables)
+    except BaseException:
+        if not any(args.out_dir.iterdir()):  # bad input found late: leave no empty folder
+            args.out_dir.rmdir()
+        raise
+
+
+def _evaluate(args: argparse.Namespace, tables: dict) -> int:
+    from sumo_merge import export_trajectories
+
+    from .diagnostics import evaluate
+    from .records import CONFIG_FILE, run_scenario
+
     recorded = run_scenario(args.model.parent, args.out_dir)
-    scenario = recorded_scenario(args, tables, recorded, "the run")
-    out = args.out_dir / "evaluation.csv"
+    scenario = recorded_scenario(args, tables, recorded, str(args.model.parent / CONFIG_FILE))
+    out = args.out_dir / EVALUATION_FILE
     args.out_dir.mkdir(parents=True, exist_ok=True)
     df = evaluate(
         args.model,
@@ -416,6 +531,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     )
     if scenario.fcd_path is not None and disk_full(scenario.fcd_path):
         raise no_space_error(scenario.fcd_path)  # SUMO stops writing it without a word
+    refuse_earlier_evaluation(args.out_dir)  # another evaluate, meanwhile
     export_trajectories(df, out)  # atomic CSV write
     print(df.to_string(index=False))
     print(
@@ -456,6 +572,7 @@ def cmd_baselines(args: argparse.Namespace) -> int:
     check_tables(args, tables, (SCENARIO_TABLE,))
     scenario = scenario_from_options(args, tables)
     refuse_fcd(scenario, args, tables, "it runs one policy after another")
+    print(scenario_line(args, tables, scenario))
     from .diagnostics import baselines
 
     table = baselines(scenario, args.episodes, args.seed, skill_set=args.skill_set)
@@ -475,7 +592,7 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     tables = read_toml(args.config)
     check_tables(args, tables, (SCENARIO_TABLE,))
     from .diagnostics import rollout
-    from .records import run_scenario
+    from .records import CONFIG_FILE, run_scenario
     from .skill_set import SkillSet
 
     if (args.model is None) == (args.skill_set is None):
@@ -486,10 +603,11 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         if not args.model.is_file():
             folder = " (a folder: give the model.zip in it)" if args.model.is_dir() else ""
             raise FileNotFoundError(f"no model at {args.model}{folder}")
-        recorded, what = run_scenario(args.model.parent, args.out_dir), "the run"
+        recorded = run_scenario(args.model.parent, args.out_dir)
+        what = str(args.model.parent / CONFIG_FILE)
     else:
-        recorded = skill_set_scenario(SkillSet.load(args.skill_set), args.out_dir)
-        what = "the skill set"
+        skills = SkillSet.load(args.skill_set)
+        recorded, what = skill_set_scenario(skills, args.out_dir), skill_set_record(skills)
     summary = rollout(
         recorded_scenario(args, tables, recorded, what),
         args.out_dir,
@@ -560,10 +678,20 @@ def _add_training_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
 
 
+DESCRIPTION = (
+    'Train and compare driving agents on the highway on-ramp merge of the paper "Developing '
+    'Driving Strategies Efficiently: A Skill-Based Hierarchical RL Approach", simulated in '
+    "SUMO: DIAYN skills, the flat DQN and the skill-based high level. Start with "
+    "'sumo-merge quickstart'; 'sumo-merge SUBCOMMAND --help' lists a subcommand's options, which "
+    "a TOML file (--config) can also set."
+)
+"""What ``sumo-merge --help`` says first."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sumo-merge",
-        description=__doc__.splitlines()[0],
+        description=DESCRIPTION,
         epilog="exit status: 0 done; 1 the quickstart's agent did not beat random driving; 2 bad "
         "input, or a file that cannot be read or written; 3 a file did not fit on the disk "
         "(free space, then run the same command, with --resume where it trains); 130 "
@@ -572,7 +700,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND")
 
     p = sub.add_parser("demo", help="a scripted driver on the default scenario (FCD + PNG)")
-    add_common_options(p, "outputs/demo")
+    add_common_options(p, "runs/demo")
     p.add_argument("--episodes", type=int, default=5, help="number of episodes")
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     p.set_defaults(func=cmd_demo)
@@ -613,9 +741,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "quickstart",
-        help="the main job: the HRL agent on a shipped skill set, against random driving",
+        help="the main job: the HRL agent on a shipped skill set, against random driving, "
+        "always-Merge and its best single skill",
     )
-    add_common_options(p, None, "runs/quickstart/<UTC time>")
+    add_common_options(p, None, f"{QUICKSTART_OUT_DIR}/<UTC time>, a new folder per call")
     p.add_argument(
         "--skill-set",
         default=None,
@@ -627,7 +756,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="train a fresh skill set of this many DIAYN env steps instead of --skill-set",
     )
-    p.add_argument("--hrl-budget-s", type=float, default=30.0, help="HRL training seconds")
+    p.add_argument(
+        "--hrl-budget-s",
+        type=float,
+        default=30.0,
+        help="the high level's training budget, in seconds of modelled training time (fixed "
+        "seconds per env step and gradient step: the same run on every machine)",
+    )
     p.add_argument("--episodes", type=int, default=20, help="greedy test episodes at the end")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
@@ -698,7 +833,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=False)
     p.set_defaults(func=cmd_fig5)
 
-    p = sub.add_parser("evaluate", help="N greedy episodes of a saved agent: table + CSV")
+    p = sub.add_parser(
+        "evaluate", help="N greedy episodes of a saved agent: table + CSV, in a new folder"
+    )
     p.add_argument("model", type=Path, help="a saved model (model.zip) of train-dqn or train-hrl")
     p.add_argument(
         "--kind", choices=AGENTS, default=None, help="checked against the run (default: its kind)"
@@ -714,7 +851,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=True,
         help="also run uniform random and always-Merge on the same episodes",
     )
-    add_common_options(p, "runs/evaluation")
+    add_common_options(
+        p,
+        None,
+        f"{EVALUATE_OUT_DIR}/<UTC time>, a new folder per call; a given one must hold no "
+        f"{EVALUATION_FILE} yet",
+    )
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("baselines", help="reference policies on a scenario: what agents must beat")
@@ -801,6 +943,26 @@ def os_error_exit(args: argparse.Namespace, exc: OSError) -> tuple[int, str]:
     return EXIT_BAD_INPUT, str(exc)
 
 
+SUMO_REFUSED = re.compile(r"^SUMO failed to start with (?P<cmd>\[.*?\]): ")
+"""The error of :class:`sumo_merge.sumo_backend.SumoBackend` when SUMO refuses its input."""
+
+
+def sumo_refusal(exc: RuntimeError) -> str | None:
+    """One line for SUMO refusing to start on the scenario's files (SUMO's own reason is the
+    ``Error:`` line it printed above), naming the files it was given; None for another error."""
+    m = SUMO_REFUSED.match(str(exc))
+    if m is None:
+        return None
+    try:
+        cmd = [str(a) for a in ast.literal_eval(m["cmd"])]
+    except (ValueError, SyntaxError):
+        cmd = []
+    named = {"-n": "network", "-a": "vehicle types", "--fcd-output": "FCD output"}
+    files = [f"{named[a]} {b}" for a, b in itertools.pairwise(cmd) if a in named]
+    given = f" on {', '.join(files)}" if files else ""
+    return f"SUMO refused to start{given} (its own 'Error:' line above says why)"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -809,7 +971,13 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except (OptionError, FileNotFoundError, FileExistsError, ValueError) as exc:
         # Bad input (options, files, settings): every such error names what it is about.
-        parser.exit(EXIT_BAD_INPUT, f"{parser.prog} {args.command}: error: {exc}\n")
+        message = cli_message(str(exc))
+        parser.exit(EXIT_BAD_INPUT, f"{parser.prog} {args.command}: error: {message}\n")
+    except RuntimeError as exc:
+        refusal = sumo_refusal(exc)
+        if refusal is None:
+            raise
+        parser.exit(EXIT_BAD_INPUT, f"{parser.prog} {args.command}: error: {refusal}\n")
     except OSError as exc:  # a full disk, a file that cannot be written: no traceback either
         status, message = os_error_exit(args, exc)
         parser.exit(status, f"{parser.prog} {args.command}: error: {message}\n")

@@ -12,9 +12,11 @@ from __future__ import annotations
 import argparse
 import ast
 import dataclasses
+import difflib
 import inspect
 import itertools
 import os
+import re
 import shutil
 import tempfile
 import textwrap
@@ -25,7 +27,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from sumo_merge import ScenarioConfig
+from sumo_merge import ScenarioConfig, load_profile, profile_names
 from sumo_merge.config import (
     FCD_PATH_FIELD,
     SCENARIO_PROFILE_KEY,
@@ -34,7 +36,7 @@ from sumo_merge.config import (
     scenario_profile_names,
 )
 from sumo_merge.sumo_backend import display_problem, sumo_binary
-from sumo_merge.validation import check_seed, config_from_dict
+from sumo_merge.validation import check_seed, config_from_dict, config_to_dict
 
 from .config import (
     AGENTS,
@@ -53,6 +55,235 @@ from .config import (
 
 class OptionError(ValueError):
     """A bad option: the message names the file or flag and the field."""
+
+
+# ------------------------------------------------------------ the command line's own words
+GROUP_TITLES: dict[str, tuple[str, str]] = {
+    "ScenarioConfig": (
+        "scenario",
+        "the road, the traffic, the drivers and the reward (TOML table [scenario])",
+    ),
+    "DqnSettings": (
+        "both DQN learners",
+        "settings of the flat DQN and the high level alike (TOML tables [dqn] and [hrl])",
+    ),
+    "DqnConfig": ("flat DQN", "the flat low-level DQN baseline (TOML table [dqn])"),
+    "HrlConfig": ("high level", "the skill-based high-level DQN (TOML table [hrl])"),
+    "DiaynConfig": ("skills", "the DIAYN skills, trained on SAC (TOML table [diayn])"),
+    "Fig5Config": (
+        "Fig. 5",
+        "the experiment: seeds, agents, curves and driver profiles (TOML table [fig5])",
+    ),
+}
+"""``--help`` group of each config's flags: (title, description), named by what they set."""
+
+PYTHON_PHRASES = (("pass resume=True (--resume)", "add --resume"),)
+"""Phrases of the library's messages meant for Python callers, and the command line's words for
+them (:func:`cli_message`)."""
+
+LONGEST_VALUE_SHOWN = 80
+"""Longer values (a nested config's repr) are left out of a message."""
+_FIELD_ERROR = re.compile(
+    r"^(?:(?P<where>.*?): )?(?P<cls>[A-Z]\w*)\.(?P<field>\w+) = (?P<value>.*?): "
+    r"expected (?P<expected>.*)$",
+    re.S,
+)
+"""The validation message of a field (:func:`sumo_merge.validation.fail`), after a source."""
+_MISSING = re.compile(
+    r"^(?P<where>.*?): (?P<names>[A-Z]\w*\.\w+(?:, [A-Z]\w*\.\w+)*) (?:has|have) no default: "
+    r"give a value$"
+)
+_UNKNOWN = re.compile(
+    r"^(?P<where>.*?): unknown field\(s\) (?P<unknown>\[.*?\]); known: (?P<known>\[.*\])$"
+)
+_BOTH_BUDGETS = re.compile(
+    r"^(?:(?P<where>.*?): )?[A-Z]\w*\.budget_s = (?P<seconds>.*?), budget_steps = (?P<steps>.*?): "
+    r"expected exactly one of the two"
+)
+_FLAG_ERROR = re.compile(r"^(?P<flag>--[\w-]+) = (?P<value>.*?): expected (?P<expected>.*)$", re.S)
+_INTERVAL = re.compile(r"a finite number in ([\[(])(\S+), (\S+?)([\])])")
+_INTEGER_RANGE = re.compile(r"an integer in \[(-?\d+), (-?\d+)\]")
+_CHOICES = re.compile(r"one of \[(.*?)\]")
+_NESTED_TABLE = re.compile(r"\[(\w+)\]\.(\w+)$")
+
+
+def _plain_interval(match: re.Match[str]) -> str:
+    low_open, low, high, high_open = match[1] == "(", match[2], match[3], match[4] == ")"
+    lower = None if low == "-inf" else f"{'>' if low_open else '>='} {low}"
+    upper = None if high == "inf" else f"{'<' if high_open else '<='} {high}"
+    if lower and upper:
+        return f"from {low} to {high}" if not (low_open or high_open) else f"{lower} and {upper}"
+    return lower or upper or "a finite number"
+
+
+def _plain_words(text: str) -> str:
+    """Python's constants in the command line's words: none, true, false."""
+    for python, cli in (("None", "none"), ("True", "true"), ("False", "false")):
+        text = re.sub(rf"\b{python}\b", cli, text)
+    return text
+
+
+def plain_expected(expected: str) -> str:
+    """What a validation message expects, in plain words: ``a finite number in (0, inf]`` is
+    ``> 0``, ``an integer in [0, 9]`` is ``an integer from 0 to 9``, ``None`` is ``none``."""
+    text = _INTERVAL.sub(_plain_interval, expected)
+    text = _INTEGER_RANGE.sub(r"an integer from \1 to \2", text)
+    text = _CHOICES.sub(r"one of \1", text)
+    text = re.sub(r"^(.* and .*) or None$", r"\1, or None", text)  # "> 0 and <= 9, or none"
+    return _plain_words(text)
+
+
+def nearest_key(key: str, known: typing.Iterable[str]) -> str | None:
+    """The known key a misspelt ``key`` most likely meant (difflib; case counts for nothing), or
+    None when none is close."""
+    by_lower = {k.lower(): k for k in known}
+    if key.lower() in by_lower:
+        return by_lower[key.lower()]
+    close = difflib.get_close_matches(key.lower(), list(by_lower), n=1)
+    return by_lower[close[0]] if close else None
+
+
+def unknown_keys_message(
+    where: str, unknown: typing.Sequence[str], known: typing.Sequence[str], what: str = "key"
+) -> str:
+    """``where: unknown key 'budget_S' (did you mean 'budget_s'?)``; the known keys are listed
+    when one of the unknown has no near match."""
+    parts, all_close = [], True
+    for key in unknown:
+        close = nearest_key(key, known)
+        all_close &= close is not None
+        parts.append(f"{key!r}" + (f" (did you mean {close!r}?)" if close else ""))
+    text = f"{where}: unknown {what}{'s' if len(parts) > 1 else ''} {', '.join(parts)}"
+    return text if all_close else f"{text}; known: {', '.join(sorted(known))}"
+
+
+def flag_of(field: str, prefix: str = "") -> str:
+    """The ``--flag-name`` of a config field (:func:`add_dataclass_options`)."""
+    return "--" + (f"{prefix}-" if prefix else "") + field.replace("_", "-")
+
+
+@dataclasses.dataclass(frozen=True)
+class Origins:
+    """Where the values of one config came from, so that an error about a field names it as the
+    user gave it: by its flag, as a key of a TOML table, as a field of a profile or a record, or
+    as the default of its flag.
+
+    The configs check themselves (``__post_init__``) in Python's words (``DqnConfig.budget_s =
+    -1.0: expected a finite number in (0, inf] or None``); :meth:`translate` says the same in the
+    command line's (``--budget-s must be > 0 or none, got -1.0``).
+    """
+
+    cls: type
+    """The config class the values build."""
+    source: str
+    """The source label the config was built under (its errors start with it)."""
+    flags: typing.Mapping[str, str] = dataclasses.field(default_factory=dict)
+    """Field -> the flag that set it."""
+    layers: tuple[tuple[str, frozenset[str]], ...] = ()
+    """(label, fields) of the other places values came from, highest precedence first: a TOML
+    table (``run.toml [dqn]``), a profile, a record (``runs/hrl/config.json``)."""
+    flag_fields: frozenset[str] | None = None
+    """Fields with a flag (for the flag of a default); None: every flag field of :attr:`cls`."""
+
+    def flag(self, field: str) -> str | None:
+        if field in self.flags:
+            return self.flags[field]
+        fields = self.flag_fields if self.flag_fields is not None else _flag_fields(self.cls)
+        return flag_of(field) if field in fields else None
+
+    def subject(self, field: str) -> tuple[str, bool]:
+        """How the message names ``field``, and whether its value is a default."""
+        if field in self.flags:
+            return self.flags[field], False
+        for label, fields in self.layers:
+            if field in fields:
+                return f"{label}: {field}", False
+        return self.flag(field) or field, True
+
+    def _words(self, text: str) -> str:
+        """``text`` with the fields that have a flag named by it (``budget_s=None`` is
+        ``--budget-s none``) when the message names a flag."""
+        for field in sorted(_all_fields(self.cls), key=len, reverse=True):
+            flag = self.flag(field)
+            if flag is not None:
+                text = re.sub(
+                    rf"\b{field}\b(?: ?= ?)?",
+                    lambda m, f=flag: f + (" " if "=" in m[0] else ""),
+                    text,
+                )
+        return text
+
+    def translate(self, message: str) -> str:
+        """``message`` (an error of building :attr:`cls`) in the command line's words, or as it
+        is when it is not one of the validation messages."""
+        if (m := _MISSING.match(message)) and self._ours(m["where"]):
+            fields = [name.split(".", 1)[1] for name in m["names"].split(", ")]
+            named = [self.flag(f) or f for f in fields]
+            text = f"{' and '.join(named)} {'is' if len(named) == 1 else 'are'} required"
+            tables = [label for label, _ in self.layers[:1] if "[" in label]
+            return text + (f" (or {', '.join(fields)} in {tables[0]})" if tables else "")
+        if m := _UNKNOWN.match(message):
+            where = _NESTED_TABLE.sub(r"[\1.\2]", m["where"])
+            unknown, known = ast.literal_eval(m["unknown"]), ast.literal_eval(m["known"])
+            return unknown_keys_message(where, unknown, known)
+        if (m := _BOTH_BUDGETS.match(message)) and self._ours(m["where"]):
+            seconds, _ = self.subject("budget_s")
+            steps, _ = self.subject("budget_steps")
+            got = _plain_words(f"{m['seconds']} and {m['steps']}")
+            where, _, seconds_key = seconds.rpartition(": ")
+            if where and steps == f"{where}: budget_steps":  # both from one table
+                return f"{where}: give one budget, {seconds_key} or budget_steps: got {got}"
+            return f"give one budget, {seconds} or {steps}: got {got}"
+        m = _FIELD_ERROR.match(message)
+        if m is None:
+            return message
+        expected, value = plain_expected(m["expected"]), _plain_words(m["value"])
+        if m["cls"] == self.cls.__name__ and self._ours(m["where"]):
+            who, default = self.subject(m["field"])
+            if who.startswith("--"):
+                expected = self._words(expected)
+            got = f"its default {value}" if default else value
+            if len(value) > LONGEST_VALUE_SHOWN:  # a nested config's repr: says nothing
+                return f"{who} must be {expected}"
+            return f"{who} must be {expected}, got {got}"
+        # a nested table's field (``[scenario.driver]``) or another file's (a profile)
+        where = _NESTED_TABLE.sub(r"[\1.\2]", m["where"]) + ": " if m["where"] else ""
+        return f"{where}{m['field']} must be {expected}, got {value}"
+
+    def _ours(self, where: str | None) -> bool:
+        return where is None or where == self.source or where.startswith(f"{self.source} (over ")
+
+
+@cache
+def _all_fields(cls: type) -> frozenset[str]:
+    return frozenset(f.name for f in dataclasses.fields(cls))
+
+
+@cache
+def _flag_fields(cls: type) -> frozenset[str]:
+    """The fields :func:`add_dataclass_options` gives a flag (scalar fields; not ``fcd_path``)."""
+    hints = typing.get_type_hints(cls)
+    return frozenset(
+        f.name
+        for f in dataclasses.fields(cls)
+        if _scalar_type(hints[f.name])[0] is not None and f.name != FCD_PATH_FIELD
+    )
+
+
+def flag_message(message: str) -> str:
+    """A check of an option (``--episodes = 0: expected an integer >= 1``) in plain words:
+    ``--episodes must be an integer >= 1, got 0``."""
+    m = _FLAG_ERROR.match(message)
+    if m is None:
+        return message
+    return f"{m['flag']} must be {plain_expected(m['expected'])}, got {_plain_words(m['value'])}"
+
+
+def cli_message(message: str) -> str:
+    """A library error in the command line's words (:data:`PYTHON_PHRASES`)."""
+    for python, cli in PYTHON_PHRASES:
+        message = message.replace(python, cli)
+    return message
 
 
 @cache
@@ -79,6 +310,16 @@ def field_docs(cls: type) -> dict[str, str]:
     return docs
 
 
+_ROLE = re.compile(r":\w+:`~?(?:[\w.]*\.)?([^`]+)`")
+_LITERAL = re.compile(r"``([^`]+)``")
+
+
+def plain_doc(text: str) -> str:
+    """A docstring in the words of ``--help``: ``:attr:`DqnSettings.seed``` is ``seed``, a
+    double-backquoted literal is its text, None is none."""
+    return _plain_words(_LITERAL.sub(r"\1", _ROLE.sub(r"\1", text)))
+
+
 def _scalar_type(annotation: Any) -> tuple[type | None, bool, tuple | None]:
     """(base type, optional?, literal choices) of a field annotation."""
     origin = typing.get_origin(annotation)
@@ -99,6 +340,10 @@ def _scalar_type(annotation: Any) -> tuple[type | None, bool, tuple | None]:
     return None, False, None
 
 
+TYPE_WORDS = {int: "an integer", float: "a number", str: "a string", Path: "a path"}
+"""What a flag's value must look like, by its field's type."""
+
+
 def _parse_value(text: str, base: type, optional: bool, flag: str) -> Any:
     if optional and text.lower() in ("none", "null", ""):
         return None
@@ -112,8 +357,9 @@ def _parse_value(text: str, base: type, optional: bool, flag: str) -> Any:
             raise ValueError(text)
         return base(text)
     except ValueError:
+        what = "true or false" if base is bool else TYPE_WORDS.get(base, base.__name__)
         raise argparse.ArgumentTypeError(
-            f"{flag}: expected {'none or ' if optional else ''}{base.__name__}, got {text!r}"
+            f"expected {what}{' or none' if optional else ''}, got {text!r}"
         ) from None
 
 
@@ -123,7 +369,8 @@ def add_dataclass_options(
     """Add a ``--[prefix-]field-name`` flag per scalar field of ``cls`` (default: unset)."""
     hints = typing.get_type_hints(cls)
     docs = field_docs(cls)
-    group = parser.add_argument_group(f"{cls.__name__} options")
+    title, description = GROUP_TITLES.get(cls.__name__, (f"{cls.__name__} options", None))
+    group = parser.add_argument_group(title, description)
     for f in dataclasses.fields(cls):
         if f.name in skip:
             continue
@@ -132,7 +379,7 @@ def add_dataclass_options(
             continue
         flag = "--" + (f"{prefix}-" if prefix else "") + f.name.replace("_", "-")
         default = f.default if f.default is not dataclasses.MISSING else None
-        help_text = f"{docs.get(f.name, '')} (default: {default})".strip()
+        help_text = f"{plain_doc(docs.get(f.name, ''))} (default: {default})".strip()
         # SUPPRESS: an unset flag leaves no attribute, so an explicit "none" is kept as None.
         help_text = help_text.replace("%", "%%")
         dest = f"{cls.__name__}.{f.name}"
@@ -191,16 +438,34 @@ def read_toml(path: Path | None) -> dict[str, Any]:
         raise OptionError(f"{path}: not valid TOML ({exc})") from exc
 
 
-def build(cls: type, table: dict[str, Any], cli: dict[str, Any], source: str) -> Any:
-    """``cls(**defaults | table | cli)`` with errors naming ``source`` and the field."""
+def build(
+    cls: type,
+    table: dict[str, Any],
+    cli: dict[str, Any],
+    source: str,
+    *,
+    layers: tuple[tuple[str, frozenset[str]], ...] | None = None,
+    flags: dict[str, str] | None = None,
+    flag_fields: frozenset[str] | None = None,
+) -> Any:
+    """``cls(**defaults | table | cli)``; an error names the flag (``flags``: field -> flag of
+    the ``cli`` values, default ``--field-name``) or where a value of ``table`` came from
+    (``layers``, :attr:`Origins.layers`; default: all from ``source``) in the command line's
+    words (:class:`Origins`)."""
     values = {**_none_strings(cls, table), **cli}
     try:
         return config_from_dict(cls, values, source)
     except (TypeError, ValueError) as exc:
         message = str(exc)
-        raise OptionError(
-            message if message.startswith(source) else f"{source}: {message}"
-        ) from exc
+        message = message if message.startswith(source) else f"{source}: {message}"
+        origins = Origins(
+            cls,
+            source,
+            {k: (flags or {}).get(k, flag_of(k)) for k in cli},
+            layers if layers is not None else ((source, frozenset(table)),),
+            flag_fields,
+        )
+        raise OptionError(origins.translate(message)) from exc
 
 
 # ------------------------------------------------------------ configs of the commands
@@ -274,14 +539,66 @@ def file_fcd_path(args: argparse.Namespace, tables: dict[str, Any]) -> tuple[Any
     return None
 
 
+def scenario_origins(
+    args: argparse.Namespace,
+    tables: dict[str, Any],
+    source: str,
+    base: dict[str, Any] | None = None,
+    base_label: str | None = None,
+) -> Origins:
+    """Where each scenario value came from (:class:`Origins`): a flag, the TOML ``[scenario]``
+    table, the scenario profile, or ``base`` (a record, ``base_label``)."""
+    flags = {k: flag_of(k) for k in overrides(args, ScenarioConfig)}
+    if args.profile is not None:
+        flags["reward"] = "--profile"
+    if args.scenario_profile is not None:
+        flags[SCENARIO_PROFILE_KEY] = "--scenario-profile"
+    table = _toml_table(args, tables, SCENARIO_TABLE)
+    layers: list[tuple[str, frozenset[str]]] = [
+        (f"{args.config} [{SCENARIO_TABLE}]", frozenset(table))
+    ]
+    profile = args.scenario_profile or table.get(SCENARIO_PROFILE_KEY)
+    if isinstance(profile, str | Path):
+        try:
+            profile_table, label = scenario_profile(profile)
+            layers.append((label, frozenset(profile_table)))
+        except (OSError, ValueError):
+            pass  # its own error names it
+    if base:
+        layers.append((base_label or "the record", frozenset(base)))
+    return Origins(ScenarioConfig, source, flags, tuple(layers))
+
+
+_UNKNOWN_PROFILE = re.compile(
+    r"^(?P<where>.*?): unknown (?P<kind>driver|scenario) profile (?P<name>'.*?'): expected one "
+    r"of \[(?P<names>.*?)\] or a \.toml path$"
+)
+
+
+def _scenario_error(message: str, origins: Origins) -> str:
+    """A scenario error in the command line's words; an unknown profile names its flag or key."""
+    m = _UNKNOWN_PROFILE.match(message)
+    if m is None:
+        return origins.translate(message)
+    field = "reward" if m["kind"] == "driver" else SCENARIO_PROFILE_KEY
+    who, _ = origins.subject(field)
+    names = m["names"].replace("'", "")
+    return f"{who} {m['name']}: no {m['kind']} profile of that name (shipped: {names}; or a .toml path)"
+
+
 def scenario_from_options(
-    args: argparse.Namespace, tables: dict[str, Any], base: dict[str, Any] | None = None
+    args: argparse.Namespace,
+    tables: dict[str, Any],
+    base: dict[str, Any] | None = None,
+    base_label: str | None = None,
 ) -> ScenarioConfig:
-    """The scenario: ``base`` (defaults if None), then the TOML table, then the flags.
+    """The scenario: ``base`` (defaults if None; ``base_label`` says where it comes from, for
+    messages), then the TOML table, then the flags.
 
     An ``fcd_path`` of the TOML table or of a scenario profile is a file name inside
     ``--out-dir`` (:func:`sumo_merge.config.fcd_path_inside`: absolute paths and ``..`` are
     refused); ``base``, a run's or skill set's record, comes with its own already placed there.
+    A bad value is named as the user gave it (:func:`scenario_origins`).
     """
     source = f"{args.config} [{SCENARIO_TABLE}]" if args.config else "scenario options"
     values = {**(base or {}), **scenario_overrides(args, tables)}
@@ -295,7 +612,9 @@ def scenario_from_options(
     try:
         scenario = ScenarioConfig.from_dict(values, source=source)
     except (TypeError, ValueError) as exc:
-        raise OptionError(str(exc) if source in str(exc) else f"{source}: {exc}") from exc
+        message = str(exc) if source in str(exc) else f"{source}: {exc}"
+        origins = scenario_origins(args, tables, source, base, base_label)
+        raise OptionError(_scenario_error(message, origins)) from exc
     problem = display_problem() if scenario.gui else None
     if problem:
         raise OptionError(f"--gui: {problem}")
@@ -307,20 +626,110 @@ def scenario_from_options(
     return scenario
 
 
+SCENARIO_CHANGES_SHOWN = 3
+"""How many differences from the nearest profile the scenario line names before "and N more"."""
+
+
+def _shown(value: Any) -> str:
+    return repr(value) if isinstance(value, str) else _plain_words(str(value))
+
+
+SUMO_FILE_FIELDS = ("net_file", "vtype_file")
+"""The scenario's input files: the same file under another name is no change."""
+
+
+def _flat_scenario(scenario: ScenarioConfig) -> dict[str, Any]:
+    """The scenario's values by dotted name, without the reward and the FCD output (which says
+    where SUMO writes, not what it simulates)."""
+    flat: dict[str, Any] = {}
+    for name, value in config_to_dict(scenario).items():
+        if name in ("reward", FCD_PATH_FIELD):
+            continue
+        if isinstance(value, dict):
+            flat.update({f"{name}.{key}": v for key, v in value.items()})
+        else:
+            flat[name] = value
+    return flat
+
+
+def _same(name: str, ours: Any, theirs: Any) -> bool:
+    if name in SUMO_FILE_FIELDS:
+        return os.path.realpath(ours) == os.path.realpath(theirs)
+    return ours == theirs
+
+
+def _changes(scenario: ScenarioConfig, profile: ScenarioConfig) -> list[str]:
+    """What ``scenario`` changes in ``profile``, one ``name value`` each (a reward that is a
+    shipped driver profile as ``reward 'cautious'``)."""
+    ours, theirs = _flat_scenario(scenario), _flat_scenario(profile)
+    changes = [
+        f"{name} {_shown(v)}" for name, v in ours.items() if not _same(name, v, theirs.get(name))
+    ]
+    if scenario.reward != profile.reward:
+        named = [n for n in profile_names() if load_profile(n) == scenario.reward]
+        if named:
+            changes.append(f"reward {named[0]!r}")
+        else:
+            ours_r, theirs_r = config_to_dict(scenario.reward), config_to_dict(profile.reward)
+            changes += [f"reward.{k} {_shown(v)}" for k, v in ours_r.items() if v != theirs_r[k]]
+    return changes
+
+
+def scenario_in_words(scenario: ScenarioConfig) -> str:
+    """The scenario as the nearest shipped scenario profile and what differs from it:
+    ``authors``, ``paper with traffic 'authors'``, ``paper with dt_s 0.2, n_highway_cars 3, ...``
+    (``paper`` is the defaults)."""
+    candidates = []
+    for name in scenario_profile_names():
+        changes = _changes(scenario, ScenarioConfig.from_profile(name))
+        candidates.append((len(changes), name != "paper", name, changes))
+    _, _, name, changes = min(candidates)
+    if not changes:
+        return name
+    shown = ", ".join(changes[:SCENARIO_CHANGES_SHOWN])
+    more = len(changes) - SCENARIO_CHANGES_SHOWN
+    return f"{name} with {shown}" + (f" and {more} more" if more > 0 else "")
+
+
+def scenario_line(
+    args: argparse.Namespace,
+    tables: dict[str, Any],
+    scenario: ScenarioConfig,
+    base_label: str | None = None,
+) -> str:
+    """``scenario: authors (from runs/hrl/config.json)``: the first line a command prints, which
+    scenario it runs in words (:func:`scenario_in_words`) and where that came from (``base_label``:
+    a record or the command's own default, then the TOML table, the profiles and the flags)."""
+    given = [base_label] if base_label else []
+    if args.scenario_profile is not None:
+        given.append(f"--scenario-profile {args.scenario_profile}")
+    if _toml_table(args, tables, SCENARIO_TABLE):
+        given.append(f"{args.config} [{SCENARIO_TABLE}]")
+    flags = scenario_origins(args, {}, "").flags
+    flags.pop(SCENARIO_PROFILE_KEY, None)
+    if flags:
+        given.append(", ".join(sorted(flags.values())))
+    origin = f"from {' and '.join(given)}" if given else "the defaults"
+    return f"scenario: {scenario_in_words(scenario)} ({origin})"
+
+
 def recorded_scenario(
-    args: argparse.Namespace, tables: dict[str, Any], recorded: ScenarioConfig, what: str
+    args: argparse.Namespace,
+    tables: dict[str, Any],
+    recorded: ScenarioConfig,
+    record_label: str,
 ) -> ScenarioConfig:
-    """The scenario a model or skill set was trained on, with the user's overrides reported (a
-    scenario profile replaces the recorded scenario)."""
+    """The scenario a model or skill set was trained on (``record_label``: the file that records
+    it), with the user's overrides; prints :func:`scenario_line` (a scenario profile replaces
+    the recorded scenario, and the line says so)."""
     changed = scenario_overrides(args, tables)
     if SCENARIO_PROFILE_KEY in changed:
-        print(f"scenario: profile {changed[SCENARIO_PROFILE_KEY]!r}, not {what}'s")
-        return scenario_from_options(args, tables)
-    if changed:
-        print(f"scenario: {what}'s, with {sorted(changed)} overridden")
-    else:
-        print(f"scenario: {what}'s")
-    return scenario_from_options(args, tables, recorded.to_dict())
+        scenario = scenario_from_options(args, tables)
+        print(f"{scenario_line(args, tables, scenario)[:-1]}, not {record_label})")
+        return scenario
+    scenario = scenario_from_options(args, tables, recorded.to_dict(), record_label)
+    print(scenario_line(args, tables, scenario, record_label))
+    return scenario
 
 
 def _budget_table(cls: type, table: dict[str, Any], cli: dict[str, Any]) -> None:
@@ -353,6 +762,7 @@ def learner_from_options(
     table = _toml_table(args, tables, table_name)
     source = f"{args.config} [{table_name}]" if args.config else f"{table_name} options"
     cli = dict(overrides(args, cls) if cli is None else cli)
+    names: dict[str, Any] = {}
     if issubclass(cls, DqnSettings):  # named profiles: under the TOML table and the flags
         names = {k: table.pop(k) for k in PROFILE_KEYS if k in table}
         names.update(
@@ -373,15 +783,26 @@ def learner_from_options(
     else:
         base = {}
     _budget_table(cls, table, cli)  # before the profile: a budget the user names wins
-    return build(cls, {**base, **table}, cli, source)
+    profile = " and ".join(f"{k.replace('_', ' ')} {v!r}" for k, v in names.items())
+    layers = ((source, frozenset(table)), (f"the {profile}", frozenset(base)))
+    return build(cls, {**base, **table}, cli, source, layers=layers)
 
 
 def check_tables(
     args: argparse.Namespace, tables: dict[str, Any], allowed: tuple[str, ...]
 ) -> None:
+    """Refuse a TOML table this command does not read, with the nearest one it does."""
     unknown = sorted(set(tables) - set(allowed))
     if unknown:
-        raise OptionError(f"{args.config}: unknown table(s) {unknown}; expected {list(allowed)}")
+        parts = []
+        for key in unknown:
+            close = nearest_key(key, allowed)
+            parts.append(f"[{key}]" + (f" (did you mean [{close}]?)" if close else ""))
+        reads = ", ".join(f"[{t}]" for t in allowed)
+        raise OptionError(
+            f"{args.config}: unknown table{'s' if len(parts) > 1 else ''} {', '.join(parts)}; "
+            f"{args.command} reads {reads}"
+        )
 
 
 def check_out_dir(path: Path | None) -> None:
@@ -404,8 +825,9 @@ def check_out_dir(path: Path | None) -> None:
 
 
 def check_count(name: str, value: int, minimum: int = 1) -> None:
+    """Refuse a count option below ``minimum``: ``--episodes must be an integer >= 1, got 0``."""
     if value < minimum:
-        raise OptionError(f"{name} = {value}: expected an integer >= {minimum}")
+        raise OptionError(f"{name} must be an integer >= {minimum}, got {value}")
 
 
 def check_seed_option(name: str, value: int, episodes: int = 1) -> None:
@@ -414,7 +836,7 @@ def check_seed_option(name: str, value: int, episodes: int = 1) -> None:
     try:
         check_seed(name, value, episodes)
     except ValueError as exc:
-        raise OptionError(str(exc)) from None
+        raise OptionError(flag_message(str(exc))) from None
 
 
 # --------------------------------------------------------------------------- subcommands
@@ -444,7 +866,8 @@ def fig5_from_options(args: argparse.Namespace, tables: dict[str, Any]) -> Fig5C
             args, tables, HrlConfig, "hrl", {**shared, **overrides(args, HrlConfig)}
         )
     source = f"{args.config} [fig5]" if args.config else "fig5 options"
-    return build(Fig5Config, fig5, flags, source)
+    names = {"dqn": "the flat DQN's settings", "hrl": "the high level's settings"}
+    return build(Fig5Config, fig5, flags, source, flags=names)
 
 
 class RayBackend(typing.NamedTuple):

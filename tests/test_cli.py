@@ -48,6 +48,35 @@ def test_option_help_comes_from_the_field_docstrings(capsys):
     assert "Simulation step length" in out  # ScenarioConfig.dt_s's docstring
 
 
+@pytest.mark.parametrize(
+    ("command", "groups"),
+    [
+        ("train-dqn", ["scenario", "flat DQN"]),
+        ("train-hrl", ["scenario", "high level"]),
+        ("train-skills", ["scenario", "skills"]),
+        ("fig5", ["scenario", "Fig. 5", "both DQN learners", "flat DQN", "high level"]),
+    ],
+)
+def test_help_groups_are_named_by_what_they_set(command, groups, capsys):
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    out = capsys.readouterr().out
+    titles = re.findall(r"^(\S[^\n]*):\n", out, re.M)
+    assert titles[titles.index("options") + 1 :][: len(groups)] == groups, titles
+    assert "ScenarioConfig options" not in out and "DqnSettings options" not in out
+    assert "``" not in out and ":attr:" not in out and ":mod:" not in out
+    assert "(TOML table [scenario])" in out
+
+
+def test_the_top_help_says_what_the_command_is_for(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "Train and compare driving agents on the highway on-ramp merge" in out
+    assert "Start with 'sumo-merge quickstart'" in out
+    assert "``" not in out and "importable" not in out
+
+
 @pytest.fixture(scope="module")
 def skills_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("skills")
@@ -110,7 +139,8 @@ def test_train_hrl_on_the_skill_set_then_evaluate_and_rollout(skills_dir, tmp_pa
         == 0
     )
     assert (hrl / "model.zip").is_file()
-    assert "scenario: the skill set's" in capsys.readouterr().out
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first == f"scenario: paper (from {skill_set / 'skill_set.json'})"
     assert (
         main(
             ["evaluate", str(hrl / "model.zip"), "--kind", "hrl", "--episodes", "2"]
@@ -140,7 +170,8 @@ def test_evaluate_and_rollout_of_the_flat_dqn(dqn_dir, tmp_path, capsys):
         == 0
     )
     out = capsys.readouterr().out
-    assert "scenario: the run's\n" in out
+    record = dqn_dir / "config.json"
+    assert out.splitlines()[0] == f"scenario: paper with n_highway_cars 4 (from {record})"
     assert "uniform random (discrete actions), same episodes: finish rate" in out
     assert "always-Merge (discrete actions), same episodes: finish rate" in out
     df = pd.read_csv(tmp_path / "ev" / "evaluation.csv")
@@ -198,7 +229,7 @@ def test_behaviour_bad_input_is_one_line(tmp_path, capsys):
     )
     _fails_with(
         ["behaviour", str(tmp_path), "--episodes", "0", "--out-dir", str(out)],
-        "--episodes = 0: expected an integer >= 1",
+        "--episodes must be an integer >= 1, got 0",
         capsys,
     )
     assert not out.exists()
@@ -207,7 +238,13 @@ def test_behaviour_bad_input_is_one_line(tmp_path, capsys):
 def test_evaluate_reports_a_scenario_override(dqn_dir, tmp_path, capsys):
     argv = ["evaluate", str(dqn_dir / "model.zip"), "--episodes", "1", "--n-highway-cars", "2"]
     assert main([*argv, "--out-dir", str(tmp_path)]) == 0
-    assert "scenario: the run's, with ['n_highway_cars'] overridden" in capsys.readouterr().out
+    first = capsys.readouterr().out.splitlines()[0]
+    record = dqn_dir / "config.json"
+    assert first == f"scenario: paper with n_highway_cars 2 (from {record} and --n-highway-cars)"
+    profile = ["--scenario-profile", "authors", "--out-dir", str(tmp_path / "authors")]
+    assert main([*argv[:-2], *profile]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first == f"scenario: authors (from --scenario-profile authors, not {record})"
 
 
 def test_evaluate_refuses_a_model_of_another_kind(dqn_dir, skills_dir, tmp_path, capsys):
@@ -257,7 +294,9 @@ def test_quickstart_runs_the_main_job_against_random_driving(tmp_path, capsys):
         + ["--hrl-budget-s", "2", "--episodes", "3", "--no-progress"]
     )
     out = capsys.readouterr().out
-    assert "scenario: traffic 'authors', actions 'paper'" in out  # not the chance-solved preset
+    assert out.splitlines()[0] == (  # not the chance-solved preset
+        "scenario: paper with traffic 'authors' (from the quickstart's traffic for fresh skills)"
+    )
     agent = float(re.search(r"high-level DQN after 2.0 s: finish rate ([0-9.]+)", out)[1])
     random = float(re.search(r"uniform random on the same episodes: finish rate ([0-9.]+)", out)[1])
     assert "always-Merge on the same episodes" in out
@@ -277,7 +316,8 @@ def test_quickstart_runs_the_main_job_against_random_driving(tmp_path, capsys):
     )
     out = capsys.readouterr().out
     assert f"[1/3] skills: '{skills}' (10 skills, trained beforehand)" in out
-    assert "scenario: the skill set's" in out
+    record = skills / "skill_set" / "skill_set.json"
+    assert out.splitlines()[0] == f"scenario: paper with traffic 'authors' (from {record})"
     assert not (again / "skills").exists()
     config = json.loads((again / "hrl" / "config.json").read_text())
     assert config["config"]["skill_set"] == str(skills)
@@ -287,23 +327,90 @@ def test_quickstart_runs_the_main_job_against_random_driving(tmp_path, capsys):
     )
 
 
-def test_quickstart_uses_the_shipped_skill_set_by_default(tmp_path, capsys):
-    code = main(
-        ["quickstart", "--out-dir", str(tmp_path), "--hrl-budget-s", "1", "--episodes", "2"]
-        + ["--no-progress"]
+QUICKSTART_RATES = re.compile(
+    r"^(high-level DQN after 1.0 s|uniform random|always-Merge|best single skill \(skill (\d+) "
+    r"alone\))(?: on the same episodes)?: finish rate ([0-9.]+)",
+    re.M,
+)
+
+
+def test_quickstart_uses_the_shipped_skill_set_and_prints_the_same_twice(tmp_path, capsys):
+    """On the modelled clock the same command trains the same high level anywhere: two runs
+    print the same numbers (the output folder aside); beside random driving and always-Merge
+    stands the best single skill on the same episodes, and one sentence compares the two."""
+    printed = []
+    for out in (tmp_path / "first", tmp_path / "second"):
+        code = main(
+            ["quickstart", "--out-dir", str(out), "--hrl-budget-s", "1", "--episodes", "2"]
+            + ["--no-progress"]
+        )
+        text = capsys.readouterr().out
+        assert ("FAILED" in text) == (code == 1)
+        printed.append(text.replace(str(out), "OUT"))
+    assert printed[0] == printed[1]
+    out = printed[0]
+    assert out.splitlines()[0] == (
+        "scenario: authors (from the shipped skill set 'authors-randomised')"
     )
-    out = capsys.readouterr().out
     assert "[1/3] skills: 'authors-randomised' (10 skills, trained beforehand)" in out
-    assert ("FAILED" in out) == (code == 1)
-    config = json.loads((tmp_path / "hrl" / "config.json").read_text())
+    assert "1.0 s of modelled training time" in out
+    rates = {m[1].split(" ")[0]: float(m[3]) for m in QUICKSTART_RATES.finditer(out)}
+    assert set(rates) == {"high-level", "uniform", "always-Merge", "best"}, out
+    verdict = {1: "finishes more episodes than", 0: "finishes as many episodes as"}.get(
+        (rates["high-level"] > rates["best"]) - (rates["high-level"] < rates["best"]),
+        "finishes fewer episodes than",
+    )
+    best = re.search(r"best single skill \(skill (\d+) alone\)", out)[1]
+    assert f"the high level {verdict} skill {best} alone, the best of the set" in out
+    config = json.loads((tmp_path / "first" / "hrl" / "config.json").read_text())
     assert config["config"]["skill_set"] == "authors-randomised"
+    assert config["config"]["training_clock"] == "modelled"
     assert config["scenario"]["observation"] == "authors"  # the skills' scenario, not the default
-    assert not (tmp_path / "skills").exists()
+    assert not (tmp_path / "first" / "skills").exists()
 
 
-def test_demo_subcommand(tmp_path):
+def test_quickstart_and_evaluate_write_a_new_folder_per_call(dqn_dir, tmp_path, monkeypatch):
+    from agents.cli import fresh_output_folder
+
+    monkeypatch.chdir(tmp_path)
+    made = [fresh_output_folder(Path("runs/x"), create=True) for _ in range(3)]
+    assert len(set(made)) == 3 and all(p.is_dir() for p in made)
+    for folder in made:  # <UTC time>, numbered -2, -3 within one second
+        stamp, _, n = folder.name.partition("-")[2].partition("-")
+        assert re.fullmatch(r"\d{6}", stamp) and (
+            not n or (folder.parent / folder.name[:15]).is_dir()
+        )
+    argv = ["evaluate", str(dqn_dir / "model.zip"), "--episodes", "1", "--no-references"]
+    assert main(argv) == 0 and main(argv) == 0
+    tables = sorted(Path("runs/evaluate").glob("*/evaluation.csv"))
+    assert len(tables) == 2
+
+
+def test_demo_subcommand(tmp_path, capsys, monkeypatch):
     assert main(["demo", "--out-dir", str(tmp_path), "--episodes", "1"]) == 0
     assert (tmp_path / "demo_time_space.png").is_file()
+    assert capsys.readouterr().out.splitlines()[0] == "scenario: paper (the defaults)"
+    monkeypatch.chdir(tmp_path)  # without --out-dir: under runs/, as every other command
+    argv = ["demo", "--episodes", "1", "--max-episode-s", "2", "--scenario-profile", "authors"]
+    assert main(argv) == 0
+    assert (tmp_path / "runs" / "demo" / "demo_time_space.png").is_file()
+    assert capsys.readouterr().out.splitlines()[0] == (
+        "scenario: authors with max_episode_s 2.0 (from --scenario-profile authors and "
+        "--max-episode-s)"
+    )
+
+
+def test_sumo_refusing_its_files_is_one_line_naming_them(tmp_path, capsys):
+    vtypes = tmp_path / "vtypes.add.xml"
+    text = Path(ScenarioConfig().vtype_file).read_text(encoding="utf-8")
+    vtypes.write_text(text.replace('color="red"', 'color="notacolor"'), encoding="utf-8")
+    out = tmp_path / "out"
+    _fails_with(
+        ["demo", "--episodes", "1", "--vtype-file", str(vtypes), "--out-dir", str(out)],
+        f"error: SUMO refused to start on network {ScenarioConfig().net_file}, vehicle types "
+        f"{vtypes}, FCD output {out / 'demo.fcd.xml'} (its own 'Error:' line above says why)\n",
+        capsys,
+    )
 
 
 # --------------------------------------------------------------------------- options
@@ -397,16 +504,62 @@ def test_dqn_profiles_and_evaluation_protocols_sit_under_the_table_and_flags(tmp
 @pytest.mark.parametrize(
     ("toml", "argv", "message"),
     [
-        ("[dqn]\nlearnin_rate = 0.1\n", [], r"run\.toml \[dqn\].*'learnin_rate'"),
-        ("[scenario]\ntrafic = 'x'\n", [], r"run\.toml \[scenario\].*'trafic'"),
-        ("[dqm]\nseed = 1\n", [], r"unknown table.*'dqm'"),
-        ("[dqn]\nbatch_size = -3\n", [], r"DqnConfig\.batch_size"),
-        ("[scenario]\ndt_s = 0\n", [], r"ScenarioConfig\.dt_s"),
-        ("[dqn]\nbudget_s = 5\nbudget_steps = 10\n", [], r"budget"),
-        ("[scenario]\nreward = 'nobody'\n", [], r"unknown driver profile 'nobody'"),
+        (
+            "[dqn]\nlearnin_rate = 0.1\n",
+            [],
+            r"run\.toml \[dqn\]: unknown key 'learnin_rate' \(did you mean 'learning_rate'\?\)$",
+        ),
+        (
+            "[dqn]\nbudget_S = 5\n",
+            [],
+            r"run\.toml \[dqn\]: unknown key 'budget_S' \(did you mean 'budget_s'\?\)$",
+        ),
+        (
+            "[scenario]\ntrafic = 'x'\n",
+            [],
+            r"run\.toml \[scenario\]: unknown key 'trafic' \(did you mean 'traffic'\?\)$",
+        ),
+        (
+            "[scenario.driver]\nmax_sped_mps = 3\n",
+            [],
+            r"run\.toml \[scenario\.driver\]: unknown key 'max_sped_mps' \(did you mean "
+            r"'max_speed_mps'\?\)$",
+        ),
+        ("[dqn]\nzzz = 1\n", [], r"unknown key 'zzz'; known: action_variant, activation, "),
+        (
+            "[dqm]\nseed = 1\n",
+            [],
+            r"run\.toml: unknown table \[dqm\] \(did you mean \[dqn\]\?\); train-dqn reads "
+            r"\[scenario\], \[dqn\]$",
+        ),
+        (
+            "[dqn]\nbatch_size = -3\n",
+            [],
+            r"run\.toml \[dqn\]: batch_size must be an integer >= 1, got -3$",
+        ),
+        (
+            "[scenario]\ndt_s = 0\n",
+            [],
+            r"run\.toml \[scenario\]: dt_s must be > 0 and <= 10, got 0$",
+        ),
+        (
+            "[scenario.driver]\nclose_gap_m = -3\n",
+            [],
+            r"run\.toml \[scenario\.driver\]: close_gap_m must be > 0, got -3$",
+        ),
+        (
+            "[dqn]\nbudget_s = 5\nbudget_steps = 10\n",
+            [],
+            r"run\.toml \[dqn\]: give one budget, budget_s or budget_steps: got 5 and 10$",
+        ),
+        (
+            "[scenario]\nreward = 'nobody'\n",
+            [],
+            r"run\.toml \[scenario\]: reward 'nobody': no driver profile of that name \(shipped: ",
+        ),
         ("[dqn]\nprofile = 'nobody'\n", [], r"run\.toml \[dqn\]: profile = 'nobody'"),
         ("not toml = = 1", [], r"run\.toml: not valid TOML"),
-        ("", ["--n-highway-cars", "-1"], r"ScenarioConfig\.n_highway_cars"),
+        ("", ["--n-highway-cars", "-1"], r"--n-highway-cars must be an integer >= 0, got -1$"),
     ],
 )
 def test_bad_options_are_named(tmp_path, capsys, toml, argv, message):
@@ -417,14 +570,16 @@ def test_bad_options_are_named(tmp_path, capsys, toml, argv, message):
     with pytest.raises(SystemExit) as exit_info:
         main(["train-dqn", "--config", str(cfg), "--out-dir", str(tmp_path / "o"), *argv])
     assert exit_info.value.code == 2
-    assert re.search(message, capsys.readouterr().err)
+    err = capsys.readouterr().err
+    assert re.search(message, err.strip()), err
+    assert "Config." not in err and "expected a finite" not in err, err
 
 
 def test_bad_flag_values_are_named(capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["train-dqn", "--batch-size", "abc"])
     assert exit_info.value.code == 2
-    assert "--batch-size: expected int, got 'abc'" in capsys.readouterr().err
+    assert "argument --batch-size: expected an integer, got 'abc'" in capsys.readouterr().err
 
 
 def test_missing_config_file_and_model_are_named(tmp_path, capsys):
@@ -441,7 +596,9 @@ def test_train_skills_refuses_to_overwrite_and_resumes(skills_dir, capsys):
     argv += ["--learning-starts-steps", "100", "--n-skills", "3", "--no-diagnostics"]
     with pytest.raises(SystemExit) as exit_info:
         main([*argv, "--no-progress"])
-    assert exit_info.value.code == 2 and "--resume" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and "add --resume to continue it" in err, err
+    assert "resume=True" not in err
     assert main([*argv, "--no-progress", "--resume"]) == 0
     meta = json.loads((skills_dir / "skill_set" / "skill_set.json").read_text())
     assert meta["training"]["env_steps"] == 600 and meta["training"]["resumed"]
@@ -473,11 +630,37 @@ def _fails_with(argv: list[str], message: str, capsys) -> str:
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["quickstart", "--episodes", "0"], "--episodes = 0: expected an integer >= 1"),
-        (["quickstart", "--hrl-budget-s", "nan"], "--hrl-budget-s"),
+        (["quickstart", "--episodes", "0"], "--episodes must be an integer >= 1, got 0"),
+        (["quickstart", "--hrl-budget-s", "nan"], "error: --hrl-budget-s must be > 0, got nan"),
+        (["quickstart", "--hrl-budget-s", "-1"], "error: --hrl-budget-s must be > 0, got -1.0"),
         (["quickstart", "--skill-set", "nope"], "--skill-set 'nope': no skill set of that name"),
         (["quickstart", "--skill-set", "x", "--skill-steps", "5"], "not both"),
-        (["train-skills", "--diagnostic-episodes", "0"], "--diagnostic-episodes = 0"),
+        (["train-skills", "--diagnostic-episodes", "0"], "--diagnostic-episodes must be an"),
+        (["train-hrl", "--budget-s", "1"], "train-hrl: error: --skill-set is required\n"),
+        (["train-dqn", "--budget-s", "-1"], "error: --budget-s must be > 0 or none, got -1.0\n"),
+        (["train-dqn", "--gamma", "2"], "error: --gamma must be from 0 to 1, got 2.0\n"),
+        (["demo", "--dt-s", "0"], "error: --dt-s must be > 0 and <= 10, got 0.0\n"),
+        (
+            ["train-dqn", "--exploration-initial-eps", "0.01"],
+            "--exploration-final-eps must be at most --exploration-initial-eps 0.01, got its "
+            "default 0.05",
+        ),
+        (
+            ["train-dqn", "--budget-s", "none"],
+            "error: give one budget, --budget-s or --budget-steps: got none and none",
+        ),
+        (
+            ["fig5", "--skill-set", "authors-randomised", "--grid-step-s", "500"],
+            "error: --grid-step-s must be > 0 and <= 200, or none, got 500.0\n",
+        ),
+        (
+            ["demo", "--profile", "nobody"],
+            "--profile 'nobody': no driver profile of that name (shipped: cautious, default, ",
+        ),
+        (
+            ["demo", "--scenario-profile", "nobody"],
+            "--scenario-profile 'nobody': no scenario profile of that name (shipped: authors, ",
+        ),
         (["train-dqn", "--net-file", "missing.net.xml"], "missing.net.xml"),
         (["train-dqn", "--vtype-file", "missing.add.xml"], "missing.add.xml"),
         (["train-hrl", "--skill-set", "."], "'.': no skill set of that name"),
@@ -912,7 +1095,7 @@ def test_a_seed_numpy_cannot_take_is_named_before_any_work(dqn_dir, tmp_path, ca
     out = tmp_path / "out"
     _fails_with(
         [*argv, "--seed", seed, "--out-dir", str(out)],
-        f"--seed = {seed}: expected an integer in [0, 4294967",  # less the episodes' seeds
+        "--seed must be an integer from 0 to 4294967",  # less the episodes' seeds
         capsys,
     )
     assert not out.exists()
@@ -920,10 +1103,9 @@ def test_a_seed_numpy_cannot_take_is_named_before_any_work(dqn_dir, tmp_path, ca
 
 @pytest.mark.parametrize("flag", ["--seed", "--eval-seed"])
 def test_a_learners_seed_beyond_numpys_range_is_named(tmp_path, capsys, flag):
-    field = flag.removeprefix("--").replace("-", "_")
     _fails_with(
         ["train-dqn", flag, str(2**32), "--out-dir", str(tmp_path / "out")],
-        f"DqnConfig.{field} = 4294967296: expected an integer in [0, 4294967295]",
+        f"error: {flag} must be an integer from 0 to 4294967295, got 4294967296\n",
         capsys,
     )
 
@@ -932,7 +1114,8 @@ def test_the_episode_seeds_after_the_first_are_counted(dqn_dir, tmp_path, capsys
     _fails_with(
         ["evaluate", str(dqn_dir / "model.zip"), "--seed", str(2**32 - 1), "--episodes", "2"]
         + ["--out-dir", str(tmp_path / "out")],
-        "--seed = 4294967295: expected an integer in [0, 4294967294]",
+        "--seed must be an integer from 0 to 4294967294 (episode k of 2 is seeded --seed + k: "
+        "all below 2**32), got 4294967295\n",
         capsys,
     )
 
@@ -1003,11 +1186,19 @@ def test_an_injected_full_disk_is_one_line(tmp_path, capsys, monkeypatch):
     assert not list(out.glob(".*.tmp"))
 
 
-def test_an_output_file_that_cannot_be_written_is_one_line(dqn_dir, tmp_path, capsys):
+def test_evaluate_never_replaces_an_evaluation(dqn_dir, tmp_path, capsys):
     out = tmp_path / "ev"
-    (out / "evaluation.csv").mkdir(parents=True)
     argv = ["evaluate", str(dqn_dir / "model.zip"), "--episodes", "1", "--no-references"]
-    _fails_with([*argv, "--out-dir", str(out)], f"{out / 'evaluation.csv'}: Is a directory", capsys)
+    assert main([*argv, "--out-dir", str(out)]) == 0
+    capsys.readouterr()
+    table = (out / "evaluation.csv").read_bytes()
+    _fails_with(
+        [*argv, "--out-dir", str(out), "--episodes", "2"],
+        f"{out / 'evaluation.csv'} exists (an earlier evaluate's): give another --out-dir, or "
+        "none for a new folder under runs/evaluate/",
+        capsys,
+    )
+    assert (out / "evaluation.csv").read_bytes() == table
 
 
 # --------------------------------------------------------------------------- other bad input
