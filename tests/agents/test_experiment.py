@@ -462,7 +462,7 @@ def test_script_is_an_alias_of_the_fig5_subcommand(tmp_path, capsys):
         module.main(["--skill-set", "sk", "--out-dir", str(tmp_path), "--eval-every-s", "0"])
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
-    assert "sumo-merge fig5: error:" in err and "eval_every_s = 0.0" in err
+    assert "sumo-merge fig5: error: --eval-every-s must be > 0, got 0.0" in err
 
 
 # --------------------------------------------------------------------------------- end to end

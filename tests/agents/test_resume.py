@@ -117,7 +117,9 @@ def test_a_killed_dqn_run_resumes_to_the_straight_runs_weights(tmp_path, trainer
     outcome = ["env_steps", "agent_steps", "episodes", "mean_episode_reward", "finish_rate"]
     straight = pd.read_csv(tmp_path / "straight" / "eval.csv")
     resumed = pd.read_csv(killed / "eval.csv")
-    pd.testing.assert_series_equal(straight[outcome].iloc[-1], resumed[outcome].iloc[-1])
+    pd.testing.assert_series_equal(  # (the rows' counts differ: CPU time sets the schedule)
+        straight[outcome].iloc[-1], resumed[outcome].iloc[-1], check_names=False
+    )
 
 
 @pytest.mark.parametrize("n_envs", [1, 2])
