@@ -53,6 +53,7 @@ from sumo_merge.validation import is_int
 
 from .checkpoints import EpisodeRecorder
 from .config import DISCRIMINATOR_INPUTS, DiaynConfig
+from .fused_sac import FusedDiaynStep, fused_step_unsupported
 from .networks import (
     DISCRIMINATOR_NET_ARCH,
     DQN_ACTIVATIONS,
@@ -121,8 +122,14 @@ class DIAYN(SAC):
        batch (s' -> z),
 
     after which SAC does its usual critic, actor and target updates on the relabelled batch. So
-    the rewards stored in the buffer (the env's) are never used for learning, and no SAC loss code
-    is repeated here. Sampling outside :meth:`train` relabels too but does not update q_phi.
+    the rewards stored in the buffer (the env's) are never used for learning. Sampling outside
+    :meth:`train` relabels too but does not update q_phi.
+
+    With ``fused_update`` (the default) :meth:`train` runs the same steps as one fused
+    computation per batch instead (:class:`agents.fused_sac.FusedDiaynStep`: the same batches,
+    random draws, losses and parameter updates to float rounding, tested against this hook
+    path); it falls back to the hook path for settings the fused step does not cover (for
+    example a non-fused Adam or a replaced ``relabel`` hook).
 
     The executed action includes the controlled randomisation (:class:`ActionNoise`, part of the
     env); the buffer stores the policy's action. Before ``learning_starts`` SB3 acts uniformly at
@@ -141,6 +148,10 @@ class DIAYN(SAC):
         Hidden layers of q_phi.
     discriminator_fused_adam
         q_phi's Adam with torch's fused kernel (see :attr:`DiaynConfig.fused_adam`).
+    fused_update
+        Train with :class:`agents.fused_sac.FusedDiaynStep` (the same losses and updates as the
+        hook path through ``SAC.train``, in fewer operations) wherever it applies
+        (:func:`agents.fused_sac.fused_step_unsupported`); False: always ``SAC.train``.
     **kwargs
         Passed to ``SAC``; ``replay_buffer_class`` defaults to :class:`DiaynReplayBuffer`.
     """
@@ -157,6 +168,7 @@ class DIAYN(SAC):
         discriminator_input: str = "next_state",
         random_warmup: bool = True,
         store_executed_action: bool = False,
+        fused_update: bool = True,
         **kwargs: Any,
     ) -> None:
         buffer_class = kwargs.setdefault("replay_buffer_class", DiaynReplayBuffer)
@@ -177,6 +189,8 @@ class DIAYN(SAC):
         self.discriminator_input = discriminator_input
         self.random_warmup = bool(random_warmup)
         self.store_executed_action = bool(store_executed_action)
+        self.fused_update = bool(fused_update)
+        self._fused_step: FusedDiaynStep | None = None
         self._discriminator_training = False
         self._discriminator_stats: list[tuple[float, float]] = []
         self._acting_actor: NumpySkillActor | None = None
@@ -229,6 +243,7 @@ class DIAYN(SAC):
             "_discriminator_stats",
             "_acting_actor",
             "_action_rng",
+            "_fused_step",
         ]
 
     def set_random_seed(self, seed: int | None = None) -> None:
@@ -339,12 +354,16 @@ class DIAYN(SAC):
         return samples._replace(rewards=rewards.to(samples.rewards.dtype))
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        """SAC's ``train`` with the discriminator trained on every sampled batch (see the class)."""
+        """SAC's ``train`` with the discriminator trained on every sampled batch (see the class):
+        fused when ``fused_update`` and the settings allow it, else through ``SAC.train``."""
         start = len(self._discriminator_stats)
         self.discriminator.train(True)
-        self._discriminator_training = True
         try:
-            super().train(gradient_steps, batch_size)
+            if self.fused_update and fused_step_unsupported(self) is None:
+                self._train_fused(gradient_steps, batch_size)
+            else:
+                self._discriminator_training = True
+                super().train(gradient_steps, batch_size)
         finally:
             self._discriminator_training = False
             self._acting_actor = None  # the actor changed: copy it again before acting
@@ -352,6 +371,21 @@ class DIAYN(SAC):
         if new:
             self.logger.record("train/discriminator_loss", float(np.mean([s[0] for s in new])))
             self.logger.record("train/discriminator_accuracy", float(np.mean([s[1] for s in new])))
+
+    def _train_fused(self, gradient_steps: int, batch_size: int) -> None:
+        """``SAC.train``'s bookkeeping (training mode, learning rates, update count, logged
+        losses) around :meth:`FusedDiaynStep.run`."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        if self._fused_step is None:
+            self._fused_step = FusedDiaynStep(self)
+        stats = self._fused_step.run(gradient_steps, batch_size)
+        self._discriminator_stats.extend(stats["discriminator"])
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/ent_coef", float(self.ent_coef_tensor))
+        self.logger.record("train/actor_loss", float(np.mean(stats["actor_loss"])))
+        self.logger.record("train/critic_loss", float(np.mean(stats["critic_loss"])))
 
     def pop_discriminator_stats(self) -> tuple[float, float, int]:
         """Mean (loss, accuracy) of the discriminator steps since the last call, and their count.
