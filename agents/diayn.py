@@ -73,6 +73,7 @@ from .skills import ActionNoise, SkillObservation
 __all__ = [
     "DIAYN",
     "DIAYN_POLICY",
+    "FUSED_UPDATE",
     "DiaynEpisodeLog",
     "DiaynReplayBuffer",
     "build_diayn",
@@ -85,6 +86,11 @@ DIAYN_POLICY = SkillPolicy
 """SB3 policy of the skills agent (SAC's MLP actor and twin critics)."""
 DEVICE = "cpu"
 """Networks this small run fastest on the CPU."""
+FUSED_UPDATE = True
+"""Whether :func:`build_diayn`'s models (and so :func:`agents.train.train_skills`) train with
+the fused step (:class:`agents.fused_sac.FusedDiaynStep`); False: through SB3's ``SAC.train``
+with the relabel hook, the reference the fused step is tested against (a benchmark sets it to
+time both paths)."""
 
 
 # ------------------------------------------------------------------------------- the SAC hook
@@ -357,10 +363,12 @@ class DIAYN(SAC):
         """SAC's ``train`` with the discriminator trained on every sampled batch (see the class):
         fused when ``fused_update`` and the settings allow it, else through ``SAC.train``."""
         start = len(self._discriminator_stats)
-        self.discriminator.train(True)
+        if not self.discriminator.training:
+            self.discriminator.train(True)
         try:
-            if self.fused_update and fused_step_unsupported(self) is None:
-                self._train_fused(gradient_steps, batch_size)
+            fused_step = self._fused_step_for_training()
+            if fused_step is not None:
+                self._train_fused(fused_step, gradient_steps, batch_size)
             else:
                 self._discriminator_training = True
                 super().train(gradient_steps, batch_size)
@@ -369,23 +377,34 @@ class DIAYN(SAC):
             self._acting_actor = None  # the actor changed: copy it again before acting
         new = self._discriminator_stats[start:]
         if new:
-            self.logger.record("train/discriminator_loss", float(np.mean([s[0] for s in new])))
-            self.logger.record("train/discriminator_accuracy", float(np.mean([s[1] for s in new])))
+            self.logger.record("train/discriminator_loss", sum(s[0] for s in new) / len(new))
+            self.logger.record("train/discriminator_accuracy", sum(s[1] for s in new) / len(new))
 
-    def _train_fused(self, gradient_steps: int, batch_size: int) -> None:
+    def _fused_step_for_training(self) -> FusedDiaynStep | None:
+        """The fused step if ``fused_update``, the relabel hook is this model's own (checked on
+        every call: a replaced hook gets ``SAC.train``) and the settings allow it (checked until
+        the step is built, at the first training phase that can use it)."""
+        if not self.fused_update or self.replay_buffer.relabel != self.relabel:
+            return None
+        if self._fused_step is None and fused_step_unsupported(self) is None:
+            self._fused_step = FusedDiaynStep(self)
+        return self._fused_step
+
+    def _train_fused(
+        self, fused_step: FusedDiaynStep, gradient_steps: int, batch_size: int
+    ) -> None:
         """``SAC.train``'s bookkeeping (training mode, learning rates, update count, logged
         losses) around :meth:`FusedDiaynStep.run`."""
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
-        if self._fused_step is None:
-            self._fused_step = FusedDiaynStep(self)
-        stats = self._fused_step.run(gradient_steps, batch_size)
+        stats = fused_step.run(gradient_steps, batch_size)
         self._discriminator_stats.extend(stats["discriminator"])
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/ent_coef", float(self.ent_coef_tensor))
-        self.logger.record("train/actor_loss", float(np.mean(stats["actor_loss"])))
-        self.logger.record("train/critic_loss", float(np.mean(stats["critic_loss"])))
+        actor_losses, critic_losses = stats["actor_loss"], stats["critic_loss"]
+        self.logger.record("train/actor_loss", sum(actor_losses) / len(actor_losses))
+        self.logger.record("train/critic_loss", sum(critic_losses) / len(critic_losses))
 
     def pop_discriminator_stats(self) -> tuple[float, float, int]:
         """Mean (loss, accuracy) of the discriminator steps since the last call, and their count.
@@ -444,7 +463,7 @@ def build_diayn(
 ) -> DIAYN:
     """The DIAYN model of ``config`` on ``env`` with :func:`sac_policy_kwargs` and the config's
     initialisation (Xavier normal, or the authors' He normal); SB3's TensorBoard logs go to
-    ``tensorboard_log`` (None: none)."""
+    ``tensorboard_log`` (None: none); the update is fused as :data:`FUSED_UPDATE` says."""
     model = DIAYN(
         DIAYN_POLICY,
         env,
@@ -465,6 +484,7 @@ def build_diayn(
         discriminator_input=config.discriminator_input,
         random_warmup=config.random_warmup,
         store_executed_action=config.store_executed_action,
+        fused_update=FUSED_UPDATE,
         seed=config.seed,
         device=DEVICE,
         verbose=verbose,

@@ -24,8 +24,9 @@ Prints JSON with
   ``--hrl-rounds`` rounds: the medians and the median of the per-round ratios; and where a
   decision's CPU time goes (``decision_breakdown_cpu_ms``, see :func:`hrl_breakdown`);
 
-machine information, the arguments, ``targets`` and ``targets_met``. Absolute speeds depend on
-the machine's load; the ratios are measured within one run.
+machine information (with the load average at the start and the end: the machine may be
+shared), the arguments, ``targets`` and ``targets_met``. Absolute speeds depend on the machine's
+load; the ratios are measured within one run.
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ import statistics
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from functools import partial
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -50,11 +52,15 @@ import pandas as pd
 import stable_baselines3
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
 
+import agents.diayn
 import sumo_merge
-from agents.config import DiaynConfig, DqnConfig
+from agents.config import DiaynConfig, DqnConfig, apply_diayn_profile
+from agents.diayn import build_diayn, make_skill_env
 from agents.dqn import build_dqn, make_flat_env
 from agents.evaluation import PolicySnapshot, evaluate_snapshot_files
+from agents.fused_sac import fused_step_unsupported
 from agents.hierarchical import make_hrl_env
 from agents.networks import GreedyQPolicy
 from agents.records import TRAINING_LOG_FILE
@@ -65,6 +71,8 @@ from sumo_merge import ScenarioConfig
 TARGETS = {
     "dqn_sumo_to_cartpole_ratio_min": 0.9,
     "diayn_10k_episodes_minutes_max": 30.0,
+    "diayn_fused_speedup_vs_authors_1env_min": 2.0,
+    "diayn_fused_10k_episodes_trained_late_minutes_max": 45.0,
 }
 PROJECTED_EPISODES = 10_000
 """Episodes of the paper's skills training (IV-B), for the projected wall time."""
@@ -93,6 +101,8 @@ class DiaynVariant(NamedTuple):
     note: str
     diagnostic: bool = False
     """Not a candidate setting: an upper bound on the speed (almost no gradient steps)."""
+    fused_update: bool = False
+    """Train with the fused update (:data:`agents.diayn.FUSED_UPDATE`); False: SB3's path."""
 
     @property
     def samples_per_transition(self) -> float:
@@ -102,6 +112,12 @@ class DiaynVariant(NamedTuple):
 
 DIAYN_VARIANTS: tuple[DiaynVariant, ...] = (
     DiaynVariant("authors_1env", 1, 16, 4, 256, "authors' code: 4 x 256 every 16 transitions"),
+    DiaynVariant(
+        "fused_authors_1env", 1, 16, 4, 256, "authors' ratio, the fused update", fused_update=True
+    ),
+    DiaynVariant(
+        "fused_authors_2env", 2, 16, 4, 256, "authors' ratio, 2 workers, fused", fused_update=True
+    ),
     DiaynVariant("authors_2env", 2, 16, 4, 256, "authors' ratio, 2 workers (8 steps each)"),
     DiaynVariant("authors_4env", 4, 16, 4, 256, "authors' ratio, 4 workers (4 steps each)"),
     DiaynVariant("g1_b1024_1env", 1, 16, 1, 1024, "same samples/transition, 1 big gradient step"),
@@ -126,6 +142,7 @@ def machine_info() -> dict[str, Any]:
         "python": platform.python_version(),
         "platform": platform.platform(),
         "cpu_count": os.cpu_count(),
+        "load_average_start": os.getloadavg(),
         "torch": torch.__version__,
         "torch_threads": torch.get_num_threads(),
         "stable_baselines3": stable_baselines3.__version__,
@@ -255,6 +272,27 @@ def measure_log(log: pd.DataFrame, start_steps: int, fallback_steps: int = 0) ->
     }
 
 
+@contextmanager
+def diayn_update(fused: bool) -> Iterator[None]:
+    """Within: :func:`agents.diayn.build_diayn` (and so ``train_skills``) builds models with the
+    fused update or, with ``fused`` False, SB3's ``SAC.train`` path."""
+    saved = agents.diayn.FUSED_UPDATE
+    agents.diayn.FUSED_UPDATE = fused
+    try:
+        yield
+    finally:
+        agents.diayn.FUSED_UPDATE = saved
+
+
+def fused_applies(config: DiaynConfig, scenario: ScenarioConfig) -> bool:
+    """Whether the fused step covers ``config``'s model (else the fused variants fall back)."""
+    env = make_skill_env(config, scenario)  # SUMO is not started
+    try:
+        return fused_step_unsupported(build_diayn(config, env)) is None
+    finally:
+        env.close()
+
+
 def bench_diayn_variant(
     variant: DiaynVariant,
     scenario: ScenarioConfig,
@@ -267,7 +305,10 @@ def bench_diayn_variant(
     """One variant: ``train_skills`` for learning_starts + warmup + steps env steps, timed."""
     cfg = diayn_config(variant, learning_starts, seed)
     t0 = time.perf_counter()
-    skill_set = train_skills(cfg, scenario, out_dir, total_steps=learning_starts + warmup + steps)
+    with diayn_update(variant.fused_update):
+        skill_set = train_skills(
+            cfg, scenario, out_dir, total_steps=learning_starts + warmup + steps
+        )
     total_s = time.perf_counter() - t0
     log = pd.read_csv(out_dir / TRAINING_LOG_FILE)
     training = skill_set.metadata["training"]
@@ -289,6 +330,8 @@ def bench_diayn_variant(
         "keeps_authors_samples_per_transition": variant.samples_per_transition
         == AUTHORS_SAMPLES_PER_TRANSITION,
         "diagnostic": variant.diagnostic,
+        "fused_update": variant.fused_update,
+        "fused_step_applies": fused_applies(cfg, scenario),
         **measured,
         "env_steps_total": int(training["env_steps"]),
         "episodes_total": int(training["episodes"]),
@@ -367,7 +410,7 @@ def bench_diayn(
             )
         row["meets_30_min"] = row["projected_10k_episodes_min"] <= limit
         variants.append(row)
-    authors = variants[0]
+    authors = next(row for row in variants if row["name"] == "authors_1env")
     for row in variants:
         row["speedup_vs_authors_1env"] = row["env_steps_per_s"] / authors["env_steps_per_s"]
     candidates = [row for row in variants if not row["diagnostic"]]
@@ -404,6 +447,171 @@ def bench_diayn(
         if bound
         else None,
     }
+
+
+# ------------------------------------------------------------------ 2b. DIAYN gradient step
+GRADIENT_STEP_SETTINGS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "authors": {"profile": "authors"},
+}
+"""DIAYN settings whose gradient step is timed: the paper's (leaky ReLU, q_phi on s') and the
+authors' (ReLU, He init, q_phi on s)."""
+MATMUL_OPS = ("aten::mm", "aten::addmm", "aten::bmm", "aten::baddbmm")
+"""The matrix products of a profile (the update's arithmetic)."""
+
+
+def filled_diayn_model(
+    values: dict[str, Any], fused: bool, seed: int, transitions: int = 10_000
+) -> Any:
+    """A DIAYN model of the settings ``values`` (SUMO is not started) whose buffer holds
+    ``transitions`` random transitions: normal states, one-hot skills, actions in the box and 2 %
+    episode ends (an update's cost does not depend on the numbers)."""
+    config = DiaynConfig(
+        **{**apply_diayn_profile(values), "buffer_size": transitions, "seed": seed}
+    )
+    scenario = ScenarioConfig.from_profile("authors") if "profile" in values else ScenarioConfig()
+    env = make_skill_env(config, scenario)
+    try:
+        model = build_diayn(config, env)
+    finally:
+        env.close()
+    model.fused_update = fused
+    model.set_logger(configure(None, []))
+    buffer, rng = model.replay_buffer, np.random.default_rng(seed)
+    obs_dim, n_skills = model.obs_dim, model.n_skills
+    skills = np.eye(n_skills, dtype=np.float32)[rng.integers(0, n_skills, transitions)]
+    for array in (buffer.observations, buffer.next_observations):
+        array[:, 0, :obs_dim] = rng.normal(size=(transitions, obs_dim))
+        array[:, 0, obs_dim:] = skills
+    buffer.actions[:, 0] = rng.uniform(-1, 1, (transitions, buffer.actions.shape[-1]))
+    buffer.dones[:, 0] = rng.random(transitions) < 0.02
+    buffer.full = True
+    return model
+
+
+def update_flops(model: Any, batch_size: int) -> int:
+    """Floating-point operations of the matrix products of one fused DIAYN update.
+
+    Per batch of n: q_phi's forward (n rows, 2 n when it is trained on s and rewards from s')
+    and backward; the actor's forward at s and s' (2 n) and backward at s; the target critics'
+    forward; the critics' forward and backward; their forward at the actor's actions and the
+    gradient back to those actions. (SB3's ``SAC.train`` also computes the critics' weight
+    gradients of the actor loss: one critic backward more.)
+    """
+
+    def dims(linears: Sequence[torch.nn.Linear]) -> list[tuple[int, int]]:
+        return [(lin.in_features, lin.out_features) for lin in linears]
+
+    def macs(layers: list[tuple[int, int]], skip_first: bool = False) -> int:
+        return sum(i * o for i, o in (layers[1:] if skip_first else layers))
+
+    n = batch_size
+    actor = model.actor
+    trunk = dims([m for m in actor.latent_pi if isinstance(m, torch.nn.Linear)])
+    trunk.append((actor.mu.in_features, 2 * actor.mu.out_features))  # mu and log sigma heads
+    disc = dims([m for m in model.discriminator.net if isinstance(m, torch.nn.Linear)])
+    critic = dims([m for m in model.critic.q_networks[0] if isinstance(m, torch.nn.Linear)])
+    action_dim = actor.mu.out_features
+    disc_rows = 2 * n if model.discriminator_input == "state" else n
+    total = disc_rows * macs(disc) + n * (macs(disc) + macs(disc, skip_first=True))
+    total += 2 * n * macs(trunk) + n * (macs(trunk) + macs(trunk, skip_first=True))
+    first_out = critic[0][1]
+    critic_backward = macs(critic) + macs(critic, skip_first=True)
+    per_critic = 3 * macs(critic) + critic_backward + macs(critic, skip_first=True)
+    per_critic += action_dim * first_out  # the first layer's gradient at the actions
+    total += 2 * n * per_critic
+    return 2 * total
+
+
+def matmul_gflops(batch_size: int, units: int = 64, reps: int = 2000) -> float:
+    """GFLOP/s of ``torch.mm`` of (batch, units) by (units, units) here: the rate of the update's
+    typical product (median of 5 passes)."""
+    x, w = torch.randn(batch_size, units), torch.randn(units, units)
+    out = torch.empty(batch_size, units)
+    rates = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            torch.mm(x, w, out=out)
+        rates.append(2 * batch_size * units * units * reps / (time.perf_counter() - t0) / 1e9)
+    return statistics.median(rates)
+
+
+def time_train(model: Any, steps: int, batch_size: int) -> tuple[float, float]:
+    """(wall s, CPU s of this process) per gradient step of ``model.train(steps, batch_size)``."""
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    model.train(steps, batch_size)
+    return (time.perf_counter() - wall0) / steps, (time.process_time() - cpu0) / steps
+
+
+def profile_update(model: Any, steps: int, batch_size: int) -> dict[str, Any]:
+    """torch.profiler's view of ``steps`` updates: per update, the operator calls and the self
+    CPU time of the matrix products, of Adam's kernel and of everything else (the profiler's
+    own cost inflates the times), and the ten costliest operators."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        model.train(steps, batch_size)
+    events = prof.key_averages()
+    per = 1.0 / steps
+    rows = sorted(
+        ((e.key, e.count * per, e.self_cpu_time_total * per / 1e3) for e in events),
+        key=lambda row: -row[2],
+    )
+    matmul = sum(ms for key, _, ms in rows if key in MATMUL_OPS)
+    adam = sum(ms for key, _, ms in rows if key == "aten::_fused_adam_")
+    total = sum(ms for _, _, ms in rows)
+    return {
+        "operator_calls_per_update": sum(calls for _, calls, _ in rows),
+        "self_cpu_ms_per_update": total,
+        "matmul_ms_per_update": matmul,
+        "adam_kernel_ms_per_update": adam,
+        "other_ms_per_update": total - matmul - adam,
+        "top_operators": [
+            {"op": key, "calls_per_update": calls, "ms_per_update": ms}
+            for key, calls, ms in rows[:10]
+        ],
+    }
+
+
+def bench_gradient_step(rounds: int, steps: int, batch_size: int, seed: int) -> dict[str, Any]:
+    """``model.train(steps, batch_size)`` on a filled buffer, SB3's path and the fused step in
+    interleaved rounds, for each of :data:`GRADIENT_STEP_SETTINGS`; medians and the median of the
+    per-round ratios, the update's FLOP and its floor at this machine's matrix-product rate."""
+    med = statistics.median
+    rate = matmul_gflops(batch_size)
+    out: dict[str, Any] = {
+        "rounds": rounds,
+        "steps_per_call": steps,
+        "batch_size": batch_size,
+        "matmul_gflops": rate,
+        "settings": {},
+    }
+    for name, values in GRADIENT_STEP_SETTINGS.items():
+        sb3 = filled_diayn_model(values, fused=False, seed=seed)
+        fused = filled_diayn_model(values, fused=True, seed=seed)
+        for model in (sb3, fused):
+            model.train(2, batch_size)  # warm-up (and the fused step's set-up)
+        times: dict[str, list[tuple[float, float]]] = {"sb3": [], "fused": []}
+        for _ in range(rounds):
+            times["sb3"].append(time_train(sb3, steps, batch_size))
+            times["fused"].append(time_train(fused, steps, batch_size))
+        flops = update_flops(fused, batch_size)
+        row: dict[str, Any] = {"fused_step_used": fused._fused_step is not None}
+        for which in ("sb3", "fused"):
+            row[f"{which}_ms"] = med(t[0] for t in times[which]) * 1e3
+            row[f"{which}_cpu_ms"] = med(t[1] for t in times[which]) * 1e3
+            row[f"{which}_ms_per_round"] = [t[0] * 1e3 for t in times[which]]
+        row["speedup"] = med(s[0] / f[0] for s, f in zip(times["sb3"], times["fused"], strict=True))
+        row["speedup_cpu"] = med(
+            s[1] / f[1] for s, f in zip(times["sb3"], times["fused"], strict=True)
+        )
+        row["update_mflop"] = flops / 1e6
+        row["floor_ms_at_matmul_rate"] = flops / (rate * 1e9) * 1e3
+        row["fused_gflops"] = flops / (row["fused_ms"] / 1e3) / 1e9
+        row["fused_profile"] = profile_update(fused, steps, batch_size)
+        out["settings"][name] = row
+    return out
 
 
 # ------------------------------------------------------------------------------------ 3. HRL
@@ -593,6 +801,8 @@ QUICK = {
     "hrl_decisions": 200,
     "hrl_skill_steps": 400,
     "hrl_rounds": 1,
+    "grad_rounds": 1,
+    "grad_steps": 5,
 }
 
 
@@ -620,10 +830,19 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--hrl-skill-steps", type=int, default=1_000, help="env steps of the quick skill set"
     )
+    parser.add_argument(
+        "--grad-rounds", type=int, default=5, help="interleaved rounds, SB3 / fused DIAYN step"
+    )
+    parser.add_argument(
+        "--grad-steps", type=int, default=50, help="gradient steps per timed model.train call"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quick", action="store_true", help="tiny budgets (about a minute)")
     parser.add_argument(
-        "--skip", choices=("dqn", "diayn", "hrl", "snapshots"), action="append", default=[]
+        "--skip",
+        choices=("dqn", "diayn", "gradient_step", "hrl", "snapshots"),
+        action="append",
+        default=[],
     )
     args = parser.parse_args(argv)
     if args.quick:
@@ -654,6 +873,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 args.seed,
                 work_dir,
             )
+        if "gradient_step" not in args.skip:
+            result["diayn_gradient_step"] = bench_gradient_step(
+                args.grad_rounds, args.grad_steps, DiaynConfig().batch_size, args.seed
+            )
         if "hrl" not in args.skip:
             result["hrl"] = bench_hrl(
                 args.hrl_decisions, args.hrl_skill_steps, args.seed, work_dir, args.hrl_rounds
@@ -673,6 +896,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             row["meets_30_min"] and row["keeps_authors_samples_per_transition"]
             for row in result["diayn"]["variants"]
         )
+        fused = by_name["fused_authors_1env"]
+        met["diayn_fused_2x_authors_1env"] = (
+            fused["speedup_vs_authors_1env"] >= TARGETS["diayn_fused_speedup_vs_authors_1env_min"]
+        )
+        met["diayn_fused_10k_episodes_trained_late_45_min"] = (
+            fused["projected_10k_episodes_min_trained_late"]
+            <= TARGETS["diayn_fused_10k_episodes_trained_late_minutes_max"]
+        )
     if "snapshots" in result:
         met["snapshot_write_1_percent_of_0_2_s"] = (
             result["snapshots"]["write_share_of_0_2_s"] <= 0.01
@@ -681,6 +912,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         met["hrl_2x_torch_skills"] = result["hrl"]["speedup_over_torch_skills"] >= 2.0
     result["targets_met"] = met
     result["bench_wall_s"] = time.perf_counter() - wall0
+    result["machine"]["load_average_end"] = os.getloadavg()
     return result
 
 

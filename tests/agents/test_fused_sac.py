@@ -3,6 +3,7 @@ DIAYN relabel hook: the same batches, random draws, losses and parameter updates
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -11,10 +12,12 @@ import torch
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from agents import fused_sac
 from agents.checkpoints import load_sb3_weights
 from agents.config import DiaynConfig, apply_diayn_profile
-from agents.diayn import DIAYN, build_diayn, make_skill_env
+from agents.diayn import DIAYN, build_diayn, make_skill_env, skill_set_from_model
 from agents.fused_sac import StackedTwinQ, fused_step_unsupported
+from agents.skill_set import SkillSet
 from sumo_merge import ScenarioConfig
 
 N_TRANSITIONS = 3000
@@ -143,10 +146,10 @@ def test_fused_step_equals_sb3_sac_train_with_the_relabel_hook(config, batch_siz
 def test_the_critics_parameters_stay_sb3s_and_views_of_the_stacked_tensors(tmp_path):
     model = _model(PAPER, fused=True)
     _train(model, 0, 3, 64)
-    stacked = model._fused_step.critic
+    stacked = model._fused_step.critic.flat
     assert stacked.is_bound()
     first = model.critic.q_networks[1][0].weight
-    assert first.data_ptr() == stacked.tensors[0][1].data_ptr()
+    assert first.data_ptr() == stacked.tensors[0][1].data_ptr()  # a view of its stack
     # SB3's save and the project's weights-only load give back the trained numbers ...
     model.save(tmp_path / "model.zip")
     restored = _model(dataclasses.replace(PAPER, seed=1), fused=True)
@@ -165,14 +168,14 @@ def test_a_parameter_replaced_behind_the_stacks_back_is_bound_again():
     _train(model, 0, 1, 64)
     layer = model.critic.q_networks[0][2]
     layer.weight.data = torch.zeros_like(layer.weight)  # a new tensor, not new values
-    assert not model._fused_step.critic.is_bound()
+    assert not model._fused_step.critic.flat.is_bound()
     reference = _model(PAPER, fused=False)
     _train(reference, 0, 1, 64)
     reference.critic.q_networks[0][2].weight.data = torch.zeros_like(layer.weight)
     _assert_same(_train(reference, 1, 2, 64), _train(model, 1, 2, 64))
     for a, b in zip(_state(reference), _state(model), strict=True):
         torch.testing.assert_close(b, a, rtol=PARAM_RTOL, atol=PARAM_ATOL)
-    assert model._fused_step.critic.is_bound()
+    assert model._fused_step.critic.flat.is_bound()
 
 
 def test_settings_the_fused_step_does_not_cover_train_through_sac_train():
@@ -203,3 +206,151 @@ def test_stacked_twin_q_refuses_critics_of_other_shapes():
     critic.q_networks[1][0] = torch.nn.Linear(24, 32)
     with pytest.raises(ValueError, match="same shapes"):
         StackedTwinQ(critic)
+
+
+# ------------------------------------------------------------------------------ the pieces
+def _autograd_grads(loss: torch.Tensor, tensors: list[torch.Tensor]) -> list[torch.Tensor]:
+    return list(torch.autograd.grad(loss, tensors))
+
+
+@pytest.mark.parametrize("activation", [torch.nn.LeakyReLU(0.01), torch.nn.ReLU()])
+@pytest.mark.parametrize("activate_last", [False, True])
+def test_dense_mlp_gradients_are_autograds(activation, activate_last):
+    torch.manual_seed(0)
+    layers = [torch.nn.Linear(12, 64), activation, torch.nn.Linear(64, 10)]
+    if activate_last:
+        layers.append(activation)
+    net = torch.nn.Sequential(*layers)
+    linears, act = fused_sac.mlp_layers(net, activate_last)
+    mlp = fused_sac.DenseMlp(linears, act, activate_last)
+    x, weights = torch.randn(96, 12), torch.randn(64, 10)  # the loss uses the first 64 rows
+    expected = _autograd_grads((net(x)[:64] * weights).sum(), list(net.parameters()))
+    with torch.no_grad():
+        saved: list = []
+        out = mlp.forward(x, saved)
+        torch.testing.assert_close(out, net(x), rtol=0, atol=0)
+        grads = [torch.empty_like(p) for p in net.parameters()]
+        mlp.backward(saved, weights, grads, rows=64)
+    for got, want in zip(grads, expected, strict=True):
+        torch.testing.assert_close(got, want, rtol=1e-6, atol=1e-7)
+
+
+def test_stacked_twin_q_equals_sb3s_critics_and_their_gradients():
+    critic = _model(AUTHORS, fused=False).critic  # ReLU critics of He-initialised weights
+    obs, actions = torch.randn(50, 22), torch.rand(50, 2) * 2 - 1
+    actions.requires_grad_(True)
+    q1, q2 = critic(obs, actions)
+    weights = torch.randn(2, 50)
+    loss = (q1[:, 0] * weights[0]).sum() + (q2[:, 0] * weights[1]).sum()
+    params = list(critic.parameters())
+    expected = _autograd_grads(loss, [*params, actions])
+    stacked = StackedTwinQ(critic)
+    assert all(p.data_ptr() != 0 for p in params) and stacked.flat.is_bound()
+    with torch.no_grad():
+        saved: list = []
+        q = stacked.forward(torch.cat([obs, actions], 1).T, saved)
+        torch.testing.assert_close(q, torch.stack([q1[:, 0], q2[:, 0]]), rtol=1e-6, atol=1e-6)
+        grad_actions = stacked.backward(saved, weights, True, slice(22, 24))
+    by_param = dict(
+        zip(stacked.flat.params, stacked.flat.param_views(stacked.flat.grad_flat), strict=True)
+    )
+    for param, want in zip(params, expected[:-1], strict=True):
+        torch.testing.assert_close(by_param[param], want, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(grad_actions.T, expected[-1], rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("config", [PAPER, AUTHORS], ids=["paper", "authors"])
+def test_the_actors_gradients_are_autograds_of_sb3s_actor_loss(config):
+    """alpha log pi(a|s) through SB3's squashed Gaussian, plus a stand-in for -min Q: linear in
+    the actions, whose gradient the fused step gets from the critics."""
+    model = _model(config, fused=True)
+    step = fused_sac.FusedDiaynStep(model)
+    step._prepare()
+    alpha, n = 0.1, 64
+    obs = torch.randn(n, 22)
+    critic_part = torch.randn(n, 2)
+    torch.manual_seed(3)
+    actions, log_prob = model.actor.action_log_prob(obs)  # draws eps from torch's generator
+    loss = (alpha * log_prob + (actions * critic_part).sum(1)).mean()
+    expected = _autograd_grads(loss, list(model.actor.parameters()))
+    torch.manual_seed(3)
+    eps = torch.empty(n, 2).normal_()
+    with torch.no_grad():
+        constants = fused_sac._Constants(alpha, n, 2, 0.0, 0.005)
+        saved: list = []
+        out = step._actor(obs, eps, saved, constants)
+        torch.testing.assert_close(out[0], actions.detach(), rtol=1e-6, atol=1e-6)
+        torch.testing.assert_close(out[1], log_prob.detach(), rtol=1e-5, atol=1e-5)
+        step._actor_backward(
+            saved, [out[0], *out[2:]], critic_part / n, torch.empty(n, 4), constants
+        )
+    by_param = dict(
+        zip(step.actor.params, step.actor.param_views(step.actor.grad_flat), strict=True)
+    )
+    for param, want in zip(model.actor.parameters(), expected, strict=True):
+        torch.testing.assert_close(by_param[param], want, rtol=1e-5, atol=1e-7)
+
+
+def test_direct_fused_adam_is_bitwise_optimizer_step_and_keeps_its_state_dict():
+    torch.manual_seed(0)
+    nets = [torch.nn.Sequential(torch.nn.Linear(5, 4), torch.nn.Linear(4, 3)) for _ in range(2)]
+    nets[1].load_state_dict(nets[0].state_dict())
+    optimizers = [torch.optim.Adam(net.parameters(), lr=1e-3, fused=True) for net in nets]
+    flat = fused_sac.FlatParameters([[p] for p in nets[1].parameters()])
+    direct = fused_sac.DirectFusedAdam([(optimizers[1], flat)])
+    for _ in range(3):
+        grads = [torch.randn_like(p) for p in nets[0].parameters()]
+        for p, g in zip(nets[0].parameters(), grads, strict=True):
+            p.grad = g
+        optimizers[0].step()
+        for view, g in zip(flat.param_views(flat.grad_flat), grads, strict=True):
+            view.copy_(g)
+        direct.prepare()
+        direct.step()
+    for a, b in zip(nets[0].parameters(), nets[1].parameters(), strict=True):
+        assert torch.equal(a, b)
+    states = [opt.state_dict() for opt in optimizers]
+    assert states[0]["param_groups"] == states[1]["param_groups"]
+    for i, want in states[0]["state"].items():
+        got = states[1]["state"][i]
+        assert set(got) == set(want)
+        assert all(torch.equal(got[k], want[k]) and got[k].dtype == want[k].dtype for k in want)
+    # A state loaded from elsewhere (a checkpoint) is taken over by the next prepare.
+    optimizers[1].load_state_dict(copy.deepcopy(states[0]))
+    grads = [torch.randn_like(p) for p in nets[0].parameters()]
+    for p, g in zip(nets[0].parameters(), grads, strict=True):
+        p.grad = g
+    optimizers[0].step()
+    for view, g in zip(flat.param_views(flat.grad_flat), grads, strict=True):
+        view.copy_(g)
+    direct.prepare()
+    direct.step()
+    for a, b in zip(nets[0].parameters(), nets[1].parameters(), strict=True):
+        assert torch.equal(a, b)
+
+
+def test_a_skill_set_of_the_fused_learner_is_saved_as_before(tmp_path):
+    """Same files (names, sizes: no bigger storages leak in), loaded weights-only, acting as the
+    model does."""
+    sets = {}
+    for fused in (False, True):
+        model = _model(PAPER, fused=fused)
+        _train(model, 0, 3, 64)
+        skills = skill_set_from_model(model, PAPER, ScenarioConfig())
+        sets[fused] = (model, skills.save(tmp_path / f"set_{fused}"))
+    files = {
+        fused: sorted(p.relative_to(path) for p in path.rglob("*"))
+        for fused, (_, path) in sets.items()
+    }
+    assert files[True] == files[False]
+    for name in files[True]:
+        sizes = {fused: (path / name).stat().st_size for fused, (_, path) in sets.items()}
+        if name.suffix != ".json":
+            assert sizes[True] == sizes[False], name
+    model, path = sets[True]
+    loaded = SkillSet.load(path)
+    obs = torch.randn(32, 22)
+    obs[:, 12:] = torch.nn.functional.one_hot(torch.arange(32) % 10, 10).float()
+    expected, _ = model.predict(obs.numpy(), deterministic=True)
+    got = loaded.act_batch(obs[:, :12].numpy(), obs[:, 12:].argmax(1).numpy(), deterministic=True)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-6)
