@@ -354,17 +354,25 @@ def trained_episode_steps() -> dict[str, Any]:
 
 
 def bench_diayn(
-    steps: int, warmup: int, learning_starts: int, rounds: int, seed: int, work_dir: Path
+    steps: int,
+    warmup: int,
+    learning_starts: int,
+    rounds: int,
+    seed: int,
+    work_dir: Path,
+    names: Sequence[str] | None = None,
 ) -> dict[str, Any]:
-    """All variants, ``rounds`` interleaved passes (median steps/s), projected 10k-episode time.
+    """The variants (``names``, default all), ``rounds`` interleaved passes (median steps/s),
+    projected 10k-episode time.
 
     The projection uses one episode length for all variants: the mean length of every episode
     that ended in a timed window of this run (pooled), so the variants are ranked by speed alone.
     """
     scenario = ScenarioConfig()
-    runs: dict[str, list[dict[str, Any]]] = {v.name: [] for v in DIAYN_VARIANTS}
+    chosen = [v for v in DIAYN_VARIANTS if names is None or v.name in names]
+    runs: dict[str, list[dict[str, Any]]] = {v.name: [] for v in chosen}
     for r in range(rounds):
-        for v in DIAYN_VARIANTS:
+        for v in chosen:
             out = work_dir / f"diayn_{v.name}_r{r}"
             runs[v.name].append(
                 bench_diayn_variant(v, scenario, steps, warmup, learning_starts, seed + r, out)
@@ -380,7 +388,7 @@ def bench_diayn(
     trained = trained_episode_steps()
     limit = TARGETS["diayn_10k_episodes_minutes_max"]
     variants = []
-    for v in DIAYN_VARIANTS:
+    for v in chosen:
         rs = runs[v.name]
         row = dict(rs[0])
         for key in (
@@ -413,6 +421,14 @@ def bench_diayn(
     authors = next(row for row in variants if row["name"] == "authors_1env")
     for row in variants:
         row["speedup_vs_authors_1env"] = row["env_steps_per_s"] / authors["env_steps_per_s"]
+        per_round = [
+            a / b
+            for a, b in zip(
+                row["env_steps_per_s_per_round"], authors["env_steps_per_s_per_round"], strict=True
+            )
+        ]
+        row["speedup_vs_authors_1env_per_round"] = per_round
+        row["speedup_vs_authors_1env_median_of_rounds"] = statistics.median(per_round)
     candidates = [row for row in variants if not row["diagnostic"]]
     keep = [row for row in candidates if row["keeps_authors_samples_per_transition"]]
     fastest_keep = max(keep, key=lambda row: row["env_steps_per_s"])
@@ -823,6 +839,15 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--diayn-rounds", type=int, default=2, help="interleaved passes over the variants"
     )
+    names = [v.name for v in DIAYN_VARIANTS]
+    parser.add_argument(
+        "--diayn-variants",
+        nargs="+",
+        choices=names,
+        default=None,
+        metavar="NAME",
+        help=f"DIAYN variants to run (default all; authors_1env is always run): {', '.join(names)}",
+    )
     parser.add_argument("--hrl-decisions", type=int, default=3_000, help="HRL decisions")
     parser.add_argument(
         "--hrl-rounds", type=int, default=3, help="alternating HRL rounds, numpy / torch skills"
@@ -845,6 +870,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default=[],
     )
     args = parser.parse_args(argv)
+    if args.diayn_variants is not None and "authors_1env" not in args.diayn_variants:
+        args.diayn_variants = ["authors_1env", *args.diayn_variants]  # the speedups' reference
     if args.quick:
         for key, value in QUICK.items():
             setattr(args, key, value)
@@ -872,6 +899,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 args.diayn_rounds,
                 args.seed,
                 work_dir,
+                args.diayn_variants,
             )
         if "gradient_step" not in args.skip:
             result["diayn_gradient_step"] = bench_gradient_step(
@@ -896,14 +924,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             row["meets_30_min"] and row["keeps_authors_samples_per_transition"]
             for row in result["diayn"]["variants"]
         )
-        fused = by_name["fused_authors_1env"]
-        met["diayn_fused_2x_authors_1env"] = (
-            fused["speedup_vs_authors_1env"] >= TARGETS["diayn_fused_speedup_vs_authors_1env_min"]
-        )
-        met["diayn_fused_10k_episodes_trained_late_45_min"] = (
-            fused["projected_10k_episodes_min_trained_late"]
-            <= TARGETS["diayn_fused_10k_episodes_trained_late_minutes_max"]
-        )
+        fused = by_name.get("fused_authors_1env")
+        if fused is not None:
+            met["diayn_fused_2x_authors_1env"] = (
+                fused["speedup_vs_authors_1env"]
+                >= TARGETS["diayn_fused_speedup_vs_authors_1env_min"]
+            )
+            met["diayn_fused_10k_episodes_trained_late_45_min"] = (
+                fused["projected_10k_episodes_min_trained_late"]
+                <= TARGETS["diayn_fused_10k_episodes_trained_late_minutes_max"]
+            )
     if "snapshots" in result:
         met["snapshot_write_1_percent_of_0_2_s"] = (
             result["snapshots"]["write_share_of_0_2_s"] <= 0.01

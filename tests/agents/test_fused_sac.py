@@ -354,3 +354,18 @@ def test_a_skill_set_of_the_fused_learner_is_saved_as_before(tmp_path):
     expected, _ = model.predict(obs.numpy(), deterministic=True)
     got = loaded.act_batch(obs[:, :12].numpy(), obs[:, 12:].argmax(1).numpy(), deterministic=True)
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-6)
+
+
+def test_a_model_saved_by_the_sb3_path_continues_under_the_fused_step(tmp_path):
+    """What an older checkpoint holds (weights and Adam states of SAC.train's updates) is taken
+    over: the fused step continues it as SAC.train does."""
+    reference = _model(PAPER, fused=False)
+    _train(reference, 0, 3, 64)
+    reference.save(tmp_path / "sb3.zip")
+    resumed = _model(dataclasses.replace(PAPER, seed=1), fused=True)
+    load_sb3_weights(resumed, tmp_path / "sb3.zip")
+    resumed._n_updates = reference._n_updates  # a counter: a checkpoint restores it apart
+    _assert_same(_train(reference, 1, 3, 64), _train(resumed, 1, 3, 64))
+    assert resumed._fused_step is not None
+    for a, b in zip(_state(reference), _state(resumed), strict=True):
+        torch.testing.assert_close(b, a, rtol=PARAM_RTOL, atol=PARAM_ATOL)
