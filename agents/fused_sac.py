@@ -7,9 +7,9 @@ autograd's graph, ``Optimizer.step``'s bookkeeping, fresh tensors for every samp
 :class:`FusedDiaynStep` computes the same losses and the same parameter updates with far fewer
 operations:
 
-* the batch indices of all gradient steps of a call are drawn at once, from the generator and in
-  the order SB3's ``ReplayBuffer.sample`` draws them, and the rows are gathered straight from
-  the buffer's arrays;
+* the batch indices of all gradient steps of a call are drawn at its start, from the generator
+  and in the order SB3's ``ReplayBuffer.sample`` draws them, and the rows are gathered straight
+  from the buffer's arrays, once per call;
 * the discriminator's forward on s' gives both the pseudo-reward and its own loss (when it is
   trained on s', as in the paper);
 * the actor runs once on s and s' together, and so does the discriminator when it is trained on
