@@ -53,6 +53,7 @@ from sumo_merge.validation import is_int
 
 from .checkpoints import EpisodeRecorder
 from .config import DISCRIMINATOR_INPUTS, DiaynConfig
+from .fused_sac import FusedDiaynStep, fused_step_unsupported
 from .networks import (
     DISCRIMINATOR_NET_ARCH,
     DQN_ACTIVATIONS,
@@ -72,6 +73,7 @@ from .skills import ActionNoise, SkillObservation
 __all__ = [
     "DIAYN",
     "DIAYN_POLICY",
+    "FUSED_UPDATE",
     "DiaynEpisodeLog",
     "DiaynReplayBuffer",
     "build_diayn",
@@ -84,6 +86,11 @@ DIAYN_POLICY = SkillPolicy
 """SB3 policy of the skills agent (SAC's MLP actor and twin critics)."""
 DEVICE = "cpu"
 """Networks this small run fastest on the CPU."""
+FUSED_UPDATE = True
+"""Whether :func:`build_diayn`'s models (and so :func:`agents.train.train_skills`) train with
+the fused step (:class:`agents.fused_sac.FusedDiaynStep`); False: through SB3's ``SAC.train``
+with the relabel hook, the reference the fused step is tested against (a benchmark sets it to
+time both paths)."""
 
 
 # ------------------------------------------------------------------------------- the SAC hook
@@ -121,8 +128,14 @@ class DIAYN(SAC):
        batch (s' -> z),
 
     after which SAC does its usual critic, actor and target updates on the relabelled batch. So
-    the rewards stored in the buffer (the env's) are never used for learning, and no SAC loss code
-    is repeated here. Sampling outside :meth:`train` relabels too but does not update q_phi.
+    the rewards stored in the buffer (the env's) are never used for learning. Sampling outside
+    :meth:`train` relabels too but does not update q_phi.
+
+    With ``fused_update`` (the default) :meth:`train` runs the same steps as one fused
+    computation per batch instead (:class:`agents.fused_sac.FusedDiaynStep`: the same batches,
+    random draws, losses and parameter updates to float rounding, tested against this hook
+    path); it falls back to the hook path for settings the fused step does not cover (for
+    example a non-fused Adam or a replaced ``relabel`` hook).
 
     The executed action includes the controlled randomisation (:class:`ActionNoise`, part of the
     env); the buffer stores the policy's action. Before ``learning_starts`` SB3 acts uniformly at
@@ -141,6 +154,10 @@ class DIAYN(SAC):
         Hidden layers of q_phi.
     discriminator_fused_adam
         q_phi's Adam with torch's fused kernel (see :attr:`DiaynConfig.fused_adam`).
+    fused_update
+        Train with :class:`agents.fused_sac.FusedDiaynStep` (the same losses and updates as the
+        hook path through ``SAC.train``, in fewer operations) wherever it applies
+        (:func:`agents.fused_sac.fused_step_unsupported`); False: always ``SAC.train``.
     **kwargs
         Passed to ``SAC``; ``replay_buffer_class`` defaults to :class:`DiaynReplayBuffer`.
     """
@@ -157,6 +174,7 @@ class DIAYN(SAC):
         discriminator_input: str = "next_state",
         random_warmup: bool = True,
         store_executed_action: bool = False,
+        fused_update: bool = True,
         **kwargs: Any,
     ) -> None:
         buffer_class = kwargs.setdefault("replay_buffer_class", DiaynReplayBuffer)
@@ -177,6 +195,8 @@ class DIAYN(SAC):
         self.discriminator_input = discriminator_input
         self.random_warmup = bool(random_warmup)
         self.store_executed_action = bool(store_executed_action)
+        self.fused_update = bool(fused_update)
+        self._fused_step: FusedDiaynStep | None = None
         self._discriminator_training = False
         self._discriminator_stats: list[tuple[float, float]] = []
         self._acting_actor: NumpySkillActor | None = None
@@ -229,6 +249,7 @@ class DIAYN(SAC):
             "_discriminator_stats",
             "_acting_actor",
             "_action_rng",
+            "_fused_step",
         ]
 
     def set_random_seed(self, seed: int | None = None) -> None:
@@ -339,19 +360,51 @@ class DIAYN(SAC):
         return samples._replace(rewards=rewards.to(samples.rewards.dtype))
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        """SAC's ``train`` with the discriminator trained on every sampled batch (see the class)."""
+        """SAC's ``train`` with the discriminator trained on every sampled batch (see the class):
+        fused when ``fused_update`` and the settings allow it, else through ``SAC.train``."""
         start = len(self._discriminator_stats)
-        self.discriminator.train(True)
-        self._discriminator_training = True
+        if not self.discriminator.training:
+            self.discriminator.train(True)
         try:
-            super().train(gradient_steps, batch_size)
+            fused_step = self._fused_step_for_training()
+            if fused_step is not None:
+                self._train_fused(fused_step, gradient_steps, batch_size)
+            else:
+                self._discriminator_training = True
+                super().train(gradient_steps, batch_size)
         finally:
             self._discriminator_training = False
             self._acting_actor = None  # the actor changed: copy it again before acting
         new = self._discriminator_stats[start:]
         if new:
-            self.logger.record("train/discriminator_loss", float(np.mean([s[0] for s in new])))
-            self.logger.record("train/discriminator_accuracy", float(np.mean([s[1] for s in new])))
+            self.logger.record("train/discriminator_loss", sum(s[0] for s in new) / len(new))
+            self.logger.record("train/discriminator_accuracy", sum(s[1] for s in new) / len(new))
+
+    def _fused_step_for_training(self) -> FusedDiaynStep | None:
+        """The fused step if ``fused_update``, the relabel hook is this model's own (checked on
+        every call: a replaced hook gets ``SAC.train``) and the settings allow it (checked until
+        the step is built, at the first training phase that can use it)."""
+        if not self.fused_update or self.replay_buffer.relabel != self.relabel:
+            return None
+        if self._fused_step is None and fused_step_unsupported(self) is None:
+            self._fused_step = FusedDiaynStep(self)
+        return self._fused_step
+
+    def _train_fused(
+        self, fused_step: FusedDiaynStep, gradient_steps: int, batch_size: int
+    ) -> None:
+        """``SAC.train``'s bookkeeping (training mode, learning rates, update count, logged
+        losses) around :meth:`FusedDiaynStep.run`."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        stats = fused_step.run(gradient_steps, batch_size)
+        self._discriminator_stats.extend(stats["discriminator"])
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/ent_coef", float(self.ent_coef_tensor))
+        actor_losses, critic_losses = stats["actor_loss"], stats["critic_loss"]
+        self.logger.record("train/actor_loss", sum(actor_losses) / len(actor_losses))
+        self.logger.record("train/critic_loss", sum(critic_losses) / len(critic_losses))
 
     def pop_discriminator_stats(self) -> tuple[float, float, int]:
         """Mean (loss, accuracy) of the discriminator steps since the last call, and their count.
@@ -410,7 +463,7 @@ def build_diayn(
 ) -> DIAYN:
     """The DIAYN model of ``config`` on ``env`` with :func:`sac_policy_kwargs` and the config's
     initialisation (Xavier normal, or the authors' He normal); SB3's TensorBoard logs go to
-    ``tensorboard_log`` (None: none)."""
+    ``tensorboard_log`` (None: none); the update is fused as :data:`FUSED_UPDATE` says."""
     model = DIAYN(
         DIAYN_POLICY,
         env,
@@ -431,6 +484,7 @@ def build_diayn(
         discriminator_input=config.discriminator_input,
         random_warmup=config.random_warmup,
         store_executed_action=config.store_executed_action,
+        fused_update=FUSED_UPDATE,
         seed=config.seed,
         device=DEVICE,
         verbose=verbose,
