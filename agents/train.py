@@ -24,8 +24,8 @@ progress are restored (:mod:`agents.checkpoints`), so with a step budget or the 
 killed and resumed run ends with the weights and rows of one never stopped. (With a wall or CPU
 clock the training time, and so the evaluation schedule and epsilon, depend on the machine's
 speed in any run.) The training clock and the counters continue; rows of ``eval.csv`` (and
-snapshots) made after the checkpoint describe a discarded model and move to
-``eval.discarded.csv`` (``snapshots.discarded/``). A run killed before its first checkpoint
+snapshots) made after the checkpoint describe a discarded model: the rows move to
+``eval.discarded.csv``, the snapshots are deleted. A run killed before its first checkpoint
 starts again from scratch. ``resume`` on a folder holding no run is an error, in every trainer.
 
 Output folder of :func:`train_skills`
