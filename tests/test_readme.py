@@ -74,3 +74,7 @@ def test_relative_links_resolve(doc):
     local = [t for t in targets if "://" not in t]
     missing = [t for t in local if not (path.parent / t).exists()]
     assert not missing, f"{doc}: links to missing files {missing}"
+
+
+def test_readme_stays_a_five_minute_read():
+    assert README.stat().st_size < 15_000  # the manual; results and benchmarks live in docs/
