@@ -268,7 +268,10 @@ class PeriodicEvaluation(BaseCallback):
             self.evaluate(index)
 
     def _on_training_start(self) -> None:
-        self._maybe_evaluate()
+        # The 0 s evaluation of a new run. A resumed run evaluates at its first step, as the run
+        # it continues would have: its checkpoint was taken at a rollout's start, before that step.
+        if self.model.num_timesteps == 0:
+            self._maybe_evaluate()
 
     def _on_step(self) -> bool:
         self._maybe_evaluate()

@@ -28,6 +28,13 @@ TRAINERS = {
                            eval_seeds="same")
         train_dqn(config, ScenarioConfig(), out, resume=resume)
     """,
+    "dqn-modelled": """
+        from agents.config import DqnConfig
+        from agents.train import train_dqn
+        config = DqnConfig(budget_s=2.0, training_clock="modelled", buffer_size=20_000,
+                           checkpoint_every_s=1.0, eval_every_s=0.25, eval_episodes=1)
+        train_dqn(config, ScenarioConfig(), out, resume=resume)
+    """,
     "hrl": """
         from agents.config import HrlConfig
         from agents.train import train_hrl
@@ -141,3 +148,18 @@ def test_killed_skill_training_resumes_to_the_straight_runs_weights_and_log(tmp_
     pd.testing.assert_frame_equal(
         straight.drop(columns="wall_time_s"), resumed.drop(columns="wall_time_s")
     )
+
+
+def test_a_killed_run_on_the_modelled_clock_resumes_to_the_same_rows(tmp_path):
+    """On the modelled clock the evaluation schedule is work, not seconds: every row of the
+    resumed run is the straight run's, an evaluation due at the checkpoint's own step included
+    (the checkpoint at 1 s, evaluations every 0.25 s)."""
+    code = _child("dqn-modelled")
+    _run(code, tmp_path / "straight")
+    killed = tmp_path / "killed"
+    _kill_after_checkpoint_at(code, killed, 1)
+    _run(code, killed, "resume")
+    _assert_same_weights(tmp_path / "straight" / "model.zip", killed / "model.zip")
+    measured = ["training_time_s", "env_steps", "agent_steps", "episodes", "finish_rate"]
+    straight = pd.read_csv(tmp_path / "straight" / "eval.csv")[measured]
+    pd.testing.assert_frame_equal(straight, pd.read_csv(killed / "eval.csv")[measured])
