@@ -618,9 +618,12 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         skill=args.skill,
         episodes=args.episodes,
         seed=args.seed,
+        video=args.video,
     )
     print(summary.to_string(index=False))
     print(f"wrote the FCD file, time-space PNGs and a summary CSV to {args.out_dir}")
+    if args.video is not None:
+        print(f"and one MP4 per episode to {args.video}")
     return 0
 
 
@@ -881,6 +884,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--skill", type=int, default=None, help="with --skill-set: the skill to run")
     p.add_argument("--episodes", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--video",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="with --model: also record every episode as an MP4 in DIR (Gymnasium's "
+        "RecordVideo of render_mode='rgb_array' frames; pip install -e '.[video]')",
+    )
     add_common_options(p, "runs/rollout")
     p.set_defaults(func=cmd_rollout)
 

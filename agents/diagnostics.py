@@ -102,6 +102,7 @@ def evaluate(
     skill_set: SkillSetLike | str | os.PathLike[str] | None = None,
     steps_per_skill: int | None = None,
     start_method: str | None = None,
+    video_folder: str | os.PathLike[str] | None = None,
 ) -> pd.DataFrame:
     """Greedy (epsilon 0) episodes of a saved flat or high-level DQN.
 
@@ -128,6 +129,9 @@ def evaluate(
     start_method
         None: run the env in this process (which must not hold a live SumoMergeEnv); else a
         worker process with this start method.
+    video_folder
+        Record every episode as an MP4 there (Gymnasium's ``RecordVideo``, one frame per
+        low-level step; the ``video`` extra).
 
     Returns
     -------
@@ -185,6 +189,8 @@ def evaluate(
         policy = load_greedy_policy(model_path, probe, config)
     finally:
         probe.close()
+    if video_folder is not None:
+        env_fn = agent_env_fn(config, scenario, skills_object, video_folder)
     seeds = [int(seed) + k for k in range(episodes)]
     results = run_policy_episodes(env_fn, policy, seeds, start_method=start_method)
     return pd.DataFrame(results, columns=list(EPISODE_COLUMNS))
@@ -495,17 +501,21 @@ def rollout(
     episodes: int = 1,
     seed: int = 0,
     label: str | None = None,
+    video: Path | None = None,
 ) -> pd.DataFrame:
     """Run ``episodes`` seeded episodes of a saved model (``model``, optionally ``kind``) or of
     one skill (``skill_set`` + ``skill``), writing the FCD file and one time-space PNG per episode
     (:data:`ROLLOUT_PNG`).
 
     ``scenario`` None uses the one the model's run (or the skill set) was trained on. ``label``:
-    what the model's pictures call the agent (default: its kind and run folder). Returns the
-    per-episode summary (also written as ``rollout.csv``).
+    what the model's pictures call the agent (default: its kind and run folder). ``video``: with
+    ``model``, a folder where every episode is also recorded as an MP4. Returns the per-episode
+    summary (also written as ``rollout.csv``).
     """
     if (model is None) == (skill_set is None):
         raise ValueError("rollout: give either --model (with --kind) or --skill-set (with --skill)")
+    if video is not None and model is None:
+        raise ValueError("rollout: --video records a saved model's episodes: give --model")
     if episodes < 1:
         raise ValueError(f"rollout: --episodes must be >= 1, got {episodes}")
     check_seed("rollout: seed", seed, episodes)
@@ -527,7 +537,9 @@ def rollout(
         scenario = run_scenario(model.parent)
     fcd = out_dir / ROLLOUT_FCD_FILE
     with_fcd = dataclasses.replace(scenario, fcd_path=fcd)
-    summary = evaluate(model, with_fcd, episodes=episodes, seed=seed, kind=kind)
+    summary = evaluate(
+        model, with_fcd, episodes=episodes, seed=seed, kind=kind, video_folder=video
+    )
     kind = str(read_run_record(model.parent).get("kind", kind))
     geometry = load_geometry(scenario.net_file, scenario.edges)
     df = _read_own_fcd(fcd, geometry.lane_roles)

@@ -56,6 +56,7 @@ from .networks import GreedyQPolicy, QPolicy, apply_xavier_init, dqn_policy_kwar
 __all__ = [
     "LEARNING_NOT_STARTED",
     "BudgetDQN",
+    "base_env",
     "build_dqn",
     "load_greedy_policy",
     "make_flat_env",
@@ -65,8 +66,26 @@ LEARNING_NOT_STARTED = 2**62
 """``learning_starts`` of a time-budget model before the learning-start time is reached."""
 
 
+def base_env(
+    scenario: ScenarioConfig | None, video_folder: str | os.PathLike[str] | None = None
+) -> gym.Env:
+    """``SumoMergeEnv(scenario)``; with ``video_folder``, rendering ``rgb_array`` frames inside
+    Gymnasium's ``RecordVideo``, which writes one MP4 per episode there (every low-level step a
+    frame, whatever wraps the env; needs the ``video`` extra, moviepy)."""
+    if video_folder is None:
+        return SumoMergeEnv(scenario)
+    return gym.wrappers.RecordVideo(
+        SumoMergeEnv(scenario, render_mode="rgb_array"),
+        os.fspath(video_folder),
+        episode_trigger=lambda episode: True,
+        disable_logger=True,
+    )
+
+
 def make_flat_env(
-    scenario: ScenarioConfig | None = None, variant: ActionVariant | None = None
+    scenario: ScenarioConfig | None = None,
+    variant: ActionVariant | None = None,
+    video_folder: str | os.PathLike[str] | None = None,
 ) -> gym.Env:
     """The flat DQN baseline's env: the paper's six discrete actions on SumoMergeEnv.
 
@@ -77,13 +96,15 @@ def make_flat_env(
     variant
         None (the scenario's action switches), ``"paper"`` or ``"authors"``
         (:class:`sumo_merge.DiscreteActions`).
+    video_folder
+        Record every episode as an MP4 there (:func:`base_env`).
 
     Returns
     -------
     gymnasium.Env
         ``DiscreteActions(SumoMergeEnv(scenario), variant)``; SUMO starts at its first reset.
     """
-    return DiscreteActions(SumoMergeEnv(scenario), variant)
+    return DiscreteActions(base_env(scenario, video_folder), variant)
 
 
 class BudgetDQN(DQN):

@@ -34,9 +34,10 @@ from typing import Any, Protocol, runtime_checkable
 import gymnasium as gym
 import numpy as np
 
-from sumo_merge import BinnedObservation, MergeTracker, ScenarioConfig, SumoMergeEnv
+from sumo_merge import BinnedObservation, MergeTracker, ScenarioConfig
 from sumo_merge.validation import check_int
 
+from .dqn import base_env
 from .skill_set import SkillSet
 
 __all__ = ["LowLevelInfos", "SkillOptions", "SkillSetLike", "load_skill_set", "make_hrl_env"]
@@ -185,6 +186,7 @@ def make_hrl_env(
     scenario: ScenarioConfig | None,
     skill_set: SkillSetLike | str | os.PathLike[str],
     steps_per_skill: int = 16,
+    video_folder: str | os.PathLike[str] | None = None,
 ) -> SkillOptions:
     """The high level's env: ``SkillOptions(SumoMergeEnv(scenario), skill_set, steps_per_skill)``.
 
@@ -197,5 +199,8 @@ def make_hrl_env(
         the evaluation worker too).
     steps_per_skill
         Low-level steps per skill decision.
+    video_folder
+        Record every episode as an MP4 there, a frame per low-level step
+        (:func:`agents.dqn.base_env`).
     """
-    return SkillOptions(SumoMergeEnv(scenario), load_skill_set(skill_set), steps_per_skill)
+    return SkillOptions(base_env(scenario, video_folder), load_skill_set(skill_set), steps_per_skill)

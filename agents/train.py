@@ -161,15 +161,19 @@ def _check_scenario(scenario: ScenarioConfig) -> None:
 
 # ----------------------------------------------------------------------------- DQN learners
 def agent_env_fn(
-    config: DqnSettings, scenario: ScenarioConfig, skill_set: SkillSetLike | None = None
+    config: DqnSettings,
+    scenario: ScenarioConfig,
+    skill_set: SkillSetLike | None = None,
+    video_folder: str | os.PathLike[str] | None = None,
 ) -> Callable[[], gym.Env]:
     """The (picklable) env factory of a DQN learner: flat actions for a :class:`DqnConfig`, skill
-    options for an :class:`HrlConfig` (``skill_set`` overrides loading ``config.skill_set``)."""
+    options for an :class:`HrlConfig` (``skill_set`` overrides loading ``config.skill_set``);
+    ``video_folder``: every episode recorded there as an MP4 (:func:`agents.dqn.base_env`)."""
     if isinstance(config, DqnConfig):
-        return partial(make_flat_env, scenario, config.action_variant)
+        return partial(make_flat_env, scenario, config.action_variant, video_folder)
     if isinstance(config, HrlConfig):
         skills = skill_set if skill_set is not None else config.skill_set
-        return partial(make_hrl_env, scenario, skills, config.steps_per_skill)
+        return partial(make_hrl_env, scenario, skills, config.steps_per_skill, video_folder)
     raise TypeError(f"config must be a DqnConfig or HrlConfig, got {type(config).__name__}")
 
 

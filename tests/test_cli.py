@@ -1230,3 +1230,28 @@ def test_unreadable_tomls_and_records_are_one_line(dqn_dir, tmp_path, capsys):
             [*argv, *out], f"{run / 'config.json'}: scenario: expected a JSON object", capsys
         )
     _fails_with(["evaluate", str(run), *out], "a folder: give the model.zip in it", capsys)
+
+
+def test_rollout_video_records_each_episode_as_it_drives(dqn_dir, tmp_path, capsys):
+    pytest.importorskip("moviepy", reason="the video extra: pip install -e '.[video]'")
+    imageio = pytest.importorskip("imageio")
+    model = str(dqn_dir / "model.zip")
+    plain, filmed, video = tmp_path / "plain", tmp_path / "filmed", tmp_path / "video"
+    assert main(["rollout", "--model", model, "--episodes", "2", "--out-dir", str(plain)]) == 0
+    argv = ["rollout", "--model", model, "--episodes", "2", "--out-dir", str(filmed)]
+    assert main([*argv, "--video", str(video)]) == 0
+    assert f"one MP4 per episode to {video}" in capsys.readouterr().out
+    rows = pd.read_csv(filmed / "rollout.csv")
+    pd.testing.assert_frame_equal(rows, pd.read_csv(plain / "rollout.csv"))  # filming changes nothing
+    videos = sorted(video.glob("*.mp4"))
+    assert len(videos) == 2
+    for path, steps in zip(videos, rows["steps"], strict=True):
+        with imageio.get_reader(path) as reader:
+            # the reset's frame and one per step; moviepy may drop the last when it rounds
+            assert reader.count_frames() in (steps, steps + 1)
+    _fails_with(
+        ["rollout", "--skill-set", "paper-randomised", "--skill", "0", "--video", str(video)]
+        + ["--out-dir", str(tmp_path / "s")],
+        "--video records a saved model's episodes: give --model",
+        capsys,
+    )
