@@ -86,6 +86,8 @@ META_MEMBER = "meta"
 """Member of the state file holding its JSON part."""
 BUFFER_PREFIX = "buffer."
 """Prefix of the state file's replay-buffer arrays."""
+LAST_OBSERVATIONS = ("_last_obs", "_last_original_obs", "_last_episode_starts")
+"""What an SB3 model holds of the step it takes next: saved and restored with the episodes."""
 
 RESUMED_ATTRIBUTES = (
     "num_timesteps",
@@ -442,19 +444,23 @@ def _state_files(path: Path) -> list[Path]:
     return sorted(path.parent.glob(f"{path.stem}_state_*.npz"))
 
 
+def _buffer_array_names(buffer: Any) -> list[str]:
+    """The buffer's per-transition arrays (their first axis the buffer's capacity)."""
+    return sorted(
+        name
+        for name, value in vars(buffer).items()
+        if isinstance(value, np.ndarray)
+        and value.ndim >= 1
+        and value.shape[0] == buffer.buffer_size
+    )
+
+
 def _buffer_arrays(model: BaseAlgorithm) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     buffer = getattr(model, "replay_buffer", None)
     if buffer is None:
         return {}, {}
     filled = buffer.buffer_size if buffer.full else buffer.pos
-    arrays = {}
-    for name, value in vars(buffer).items():
-        if (
-            isinstance(value, np.ndarray)
-            and value.ndim >= 1
-            and value.shape[0] == buffer.buffer_size
-        ):
-            arrays[BUFFER_PREFIX + name] = value[:filled]
+    arrays = {BUFFER_PREFIX + n: getattr(buffer, n)[:filled] for n in _buffer_array_names(buffer)}
     meta = {
         "class": type(buffer).__name__,
         "buffer_size": int(buffer.buffer_size),
@@ -465,31 +471,27 @@ def _buffer_arrays(model: BaseAlgorithm) -> tuple[dict[str, Any], dict[str, np.n
 
 
 def _load_buffer(
-    model: BaseAlgorithm, meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray], where: Path
+    model: BaseAlgorithm, meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]
 ) -> None:
     buffer = getattr(model, "replay_buffer", None)
     if buffer is None or not meta:
         return
     if meta.get("class") != type(buffer).__name__ or meta.get("buffer_size") != buffer.buffer_size:
         raise ValueError(
-            f"{where}: a {meta.get('class')} of {meta.get('buffer_size')} rows, this run's is a "
+            f"a {meta.get('class')} of {meta.get('buffer_size')} rows, this run's is a "
             f"{type(buffer).__name__} of {buffer.buffer_size}"
         )
     filled = buffer.buffer_size if meta["full"] else int(meta["pos"])
-    names = {
-        n
-        for n, v in vars(buffer).items()
-        if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == buffer.buffer_size
-    }
-    saved = {k[len(BUFFER_PREFIX) :] for k in arrays if k.startswith(BUFFER_PREFIX)}
+    names = _buffer_array_names(buffer)
+    saved = sorted(k[len(BUFFER_PREFIX) :] for k in arrays if k.startswith(BUFFER_PREFIX))
     if saved != names:
-        raise ValueError(f"{where}: replay-buffer arrays {sorted(saved)}, expected {sorted(names)}")
+        raise ValueError(f"replay-buffer arrays {saved}, expected {names}")
     for name in names:
         target = getattr(buffer, name)
         rows = arrays[BUFFER_PREFIX + name]
         if rows.shape != (filled, *target.shape[1:]) or rows.dtype != target.dtype:
             raise ValueError(
-                f"{where}: replay-buffer array {name!r} is {rows.dtype}{list(rows.shape)}, "
+                f"replay-buffer array {name!r} is {rows.dtype}{list(rows.shape)}, "
                 f"expected {target.dtype}{[filled, *target.shape[1:]]}"
             )
         target[:filled] = rows
@@ -597,7 +599,7 @@ def save_checkpoint(
     random_meta, random_arrays = _global_random_state()
     arrays.update(random_arrays)
     env = _vec_env(model)
-    for name in ("_last_obs", "_last_original_obs", "_last_episode_starts"):
+    for name in LAST_OBSERVATIONS:
         value = getattr(model, name, None)
         if value is not None:
             arrays[f"model.{name}"] = np.asarray(value)
@@ -709,13 +711,21 @@ def _restore(
         if not isinstance(value, int | float) or isinstance(value, bool):
             raise ValueError(f"the counter {name!r} = {value!r} is not a number")
         setattr(model, name, value)
-    _load_buffer(model, meta["buffer"], arrays, Path("the state file"))
-    env = _vec_env(model)
-    if not meta["exact"]:  # the final checkpoint: a fresh episode replaces the one in progress
+    _load_buffer(model, meta["buffer"], arrays)
+    if meta["exact"]:
+        _replay_episodes(model, meta, arrays)
+    else:  # the final checkpoint: a fresh episode replaces the one in progress
         model._last_obs = None
-        _set_model_generators(model, meta["generators"])
-        _set_global_random_state(meta["random"], arrays)
-        return
+    # Last: replaying the episodes must not draw from the generators being restored.
+    _set_model_generators(model, meta["generators"])
+    _set_global_random_state(meta["random"], arrays)
+
+
+def _replay_episodes(
+    model: BaseAlgorithm, meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]
+) -> None:
+    """Rebuild each env's episode in progress and the model's last observations."""
+    env = _vec_env(model)
     records = meta["episodes"]
     if len(records) != env.num_envs:
         raise ValueError(f"{len(records)} envs saved, the run has {env.num_envs}")
@@ -727,9 +737,7 @@ def _restore(
         if not np.array_equal(np.asarray(obs, dtype=saved.dtype), saved):
             raise ValueError(f"env {index}'s episode does not replay to the saved observation")
     _set_monitor_rewards(env, meta.get("monitor_rewards"))
-    for name in ("_last_obs", "_last_original_obs", "_last_episode_starts"):
+    for name in LAST_OBSERVATIONS:
         key = f"model.{name}"
         if key in arrays:
             setattr(model, name, np.array(arrays[key]))
-    _set_model_generators(model, meta["generators"])
-    _set_global_random_state(meta["random"], arrays)
