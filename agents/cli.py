@@ -165,6 +165,46 @@ def cmd_train_skills(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_skill_diagnostics(args: argparse.Namespace) -> int:
+    """Each skill of a set driving alone: what ``train-skills --diagnostics`` writes at training
+    time, for any set (a shipped name or a folder), on its own scenario or an overridden one."""
+    from .diagnostics import DIAGNOSTICS_SEED, skill_diagnostics
+    from .skill_set import SkillSet
+
+    check_count("--diagnostic-episodes", args.diagnostic_episodes)
+    if args.seed is not None:
+        check_seed_option("--seed", args.seed, args.diagnostic_episodes)
+    tables = read_toml(args.config)
+    check_tables(args, tables, (SCENARIO_TABLE,))
+    try:
+        skill_set = SkillSet.load(args.skill_set)
+    except (FileNotFoundError, ValueError) as exc:
+        raise OptionError(f"--skill-set {exc}") from exc
+    if "scenario" in skill_set.metadata:
+        recorded = skill_set_scenario(skill_set, args.out_dir)
+        scenario = recorded_scenario(args, tables, recorded, skill_set_record(skill_set))
+    else:
+        scenario = scenario_from_options(args, tables)
+        print(scenario_line(args, tables, scenario))
+    refuse_fcd(scenario, args, tables, "the diagnostics write their own FCD file")
+    seed = args.seed
+    if seed is None:  # what train-skills used: the DIAYN seed; an imported set: the default
+        seed = (skill_set.metadata.get("diayn_config") or {}).get("seed", DIAGNOSTICS_SEED)
+    summary = skill_diagnostics(
+        skill_set,
+        scenario,
+        args.out_dir,
+        episodes_per_skill=args.diagnostic_episodes,
+        seed=seed,
+    )
+    print(summary.to_string(index=False))
+    print(
+        f"\n{args.diagnostic_episodes} roll-outs per skill (seeds {seed}..); wrote the "
+        f"summary, the episodes table, one time-space PNG per skill and the FCD to {args.out_dir}"
+    )
+    return 0
+
+
 def _train_dqn_agent(args: argparse.Namespace, table: str) -> int:
     """train-dqn (table "dqn") and train-hrl (table "hrl"): the same DQN machinery."""
     from .train import train_dqn, train_hrl
@@ -728,6 +768,27 @@ def build_parser() -> argparse.ArgumentParser:
     add_diayn_profile_flag(p)
     _add_training_flags(p)
     p.set_defaults(func=cmd_train_skills)
+
+    p = sub.add_parser(
+        "skill-diagnostics",
+        help="each skill of a set driving alone: summary, episodes, time-space PNGs",
+    )
+    p.add_argument(
+        "--skill-set",
+        type=Path,
+        required=True,
+        help="a shipped skill set's name or a skill set folder (train-skills output)",
+    )
+    p.add_argument("--diagnostic-episodes", type=int, default=3, help="roll-outs per skill")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="seed of each skill's first roll-out (default: the set's DIAYN seed, as "
+        "train-skills --diagnostics used; the diagnostics' own default for a set without one)",
+    )
+    add_common_options(p, "runs/skill-diagnostics")
+    p.set_defaults(func=cmd_skill_diagnostics)
 
     p = sub.add_parser("train-dqn", help="the flat low-level DQN baseline")
     add_common_options(p, "runs/dqn")

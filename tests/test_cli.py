@@ -15,10 +15,13 @@ import pandas as pd
 import pytest
 
 from agents.cli import build_parser, main, spec_configs
+from agents.diagnostics import SKILLS_EPISODES_FILE
 from agents.skill_set import add_digest
 from sumo_merge import ScenarioConfig, read_fcd
 
 pytestmark = pytest.mark.sumo
+
+REPO = Path(__file__).resolve().parents[1]
 
 SUBCOMMANDS = (
     "quickstart",
@@ -30,6 +33,7 @@ SUBCOMMANDS = (
     "evaluate",
     "baselines",
     "rollout",
+    "skill-diagnostics",
 )
 
 
@@ -286,6 +290,34 @@ def test_rollout_of_one_skill(skills_dir, tmp_path):
     )
     assert len(list(tmp_path.glob("*.png"))) == 1
     assert pd.read_csv(tmp_path / "skills_summary.csv")["skill"].tolist() == [1]
+
+
+def test_skill_diagnostics_regenerate_what_train_skills_wrote(skills_dir, tmp_path, capsys):
+    out = tmp_path / "again"
+    argv = ["skill-diagnostics", "--skill-set", str(skills_dir / "skill_set")]
+    assert main(argv + ["--diagnostic-episodes", "1", "--out-dir", str(out)]) == 0
+    assert "1 roll-outs per skill (seeds 0..)" in capsys.readouterr().out
+    for name in ("skills_summary.csv", "skills_episodes.csv"):
+        assert (out / name).read_bytes() == (skills_dir / "diagnostics" / name).read_bytes()
+    assert len(list(out.glob("skill_*_time_space.png"))) == 3
+
+
+def test_skill_diagnostics_of_a_shipped_set_match_its_committed_ones(tmp_path):
+    """Roll-out e of each skill depends on (seed, skill, e) only, so one roll-out per skill
+    regenerates the committed table's first rows: counts exactly, positions and speeds to float32
+    round-off (the set was trained, and its diagnostics written, on another CPU)."""
+    name = "authors-randomised-seed1"
+    argv = ["skill-diagnostics", "--skill-set", name, "--diagnostic-episodes", "1"]
+    assert main(argv + ["--out-dir", str(tmp_path)]) == 0
+    committed = pd.read_csv(REPO / "docs" / "skill_sets" / name / "diagnostics" / SKILLS_EPISODES_FILE)
+    committed = committed[committed["rollout"] == 0].reset_index(drop=True)
+    committed["sim_episode"] = range(len(committed))  # the env's episode count in that run
+    again = pd.read_csv(tmp_path / SKILLS_EPISODES_FILE)
+    assert list(again.columns) == list(committed.columns)
+    exact = [c for c in again.columns if again[c].dtype.kind != "f"]
+    assert "steps" in exact and "finished" in exact
+    pd.testing.assert_frame_equal(again[exact], committed[exact])
+    pd.testing.assert_frame_equal(again, committed, check_exact=False, rtol=1e-5)
 
 
 def test_quickstart_runs_the_main_job_against_random_driving(tmp_path, capsys):
@@ -637,6 +669,18 @@ def _fails_with(argv: list[str], message: str, capsys) -> str:
         (["quickstart", "--skill-set", "nope"], "--skill-set 'nope': no skill set of that name"),
         (["quickstart", "--skill-set", "x", "--skill-steps", "5"], "not both"),
         (["train-skills", "--diagnostic-episodes", "0"], "--diagnostic-episodes must be an"),
+        (
+            ["skill-diagnostics", "--skill-set", "nope"],
+            "--skill-set 'nope': no skill set of that name",
+        ),
+        (
+            ["skill-diagnostics", "--skill-set", "paper-plain", "--diagnostic-episodes", "0"],
+            "--diagnostic-episodes must be an integer >= 1, got 0",
+        ),
+        (
+            ["skill-diagnostics", "--skill-set", "paper-plain", "--seed", "-1"],
+            "error: --seed must be an integer from 0 to",
+        ),
         (["train-hrl", "--budget-s", "1"], "train-hrl: error: --skill-set is required\n"),
         (["train-dqn", "--budget-s", "-1"], "error: --budget-s must be > 0 or none, got -1.0\n"),
         (["train-dqn", "--gamma", "2"], "error: --gamma must be from 0 to 1, got 2.0\n"),
