@@ -59,6 +59,7 @@ def test_readme_layout_lists_every_module_in_layer_order(package):
 DOCS = (
     "README.md",
     "docs/BENCHMARKS.md",
+    "CHANGELOG.md",
     "docs/SCENARIOS.md",
     "docs/RESULTS.md",
     "docs/results/README.md",
