@@ -605,6 +605,43 @@ def _print_references(scenario: ScenarioConfig, episodes: int, seed: int, discre
         )
 
 
+def cmd_transfer(args: argparse.Namespace) -> int:
+    """Trained runs on other scenarios' roads and traffic (:mod:`agents.transfer`)."""
+    from sumo_merge.config import scenario_profile_names
+
+    from .transfer import TRANSFER_FILE, pooled, run_transfer, transfer_runs
+
+    check_count("--episodes", args.episodes)
+    check_count("--workers", args.workers)
+    check_seed_option("--seed", args.seed, args.episodes)
+    names = args.target or scenario_profile_names()
+    targets = {}
+    for name in names:
+        try:
+            targets[Path(name).stem if name.endswith(".toml") else name] = (
+                ScenarioConfig.from_profile(name)
+            )
+        except (FileNotFoundError, ValueError) as exc:
+            raise OptionError(f"--target {exc}") from exc
+    runs = []
+    for folder in args.runs:
+        if (folder / "config.json").is_file():
+            runs.append(folder)
+        else:
+            runs += transfer_runs([folder])
+    print(f"{len(runs)} runs and the reference policies on {', '.join(targets)}")
+    table = run_transfer(
+        runs, targets, args.out_dir, args.episodes, args.seed, workers=args.workers
+    )
+    summary = pooled(table)
+    print(summary.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+    refused = table[table["note"] != ""]
+    if len(refused):
+        print(f"\n{len(refused)} pairs not run (their note in the table says why)")
+    print(f"\n{args.episodes} episodes each (seeds {args.seed}..); wrote {args.out_dir / TRANSFER_FILE}")
+    return 0
+
+
 def cmd_baselines(args: argparse.Namespace) -> int:
     """The reference policies on a scenario: what an agent must beat."""
     check_count("--episodes", args.episodes)
@@ -937,6 +974,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--skill-set", type=Path, default=None, help="also an untrained HRL over it")
     add_common_options(p, "runs/baselines")
     p.set_defaults(func=cmd_baselines)
+
+    p = sub.add_parser(
+        "transfer", help="trained runs on other scenarios' roads and traffic: one table"
+    )
+    p.add_argument(
+        "runs",
+        nargs="+",
+        type=Path,
+        metavar="RUN_OR_EXPERIMENT",
+        help="run folders (config.json and policy.npz) or experiment folders holding "
+        "<agent>/seed_<k>/ runs (docs/results/<experiment>)",
+    )
+    p.add_argument(
+        "--target",
+        action="append",
+        default=None,
+        metavar="SCENARIO",
+        help="a scenario profile name or .toml whose road and traffic the runs drive "
+        "(repeat for several; default: every shipped one)",
+    )
+    p.add_argument("--episodes", type=int, default=100, help="episodes per run and target")
+    p.add_argument("--seed", type=int, default=100_000, help="seed of the first episode")
+    p.add_argument("--workers", type=int, default=1, help="processes (one run at a time each)")
+    p.add_argument(
+        "--out-dir",
+        type=Path,
+        default=Path("runs/transfer"),
+        help="output folder of transfer.csv; pairs already in it are skipped "
+        "(default: runs/transfer)",
+    )
+    p.set_defaults(func=cmd_transfer)
 
     p = sub.add_parser("rollout", help="roll out a saved agent or one skill: FCD + time-space PNG")
     p.add_argument("--model", type=Path, default=None, help="a saved model (model.zip)")

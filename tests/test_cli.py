@@ -34,6 +34,7 @@ SUBCOMMANDS = (
     "baselines",
     "rollout",
     "skill-diagnostics",
+    "transfer",
 )
 
 
@@ -309,7 +310,9 @@ def test_skill_diagnostics_of_a_shipped_set_match_its_committed_ones(tmp_path):
     name = "authors-randomised-seed1"
     argv = ["skill-diagnostics", "--skill-set", name, "--diagnostic-episodes", "1"]
     assert main(argv + ["--out-dir", str(tmp_path)]) == 0
-    committed = pd.read_csv(REPO / "docs" / "skill_sets" / name / "diagnostics" / SKILLS_EPISODES_FILE)
+    committed = pd.read_csv(
+        REPO / "docs" / "skill_sets" / name / "diagnostics" / SKILLS_EPISODES_FILE
+    )
     committed = committed[committed["rollout"] == 0].reset_index(drop=True)
     committed["sim_episode"] = range(len(committed))  # the env's episode count in that run
     again = pd.read_csv(tmp_path / SKILLS_EPISODES_FILE)
@@ -681,6 +684,13 @@ def _fails_with(argv: list[str], message: str, capsys) -> str:
             ["skill-diagnostics", "--skill-set", "paper-plain", "--seed", "-1"],
             "error: --seed must be an integer from 0 to",
         ),
+        (["transfer", "docs/results/r1-modelled", "--episodes", "0"], "--episodes must be an"),
+        (
+            ["transfer", "docs/results/r1-modelled", "--target", "nowhere"],
+            "sumo-merge transfer: error: --target ",
+        ),
+        (["transfer", "no/such/folder"], "error: no experiment folder at no/such/folder\n"),
+        (["transfer", "docs/results"], "error: docs/results: no finished run (<agent>/seed_<k>"),
         (["train-hrl", "--budget-s", "1"], "train-hrl: error: --skill-set is required\n"),
         (["train-dqn", "--budget-s", "-1"], "error: --budget-s must be > 0 or none, got -1.0\n"),
         (["train-dqn", "--gamma", "2"], "error: --gamma must be from 0 to 1, got 2.0\n"),
@@ -1286,7 +1296,9 @@ def test_rollout_video_records_each_episode_as_it_drives(dqn_dir, tmp_path, caps
     assert main([*argv, "--video", str(video)]) == 0
     assert f"one MP4 per episode to {video}" in capsys.readouterr().out
     rows = pd.read_csv(filmed / "rollout.csv")
-    pd.testing.assert_frame_equal(rows, pd.read_csv(plain / "rollout.csv"))  # filming changes nothing
+    pd.testing.assert_frame_equal(
+        rows, pd.read_csv(plain / "rollout.csv")
+    )  # filming changes nothing
     videos = sorted(video.glob("*.mp4"))
     assert len(videos) == 2
     for path, steps in zip(videos, rows["steps"], strict=True):

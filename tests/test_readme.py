@@ -60,6 +60,7 @@ DOCS = (
     "README.md",
     "docs/BENCHMARKS.md",
     "CHANGELOG.md",
+    "docs/SECURITY.md",
     "docs/SCENARIOS.md",
     "docs/RESULTS.md",
     "docs/results/README.md",

@@ -32,6 +32,7 @@ LAYERS: tuple[str, ...] = (
     "train",  # train_dqn / train_hrl / train_skills / evaluate
     "diagnostics",  # evaluations of saved agents and snapshots, baselines, roll-outs
     "behaviour",  # trained runs side by side: per-run and per-profile behaviour tables
+    "transfer",  # trained runs on other scenarios' roads and traffic
     "curves",  # Fig. 5's curves: running averages, mean +- SEM, milestones, the figure
     "experiment",  # Fig. 5: the runs
     "ray_backend",  # Fig. 5's runs as Ray tasks (imports ray lazily)
