@@ -3,14 +3,31 @@
 The environment never hard-codes road dimensions: it asks :func:`load_geometry` for them, so a
 user who edits ``sumo_net/merge.nod.xml`` and rebuilds gets the edited scenario.
 
-The network must be a straight road along the x axis made of three edges (ids configurable in
-:class:`RoadEdges`):
+The network must be a merge: a highway of 1 to :data:`MAX_HIGHWAY_LANES` lanes and one on-ramp
+lane that joins its rightmost lane from the right, either as lane 0 of the highway's own edges
+(the paper's ``approach``/``merge``/``exit``) or as an edge of its own feeding an acceleration
+lane, the rightmost lane of a highway edge with one lane more (as netconvert and OSM draw it).
+:func:`load_geometry` finds the roles from the network itself:
 
-* ``approach``: two lanes, lane 0 (SUMO's rightmost) the on-ramp, lane 1 the highway; lane changes
-  forbidden (``changeLeft`` on lane 0 must not allow passenger cars). Its length is the merge start.
-* ``merge``: two lanes, the legal merge zone; the ramp lane ``merge_0`` dead-ends at its end,
-  which is the ramp end.
-* ``exit``: one lane continuing the highway up to the road end.
+* the ramp end: the end of the one lane that dead-ends (no connection, on an edge the road goes
+  on from) or ends at a lane drop (it only leads into lanes the lane to its left leads into);
+* the ramp: that lane and, back from it, each lane that leads into it alone;
+* the highway: the lane to the left of the ramp's last lane, its rightmost lane, followed
+  forward to the road end and back to the road start through the connections;
+* the legal merge zone: the ramp lanes from which ``changeLeft`` lets passenger cars onto the
+  highway, up to the ramp end; lane changes must be blocked before it.
+
+The ids of :class:`RoadEdges` settle the ambiguous cases (which of two edges the highway takes,
+which edge holds the ramp's end); an id that is not the default must be in the network. Every
+edge must be on the highway or the ramp, and the road may bend but not turn back
+(:data:`MAX_TURN_DEG`).
+
+Positions are metres from the road start (the highway's start), measured along the lanes: on a
+road laid straight along +x from x = 0, as the paper's is, they are the lanes' x coordinates
+(read exactly as they always were); on any other they are SUMO's lane positions plus the offset
+of the lane's edge on the road (:attr:`RoadGeometry.along_lanes`), which needs every lane of an
+edge to have the edge's length and no junction-internal lanes (netconvert
+``--no-internal-links``). The on-ramp must reach back to the road start, where the ego starts.
 
 Both files are user-provided and SUMO reads them as they are: a value SUMO cannot handle (a lane
 length of ``nan``) crashes it without a message, and an element that is no part of a network or of
@@ -26,12 +43,13 @@ attribute.
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 import xml.parsers.expat
 import xml.sax
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import sumolib
@@ -40,7 +58,15 @@ from .names import EGO_TYPE, HIGHWAY_TYPE, LaneRole
 from .validation import fail
 
 GEOMETRY_TOLERANCE_M = 1e-6
-"""How far a lane's drawn length may differ from its x extent (m) and still count as straight."""
+"""How far a lane's drawn length may differ from its x extent (m) and still count as straight
+along x; also how far lane lengths of one edge may differ."""
+
+MAX_HIGHWAY_LANES = 6
+"""Most highway lanes a merge network may have (the NGSIM I-80 section has six)."""
+
+MAX_TURN_DEG = 90.0
+"""Sharpest turn (degrees) from one lane of the highway or ramp to the next: a merge road bends,
+it does not turn back."""
 
 LANE_CHANGE_CLASS = "passenger"
 """SUMO vehicle class of the scenario's cars (the vType default); lane-change permissions are
@@ -84,20 +110,37 @@ class LaneSegment:
 
 @dataclass(frozen=True)
 class RoadGeometry:
-    """Everything the environment needs to know about the road, in metres from the road start."""
+    """Everything the environment needs to know about the road, in metres from the road start
+    (the start of the highway), measured along the lanes."""
 
     net_file: Path
     road_length_m: float
     """End of the highway: the ego finishes when its front passes it."""
     ramp_end_m: float
-    """End of the on-ramp lane (a dead end)."""
+    """End of the on-ramp lane (a dead end, or a lane drop)."""
     merge_start_m: float
     """Start of the legal merge zone."""
     highway: tuple[LaneSegment, ...]
-    """Highway lanes from the road start to the road end."""
+    """The highway's rightmost lane from the road start to the road end: where the ego merges
+    and Algorithm 1's cars drive."""
     ramp: tuple[LaneSegment, ...]
-    """Ramp lanes from the road start to the ramp end."""
+    """Ramp lanes from the ramp's start (at or before the road start) to the ramp end."""
     edges: RoadEdges
+    highway_edges: tuple[str, ...] = ()
+    """The highway's edges from the road start to the road end."""
+    ramp_edges: tuple[str, ...] = ()
+    """The on-ramp's own edges, before the edge where it joins the highway (none when the ramp
+    is a lane of the highway's edges)."""
+    highway_lanes: int = 1
+    """Lanes of the highway (the on-ramp's lane not counted)."""
+    along_lanes: bool = False
+    """Positions are SUMO lane positions plus :attr:`lane_offsets` (a road that is not straight
+    along +x from x = 0); False: they are x coordinates (the paper's straight road)."""
+    lane_offsets: Mapping[str, float] = field(default_factory=dict)
+    """Lane id -> road position of the lane's start, for every lane of the road's edges (used
+    when :attr:`along_lanes`)."""
+    lane_role_of: Mapping[str, LaneRole] = field(default_factory=dict)
+    """Lane id -> "ramp" | "highway" for every lane of the road."""
 
     def segment(self, role: LaneRole, x_m: float) -> LaneSegment:
         """The lane of ``role`` ("ramp" | "highway") that holds road position ``x_m``."""
@@ -109,17 +152,23 @@ class RoadGeometry:
         if x_m == last.end_m:
             return last
         raise ValueError(
-            f"x = {x_m} m is outside the {role} lanes [0, {last.end_m}] m of {self.net_file}"
+            f"x = {x_m} m is outside the {role} lanes [{segments[0].start_m:g}, {last.end_m}] m "
+            f"of {self.net_file}"
         )
 
     def route_from(self, edge_id: str) -> tuple[str, ...]:
         """The route (edge ids) from ``edge_id`` to the road end."""
-        order = (self.edges.approach, self.edges.merge, self.edges.exit)
-        return order[order.index(edge_id) :]
+        highway = self.highway_edges or (self.edges.approach, self.edges.merge, self.edges.exit)
+        if edge_id in highway:
+            return highway[highway.index(edge_id) :]
+        joined = highway.index(self.ramp[-1].edge_id)
+        return self.ramp_edges[self.ramp_edges.index(edge_id) :] + highway[joined:]
 
     @property
     def lane_roles(self) -> dict[str, LaneRole]:
         """SUMO lane id -> "ramp" | "highway" (for FCD analysis)."""
+        if self.lane_role_of:
+            return dict(self.lane_role_of)
         roles: dict[str, LaneRole] = {seg.lane_id: "highway" for seg in self.highway}
         roles.update({seg.lane_id: "ramp" for seg in self.ramp})
         return roles
@@ -467,7 +516,7 @@ def _read_net(path: Path) -> sumolib.net.Net:
         ) from exc
 
 
-def _lane_change_attributes(path: Path) -> dict[str, dict[str, str]]:
+def _lane_attributes(path: Path) -> dict[str, dict[str, str]]:
     """lane id -> {"changeLeft": ..., "changeRight": ...} (sumolib's Lane does not keep them)."""
     attrs: dict[str, dict[str, str]] = {}
     for lane in sumolib.xml.parse(str(path), "lane", attr_conversions={}):
@@ -479,119 +528,394 @@ def _lane_change_attributes(path: Path) -> dict[str, dict[str, str]]:
     return attrs
 
 
-def _segment(path: Path, edge, index: int, start_m: float) -> LaneSegment:
-    lane = edge.getLane(index)
-    length = lane.getLength()
+def _internal_connection(path: Path) -> str | None:
+    """The first connection that runs through a junction-internal lane, as an element name."""
+    for conn in sumolib.xml.parse(str(path), "connection", attr_conversions={}):
+        via = conn.via if conn.hasAttribute("via") else None
+        if via and not conn.attr_from.startswith(":"):
+            return f"connection {conn.attr_from}_{conn.fromLane} -> {conn.to}_{conn.toLane}"
+    return None
+
+
+def _turn_deg(before, after) -> float:
+    """How far (degrees, 0..180) lane ``after`` turns from the end of lane ``before``."""
+
+    def heading(a: tuple[float, ...], b: tuple[float, ...]) -> float:
+        return math.degrees(math.atan2(b[1] - a[1], b[0] - a[0]))
+
+    s0, s1 = before.getShape(), after.getShape()
+    turn = heading(s1[0], s1[1]) - heading(s0[-2], s0[-1])
+    return abs((turn + 180.0) % 360.0 - 180.0)
+
+
+def _straight_along_x(lane, start_x: float) -> bool:
+    """Whether the lane lies on a line of constant y drawn towards +x, as long as its x extent,
+    from ``start_x``: then its x coordinates are distances from the road start."""
     shape = lane.getShape()
     x0, x1 = shape[0][0], shape[-1][0]
-    ys = {round(p[1], 6) for p in shape}
-    element = f"lane {lane.getID()!r}"
-    if len(ys) != 1 or abs((x1 - x0) - length) > GEOMETRY_TOLERANCE_M:
-        raise _fail(
-            path,
-            element,
-            f"must be a straight line along +x (shape {shape}, length {length} m); "
-            "x must be the distance from the road start",
+    return (
+        len({round(p[1], 6) for p in shape}) == 1
+        and all(b[0] > a[0] for a, b in itertools.pairwise(shape))
+        and abs((x1 - x0) - lane.getLength()) <= GEOMETRY_TOLERANCE_M
+        and abs(x0 - start_x) <= GEOMETRY_TOLERANCE_M
+    )
+
+
+class _LaneGraph:
+    """The lanes of a network and their connections, for :func:`load_geometry`."""
+
+    def __init__(self, path: Path, net: sumolib.net.Net) -> None:
+        self.path = path
+        self.net = net
+        self.edges = list(net.getEdges())
+        self.successors: dict[str, list] = {}
+        self.predecessors: dict[str, list] = {}
+        for edge in self.edges:
+            for lane in edge.getLanes():
+                for conn in lane.getOutgoing():
+                    to_lane = conn.getToLane()
+                    self.successors.setdefault(lane.getID(), []).append(to_lane)
+                    self.predecessors.setdefault(to_lane.getID(), []).append(lane)
+
+    def after(self, lane) -> list:
+        return self.successors.get(lane.getID(), [])
+
+    def before(self, lane) -> list:
+        return self.predecessors.get(lane.getID(), [])
+
+    def fail(self, element: str, problem: str) -> ScenarioError:
+        return _fail(self.path, element, problem)
+
+    def next_on_path(self, lanes: list, named: str, field: str, at, where: str):
+        """The lane among ``lanes`` that the highway takes: the rightmost one of their edge;
+        several edges are a branch (the one named by ``RoadEdges.<field>`` if it is one)."""
+        by_edge: dict[str, list] = {}
+        for lane in lanes:
+            by_edge.setdefault(lane.getEdge().getID(), []).append(lane)
+        if not by_edge:
+            return None
+        if len(by_edge) > 1:
+            if named not in by_edge:
+                raise self.fail(
+                    f"lane {at.getID()!r}",
+                    f"the highway branches {where} it, onto edges {sorted(by_edge)}: a merge road "
+                    f"has one highway (RoadEdges.{field} names the one to take; the others must go)",
+                )
+            by_edge = {named: by_edge[named]}
+        (choice,) = by_edge.values()
+        return min(choice, key=lambda lane: lane.getIndex())
+
+
+def _ramp_end_lane(g: _LaneGraph, edges: RoadEdges):
+    """The lane whose end is the ramp end: the one lane that dead-ends (no connection, on an edge
+    the road goes on from) or that ends at a lane drop (it only leads into lanes that the lane to
+    its left also leads into, of an edge with one lane less)."""
+    named = edges.merge if g.net.hasEdge(edges.merge) else None
+    ends = []
+    for edge in g.edges:
+        if (named is not None and edge.getID() != named) or not edge.getOutgoing():
+            continue  # not the named merge edge, or the end of the road
+        for lane in edge.getLanes():
+            after = g.after(lane)
+            if not after:
+                ends.append(lane)
+            elif lane.getIndex() == 0 and edge.getLaneNumber() > 1:
+                fewer = {n.getEdge().getLaneNumber() for n in after} == {edge.getLaneNumber() - 1}
+                beside = {n.getID() for n in g.after(edge.getLane(1))}
+                if fewer and {n.getID() for n in after} <= beside:
+                    ends.append(lane)
+    if not ends:
+        if named is not None:
+            raise g.fail(
+                f"edge {named!r}",
+                f"has {g.net.getEdge(named).getLaneNumber()} lanes and none of them ends "
+                "(RoadEdges.merge): expected its lane 0, the ramp's, to dead-end beside the "
+                "highway",
+            )
+        raise g.fail(
+            "network",
+            "no lane ends: a merge needs the on-ramp's lane to dead-end (or end at a lane drop) "
+            "beside the highway's rightmost lane",
         )
-    if abs(x0 - start_m) > GEOMETRY_TOLERANCE_M:
-        raise _fail(
-            path, element, f"starts at x = {x0} m, expected {start_m} m (end of the lane before)"
+    if len(ends) > 1:
+        raise g.fail(
+            f"lanes {[lane.getID() for lane in ends]}",
+            "each dead-ends: a merge has one on-ramp lane that ends (the others must continue; "
+            "RoadEdges.merge names the edge of the ramp's end)",
         )
-    return LaneSegment(lane.getID(), edge.getID(), index, x0, x1)
+    (end,) = ends
+    edge = end.getEdge()
+    if edge.getLaneNumber() < 2:
+        raise g.fail(
+            f"lane {end.getID()!r}",
+            "dead-ends with no lane to its left: the on-ramp joins no highway (its last lane "
+            "must end beside the highway's rightmost lane)",
+        )
+    if end.getIndex() != 0:
+        raise g.fail(
+            f"lane {end.getID()!r}",
+            f"dead-ends but is lane {end.getIndex()} of edge {edge.getID()!r}: the on-ramp's "
+            "lane must be the rightmost one (index 0), the highway to its left",
+        )
+    return end
 
 
 def load_geometry(net_file: str | Path, edges: RoadEdges | None = None) -> RoadGeometry:
-    """Read and check the merge scenario's geometry from a SUMO ``.net.xml``.
+    """Read and check the merge scenario's geometry from a SUMO ``.net.xml`` (module docstring).
 
     Raises
     ------
     FileNotFoundError
         The file does not exist (``IsADirectoryError``: it is a folder).
     ScenarioError
-        Elements or values SUMO must not see (:func:`check_net_file`), malformed XML, unknown edge ids, wrong lane counts, missing connections, a ramp that is
-        longer than the road, a merge zone of non-positive length, lane changes not blocked before
-        the merge zone, or lanes not laid along the x axis. The message names file and element.
+        Elements or values SUMO must not see (:func:`check_net_file`), malformed XML, an edge id
+        of ``edges`` that is not in the network, no lane or two lanes that end, a ramp that joins
+        no highway or joins it on the left, a highway that branches or changes its lane count, a
+        ramp longer than the road, lane changes not blocked before the merge zone, a road that
+        turns back, edges that are not part of the merge. The message names file and element.
     """
     path = Path(net_file)
     edges = edges or RoadEdges()
     net = _read_net(path)
-    found = {}
+    defaults = RoadEdges()
     for role in ("approach", "merge", "exit"):
         edge_id = getattr(edges, role)
-        if not net.hasEdge(edge_id):
+        if edge_id != getattr(defaults, role) and not net.hasEdge(edge_id):
             known = sorted(e.getID() for e in net.getEdges())
             raise _fail(
                 path, f"edge {edge_id!r}", f"not in the network (RoadEdges.{role}); edges: {known}"
             )
-        found[role] = net.getEdge(edge_id)
-    approach, merge, exit_ = found["approach"], found["merge"], found["exit"]
-    for role, edge, lanes in (("approach", approach, 2), ("merge", merge, 2), ("exit", exit_, 1)):
-        if edge.getLaneNumber() != lanes:
-            what = "a ramp lane (0) and a highway lane (1)" if lanes == 2 else "one highway lane"
-            raise _fail(
-                path,
+    g = _LaneGraph(path, net)
+    end = _ramp_end_lane(g, edges)
+
+    # The ramp, back from its end: each lane before it that leads into it alone.
+    ramp = [end]
+    while before := [
+        p for p in g.before(ramp[0]) if [n.getID() for n in g.after(p)] == [ramp[0].getID()]
+    ]:
+        if len(before) > 1:
+            raise g.fail(
+                f"lane {ramp[0].getID()!r}",
+                f"lanes {sorted(p.getID() for p in before)} all lead into it: a merge has one "
+                "on-ramp",
+            )
+        if before[0] in ramp:
+            raise g.fail(f"lane {before[0].getID()!r}", "the ramp runs in a circle")
+        ramp.insert(0, before[0])
+    ramp_ids = {lane.getID() for lane in ramp}
+
+    # The highway's rightmost lane through the merge edge, on to the road end and back to the
+    # road start.
+    highway = [end.getEdge().getLane(1)]
+    while (
+        nxt := g.next_on_path(g.after(highway[-1]), edges.exit, "exit", highway[-1], "after")
+    ) is not None:
+        if nxt in highway:
+            raise g.fail(f"lane {nxt.getID()!r}", "the highway runs in a circle")
+        highway.append(nxt)
+    while True:
+        before = [p for p in g.before(highway[0]) if p.getID() not in ramp_ids]
+        prv = g.next_on_path(before, edges.approach, "approach", highway[0], "before")
+        if prv is None:
+            break
+        if prv in highway:
+            raise g.fail(f"lane {prv.getID()!r}", "the highway runs in a circle")
+        highway.insert(0, prv)
+    return _measure(g, highway, ramp, edges)
+
+
+def _measure(g: _LaneGraph, highway: list, ramp: list, edges: RoadEdges) -> RoadGeometry:
+    """The geometry of the lanes found by :func:`load_geometry`, checked."""
+    path = g.path
+    highway_edges = [lane.getEdge() for lane in highway]
+    highway_ids = [e.getID() for e in highway_edges]
+    ramp_edges = [lane.getEdge() for lane in ramp if lane.getEdge().getID() not in highway_ids]
+    on_merge = set(highway_ids) | {e.getID() for e in ramp_edges}
+    for edge in g.edges:
+        if edge.getID() not in on_merge:
+            if not edge.getOutgoing():
+                problem = (
+                    f"leads nowhere: it joins neither the highway {highway_ids} nor the on-ramp "
+                    "(an on-ramp must end beside the highway's rightmost lane)"
+                )
+            else:
+                problem = (
+                    f"is neither on the highway {highway_ids} nor on the on-ramp: a merge network "
+                    "holds the two alone"
+                )
+            raise g.fail(f"edge {edge.getID()!r}", problem)
+    for edge in ramp_edges:
+        if edge.getLaneNumber() != 1:
+            raise g.fail(
                 f"edge {edge.getID()!r}",
-                f"has {edge.getLaneNumber()} lanes, expected {lanes}: {what} ({role} section)",
+                f"has {edge.getLaneNumber()} lanes: an on-ramp of its own edge has one lane",
             )
+    # Lanes of the highway: the rightmost one and those left of it, as many on every edge.
+    ramp_ids = {lane.getID() for lane in ramp}
+    counts = []
+    for lane in highway:
+        edge = lane.getEdge()
+        below = [other.getID() for other in edge.getLanes()[: lane.getIndex()]]
+        if any(other not in ramp_ids for other in below) or len(below) > 1:
+            raise g.fail(
+                f"edge {edge.getID()!r}",
+                f"lanes {below} lie right of the highway's rightmost lane {lane.getID()!r}: "
+                "only the on-ramp's lane may",
+            )
+        counts.append(edge.getLaneNumber() - lane.getIndex())
+    first = highway_edges[0].getID()
+    for lane, count in zip(highway, counts, strict=True):
+        if count != counts[0]:
+            raise g.fail(
+                f"edge {lane.getEdge().getID()!r}",
+                f"has {count} lanes of highway, expected {counts[0]} as edge {first!r} (the "
+                "highway keeps its lanes; the on-ramp's lane is the one that ends)",
+            )
+    if not 1 <= counts[0] <= MAX_HIGHWAY_LANES:
+        raise g.fail(
+            f"edge {first!r}",
+            f"has {counts[0]} lanes of highway, expected 1 to {MAX_HIGHWAY_LANES}",
+        )
+    for chain in (ramp, highway):
+        for before, after in itertools.pairwise(chain):
+            turn = _turn_deg(before, after)
+            if turn > MAX_TURN_DEG:
+                raise g.fail(
+                    f"lane {after.getID()!r}",
+                    f"turns by {turn:.0f} degrees from {before.getID()!r}: a merge road runs "
+                    f"on ahead (bends of at most {MAX_TURN_DEG:g} degrees)",
+                )
 
-    # Connections: ramp approach_0 -> merge_0 (dead end), highway approach_1 -> merge_1 -> exit_0.
-    def connected(lane, to_lane) -> bool:
-        return any(c.getToLane() is to_lane for c in lane.getOutgoing())
-
-    checks = (
-        (approach.getLane(0), merge.getLane(0), "ramp"),
-        (approach.getLane(1), merge.getLane(1), "highway"),
-        (merge.getLane(1), exit_.getLane(0), "highway"),
+    # Positions: x coordinates on a straight road along +x from x = 0 (the paper's network,
+    # read exactly as it always was), else lane positions plus the offsets of the lanes' edges.
+    along_x = _straight_along_x(highway[0], 0.0) and all(
+        _straight_along_x(lane, before.getShape()[-1][0])
+        for before, lane in itertools.pairwise(highway)
     )
-    for from_lane, to_lane, role in checks:
-        if not connected(from_lane, to_lane):
-            raise _fail(
-                path,
-                f"lane {from_lane.getID()!r}",
-                f"has no connection to {to_lane.getID()!r} ({role} lane must continue)",
+    merge_lane = next(lane for lane in highway if lane.getEdge() is ramp[-1].getEdge())
+    along_x = along_x and _straight_along_x(ramp[-1], merge_lane.getShape()[0][0])
+    along_x = along_x and all(
+        _straight_along_x(lane, after.getShape()[0][0] - lane.getLength())
+        and abs(lane.getShape()[-1][0] - after.getShape()[0][0]) <= GEOMETRY_TOLERANCE_M
+        for lane, after in itertools.pairwise(ramp)
+    )
+    offsets: dict[str, float] = {}
+    if along_x:
+        highway_spans = [(lane.getShape()[0][0], lane.getShape()[-1][0]) for lane in highway]
+        ramp_spans = [(lane.getShape()[0][0], lane.getShape()[-1][0]) for lane in ramp]
+    else:
+        internal = _internal_connection(path)
+        if internal is not None:
+            raise g.fail(
+                internal,
+                "runs through a junction-internal lane: on a road that is not straight along +x "
+                "positions are lane positions plus edge offsets, which junction-internal lanes "
+                "would break; build the network with netconvert --no-internal-links",
             )
-    if merge.getLane(0).getOutgoing():
-        raise _fail(path, f"lane {merge.getLane(0).getID()!r}", "the ramp lane must dead-end")
+        highway_spans = []
+        start = 0.0
+        for lane in highway:
+            edge = lane.getEdge()
+            lengths = {other.getID(): other.getLength() for other in edge.getLanes()}
+            if max(lengths.values()) - min(lengths.values()) > GEOMETRY_TOLERANCE_M:
+                raise g.fail(
+                    f"edge {edge.getID()!r}",
+                    f"its lanes differ in length {lengths}: positions along an edge must be the "
+                    "same on every lane",
+                )
+            highway_spans.append((start, start + lane.getLength()))
+            offsets.update(dict.fromkeys(lengths, start))
+            start += lane.getLength()
+        ramp_spans = []
+        end_m = offsets[ramp[-1].getID()] + ramp[-1].getLength()
+        for lane in reversed(ramp):
+            ramp_spans.insert(0, (end_m - lane.getLength(), end_m))
+            offsets.setdefault(lane.getID(), end_m - lane.getLength())
+            end_m -= lane.getLength()
+    highway_segments = tuple(
+        LaneSegment(lane.getID(), lane.getEdge().getID(), lane.getIndex(), a, b)
+        for lane, (a, b) in zip(highway, highway_spans, strict=True)
+    )
+    ramp_segments = tuple(
+        LaneSegment(lane.getID(), lane.getEdge().getID(), lane.getIndex(), a, b)
+        for lane, (a, b) in zip(ramp, ramp_spans, strict=True)
+    )
+    if ramp_segments[0].start_m > GEOMETRY_TOLERANCE_M:
+        raise g.fail(
+            f"lane {ramp[0].getID()!r}",
+            f"the on-ramp starts {ramp_segments[0].start_m} m after the highway's start: the ego "
+            "starts an episode on the ramp at 0 m, so the ramp must reach back to the road start",
+        )
 
-    lc = _lane_change_attributes(path)
-    ramp_lane = approach.getLane(0).getID()
-    change_left = lc.get(ramp_lane, {}).get("changeLeft")
-    if change_left is None or change_left == "all" or LANE_CHANGE_CLASS in change_left.split():
-        raise _fail(
-            path,
-            f"lane {ramp_lane!r}",
+    # The legal merge zone: the ramp lanes from which a change left, onto the highway, is
+    # allowed, up to the ramp end.
+    lane_changes = _lane_attributes(path)
+    highway_ids = {lane.getID() for lane in highway}
+
+    def legal(lane) -> bool:
+        edge = lane.getEdge()
+        if edge.getLaneNumber() <= lane.getIndex() + 1:
+            return False
+        if edge.getLane(lane.getIndex() + 1).getID() not in highway_ids:
+            return False
+        value = lane_changes.get(lane.getID(), {}).get("changeLeft")
+        return value is None or value == "all" or LANE_CHANGE_CLASS in value.split()
+
+    zone = [legal(lane) for lane in ramp]
+    if not zone[-1]:
+        value = lane_changes.get(ramp[-1].getID(), {}).get("changeLeft")
+        raise g.fail(
+            f"lane {ramp[-1].getID()!r}",
+            f"changeLeft={value!r} blocks merging at the ramp's end: the legal merge zone is "
+            f"where the ramp lane lets {LANE_CHANGE_CLASS!r} cars change left, up to its end",
+        )
+    first = zone.index(True)
+    if not all(zone[first:]):
+        blocked = ramp[first + zone[first:].index(False)].getID()
+        raise g.fail(
+            f"lane {blocked!r}",
+            "blocks changes onto the highway inside the merge zone: the legal merge zone runs "
+            f"from its start ({ramp[first].getID()!r}) to the ramp end",
+        )
+    if first == 0:
+        change_left = lane_changes.get(ramp[0].getID(), {}).get("changeLeft")
+        raise g.fail(
+            f"lane {ramp[0].getID()!r}",
             f"lane changes must be blocked before the merge zone: changeLeft={change_left!r}, "
             f'expected a value without {LANE_CHANGE_CLASS!r} (e.g. changeLeft="emergency")',
         )
-
-    ramp = (_segment(path, approach, 0, 0.0),)
-    ramp += (_segment(path, merge, 0, ramp[-1].end_m),)
-    highway = (_segment(path, approach, 1, 0.0),)
-    highway += (_segment(path, merge, 1, highway[-1].end_m),)
-    highway += (_segment(path, exit_, 0, highway[-1].end_m),)
-    merge_start = ramp[0].end_m
-    ramp_end = ramp[-1].end_m
-    road_length = highway[-1].end_m
+    merge_start = ramp_segments[first].start_m
+    ramp_end = ramp_segments[-1].end_m
+    road_length = highway_segments[-1].end_m
     if merge_start >= ramp_end:
-        raise _fail(
-            path,
-            f"edge {merge.getID()!r}",
+        raise g.fail(
+            f"edge {ramp[first].getEdge().getID()!r}",
             f"merge start {merge_start} m is not before ramp end {ramp_end} m",
         )
     if ramp_end >= road_length:
-        raise _fail(
-            path,
-            f"edge {exit_.getID()!r}",
+        raise g.fail(
+            f"edge {highway[-1].getEdge().getID()!r}",
             f"ramp end {ramp_end} m is not before road end {road_length} m",
         )
+    lane_roles: dict[str, LaneRole] = {}
+    for lane in highway:
+        for other in lane.getEdge().getLanes()[lane.getIndex() :]:
+            lane_roles[other.getID()] = "highway"
+    lane_roles.update(dict.fromkeys(ramp_ids, "ramp"))
     return RoadGeometry(
         net_file=path,
         road_length_m=road_length,
         ramp_end_m=ramp_end,
         merge_start_m=merge_start,
-        highway=highway,
-        ramp=ramp,
+        highway=highway_segments,
+        ramp=ramp_segments,
         edges=edges,
+        highway_edges=tuple(e.getID() for e in highway_edges),
+        ramp_edges=tuple(e.getID() for e in ramp_edges),
+        highway_lanes=counts[0],
+        along_lanes=not along_x,
+        lane_offsets=offsets,
+        lane_role_of=lane_roles,
     )
 
 

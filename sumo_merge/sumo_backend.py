@@ -202,6 +202,8 @@ class SumoBackend:
         self._set_speed = v.setSpeed
         self._get_position = v.getPosition
         self._get_speed = v.getSpeed
+        self._get_lane = v.getLaneID
+        self._get_lane_position = v.getLanePosition
         self._sim_step = sim.simulationStep
         self._arrived_number = sim.simulation.getArrivedNumber
         self._arrived_ids = sim.simulation.getArrivedIDList
@@ -214,6 +216,8 @@ class SumoBackend:
             self._set_speed = c.vehicle_setSpeed
             self._get_position = c.vehicle_getPosition
             self._get_speed = c.vehicle_getSpeed
+            self._get_lane = c.vehicle_getLaneID
+            self._get_lane_position = c.vehicle_getLanePosition
             self._sim_step = c.simulation_step
             self._arrived_number = c.simulation_getArrivedNumber
             self._arrived_ids = c.simulation_getArrivedIDList
@@ -270,7 +274,7 @@ class SumoBackend:
         self._present = set()
         self._routes = {}
         for seg in self.geometry.highway + self.geometry.ramp:
-            if seg.edge_id not in self._routes:
+            if seg.edge_id not in self._routes:  # a route from every edge a vehicle starts on
                 route_id = f"route_from_{seg.edge_id}"
                 self._sim.route.add(route_id, list(self.geometry.route_from(seg.edge_id)))
                 self._routes[seg.edge_id] = route_id
@@ -354,8 +358,18 @@ class SumoBackend:
         return ()
 
     def read(self, vehicle_ids: Sequence[str]) -> tuple[list[float], list[float]]:
-        """Road positions (front bumper, m) and speeds (m/s) of the vehicles, as SUMO has them."""
-        xs = [x for x, _ in map(self._get_position, vehicle_ids)]
+        """Road positions (front bumper, m) and speeds (m/s) of the vehicles, as SUMO has them.
+
+        On the paper's straight road along +x a position is the x coordinate; on any other road
+        it is SUMO's lane position plus the offset of the lane's edge on the road
+        (:attr:`RoadGeometry.along_lanes`), so that bends do not shorten the road.
+        """
+        if self.geometry.along_lanes:
+            offsets = self.geometry.lane_offsets
+            lanes = map(offsets.__getitem__, map(self._get_lane, vehicle_ids))
+            xs = list(map(float.__add__, lanes, map(self._get_lane_position, vehicle_ids)))
+        else:
+            xs = [x for x, _ in map(self._get_position, vehicle_ids)]
         return xs, list(map(self._get_speed, vehicle_ids))
 
 

@@ -303,7 +303,9 @@ def test_exit_edge_with_two_lanes(net_src: Path) -> None:
     assert "2 lanes" in message
 
 
-def test_ramp_lane_that_does_not_dead_end(net_src: Path) -> None:
+def test_ramp_lane_that_ends_at_a_lane_drop(net_src: Path) -> None:
+    # merge_0 leads into exit_0 like merge_1: a lane drop, the acceleration lane's end as
+    # netconvert draws it without a connection file. Its end is the ramp end.
     def add_connection(root: ET.Element) -> None:
         ET.SubElement(
             root, "connection", {"from": "merge", "to": "exit", "fromLane": "0", "toLane": "0"}
@@ -313,10 +315,27 @@ def test_ramp_lane_that_does_not_dead_end(net_src: Path) -> None:
     net_file = rebuild(net_src)
     net = sumolib.net.readNet(str(net_file))
     assert net.getEdge("merge").getLane(0).getOutgoing()  # the edit took effect
+    geo = load_geometry(net_file)
+    assert (geo.merge_start_m, geo.ramp_end_m, geo.road_length_m) == (65.0, 213.0, 263.0)
+    assert [s.lane_id for s in geo.ramp] == ["approach_0", "merge_0"]
+
+
+def test_ramp_lane_that_continues_as_a_highway_lane(net_src: Path) -> None:
+    # merge_0 continues as a second exit lane: no lane ends, so there is no merge.
+    edit_xml(
+        net_src / "merge.edg.xml", lambda root: find(root, "edge", id="exit").set("numLanes", "2")
+    )
+
+    def connect(root: ET.Element) -> None:
+        find(root, "connection", **{"from": "merge"}).set("toLane", "1")
+        ET.SubElement(
+            root, "connection", {"from": "merge", "to": "exit", "fromLane": "0", "toLane": "0"}
+        )
+
+    edit_xml(net_src / "merge.con.xml", connect)
+    net_file = rebuild(net_src)
     message = error_of(net_file)
-    assert str(net_file) in message
-    assert "'merge_0'" in message
-    assert "dead-end" in message
+    assert message.startswith(f"{net_file}: edge 'merge': has 2 lanes and none of them ends")
 
 
 def test_ramp_lane_changes_not_blocked(net_src: Path) -> None:
@@ -336,18 +355,14 @@ def test_merge_start_beyond_ramp_end_reverses_merge_lane(net_src: Path) -> None:
     move_node(net_src, "merge_start", x=250.0)  # the merge edge now runs backwards
     net_file = rebuild(net_src)
     message = error_of(net_file)
-    assert str(net_file) in message
-    assert "'merge_0'" in message
-    assert "straight line along +x" in message
+    assert message.startswith(f"{net_file}: lane 'merge_0': turns by 180 degrees from 'approach_0'")
 
 
 def test_ramp_end_beyond_road_end_reverses_exit_lane(net_src: Path) -> None:
     move_node(net_src, "ramp_end", x=300.0)  # the exit edge now runs backwards
     net_file = rebuild(net_src)
     message = error_of(net_file)
-    assert str(net_file) in message
-    assert "'exit_0'" in message
-    assert "straight line along +x" in message
+    assert message.startswith(f"{net_file}: lane 'exit_0': turns by 180 degrees from 'merge_1'")
 
 
 def hand_edit_net(tmp_path: Path, old: str, new: str) -> Path:
@@ -385,24 +400,38 @@ def test_merge_zone_of_zero_length(tmp_path: Path) -> None:
     assert "length = '0.00': expected a finite number > 0" in message
 
 
-def test_lane_not_along_x(net_src: Path) -> None:
-    move_node(net_src, "end", y=30.0)  # the exit lane becomes diagonal
+def test_a_bent_exit_is_measured_along_its_lane(net_src: Path) -> None:
+    move_node(net_src, "end", y=30.0)  # the exit lane becomes diagonal: a bend, not an error
     net_file = rebuild(net_src)
-    message = error_of(net_file)
-    assert str(net_file) in message
-    assert "'exit_0'" in message
-    assert "straight line along +x" in message
+    geo = load_geometry(net_file)
+    exit_length = sumolib.net.readNet(str(net_file)).getEdge("exit").getLane(0).getLength()
+    assert exit_length > 50.0  # longer than its x extent
+    assert geo.along_lanes
+    assert (geo.merge_start_m, geo.ramp_end_m) == (MERGE_START_M, RAMP_END_M)
+    assert geo.road_length_m == RAMP_END_M + exit_length
+    assert geo.lane_offsets["exit_0"] == RAMP_END_M
 
 
-def test_lane_length_not_its_x_extent(tmp_path: Path) -> None:
+def test_a_lane_longer_than_its_x_extent_counts_its_length(tmp_path: Path) -> None:
+    # SUMO drives a lane by its length, whatever its shape: so do the positions.
     net_file = hand_edit_net(
         tmp_path,
         'length="50.00" shape="213.00,-1.60 263.00,-1.60"',
         'length="60.00" shape="213.00,-1.60 263.00,-1.60"',
     )
+    geo = load_geometry(net_file)
+    assert geo.along_lanes
+    assert geo.road_length_m == RAMP_END_M + 60.0
+
+
+def test_lanes_of_one_edge_of_different_lengths(tmp_path: Path) -> None:
+    net_file = hand_edit_net(
+        tmp_path,
+        'length="148.00" shape="65.00,-4.80 213.00,-4.80"',
+        'length="150.00" shape="65.00,-4.80 213.00,-4.80"',
+    )
     message = error_of(net_file)
-    assert str(net_file) in message
-    assert "'exit_0'" in message
+    assert message.startswith(f"{net_file}: edge 'merge': its lanes differ in length")
 
 
 # ----------------------------------------------------------------- values SUMO must not see
