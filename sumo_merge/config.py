@@ -246,39 +246,68 @@ def _read_toml(path: Path, what: str) -> dict[str, Any]:
         raise ValueError(f"{path}: not valid TOML ({exc})") from exc
 
 
+SCENARIO_FILE = "scenario.toml"
+"""The profile of a scenario folder of the library (``sumo_merge/scenarios/<name>/``)."""
+
+SCENARIO_FOLDER_PATHS = ("net_file", "vtype_file")
+"""Fields of a scenario folder's profile that name files of the folder: a relative path is
+taken relative to the folder."""
+
+
+def _scenario_folder() -> Path:
+    return Path(os.fspath(resources.files("sumo_merge.scenarios")))
+
+
 def scenario_profile_names() -> list[str]:
-    """Names of the scenario profiles shipped in ``sumo_merge/scenarios`` ("authors", "paper")."""
-    folder = resources.files("sumo_merge.scenarios")
-    return sorted(
-        p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml")
-    )
+    """Names of the scenario profiles shipped in ``sumo_merge/scenarios``: its TOML files
+    ("authors", "paper") and the folders of the scenario library ("two-lane", "i80", ...), each
+    holding its SUMO files and a :data:`SCENARIO_FILE`."""
+    folder = _scenario_folder()
+    names = [p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml")]
+    names += [p.name for p in folder.iterdir() if (p / SCENARIO_FILE).is_file()]
+    return sorted(names)
 
 
 def scenario_profile(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
     """The ``[scenario]`` table of a scenario profile and a label of its file (for messages).
 
-    A shipped profile by name (:func:`scenario_profile_names`) or any TOML file by path. The table
-    holds :class:`ScenarioConfig` fields, with ``[scenario.driver]`` (and ``[scenario.reward]``,
+    A shipped profile by name (:func:`scenario_profile_names`) or any TOML file by path; a
+    scenario folder (shipped, or any folder holding a :data:`SCENARIO_FILE`) by name or path,
+    whose relative ``net_file`` and ``vtype_file`` are files of the folder. The table holds
+    :class:`ScenarioConfig` fields, with ``[scenario.driver]`` (and ``[scenario.reward]``,
     ``[scenario.edges]``) sub-tables; it is checked when a config is built from it.
     """
     candidate = Path(name_or_path)
-    if candidate.suffix == ".toml" or candidate.is_file():
+    folder: Path | None = None
+    if candidate.is_dir() and (candidate / SCENARIO_FILE).is_file():
+        folder = candidate
+        data, label = _read_toml(candidate / SCENARIO_FILE, "scenario profile"), str(candidate)
+    elif candidate.suffix == ".toml" or candidate.is_file() or candidate.is_dir():
         data, label = _read_toml(candidate, "scenario profile"), str(candidate)
     else:
         names = scenario_profile_names()
         if str(name_or_path) not in names:
             raise ValueError(
-                f"unknown scenario profile {str(name_or_path)!r}: expected one of {names} or a "
-                ".toml path"
+                f"unknown scenario profile {str(name_or_path)!r}: expected one of {names}, a "
+                f".toml path or a folder holding a {SCENARIO_FILE}"
             )
-        folder = resources.files("sumo_merge.scenarios")
-        with resources.as_file(folder / f"{name_or_path}.toml") as path:
-            data, label = _read_toml(path, "scenario profile"), f"scenario profile {name_or_path!r}"
+        label = f"scenario profile {name_or_path!r}"
+        shipped = _scenario_folder() / str(name_or_path)
+        if shipped.is_dir():
+            folder = shipped
+            data = _read_toml(shipped / SCENARIO_FILE, "scenario profile")
+        else:
+            data = _read_toml(shipped.with_name(f"{name_or_path}.toml"), "scenario profile")
     table = data.get("scenario", {})
     if not isinstance(table, dict):
         raise ValueError(f"{label}: expected a [scenario] table with the fields of ScenarioConfig")
     if SCENARIO_PROFILE_KEY in table:
         raise ValueError(f"{label}: a scenario profile cannot name another one")
+    if folder is not None:
+        for name in SCENARIO_FOLDER_PATHS:
+            value = table.get(name)
+            if isinstance(value, str) and value and not Path(value).is_absolute():
+                table[name] = os.fspath(folder.resolve() / value)
     return table, label
 
 

@@ -1,4 +1,5 @@
-"""Building the network from its XML sources with SUMO's netconvert (found by sumolib)."""
+"""Building networks from their XML sources with SUMO's netconvert (found by sumolib): the
+default one in ``sumo_net/`` and those of the scenario library, ``sumo_merge/scenarios/<name>/``."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+from importlib import resources
 from pathlib import Path
 
 import sumolib
@@ -17,6 +19,13 @@ from .network import ScenarioError, check_net_file
 NETCONVERT_CONFIG = "merge.netccfg"
 """netconvert configuration inside the source folder; it names the sources and options."""
 NET_FILE_NAME = "merge.net.xml"
+
+
+def library_sources() -> dict[str, Path]:
+    """Name -> source folder of every scenario of the library that is built by netconvert (a
+    folder of ``sumo_merge/scenarios`` holding a :data:`NETCONVERT_CONFIG`)."""
+    folder = Path(os.fspath(resources.files("sumo_merge.scenarios")))
+    return {p.name: p for p in sorted(folder.iterdir()) if (p / NETCONVERT_CONFIG).is_file()}
 
 
 def build_network(src_dir: str | Path | None = None, out_dir: str | Path | None = None) -> Path:

@@ -1,0 +1,7 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- curved: the paper's road along a left-hand arc of radius 500 m. Lane connections: the ramp lane (merge_0) has no successor. -->
+<connections xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/connections_file.xsd">
+    <connection from="approach" to="merge" fromLane="0" toLane="0"/>
+    <connection from="approach" to="merge" fromLane="1" toLane="1"/>
+    <connection from="merge" to="exit" fromLane="1" toLane="0"/>
+</connections>

@@ -1,0 +1,9 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- two-lane: a two-lane highway, the on-ramp its own edge feeding an acceleration lane. Nodes; x, y in metres. -->
+<nodes xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/nodes_file.xsd">
+    <node id="start" x="0.00" y="0.00" type="priority" radius="0"/>
+    <node id="ramp_start" x="0.00" y="-14.40" type="priority" radius="0"/>
+    <node id="merge_start" x="65.00" y="0.00" type="priority" radius="0"/>
+    <node id="ramp_end" x="213.00" y="0.00" type="priority" radius="0"/>
+    <node id="end" x="263.00" y="0.00" type="priority" radius="0"/>
+</nodes>
