@@ -506,7 +506,8 @@ def add_common_options(
         "--scenario-profile",
         default=None,
         help=f"start the scenario from a scenario profile ({', '.join(scenario_profile_names())}, "
-        "or a .toml path); the other scenario options override it; TOML: scenario_profile = ...",
+        "a .toml path, or a folder with a scenario.toml and its SUMO files); the other scenario "
+        "options override it; TOML: scenario_profile = ...",
     )
     add_dataclass_options(parser, ScenarioConfig, skip=("fcd_path",))
 
@@ -572,7 +573,7 @@ def scenario_origins(
 
 _UNKNOWN_PROFILE = re.compile(
     r"^(?P<where>.*?): unknown (?P<kind>driver|scenario) profile (?P<name>'.*?'): expected one "
-    r"of \[(?P<names>.*?)\] or a \.toml path$"
+    r"of \[(?P<names>.*?)\](?:,| or) (?P<also>a \.toml path.*)$"
 )
 
 
@@ -584,7 +585,7 @@ def _scenario_error(message: str, origins: Origins) -> str:
     field = "reward" if m["kind"] == "driver" else SCENARIO_PROFILE_KEY
     who, _ = origins.subject(field)
     names = m["names"].replace("'", "")
-    return f"{who} {m['name']}: no {m['kind']} profile of that name (shipped: {names}; or a .toml path)"
+    return f"{who} {m['name']}: no {m['kind']} profile of that name (shipped: {names}; or {m['also']})"
 
 
 def scenario_from_options(

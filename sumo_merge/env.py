@@ -83,12 +83,18 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     """Highway on-ramp merge (Gurses et al.) simulated by SUMO through libsumo.
 
     ## Description
-    A straight road along the x axis: one highway lane and an on-ramp to its right that ends at
-    ``ramp_end_m``; merging is legal from ``merge_start_m``; the highway ends at
-    ``road_length_m``. All three come from the SUMO network (default 65 / 213 / 263 m). The ego
-    starts on the ramp at 0 m; highway cars are driven by the paper's Algorithm 1 through SUMO
-    speed commands and never change lanes (they see the ego as their leader once it has merged in
-    front of them). SUMO vehicle ids: ``ego`` and ``hw.<n>``.
+    A highway and an on-ramp to its right that ends at ``ramp_end_m``; merging is legal from
+    ``merge_start_m``; the highway ends at ``road_length_m``. All three come from the SUMO
+    network (:func:`sumo_merge.network.load_geometry`; the paper's straight road by default,
+    65 / 213 / 263 m), as metres along the lanes from the road start. The highway may have 1 to
+    6 lanes, the ramp be a lane of its edges or an edge of its own feeding an acceleration lane,
+    the road bend (the scenario library: ``ScenarioConfig.from_profile("two-lane")``, ...). The
+    ego starts on the ramp at 0 m and merges into the highway's rightmost lane, which it keeps
+    to the road end: the paper's action space has no other lane change. Highway cars are driven
+    by the paper's Algorithm 1 through SUMO speed commands on that rightmost lane and never
+    change lanes (they see the ego as their leader once it has merged in front of them); the
+    other lanes of a multi-lane highway carry none of them. SUMO vehicle ids: ``ego`` and
+    ``hw.<n>``.
 
     ## Action Space
     ``Box([-a_max, -0.1], [a_max, 1.1], (2,), float32)``: acceleration a (m/s^2, a_max = 4.5) and
@@ -108,9 +114,13 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     3    merge_legal           on the ramp and x >= merge start
     4,5  front                 relative speed / (v_max - v_min), gap / d_max
     6,7  rear                  same
-    8,9  front-left            same (highway car ahead, ramp only)
-    10,11 rear-left            same (highway car behind, ramp only)
+    8,9  front-left            same, on the lane to the ego's left
+    10,11 rear-left            same
     ===  ====================  ======================================
+
+    The lane to the left of a ramp ego is the highway's rightmost lane; that of a merged ego is
+    the highway lane to its left, which Algorithm 1's traffic leaves empty: its slots are empty,
+    as on the paper's single-lane highway.
 
     With ``observation="authors"`` it is the authors' raw float16 layout instead
     (``Box(..., float16)``, :data:`sumo_merge.observation.RAW_OBSERVATION_NAMES`).

@@ -164,6 +164,14 @@ class RoadGeometry:
         joined = highway.index(self.ramp[-1].edge_id)
         return self.ramp_edges[self.ramp_edges.index(edge_id) :] + highway[joined:]
 
+    def left_of(self, lane_id: str) -> str | None:
+        """The highway lane to the left of lane ``lane_id`` of the road (for a ramp lane beside
+        the highway: the highway's rightmost lane), or None: the highway's leftmost lane, a ramp
+        lane with no highway beside it."""
+        edge_id, _, index = lane_id.rpartition("_")
+        left = f"{edge_id}_{int(index) + 1}"
+        return left if self.lane_roles.get(left) == "highway" else None
+
     @property
     def lane_roles(self) -> dict[str, LaneRole]:
         """SUMO lane id -> "ramp" | "highway" (for FCD analysis)."""

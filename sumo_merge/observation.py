@@ -12,11 +12,16 @@ Order (index: name):
  5    ``front_gap``           bumper-to-bumper gap / d_max, clipped to [0, 1]
  6    ``rear_rel_speed``      (v_rear - v) / (v_max - v_min)
  7    ``rear_gap``            gap / d_max, clipped to [0, 1]
- 8    ``front_left_rel_speed`` as 4, for the nearest highway car ahead (ramp vehicles only)
+ 8    ``front_left_rel_speed`` as 4, for the nearest car ahead on the lane to the left
  9    ``front_left_gap``       as 5
-10    ``rear_left_rel_speed``  as 6, for the nearest highway car behind (ramp vehicles only)
+10    ``rear_left_rel_speed``  as 6, for the nearest car behind on the lane to the left
 11    ``rear_left_gap``        as 7
 ====  ======================  ==========================================================
+
+The lane to the left of a ramp vehicle is the highway's rightmost lane; that of a vehicle on a
+multi-lane highway the highway lane to its left (:meth:`sumo_merge.RoadGeometry.left_of`), which
+the paper's Algorithm 1 traffic leaves empty; on the paper's single-lane highway there is none.
+Either way those slots are then empty, so the paper's road keeps its numbers.
 
 A slot with no vehicle within d_max has relative speed v (the observer's own speed) and gap d_max
 (paper text). For a ramp vehicle the end of the ramp is a vehicle with zero speed ahead of it. A

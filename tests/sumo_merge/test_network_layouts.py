@@ -20,6 +20,7 @@ import sumolib
 
 from sumo_merge import InitialState, ScenarioConfig, SumoMergeEnv
 from sumo_merge.config import scenario_profile, scenario_profile_names
+from sumo_merge.fcd import read_fcd
 from sumo_merge.netbuild import NET_FILE_NAME, build_network
 from sumo_merge.network import MAX_HIGHWAY_LANES, RoadEdges, ScenarioError, load_geometry
 from sumo_net import DEFAULT_NET_FILE
@@ -116,6 +117,19 @@ def test_two_lane_ramp_is_its_own_edge_feeding_an_acceleration_lane() -> None:
     assert geo.lane_offsets["exit_1"] == 213.0
 
 
+def test_the_lane_to_the_left() -> None:
+    two_lane = load_geometry(library_net("two-lane"))
+    assert two_lane.left_of("ramp_0") is None  # the ramp's own edge: no highway beside it
+    assert two_lane.left_of("merge_0") == "merge_1"  # the acceleration lane: the highway's right
+    assert two_lane.left_of("merge_1") == "merge_2"
+    assert two_lane.left_of("merge_2") is None
+    assert two_lane.left_of("exit_0") == "exit_1"
+    paper = load_geometry(DEFAULT_NET_FILE)
+    assert paper.left_of("approach_0") == "approach_1"
+    assert paper.left_of("merge_1") is None  # one highway lane: nothing to its left
+    assert paper.left_of("exit_0") is None
+
+
 def test_a_folder_path_is_a_profile(tmp_path: Path) -> None:
     folder = tmp_path / "mine"
     shutil.copytree(LIBRARY_DIR / "two-lane", folder)
@@ -143,8 +157,9 @@ def run_random(config: ScenarioConfig, seed: int) -> tuple[list[tuple[float, ...
         env.reset(seed=seed)
         rows = []
         for _ in range(RANDOM_STEPS):
-            _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+            obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
             rows.append((info["ego_x_m"], info["ego_speed_mps"], info["merged"], reward))
+            rows.append(tuple(float(v) for v in obs))
             rows.append(tuple(x for car in env.highway_cars for x in car))
             if terminated or truncated:
                 env.reset()
@@ -177,6 +192,15 @@ def test_positions_along_lanes_give_the_paper_trajectories(name: str, tmp_path: 
     assert len(bent) == len(paper)
     for ours, theirs in zip(bent, paper, strict=True):
         assert ours == pytest.approx(theirs, abs=TRAJECTORY_TOLERANCE_M)
+    # The ego keeps to the ramp and the highway's rightmost lane, and so do the highway cars.
+    geo = load_geometry(config.net_file)
+    lanes = read_fcd(config.fcd_path)
+    assert any(info[2] for info in bent[::3])  # the random driver merged at least once
+    rightmost = {s.lane_id for s in geo.highway}
+    assert set(lanes[lanes["vehicle_id"] == "ego"]["lane_id"]) <= rightmost | {
+        s.lane_id for s in geo.ramp
+    }
+    assert set(lanes[lanes["vehicle_id"] != "ego"]["lane_id"]) <= rightmost
 
 
 def scripted(config: ScenarioConfig) -> list[dict]:
