@@ -76,6 +76,8 @@ SkillWeightInit = Literal["xavier_normal", "he_normal"]
 SKILL_WEIGHT_INITS: tuple[str, ...] = ("xavier_normal", "he_normal")
 DiscriminatorInput = Literal["next_state", "state"]
 DISCRIMINATOR_INPUTS: tuple[str, ...] = ("next_state", "state")
+Collector = Literal["inline", "process"]
+COLLECTORS: tuple[str, ...] = ("inline", "process")
 EvalSeeds = Literal["per_evaluation", "same", "fresh"]
 EVAL_SEEDS: tuple[str, ...] = ("per_evaluation", "same", "fresh")
 
@@ -451,6 +453,16 @@ class DiaynConfig(_Serialisable):
     """Seed of torch, numpy, the env and the wrappers (worker i gets seed + i)."""
     torch_threads: int = 1
     """Threads torch may use during training (``torch.set_num_threads``)."""
+    collector: Collector = "inline"
+    """Where the experience is collected [ours]: "inline", SB3's loop (collect ``train_freq``
+    transitions, then take ``gradient_steps``, in turn); or "process", one env in a second
+    process that steps SUMO with a numpy copy of the actor while the learner takes the gradient
+    steps (:mod:`agents.skill_collector`). The ratio of gradient steps to transitions is the
+    same; what differs is that the collecting actor is one training phase older
+    (``gradient_steps`` updates, :data:`agents.skill_collector.STALENESS_PHASES`) than the
+    inline run's, and the collector's random streams (seeded by ``seed``) are its own, so a
+    process run is reproducible but not the inline run of the same seed. Needs ``n_envs`` 1; a
+    process run cannot be resumed."""
 
     def __post_init__(self) -> None:
         for name, minimum in (
@@ -482,6 +494,9 @@ class DiaynConfig(_Serialisable):
         check_choice(self, "discriminator_input", DISCRIMINATOR_INPUTS)
         check_choice(self, "activation", DQN_ACTIVATIONS)
         check_choice(self, "weight_init", SKILL_WEIGHT_INITS)
+        check_choice(self, "collector", COLLECTORS)
+        if self.collector == "process" and self.n_envs != 1:
+            fail(self, "n_envs", "1 with collector = 'process' (its one env is the second process)")
         if self.train_freq % self.n_envs:
             fail(
                 self,

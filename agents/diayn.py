@@ -45,7 +45,7 @@ import torch.nn.functional as F
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.common.type_aliases import ReplayBufferSamples, RolloutReturn, TrainFreq
 from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv, VecNormalize
 
 from sumo_merge import BinnedObservation, ScenarioConfig, SumoMergeEnv
@@ -67,6 +67,7 @@ from .networks import (
     sac_policy_kwargs,
 )
 from .records import CsvLog, jsonable
+from .skill_collector import CollectorVecEnv
 from .skill_set import SkillSet
 from .skills import ActionNoise, SkillObservation
 
@@ -136,6 +137,12 @@ class DIAYN(SAC):
     random draws, losses and parameter updates to float rounding, tested against this hook
     path); it falls back to the hook path for settings the fused step does not cover (for
     example a non-fused Adam or a replaced ``relabel`` hook).
+
+    On a :class:`agents.skill_collector.CollectorVecEnv` (``DiaynConfig.collector = "process"``)
+    the transitions come from a collector process acting with a numpy copy of the actor one
+    training phase old: :meth:`collect_rollouts` hands the collector the actor and receives the
+    next block, :meth:`_sample_action` returns the actions it took; SB3's loop is otherwise the
+    same (see that module).
 
     The executed action includes the controlled randomisation (:class:`ActionNoise`, part of the
     env); the buffer stores the policy's action. Before ``learning_starts`` SB3 acts uniformly at
@@ -262,6 +269,15 @@ class DIAYN(SAC):
         self._acting_actor = None  # weights may have been loaded since the last copy
         return super()._setup_learn(*args, **kwargs)
 
+    def collect_rollouts(
+        self, env: VecEnv, callback: Any, train_freq: TrainFreq, *args: Any, **kwargs: Any
+    ) -> RolloutReturn:
+        """SB3's rollout; from a :class:`CollectorVecEnv`, after the lock-step exchange (this
+        actor out for the block after next, the next block in)."""
+        if isinstance(env, CollectorVecEnv):
+            env.exchange(self.actor, self._n_updates, train_freq.frequency, self.gradient_steps)
+        return super().collect_rollouts(env, callback, train_freq, *args, **kwargs)
+
     def _sample_action(
         self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -273,6 +289,8 @@ class DIAYN(SAC):
         re-copied after every training phase (the actor changes only there). The returned pair
         (executed action, buffer action) is built exactly as SB3 builds it.
         """
+        if isinstance(self.env, CollectorVecEnv):  # the collector acted already
+            return self.env.next_actions()
         warming_up = self.random_warmup and self.num_timesteps < learning_starts
         if warming_up or action_noise is not None:
             return super()._sample_action(learning_starts, action_noise, n_envs)
@@ -447,7 +465,21 @@ def make_recorded_skill_env(config: DiaynConfig, scenario: ScenarioConfig) -> Ep
 
 def make_skill_vec_env(config: DiaynConfig, scenario: ScenarioConfig) -> gym.Env | VecEnv:
     """The training env: :func:`make_recorded_skill_env`, or ``config.n_envs`` of them in worker
-    processes (libsumo runs one simulation per process)."""
+    processes (libsumo runs one simulation per process), or with ``config.collector`` "process"
+    a :class:`CollectorVecEnv` whose collector process runs :func:`make_skill_env`."""
+    if config.collector == "process":
+        probe = make_skill_env(config, scenario)  # the spaces; SUMO is not started
+        try:
+            spaces = probe.observation_space, probe.action_space
+        finally:
+            probe.close()
+        return CollectorVecEnv(
+            partial(make_skill_env, config, scenario),
+            *spaces,
+            seed=config.seed,
+            learning_starts=config.learning_starts_steps,
+            random_warmup=config.random_warmup,
+        )
     if config.n_envs == 1:
         return make_recorded_skill_env(config, scenario)
     return SubprocVecEnv(

@@ -104,6 +104,7 @@ from .records import (
     versions,
     write_json,
 )
+from .skill_collector import CollectorVecEnv
 from .skill_set import SkillSet
 
 __all__ = [
@@ -120,6 +121,11 @@ DQN_RUN_FILES = (CHECKPOINT_FILE, EVAL_FILE, MODEL_FILE, POLICY_FILE)
 """Files whose presence means a folder holds a DQN run."""
 SKILL_RUN_FILES = (CHECKPOINT_FILE, TRAINING_LOG_FILE)
 """Files whose presence means a folder holds a skill-training run."""
+PROCESS_RESUME_REFUSED = (
+    "{where}: a skill run with collector = 'process' cannot be resumed (its checkpoints do not "
+    "hold the episode in flight in the collector process): train it again into a new folder"
+)
+"""The refusal of ``resume`` for a process-collector run (:func:`train_skills`)."""
 UNBOUNDED_STEPS = 10**15
 """``total_timesteps`` of a time-budget ``learn()``: the budget callback stops it."""
 
@@ -512,7 +518,9 @@ def train_skills(
         SB3's progress bar (needs ``tqdm`` and ``rich``).
     resume
         Continue the run in ``out_dir`` from its last checkpoint (an error if it holds no run;
-        a run killed before its first checkpoint starts again).
+        a run killed before its first checkpoint starts again). A run with ``config.collector``
+        "process" is refused (``ValueError``): its checkpoints do not hold the collector's
+        episode in flight (:mod:`agents.skill_collector`).
 
     Returns
     -------
@@ -522,6 +530,8 @@ def train_skills(
     for name, value in (("episodes", episodes), ("total_steps", total_steps)):
         if value is not None and (not is_int(value) or value < 1):
             raise ValueError(f"{name} = {value!r}: expected None or an integer >= 1")
+    if resume and config.collector == "process":
+        raise ValueError(PROCESS_RESUME_REFUSED.format(where=out_dir))
     if episodes is None and total_steps is None:
         episodes = config.episodes
     budget_steps = total_steps if total_steps is not None else episodes * scenario.max_episode_steps
@@ -561,6 +571,8 @@ def _train_skills_into(
             state = checkpoint_run_state(checkpoint_path)
             # Fields added since the checkpoint was written take their defaults.
             saved = {**state, "config": DiaynConfig.from_dict(state.get("config", {})).to_dict()}
+            if saved["config"]["collector"] == "process":
+                raise ValueError(PROCESS_RESUME_REFUSED.format(where=out))
             check_same_settings(out, saved, run_doc)
             model, state, restored = load_checkpoint(
                 checkpoint_path, partial(build_diayn, config, env, tensorboard_log=tensorboard)
@@ -573,6 +585,7 @@ def _train_skills_into(
 
         def checkpoint(done: int, exact: bool = True) -> None:
             state = {**run_doc, "episodes": done}
+            exact = exact and config.collector == "inline"  # a collector's episode is not in it
             save_checkpoint(model, checkpoint_path, state, extra=log.state(), exact=exact)
 
         log = DiaynEpisodeLog(episodes, log_file, checkpoint, config.checkpoint_every_episodes)
@@ -601,6 +614,10 @@ def _train_skills_into(
         "budget_steps": total_steps,
         "resumed": bool(resume),
     }
+    if isinstance(env, CollectorVecEnv):
+        training["collector"] = config.collector
+        training["collector_blocks"] = env.blocks_received
+        training["max_actor_staleness_updates"] = env.max_staleness_updates
     skill_set = skill_set_from_model(model, config, scenario, training)
     skill_set.save(out / SKILL_SET_DIR)
     return skill_set

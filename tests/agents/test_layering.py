@@ -27,6 +27,7 @@ LAYERS: tuple[str, ...] = (
     "skills",  # skill-conditioned observation, controlled randomisation
     "skill_set",  # SkillSet: the frozen skills, saved without pickle
     "fused_sac",  # DIAYN's gradient step fused, equal to SB3's SAC.train
+    "skill_collector",  # DIAYN's experience from a second process, in lock-step
     "diayn",  # DIAYN(SAC) with the sample-time pseudo-reward
     "hierarchical",  # SkillOptions: 16 low-level steps a decision
     "train",  # train_dqn / train_hrl / train_skills / evaluate
