@@ -17,7 +17,10 @@ Prints JSON with
   mean episode length measured in this run / steps per s), and the same projection at the mean
   episode length of a trained skill set (the shipped ``authors-randomised``: its first and its
   last 1,000 episodes, ``trained_episode_steps``), since the barely trained skills of this run
-  end their episodes sooner than trained ones;
+  end their episodes sooner than trained ones; the variants include SB3's update
+  (``authors_1env``, the reference of every ``speedup_vs_authors_1env``), the fused update
+  (``fused_authors_1env``) and the fused update with the experience collected in a second
+  process (``process_authors_1env``, ``DiaynConfig.collector = "process"``);
 * ``hrl``: high-level decisions/s and low-level env steps/s of the paper's DQN on
   ``make_hrl_env(ScenarioConfig(), skill_set, 16)`` with a quickly trained (barely trained) skill
   set, its skills acting through their numpy copy and through torch, alternately for
@@ -103,6 +106,9 @@ class DiaynVariant(NamedTuple):
     """Not a candidate setting: an upper bound on the speed (almost no gradient steps)."""
     fused_update: bool = False
     """Train with the fused update (:data:`agents.diayn.FUSED_UPDATE`); False: SB3's path."""
+    collector: str = "inline"
+    """``DiaynConfig.collector``: "process" collects in a second process while the learner
+    trains (:mod:`agents.skill_collector`)."""
 
     @property
     def samples_per_transition(self) -> float:
@@ -114,6 +120,16 @@ DIAYN_VARIANTS: tuple[DiaynVariant, ...] = (
     DiaynVariant("authors_1env", 1, 16, 4, 256, "authors' code: 4 x 256 every 16 transitions"),
     DiaynVariant(
         "fused_authors_1env", 1, 16, 4, 256, "authors' ratio, the fused update", fused_update=True
+    ),
+    DiaynVariant(
+        "process_authors_1env",
+        1,
+        16,
+        4,
+        256,
+        "authors' ratio, fused, collected in a second process (actor one phase old)",
+        fused_update=True,
+        collector="process",
     ),
     DiaynVariant(
         "fused_authors_2env", 2, 16, 4, 256, "authors' ratio, 2 workers, fused", fused_update=True
@@ -237,6 +253,7 @@ def diayn_config(variant: DiaynVariant, learning_starts: int, seed: int) -> Diay
         batch_size=variant.batch_size,
         learning_starts_steps=learning_starts,
         seed=seed,
+        collector=variant.collector,
     )
 
 
@@ -331,6 +348,7 @@ def bench_diayn_variant(
         == AUTHORS_SAMPLES_PER_TRANSITION,
         "diagnostic": variant.diagnostic,
         "fused_update": variant.fused_update,
+        "collector": variant.collector,
         "fused_step_applies": fused_applies(cfg, scenario),
         **measured,
         "env_steps_total": int(training["env_steps"]),
@@ -925,14 +943,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             row["meets_30_min"] and row["keeps_authors_samples_per_transition"]
             for row in result["diayn"]["variants"]
         )
-        fused = by_name.get("fused_authors_1env")
-        if fused is not None:
-            met["diayn_fused_2x_authors_1env"] = (
-                fused["speedup_vs_authors_1env"]
-                >= TARGETS["diayn_fused_speedup_vs_authors_1env_min"]
+        for name, key in (("fused_authors_1env", "fused"), ("process_authors_1env", "process")):
+            row = by_name.get(name)
+            if row is None:
+                continue
+            met[f"diayn_{key}_2x_authors_1env"] = (
+                row["speedup_vs_authors_1env"] >= TARGETS["diayn_fused_speedup_vs_authors_1env_min"]
             )
-            met["diayn_fused_10k_episodes_trained_late_45_min"] = (
-                fused["projected_10k_episodes_min_trained_late"]
+            met[f"diayn_{key}_10k_episodes_trained_late_45_min"] = (
+                row["projected_10k_episodes_min_trained_late"]
                 <= TARGETS["diayn_fused_10k_episodes_trained_late_minutes_max"]
             )
     if "snapshots" in result:

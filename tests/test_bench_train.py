@@ -65,3 +65,13 @@ def test_the_variant_list_always_has_its_reference():
     assert args.diayn_variants == ["authors_1env", "fused_authors_1env"]
     with pytest.raises(SystemExit):
         bench.parse_args(["--diayn-variants", "no_such_variant"])
+
+
+def test_the_process_collector_variant_keeps_the_authors_ratio():
+    variant = next(v for v in bench.DIAYN_VARIANTS if v.name == "process_authors_1env")
+    assert variant.fused_update and variant.collector == "process" and not variant.diagnostic
+    assert variant.samples_per_transition == bench.AUTHORS_SAMPLES_PER_TRANSITION
+    config = bench.diayn_config(variant, learning_starts=100, seed=0)
+    assert config.collector == "process" and config.n_envs == 1
+    assert (config.train_freq, config.gradient_steps, config.batch_size) == (16, 4, 256)
+    assert bench.diayn_config(bench.DIAYN_VARIANTS[0], 100, 0).collector == "inline"
