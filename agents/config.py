@@ -454,15 +454,11 @@ class DiaynConfig(_Serialisable):
     torch_threads: int = 1
     """Threads torch may use during training (``torch.set_num_threads``)."""
     collector: Collector = "inline"
-    """Where the experience is collected [ours]: "inline", SB3's loop (collect ``train_freq``
-    transitions, then take ``gradient_steps``, in turn); or "process", one env in a second
-    process that steps SUMO with a numpy copy of the actor while the learner takes the gradient
-    steps (:mod:`agents.skill_collector`). The ratio of gradient steps to transitions is the
-    same; what differs is that the collecting actor is one training phase older
-    (``gradient_steps`` updates, :data:`agents.skill_collector.STALENESS_PHASES`) than the
-    inline run's, and the collector's random streams (seeded by ``seed``) are its own, so a
-    process run is reproducible but not the inline run of the same seed. Needs ``n_envs`` 1; a
-    process run cannot be resumed."""
+    """Where experience is collected [ours]: "inline" (SB3's loop: collect, then train, in
+    turn) or "process" (one env in a second process, acting with a numpy copy of the actor
+    while the learner trains: the same gradient steps per transition, the collecting actor one
+    training phase, ``gradient_steps`` updates, older than inline; seeded and reproducible, but
+    its random streams are not the inline run's). Needs n_envs 1; cannot be resumed."""
 
     def __post_init__(self) -> None:
         for name, minimum in (

@@ -54,7 +54,9 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import pickle
 import signal
+import time
 import traceback
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -77,6 +79,12 @@ START_METHOD = "forkserver"
 """Start method of the collector process (no torch threads or libsumo state inherited)."""
 STOP_TIMEOUT_S = 5.0
 """Seconds a closed collector gets to stop before it is terminated."""
+WAIT_POLL_S = 0.0002
+"""Seconds between two looks of a waiting collector for the learner's next message. It sleeps
+instead of blocking in ``recv``: a reader blocked on the pipe is woken by the learner's write,
+and Linux then tends to run it on the learner's core, preempting the learner inside that write
+for the collector's whole block (measured: ~5 ms a block); a sleeper wakes on its own timer,
+wherever a core is free."""
 
 Transition = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[dict]]
 """``(action, buffer_action, new_obs, rewards, dones, infos)`` of one step of the VecEnv."""
@@ -147,7 +155,8 @@ def _collect(
 ) -> None:
     """The collector process: a block for every ``("collect", n_updates, actor, steps)`` message
     (sent back as ``("block", n_updates, transitions)``) until ``("stop",)`` or a closed pipe;
-    an error is sent as ``("error", traceback)``."""
+    an error is sent as ``("error", exception, traceback)`` (a ``RuntimeError`` naming it if the
+    exception does not pickle)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the learner's to handle
     torch.set_num_threads(1)
     collector = None
@@ -155,6 +164,8 @@ def _collect(
         collector = _Collector(env_fn, seed, learning_starts, random_warmup)
         conn.send(("ready", collector.obs))
         while True:
+            while not conn.poll():  # see WAIT_POLL_S
+                time.sleep(WAIT_POLL_S)
             message = conn.recv()
             if message[0] == "stop":
                 break
@@ -162,9 +173,13 @@ def _collect(
             conn.send(("block", n_updates, collector.block(actor, steps)))
     except (EOFError, BrokenPipeError):  # the learner is gone
         pass
-    except Exception:
+    except Exception as exc:
+        trace = traceback.format_exc()
         with contextlib.suppress(OSError, ValueError):
-            conn.send(("error", traceback.format_exc()))
+            try:
+                conn.send(("error", exc, trace))
+            except (pickle.PicklingError, TypeError, AttributeError):
+                conn.send(("error", RuntimeError(f"{type(exc).__name__}: {exc}"), trace))
     finally:
         if collector is not None:
             collector.env.close()
@@ -238,8 +253,10 @@ class CollectorVecEnv(VecEnv):
             self._process.join(STOP_TIMEOUT_S)
             code = self._process.exitcode
             raise RuntimeError(f"the skill collector process stopped (exit code {code})") from None
-        if message[0] == "error":
-            raise RuntimeError(f"the skill collector process failed:\n{message[1]}")
+        if message[0] == "error":  # the collector's own exception: bad input stays one line
+            _, exc, trace = message
+            exc.add_note(f"in the skill collector process:\n{trace}")
+            raise exc
         if message[0] != expected:
             raise RuntimeError(f"the skill collector sent {message[0]!r}, expected {expected!r}")
         return message

@@ -22,7 +22,7 @@ import torch
 
 from agents.cli import main
 from agents.config import DiaynConfig
-from agents.diayn import build_diayn, make_skill_vec_env
+from agents.diayn import build_diayn, make_skill_env, make_skill_vec_env
 from agents.records import TRAINING_LOG_FILE
 from agents.skill_collector import STALENESS_PHASES, CollectorVecEnv
 from agents.train import train_skills
@@ -140,6 +140,31 @@ def test_a_process_collector_needs_one_env(capsys):
     err = capsys.readouterr().err
     assert exit_info.value.code == 2 and "Traceback" not in err, err
     assert len(err.strip().splitlines()) == 1 and "collector" in err, err
+
+
+def _missing_network_env():
+    """An env factory failing as a bad input does (run in the collector process)."""
+    raise FileNotFoundError("/nowhere/road.net.xml: no such network")
+
+
+def test_a_failing_collector_raises_its_own_error_in_the_learner():
+    """The collector's exception reaches the learner as itself (bad input stays a one-line
+    error of the CLI), with the collector's traceback as a note; the collector is gone."""
+    probe = make_skill_env(TINY, ScenarioConfig())
+    spaces = probe.observation_space, probe.action_space
+    probe.close()
+    env = CollectorVecEnv(
+        _missing_network_env, *spaces, seed=0, learning_starts=0, random_warmup=True
+    )
+    try:
+        with pytest.raises(FileNotFoundError, match="no such network") as error:
+            env.reset()
+        assert "in the skill collector process" in "".join(error.value.__notes__)
+    finally:
+        env.close()
+    assert not psutil.pid_exists(env.collector_pid) or (
+        psutil.Process(env.collector_pid).status() == psutil.STATUS_ZOMBIE
+    )
 
 
 def _group_processes(group: int) -> list[psutil.Process]:
