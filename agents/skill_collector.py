@@ -79,12 +79,13 @@ START_METHOD = "forkserver"
 """Start method of the collector process (no torch threads or libsumo state inherited)."""
 STOP_TIMEOUT_S = 5.0
 """Seconds a closed collector gets to stop before it is terminated."""
-WAIT_POLL_S = 0.0002
+WAIT_POLL_S = 0.0005
 """Seconds between two looks of a waiting collector for the learner's next message. It sleeps
 instead of blocking in ``recv``: a reader blocked on the pipe is woken by the learner's write,
 and Linux then tends to run it on the learner's core, preempting the learner inside that write
-for the collector's whole block (measured: ~5 ms a block); a sleeper wakes on its own timer,
-wherever a core is free."""
+for the collector's whole block; a sleeper wakes on its own timer, wherever a core is free.
+The collector has slack (its block is cheaper than the learner's training phase), so the
+interval's latency is absorbed."""
 
 Transition = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[dict]]
 """``(action, buffer_action, new_obs, rewards, dones, infos)`` of one step of the VecEnv."""
