@@ -78,6 +78,10 @@ DiscriminatorInput = Literal["next_state", "state"]
 DISCRIMINATOR_INPUTS: tuple[str, ...] = ("next_state", "state")
 Collector = Literal["inline", "process"]
 COLLECTORS: tuple[str, ...] = ("inline", "process")
+MAX_COLLECTOR_LEAD_BLOCKS = 4
+"""Most blocks a process collector may run ahead (``DiaynConfig.collector_lead_blocks``): the
+collecting actor stays at most this many training phases old, and the actor copies in flight
+fit a pipe's buffer."""
 EvalSeeds = Literal["per_evaluation", "same", "fresh"]
 EVAL_SEEDS: tuple[str, ...] = ("per_evaluation", "same", "fresh")
 
@@ -456,9 +460,13 @@ class DiaynConfig(_Serialisable):
     collector: Collector = "inline"
     """Where experience is collected [ours]: "inline" (SB3's loop: collect, then train, in
     turn) or "process" (one env in a second process, acting with a numpy copy of the actor
-    while the learner trains: the same gradient steps per transition, the collecting actor one
-    training phase, ``gradient_steps`` updates, older than inline; seeded and reproducible, but
+    while the learner trains: the same gradient steps per transition, the collecting actor
+    ``collector_lead_blocks`` training phases older than inline; seeded and reproducible, but
     its random streams are not the inline run's). Needs n_envs 1; cannot be resumed."""
+    collector_lead_blocks: int = 1
+    """Blocks of ``train_freq`` transitions a "process" collector may run ahead of the learner
+    [ours]: the collecting actor is this many training phases (times ``gradient_steps``
+    updates) older than inline: 1 (lock-step) to 4 (MAX_COLLECTOR_LEAD_BLOCKS); 1 with "inline"."""
 
     def __post_init__(self) -> None:
         for name, minimum in (
@@ -491,6 +499,9 @@ class DiaynConfig(_Serialisable):
         check_choice(self, "activation", DQN_ACTIVATIONS)
         check_choice(self, "weight_init", SKILL_WEIGHT_INITS)
         check_choice(self, "collector", COLLECTORS)
+        check_int(self, "collector_lead_blocks", 1, MAX_COLLECTOR_LEAD_BLOCKS)
+        if self.collector == "inline" and self.collector_lead_blocks != 1:
+            fail(self, "collector_lead_blocks", "1 with collector = 'inline' (nothing runs ahead)")
         if self.collector == "process" and self.n_envs != 1:
             fail(self, "n_envs", "1 with collector = 'process' (its one env is the second process)")
         if self.train_freq % self.n_envs:

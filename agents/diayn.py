@@ -479,6 +479,7 @@ def make_skill_vec_env(config: DiaynConfig, scenario: ScenarioConfig) -> gym.Env
             seed=config.seed,
             learning_starts=config.learning_starts_steps,
             random_warmup=config.random_warmup,
+            lead_blocks=config.collector_lead_blocks,
         )
     if config.n_envs == 1:
         return make_recorded_skill_env(config, scenario)

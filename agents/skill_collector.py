@@ -14,20 +14,22 @@ The lock-step schedule (deterministic, by counts, never by timing)
 -------------------------------------------------------------------
 SB3 collects ``train_freq`` transitions (a *block*), then takes ``gradient_steps`` updates (a
 *training phase*, from ``learning_starts`` on), in turn. Here, with W_b the actor after training
-phase b (W_-1 = W_-2 = the initial actor):
+phase b (W_b = the initial actor for b < 0) and L the collector's lead
+(``DiaynConfig.collector_lead_blocks``, 1 by default):
 
-* the collector collects block b with W_(b-2) and sends it;
+* the collector collects block b with W_(b-1-L) and sends it;
 * at the start of SB3's rollout b the learner sends W_(b-1) (the actor inline collection would
-  use for block b) for block b+1, receives block b, and SB3 stores it; training phase b follows
-  while the collector collects block b+1.
+  use for block b) for block b+L, receives block b, and SB3 stores it; training phase b follows
+  while the collector collects the blocks up to b+L.
 
 So the two processes work at once, the learner's phase b on blocks 0..b (what phase b trains on
 inline), and the number of gradient steps per transition is SB3's, exactly: the learner runs
 SB3's ``learn`` loop and only the source of the transitions changes. The one difference from the
-inline run: block b is collected with W_(b-2) instead of W_(b-1), an actor
-:data:`STALENESS_PHASES` training phase older, i.e. at most ``gradient_steps`` updates
-(``max_staleness_updates``, checked on every block: :class:`CollectorVecEnv` raises if it were
-ever exceeded). Which weights act at which transition is fixed by the schedule, and the
+inline run: block b is collected with W_(b-1-L) instead of W_(b-1), an actor L training phases
+older, i.e. at most K = L ``gradient_steps`` updates (``max_staleness_updates``, checked on
+every block: :class:`CollectorVecEnv` raises if it were ever exceeded). L = 1 is the tightest
+schedule that lets the two work at once; a longer lead lets either process fall behind by a few
+blocks (a busy machine's scheduling) without stopping the other, for a staler actor. Which weights act at which transition is fixed by the schedule, and the
 collector's random streams (env, skills, action noise, the warm-up's uniform actions, the
 policy's Gaussian samples) are seeded from the config's seed, so two runs of one seed give the
 same transitions, updates and logs. They are not the inline run's (another actor acts).
@@ -70,11 +72,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from .networks import NumpySkillActor
 
-__all__ = ["STALENESS_PHASES", "START_METHOD", "STOP_TIMEOUT_S", "CollectorVecEnv"]
+__all__ = ["START_METHOD", "STOP_TIMEOUT_S", "CollectorVecEnv"]
 
-STALENESS_PHASES = 1
-"""Training phases by which the collecting actor is older than the inline run's (K, in phases:
-K = ``gradient_steps`` updates)."""
 START_METHOD = "forkserver"
 """Start method of the collector process (no torch threads or libsumo state inherited)."""
 STOP_TIMEOUT_S = 5.0
@@ -207,6 +206,8 @@ class CollectorVecEnv(VecEnv):
     learning_starts, random_warmup
         SB3's warm-up: uniformly random actions for the first ``learning_starts`` steps when
         ``random_warmup``.
+    lead_blocks
+        Blocks the collector runs ahead (L of the module docstring), an integer >= 1.
     start_method
         Of the collector process (:data:`START_METHOD`).
     """
@@ -219,9 +220,13 @@ class CollectorVecEnv(VecEnv):
         seed: int,
         learning_starts: int,
         random_warmup: bool,
+        lead_blocks: int = 1,
         start_method: str = START_METHOD,
     ) -> None:
+        if not (isinstance(lead_blocks, int) and lead_blocks >= 1):
+            raise ValueError(f"CollectorVecEnv lead_blocks = {lead_blocks!r}: expected >= 1")
         super().__init__(1, observation_space, action_space)
+        self.lead_blocks = lead_blocks
         context = multiprocessing.get_context(start_method)
         self._conn, child = context.Pipe()
         self._process = context.Process(
@@ -244,7 +249,7 @@ class CollectorVecEnv(VecEnv):
         actor when the block was stored (inline collection acts with the learner's)."""
         self.staleness_limit_updates: int | None = None
         """The bound :attr:`max_staleness_updates` is checked against: the updates of
-        :data:`STALENESS_PHASES` training phases (set by the first :meth:`exchange`)."""
+        :attr:`lead_blocks` training phases (set by the first :meth:`exchange`)."""
 
     # ------------------------------------------------------------------ the hand-off
     def _receive(self, expected: str) -> tuple[Any, ...]:
@@ -269,18 +274,20 @@ class CollectorVecEnv(VecEnv):
         self, actor: torch.nn.Module, n_updates: int, steps: int, gradient_steps: int
     ) -> None:
         """At a rollout's start: send the learner's actor (``n_updates`` updates so far) for the
-        block after next, and receive the next block (``steps`` transitions).
+        block :attr:`lead_blocks` after the next, and receive the next block (``steps``
+        transitions).
 
-        The block must be acted by an actor at most :data:`STALENESS_PHASES` training phases
+        The block must be acted by an actor at most :attr:`lead_blocks` training phases
         (``gradient_steps`` updates each) older than the learner's: ``RuntimeError`` otherwise.
         """
         if self._pending:
             raise RuntimeError(
                 f"a new rollout with {len(self._pending)} transitions of the last block unused"
             )
-        if not self._sent_first:  # block 0, collected by the initial actor
-            self.staleness_limit_updates = STALENESS_PHASES * int(gradient_steps)
-            self._send_actor(actor, n_updates, steps)
+        if not self._sent_first:  # blocks 0 .. L-1, collected by the initial actor
+            self.staleness_limit_updates = self.lead_blocks * int(gradient_steps)
+            for _ in range(self.lead_blocks):
+                self._send_actor(actor, n_updates, steps)
             self._sent_first = True
         self._send_actor(actor, n_updates, steps)
         _, block_updates, transitions = self._receive("block")

@@ -109,6 +109,8 @@ class DiaynVariant(NamedTuple):
     collector: str = "inline"
     """``DiaynConfig.collector``: "process" collects in a second process while the learner
     trains (:mod:`agents.skill_collector`)."""
+    lead_blocks: int = 1
+    """``DiaynConfig.collector_lead_blocks`` of a "process" collector."""
 
     @property
     def samples_per_transition(self) -> float:
@@ -130,6 +132,17 @@ DIAYN_VARIANTS: tuple[DiaynVariant, ...] = (
         "authors' ratio, fused, collected in a second process (actor one phase old)",
         fused_update=True,
         collector="process",
+    ),
+    DiaynVariant(
+        "process_lead4_authors_1env",
+        1,
+        16,
+        4,
+        256,
+        "authors' ratio, fused, second process 4 blocks ahead (actor four phases old)",
+        fused_update=True,
+        collector="process",
+        lead_blocks=4,
     ),
     DiaynVariant(
         "fused_authors_2env", 2, 16, 4, 256, "authors' ratio, 2 workers, fused", fused_update=True
@@ -254,6 +267,7 @@ def diayn_config(variant: DiaynVariant, learning_starts: int, seed: int) -> Diay
         learning_starts_steps=learning_starts,
         seed=seed,
         collector=variant.collector,
+        collector_lead_blocks=variant.lead_blocks,
     )
 
 
@@ -349,6 +363,7 @@ def bench_diayn_variant(
         "diagnostic": variant.diagnostic,
         "fused_update": variant.fused_update,
         "collector": variant.collector,
+        "collector_lead_blocks": variant.lead_blocks,
         "fused_step_applies": fused_applies(cfg, scenario),
         **measured,
         "env_steps_total": int(training["env_steps"]),
@@ -943,7 +958,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             row["meets_30_min"] and row["keeps_authors_samples_per_transition"]
             for row in result["diayn"]["variants"]
         )
-        for name, key in (("fused_authors_1env", "fused"), ("process_authors_1env", "process")):
+        for name, key in (
+            ("fused_authors_1env", "fused"),
+            ("process_authors_1env", "process"),
+            ("process_lead4_authors_1env", "process_lead4"),
+        ):
             row = by_name.get(name)
             if row is None:
                 continue

@@ -75,3 +75,5 @@ def test_the_process_collector_variant_keeps_the_authors_ratio():
     assert config.collector == "process" and config.n_envs == 1
     assert (config.train_freq, config.gradient_steps, config.batch_size) == (16, 4, 256)
     assert bench.diayn_config(bench.DIAYN_VARIANTS[0], 100, 0).collector == "inline"
+    lead4 = next(v for v in bench.DIAYN_VARIANTS if v.name == "process_lead4_authors_1env")
+    assert bench.diayn_config(lead4, 100, 0).collector_lead_blocks == 4

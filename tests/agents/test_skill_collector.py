@@ -24,7 +24,7 @@ from agents.cli import main
 from agents.config import DiaynConfig
 from agents.diayn import build_diayn, make_skill_env, make_skill_vec_env
 from agents.records import TRAINING_LOG_FILE
-from agents.skill_collector import STALENESS_PHASES, CollectorVecEnv
+from agents.skill_collector import CollectorVecEnv
 from agents.train import train_skills
 from sumo_merge import ScenarioConfig
 
@@ -53,18 +53,23 @@ def _expected_updates(config: DiaynConfig, steps: int) -> int:
     return config.gradient_steps * sum(end > config.learning_starts_steps for end in ends)
 
 
-@pytest.mark.parametrize("random_warmup", [True, False], ids=["warm-up", "policy-from-start"])
+@pytest.mark.parametrize(
+    ("random_warmup", "lead"),
+    [(True, 1), (False, 1), (False, 3)],
+    ids=["warm-up", "policy-from-start", "policy-from-start-lead-3"],
+)
 def test_the_process_collector_keeps_the_ratio_the_bound_and_the_inline_transitions(
-    random_warmup,
+    random_warmup, lead
 ):
     """The same gradient steps per transition as the inline run (and SB3's count), each block
-    acted by an actor at most one training phase old (and exactly that once training runs),
+    acted by an actor at most ``lead`` training phases old (and exactly that once training runs),
     and, until the first block the two schedules act with different actors, the very
     transitions of the inline run: the collector acts as DIAYN's inline ``_sample_action`` does
     (SB3's warm-up, or the policy's squashed Gaussian with the same seeded draws)."""
     config = dataclasses.replace(TINY, random_warmup=random_warmup)
     inline, _ = _learn(config, STEPS)
-    process, env = _learn(dataclasses.replace(config, collector="process"), STEPS)
+    process_config = dataclasses.replace(config, collector="process", collector_lead_blocks=lead)
+    process, env = _learn(process_config, STEPS)
     assert isinstance(env, CollectorVecEnv)
     assert process.num_timesteps == inline.num_timesteps == STEPS
     assert process._n_updates == inline._n_updates == _expected_updates(config, STEPS) > 0
@@ -73,8 +78,9 @@ def test_the_process_collector_keeps_the_ratio_the_bound_and_the_inline_transiti
         config.gradient_steps / config.train_freq, rel=0.1
     )
     assert env.blocks_received == STEPS // config.train_freq
-    assert env.staleness_limit_updates == STALENESS_PHASES * config.gradient_steps
-    assert env.max_staleness_updates == config.gradient_steps  # reached, never exceeded
+    assert env.lead_blocks == lead
+    assert env.staleness_limit_updates == lead * config.gradient_steps
+    assert env.max_staleness_updates == lead * config.gradient_steps  # reached, never exceeded
     # Blocks up to the first training phase (the block ending past learning_starts) are acted
     # by the initial actor in both schedules; the next one inline by the trained actor.
     same = (config.learning_starts_steps // config.train_freq + 1) * config.train_freq
@@ -130,7 +136,14 @@ def test_resuming_a_process_run_is_refused_in_one_line(process_runs, capsys):
         assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
 
 
-def test_a_process_collector_needs_one_env(capsys):
+def test_a_process_collector_needs_one_env_and_leads_by_1_to_4_blocks(capsys):
+    assert DiaynConfig(collector="process", collector_lead_blocks=4).collector_lead_blocks == 4
+    with pytest.raises(ValueError, match=r"collector_lead_blocks = 5: expected an integer in"):
+        DiaynConfig(collector="process", collector_lead_blocks=5)
+    with pytest.raises(ValueError, match=r"collector_lead_blocks = 0: expected an integer in"):
+        DiaynConfig(collector="process", collector_lead_blocks=0)
+    with pytest.raises(ValueError, match=r"collector_lead_blocks = 2: expected 1 with collector"):
+        DiaynConfig(collector_lead_blocks=2)
     with pytest.raises(ValueError, match=r"DiaynConfig.n_envs = 2: expected 1 with collector"):
         DiaynConfig(collector="process", n_envs=2)
     with pytest.raises(ValueError, match=r"DiaynConfig.collector = 'thread': expected one of"):
