@@ -85,7 +85,7 @@ def test_the_process_collector_keeps_the_ratio_the_bound_and_the_inline_transiti
     # by the initial actor in both schedules; the next one inline by the trained actor.
     same = (config.learning_starts_steps // config.train_freq + 1) * config.train_freq
     buffers = inline.replay_buffer, process.replay_buffer
-    for name in ("observations", "actions", "next_observations", "rewards", "dones"):
+    for name in ("observations", "actions", "next_observations", "rewards", "dones", "timeouts"):
         a, b = (getattr(buffer, name)[:STEPS] for buffer in buffers)
         np.testing.assert_array_equal(a[:same], b[:same], err_msg=name)
     assert not np.array_equal(buffers[0].actions[same:STEPS], buffers[1].actions[same:STEPS])
