@@ -230,6 +230,10 @@ SCENARIO_PROFILE_KEY = "scenario_profile"
 ``--scenario-profile``); not a field: a config records the values, not where they came from."""
 
 
+PROFILE_FILE_FIELDS = ("net_file", "vtype_file")
+"""Fields of a scenario profile naming SUMO files; relative ones are next to the profile."""
+
+
 def _read_toml(path: Path, what: str) -> dict[str, Any]:
     """The tables of the TOML file ``path`` (a ``what``); errors name the file."""
     if path.is_dir():
@@ -259,11 +263,14 @@ def scenario_profile(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
 
     A shipped profile by name (:func:`scenario_profile_names`) or any TOML file by path. The table
     holds :class:`ScenarioConfig` fields, with ``[scenario.driver]`` (and ``[scenario.reward]``,
-    ``[scenario.edges]``) sub-tables; it is checked when a config is built from it.
+    ``[scenario.edges]``) sub-tables; it is checked when a config is built from it. A relative
+    ``net_file`` or ``vtype_file`` of the table names a file next to the profile (a shipped
+    profile's own SUMO files, say), and is returned as that file's path.
     """
     candidate = Path(name_or_path)
     if candidate.suffix == ".toml" or candidate.is_file():
         data, label = _read_toml(candidate, "scenario profile"), str(candidate)
+        home = candidate.parent
     else:
         names = scenario_profile_names()
         if str(name_or_path) not in names:
@@ -274,11 +281,16 @@ def scenario_profile(name_or_path: str | Path) -> tuple[dict[str, Any], str]:
         folder = resources.files("sumo_merge.scenarios")
         with resources.as_file(folder / f"{name_or_path}.toml") as path:
             data, label = _read_toml(path, "scenario profile"), f"scenario profile {name_or_path!r}"
+            home = path.parent
     table = data.get("scenario", {})
     if not isinstance(table, dict):
         raise ValueError(f"{label}: expected a [scenario] table with the fields of ScenarioConfig")
     if SCENARIO_PROFILE_KEY in table:
         raise ValueError(f"{label}: a scenario profile cannot name another one")
+    for name in PROFILE_FILE_FIELDS:
+        value = table.get(name)
+        if isinstance(value, str) and value and not Path(value).is_absolute():
+            table[name] = os.fspath(home / value)
     return table, label
 
 
@@ -321,6 +333,10 @@ class ScenarioConfig:
     """Highway cars' Algorithm 1: "paper" (III-F: the paper's draws, leader within d_max);
     "authors": their draws, a leader at any distance, the ego seen after its move, positions with
     the unclipped acceleration."""
+    sumo_driver_fraction: float = 0.0
+    """Share of the highway cars that SUMO drives with its own models (the car-following and
+    lane-change models of the highway vType) instead of Algorithm 1: 0 (the paper: none), 1 (all),
+    in between each car is SUMO's with this probability (sumo_merge.drivers)."""
     merge_rule: MergeRule = "paper"
     """"paper": a merge request counts before the move, from the merge start (65 m); "authors":
     after the move, once the ego is past the merge start plus half a car length (67.5 m)."""
@@ -382,6 +398,7 @@ class ScenarioConfig:
         check_int(self, "column_seed", 0, COLUMN_SEED_LIMIT - 1, allow_none=True)
         for name, choices in self._SWITCHES.items():
             check_choice(self, name, choices)
+        check_real(self, "sumo_driver_fraction", 0.0, 1.0)
         check_int(self, "fcd_precision", 0)
         for name, kind in self._NESTED.items():
             if not isinstance(getattr(self, name), kind):

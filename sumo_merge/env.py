@@ -5,13 +5,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import gymnasium as gym
 import numpy as np
 
 from .config import NGSIM_MEAN_SPEED_MPS, ScenarioConfig
-from .driver_model import UniformStream, make_highway_driver
+from .driver_model import UniformStream
+from .drivers import Algorithm1Driver, DriverMix, EgoMove, check_driver_models
 from .names import EGO_ID, HIGHWAY_PREFIX, LANE_ROLES, LaneRole
 from .network import RoadGeometry, load_geometry, load_vehicle_types
 from .observation import (
@@ -39,10 +40,97 @@ EGO_START_X_M = 0.0
 """Where the ego starts an episode of the preset (front bumper, m from the road start)."""
 EGO_START_LANE: LaneRole = "ramp"
 """The lane the ego starts an episode of the preset on."""
+COLLISION_SOURCES = ("env", "sumo", "both")
+"""``info["collision_source"]`` of a collision: the env's rule saw it, SUMO's own collision
+detection saw it, or both (None without a collision)."""
+CollisionSource = Literal["env", "sumo", "both"]
 UPSTREAM_LIMIT_M = 30.0
 """How far before the road start a highway car may start (front bumper, m). SUMO's road begins at
 0 m, so the env drives such a car itself (Algorithm 1 and the same kinematics) and hands it to SUMO
 in the step its front reaches the road; the authors' layout puts one at -8.63..0 m."""
+_INF = math.inf
+_NOBODY_ENTERS: tuple[list[str], list[tuple[str, float, float]], None] = ([], [], None)
+"""What :meth:`SumoMergeEnv._cars_enter` returns when no car is upstream and nothing flows in
+(its lists are only read)."""
+
+
+class ClippedAcceleration:
+    """``accel_clip="paper"``: the ego's acceleration is clipped to [-a_max, a_max], and its
+    position advances with the effective acceleration once the speed clip binds (SUMO's
+    ballistic update: x += v dt + a' dt^2 / 2)."""
+
+    def __init__(self, max_accel_mps2: float, dt_s: float, v_min: float, v_max: float) -> None:
+        self.max_accel_mps2 = max_accel_mps2
+        self._dt, self._v_min, self._v_max = dt_s, v_min, v_max
+
+    def shift(self, free_speed: float, speed: float) -> float:
+        """Extra displacement (m) beyond the ballistic update when the speed clip binds."""
+        return 0.0
+
+    def move(self, x_m: float, v_mps: float, accel: float) -> tuple[float, float, float]:
+        """(x, v at t + dt, the shift of :meth:`shift`) from x, v at t and the commanded
+        acceleration, clipped to [-a_max, a_max]."""
+        dt, v_min, v_max, a_max = self._dt, self._v_min, self._v_max, self.max_accel_mps2
+        # min(max(accel, -a_max), a_max), without the calls (a_max = inf: no clip)
+        accel = -a_max if accel < -a_max else a_max if accel > a_max else accel
+        v_free = v_mps + accel * dt
+        v_next = v_min if v_free < v_min else v_max if v_free > v_max else v_free
+        shift = self.shift(v_free, v_next) if v_next != v_free else 0.0
+        return x_m + 0.5 * (v_mps + v_next) * dt + shift, v_next, shift
+
+
+class UnclippedAcceleration(ClippedAcceleration):
+    """``accel_clip="authors"``: the acceleration is applied unclipped, x += v dt + a dt^2 / 2
+    with the commanded a; only the speed is clipped to [v_min, v_max]."""
+
+    def __init__(self, max_accel_mps2: float, dt_s: float, v_min: float, v_max: float) -> None:
+        super().__init__(math.inf, dt_s, v_min, v_max)  # no clip of the acceleration
+
+    def shift(self, free_speed: float, speed: float) -> float:
+        return 0.5 * self._dt * (free_speed - speed)
+
+
+class MergeRule:
+    """When the ego's merge request counts (``merge_rule``), and where the observation's merge
+    flag turns on."""
+
+    threshold_m: float
+    """Where requests start to count (``SumoMergeEnv.merge_threshold_m``)."""
+
+    def counts(self, x_m: float, x_next_m: float) -> bool:
+        """Whether a request of the ego at ``x_m`` moving to ``x_next_m`` counts."""
+        raise NotImplementedError
+
+    def past(self, x_m: float) -> bool:
+        """Whether the ego at ``x_m`` is in the merge zone (the observation's flag)."""
+        raise NotImplementedError
+
+
+class MergeBeforeMove(MergeRule):
+    """The "paper" rule: a request counts before the move, from the merge start on."""
+
+    def __init__(self, merge_start_m: float) -> None:
+        self.threshold_m = merge_start_m
+
+    def counts(self, x_m: float, x_next_m: float) -> bool:
+        return x_m >= self.threshold_m
+
+    def past(self, x_m: float) -> bool:
+        return x_m >= self.threshold_m
+
+
+class MergeAfterMove(MergeRule):
+    """The "authors" rule: a request counts after the move, once the ego is past the merge start
+    plus half its length."""
+
+    def __init__(self, merge_start_m: float, ego_length_m: float) -> None:
+        self.threshold_m = merge_start_m + 0.5 * ego_length_m
+
+    def counts(self, x_m: float, x_next_m: float) -> bool:
+        return x_next_m > self.threshold_m
+
+    def past(self, x_m: float) -> bool:
+        return x_m > self.threshold_m
 
 
 @dataclass(frozen=True)
@@ -224,6 +312,7 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self.metadata = {**self.metadata, "render_fps": 1.0 / config.dt_s}
         self.geometry = load_geometry(config.net_file, config.edges)
         self.vehicle_types = load_vehicle_types(config.vtype_file)
+        check_driver_models(config.vtype_file)
         p = config.driver
         self.scale = ObservationScale(config.min_speed_mps, p.max_speed_mps, p.observation_range_m)
         self._raw_obs = config.observation == "authors"
@@ -246,29 +335,39 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             fcd_precision=config.fcd_precision,
             interface="traci" if render_mode == "human" else config.sumo_interface,
             gui=config.gui or render_mode == "human",
+            detect_collisions=config.sumo_driver_fraction > 0.0,
         )
+        self._sumo_detects_collisions = self._backend.detect_collisions
         self._traffic = traffic_layout(config)
-        # Constants of the hot loop, looked up once.
+        # The switches of the step, each a strategy object chosen here (the step never tests a
+        # switch's name): the ego's kinematics (accel_clip), the merge rule, the highway drivers.
         self._driver = p
-        hw_authors = config.highway_driver == "authors"
-        self._hw_authors = hw_authors
-        # Algorithm 1 and the draw of its action's acceleration (sampler "authors" with it).
-        self._drive = make_highway_driver(p, config.highway_driver)
-        self._hw_range = math.inf if hw_authors else p.observation_range_m
-        self._free_accel = config.accel_clip == "authors"
-        self._normalise = make_normaliser(self.scale)
-        self._reward = make_reward(p, config.reward, config.headway_shape)
         self._dt = config.dt_s
         self._v_min, self._v_max = config.min_speed_mps, p.max_speed_mps
         self._d_max = p.observation_range_m
-        self._a_max = p.max_accel_mps2
         self._len_hw = self.vehicle_types.highway_length_m
         self._len_ego = self.vehicle_types.ego_length_m
-        self._merge_start = self.geometry.merge_start_m
-        self._merge_after_move = config.merge_rule == "authors"
-        self._merge_threshold = (
-            self._merge_start + 0.5 * self._len_ego if self._merge_after_move else self._merge_start
+        kinematics = (
+            UnclippedAcceleration if config.accel_clip == "authors" else ClippedAcceleration
         )
+        self._kinematics = kinematics(p.max_accel_mps2, self._dt, self._v_min, self._v_max)
+        self._merge_rule: MergeRule = (
+            MergeAfterMove(self.geometry.merge_start_m, self._len_ego)
+            if config.merge_rule == "authors"
+            else MergeBeforeMove(self.geometry.merge_start_m)
+        )
+        self._algorithm1 = Algorithm1Driver(
+            p,
+            config.highway_driver,
+            dt_s=self._dt,
+            min_speed_mps=self._v_min,
+            highway_length_m=self._len_hw,
+            ego_length_m=self._len_ego,
+        )
+        self._drivers = DriverMix(config.sumo_driver_fraction, self._algorithm1)
+        self._normalise = make_normaliser(self.scale)
+        self._reward = make_reward(p, config.reward, config.headway_shape)
+        self._merge_threshold = self._merge_rule.threshold_m
         self._ramp_end = self.geometry.ramp_end_m
         self._road_end = self.geometry.road_length_m
         self._max_steps = config.max_episode_steps
@@ -283,6 +382,8 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._hw_x: list[float] = []
         self._hw_v: list[float] = []
         self._n_upstream = 0
+        self._ahead = -1
+        """Index of the highway car ahead of the ego (the observation's), -1 if none."""
         self._ego_x = 0.0
         self._ego_v = 0.0
         self._ego_on_ramp = True
@@ -366,10 +467,13 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         backend.add(EGO_ID, types.ego_type, ego_role, ego_x, ego_v, self._episode)
         self._hw_ids = [f"{HIGHWAY_PREFIX}{i}" for i in range(len(cars))]
         self._next_car = len(cars)
+        drivers = self._drivers
+        drivers.start_episode(rng)  # draws nothing from rng itself (drivers.DriverMix)
+        sumo_driven = [drivers.assign(vid) for vid in self._hw_ids]
         upstream = [(vid, x, v) for vid, (x, v) in zip(self._hw_ids, cars, strict=True) if x < 0.0]
         n_road = len(cars) - len(upstream)
-        for vid, (x, v) in zip(self._hw_ids[:n_road], cars, strict=False):
-            backend.add(vid, types.highway_type, "highway", x, v, self._episode)
+        for vid, (x, v), sumo in zip(self._hw_ids[:n_road], cars, sumo_driven, strict=False):
+            backend.add(vid, types.highway_type, "highway", x, v, self._episode, not sumo)
         backend.step((), ())  # inserts everybody at their exact position and speed
         (self._ego_x,), (self._ego_v,) = backend.read((EGO_ID,))
         self._hw_x, self._hw_v = backend.read(self._hw_ids[:n_road] if upstream else self._hw_ids)
@@ -382,131 +486,139 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._live = True
         obs, front_gap, _ = self._observe()
         terms, _ = self._reward(False, front_gap, self._ego_v, self._ego_on_ramp)
-        return obs, self._info(False, False, terms)
+        return obs, self._info(False, False, terms, None)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One step of dt, as named stages (HighwayEnv's ``AbstractEnv.step`` is the model):
+        the ego decides from the state at t (:meth:`_ego_decides`: acceleration, merge request),
+        the highway drivers act (``DriverMix.act``: Algorithm 1, SUMO, or both), the cars before the road start
+        and the inflow enter (:meth:`_cars_enter`), the commands go to SUMO and SUMO steps once
+        (:meth:`_sumo_steps`), the state at t + dt is read (:meth:`_read_state`) and the outcome
+        follows from it (:meth:`_outcome`: collision, finish, timeout, reward, info).
+
+        The stages run in this order because the random draws must: the ego's merge draw, then
+        one Algorithm 1 draw per car front-first, then the inflow's (the paper's and the
+        authors' streams, and so their trajectories, are the same as in one inline step).
+        """
         if not self._live:
             raise RuntimeError("SumoMergeEnv.step called before reset() or after the episode ended")
-        accel, lane_p = self._action_values(action)
-        dt, v_min, v_max = self._dt, self._v_min, self._v_max
-        uniform = self._uniform.draw
-        backend = self._backend
-
-        # The ego's move, from its state at t: x and v at t + dt.
-        ex, ev = self._ego_x, self._ego_v
-        on_ramp = self._ego_on_ramp
-        ev_free = ev + accel * dt
-        ev_new = v_min if ev_free < v_min else v_max if ev_free > v_max else ev_free
-        ego_shift = 0.0  # authors' kinematics: the position takes the unclipped acceleration
-        if self._free_accel and ev_new != ev_free:
-            ego_shift = 0.5 * dt * (ev_free - ev_new)
-        ex_new = ex + 0.5 * (ev + ev_new) * dt + ego_shift
-
-        # The merge request: before the move from the merge start (paper), or after the move
-        # past the threshold (authors).
-        merge = False
-        if on_ramp and lane_p > 0.0:
-            legal = (
-                ex_new > self._merge_threshold
-                if self._merge_after_move
-                else ex >= self._merge_start
-            )
-            if legal:
-                merge = lane_p >= 1.0 or uniform() < lane_p
-
-        # Algorithm 1 for every highway car, front-first, from the state at t. A car's leader is
-        # the car before it, or the ego if the ego is on the highway between the two (the
-        # authors' cars see the ego after its move, and after a merge in this step).
-        ids, xs, vs = self._hw_ids, self._hw_x, self._hw_v
-        n_cars = len(ids)
-        d_max, len_hw, hw_range = self._d_max, self._len_hw, self._hw_range
-        hw_authors = self._hw_authors
-        if hw_authors:
-            ego_pending, ego_lead_x, ego_lead_v = not on_ramp or merge, ex_new, ev_new
+        ego = self._ego_decides(*self._action_values(action))
+        speeds, shifts = self._drivers.act(
+            self._hw_x, self._hw_v, self._hw_ids, ego, self._uniform.draw
+        )  # the highway drivers act (drivers.DriverMix.act)
+        if self._n_upstream or self._inflow:
+            entered, upstream, entering = self._cars_enter(speeds, shifts)
         else:
-            ego_pending, ego_lead_x, ego_lead_v = not on_ramp, ex, ev
-        lead_x = lead_v = lead_len = math.nan
-        has_lead = False
-        drive = self._drive
-        speeds = [ev_new]
-        add_speed = speeds.append
-        shifts: dict[int, float] | None = None  # authors: extra displacement where a clip binds
-        for k, (x, v) in enumerate(zip(xs, vs, strict=True)):
-            if ego_pending and ego_lead_x >= x:
-                lead_x, lead_v, lead_len, has_lead = ego_lead_x, ego_lead_v, self._len_ego, True
-                ego_pending = False
-            gap = lead_x - lead_len - x
-            if has_lead and gap < hw_range:
-                rel = lead_v - v
-            else:
-                gap, rel = d_max, v
-            v_free = v + drive(v, gap, rel, uniform()) * dt
-            # min(max(v_free, v_min), v_max), without the two calls
-            v_new = v_min if v_free < v_min else v_max if v_free > v_max else v_free
-            if hw_authors and v_new != v_free:
-                if shifts is None:
-                    shifts = {}
-                shifts[k] = 0.5 * dt * (v_free - v_new)
-            add_speed(v_new)
-            lead_x, lead_v, lead_len, has_lead = x, v, len_hw, True
+            entered, upstream, entering = _NOBODY_ENTERS
+        in_sumo, arrived = self._sumo_steps(ego, speeds, shifts)
+        finished_by_sumo = self._read_state(ego, in_sumo, arrived, entered, upstream, entering)
+        return self._outcome(ego, finished_by_sumo)
 
-        # Cars before the road start move here; those reaching it enter SUMO in this step.
-        n_road = n_cars - self._n_upstream
+    # ------------------------------------------------------------------ the stages of a step
+    def _ego_decides(self, accel: float, lane_p: float) -> EgoMove:
+        """The ego's move from its state at t (x, v at t + dt by ``accel_clip``'s kinematics)
+        and its merge request (``merge_rule``; a probabilistic request draws one uniform)."""
+        x, v, on_ramp = self._ego_x, self._ego_v, self._ego_on_ramp
+        x_next, v_next, shift = self._kinematics.move(x, v, accel)
+        merging = False
+        if on_ramp and lane_p > 0.0 and self._merge_rule.counts(x, x_next):
+            merging = lane_p >= 1.0 or self._uniform.draw() < lane_p
+        return x, v, x_next, v_next, shift, on_ramp, merging
+
+    def _cars_enter(
+        self, speeds: list[float], shifts: dict[int, float] | None
+    ) -> tuple[list[str], list[tuple[str, float, float]], str | None]:
+        """Cars before the road start move (by their speeds); those reaching it are queued to
+        enter SUMO in this step. The inflow queues a car at 0 m once the rearmost one is a fresh
+        gap away. Returns (entered ids, cars still upstream (id, x, v), the inflow's id)."""
+        xs, vs, ids = self._hw_x, self._hw_v, self._hw_ids
+        n_cars = len(ids)
         entered: list[str] = []
         upstream: list[tuple[str, float, float]] = []
         if self._n_upstream:
             highway_type = self.vehicle_types.highway_type
-            for k in range(n_road, n_cars):
+            backend, sumo = self._backend, self._drivers.sumo_driven
+            dt = self._dt
+            for k in range(n_cars - self._n_upstream, n_cars):
                 v_new = speeds[k + 1]
                 x_next = xs[k] + 0.5 * (vs[k] + v_new) * dt + (shifts or {}).get(k, 0.0)
                 if x_next >= 0.0:
-                    backend.add(ids[k], highway_type, "highway", x_next, v_new, self._episode)
+                    commanded = ids[k] not in sumo
+                    backend.add(
+                        ids[k], highway_type, "highway", x_next, v_new, self._episode, commanded
+                    )
                     entered.append(ids[k])
                 else:
                     upstream.append((ids[k], x_next, v_new))
-
-        # Inflow: a car enters at 0 m once the rearmost one is a fresh gap away.
         entering = None
         if self._inflow:
             if not xs:
                 due = True
             elif self._inflow_after_move:
-                rear_next = xs[-1] + 0.5 * (vs[-1] + speeds[-1]) * dt
+                rear_next = xs[-1] + 0.5 * (vs[-1] + speeds[-1]) * self._dt
                 due = rear_next + (shifts or {}).get(n_cars - 1, 0.0) > self._entry_gap_m
             else:
                 due = xs[-1] >= self._entry_gap_m
             if due:
                 entering = self._add_entering_car()
+        return entered, upstream, entering
 
-        # One SUMO step.
-        if merge:
-            backend.merge(EGO_ID, self._on_lane(ex + ego_shift, self._road_end))
-            self._ego_on_ramp = on_ramp = False
-        elif ego_shift:
+    def _sumo_steps(
+        self, ego: EgoMove, speeds: list[float], shifts: dict[int, float] | None
+    ) -> tuple[list[str], tuple[str, ...]]:
+        """The commands to SUMO (the ego's merge or authors' shift by ``moveTo``, the speeds of
+        the commanded cars) and one SUMO step. Returns the ids in SUMO before the step (ego
+        first) and those that left the road in it."""
+        x, _, _, _, shift, on_ramp, merging = ego
+        backend = self._backend
+        if merging:
+            backend.merge(EGO_ID, self._on_lane(x + shift, self._road_end))
+            self._ego_on_ramp = False
+        elif shift:
             end = self._ramp_end if on_ramp else self._road_end
-            backend.move(
-                EGO_ID, "ramp" if on_ramp else "highway", self._on_lane(ex + ego_shift, end)
-            )
+            backend.move(EGO_ID, "ramp" if on_ramp else "highway", self._on_lane(x + shift, end))
+        ids = self._hw_ids
+        n_road = len(ids) - self._n_upstream
         if shifts:
-            for k, shift in shifts.items():
+            xs = self._hw_x
+            for k, car_shift in shifts.items():
                 if k < n_road:
-                    backend.move(ids[k], "highway", self._on_lane(xs[k] + shift, self._road_end))
+                    backend.move(
+                        ids[k], "highway", self._on_lane(xs[k] + car_shift, self._road_end)
+                    )
         if self._n_upstream:
-            ids = [EGO_ID, *ids[:n_road]]
-            arrived = backend.step(ids, speeds[: n_road + 1])
+            in_sumo, speeds = [EGO_ID, *ids[:n_road]], speeds[: n_road + 1]
         else:
-            ids = [EGO_ID, *ids]
-            arrived = backend.step(ids, speeds)
+            in_sumo = [EGO_ID, *ids]
+        if not self._drivers.any_sumo:
+            return in_sumo, backend.step(in_sumo, speeds)
+        sumo = self._drivers.sumo_driven
+        commanded = [(vid, s) for vid, s in zip(in_sumo, speeds, strict=False) if vid not in sumo]
+        return in_sumo, backend.step([c[0] for c in commanded], [c[1] for c in commanded])
+
+    def _read_state(
+        self,
+        ego: EgoMove,
+        in_sumo: list[str],
+        arrived: tuple[str, ...],
+        entered: list[str],
+        upstream: list[tuple[str, float, float]],
+        entering: str | None,
+    ) -> bool:
+        """The state at t + dt as SUMO has it (the cars before the road start as moved here),
+        highway cars front-first. Returns whether SUMO removed the ego past the road end."""
+        ids = in_sumo
         finished_by_sumo = False
         if arrived:
             finished_by_sumo = EGO_ID in arrived
             ids = [vid for vid in ids if vid not in arrived]
+            self._drivers.left(arrived)
         ids += entered
         if entering is not None:
             ids.append(entering)
-        xs, vs = backend.read(ids)
+        xs, vs = self._backend.read(ids)
         if finished_by_sumo:  # SUMO removed the ego past the road end: its state is the command's
-            ego_x, ego_v = ex_new, ev_new
+            ego_x, ego_v = ego[2], ego[3]
         else:
             ego_x, ego_v = xs[0], vs[0]
             del ids[0], xs[0], vs[0]
@@ -521,17 +633,30 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._hw_ids, self._hw_x, self._hw_v = ids, xs, vs
         self._ego_x, self._ego_v = ego_x, ego_v
         self._steps += 1
+        return finished_by_sumo
 
-        # Episode end and reward, from the state at t + dt.
+    def _outcome(
+        self, ego: EgoMove, finished_by_sumo: bool
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Episode end and reward from the state at t + dt. A collision is the env's rule (the
+        ego overlaps a car on its lane, or reaches the ramp end unmerged) or SUMO's own
+        collision detection of the ego, whichever fires: ``info["collision_source"]``."""
+        on_ramp = ego[5] and not ego[6]
+        ego_x, ego_v = self._ego_x, self._ego_v
         obs, front_gap, overlap = self._observe()
-        collision = overlap or (on_ramp and ego_x >= self._ramp_end - RAMP_END_TOLERANCE_M)
+        by_env = overlap or (on_ramp and ego_x >= self._ramp_end - RAMP_END_TOLERANCE_M)
+        by_sumo = self._sumo_detects_collisions and self._backend.collided(EGO_ID)
+        collision = by_env or by_sumo
+        source = (
+            None if not collision else "both" if by_env and by_sumo else "env" if by_env else "sumo"
+        )
         finished = not collision and (finished_by_sumo or ego_x >= self._road_end)
         terminated = collision or finished
         truncated = not terminated and self._steps >= self._max_steps
         terms, reward = self._reward(collision, front_gap, ego_v, on_ramp)
         if terminated or truncated:
             self._live = False
-        return obs, reward, terminated, truncated, self._info(collision, finished, terms)
+        return obs, reward, terminated, truncated, self._info(collision, finished, terms, source)
 
     @staticmethod
     def _on_lane(x_m: float, end_m: float) -> float:
@@ -544,8 +669,9 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         vid = f"{HIGHWAY_PREFIX}{self._next_car}"
         self._next_car += 1
         speed = self._traffic.entry_speed(self.np_random, self._v_min, self._v_max)
+        commanded = not self._drivers.assign(vid)
         self._backend.add(
-            vid, self.vehicle_types.highway_type, "highway", 0.0, speed, self._episode
+            vid, self.vehicle_types.highway_type, "highway", 0.0, speed, self._episode, commanded
         )
         self._entry_gap_m = self._traffic.entry_gap(self.np_random)
         return vid
@@ -595,15 +721,12 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
                     f"action must have shape (2,) = [a, l_p], got shape {action.shape}"
                 )
         accel, lane_p = action.tolist()
-        if not (math.isfinite(accel) and math.isfinite(lane_p)):
+        if not (-_INF < accel < _INF and -_INF < lane_p < _INF):  # NaN fails too
             raise ValueError(f"action must be finite, got {action!r}")
         lo, hi = LANE_CHANGE_PROB_RANGE
         # min(max(value, low), high), without the calls
         lane_p = lo if lane_p < lo else hi if lane_p > hi else lane_p
-        if self._free_accel:
-            return accel, lane_p
-        a_max = self._a_max
-        return -a_max if accel < -a_max else a_max if accel > a_max else accel, lane_p
+        return accel, lane_p
 
     def _observe(self) -> tuple[np.ndarray, float, bool]:
         """The ego's observation, its raw front gap (capped at d_max) and whether it overlaps."""
@@ -612,6 +735,7 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         xs, vs = self._hw_x, self._hw_v
         len_hw, len_ego = self._len_hw, self._len_ego
         ahead, behind, overlap = neighbours(x, xs, len_hw, len_ego)
+        self._ahead = ahead  # for info["front_gap_m"]
         ahead_slot = (v, d_max) if ahead < 0 else slot(xs[ahead] - len_hw - x, vs[ahead], v, d_max)
         behind_slot = (
             (v, d_max) if behind < 0 else slot(x - len_ego - xs[behind], vs[behind], v, d_max)
@@ -625,30 +749,30 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             front = ahead_slot
             slots = (front, behind_slot, (v, d_max), (v, d_max))
-        past = x > self._merge_threshold if self._merge_after_move else x >= self._merge_start
         if self._raw_obs:
-            return raw(v, on_ramp, past, slots, d_max), front[1], overlap
-        values = self._normalise(v, on_ramp, on_ramp and past, *slots)
+            return raw(v, on_ramp, self._merge_rule.past(x), slots, d_max), front[1], overlap
+        values = self._normalise(v, on_ramp, on_ramp and self._merge_rule.past(x), *slots)
         return np.array(values, np.float32), front[1], overlap
 
-    def _info(self, collision: bool, finished: bool, terms: dict[str, float]) -> dict[str, Any]:
-        # front_gap_m, read from the state only. The highway cars are kept front-first, so the
-        # car ahead (the observation's front car) is the last one at or past the ego's front.
+    def _info(
+        self,
+        collision: bool,
+        finished: bool,
+        terms: dict[str, float],
+        collision_source: CollisionSource | None,
+    ) -> dict[str, Any]:
+        # front_gap_m, read from the state only: the observation's front car (the nearest one
+        # at or past the ego's front, found by _observe), at any distance.
         front_gap = math.inf
-        if not self._ego_on_ramp:
-            x = self._ego_x
-            lead_x = math.inf
-            for car_x in self._hw_x:
-                if car_x < x:
-                    break
-                lead_x = car_x
-            front_gap = lead_x - self._len_hw - x
+        if not self._ego_on_ramp and self._ahead >= 0:
+            front_gap = self._hw_x[self._ahead] - self._len_hw - self._ego_x
         return {
             "ego_x_m": self._ego_x,
             "ego_speed_mps": self._ego_v,
             "ego_lane": "ramp" if self._ego_on_ramp else "highway",
             "merged": not self._ego_on_ramp,
             "collision": collision,
+            "collision_source": collision_source,
             "finished": finished,
             "sim_time_s": self._steps * self._dt,
             "reward_terms": terms,

@@ -5,12 +5,15 @@ first, so :class:`SumoBackend` refuses to start while another libsumo backend of
 live. The same adapter also drives SUMO over a TraCI socket (``interface="traci"``), which is much
 slower but can show ``sumo-gui``; libsumo and TraCI share one API, so the code paths are the same.
 
-Vehicles are commanded, never left to SUMO's own driver model: speed mode 0 (no safety checks)
+Commanded vehicles (the ego, and the highway cars of Algorithm 1) are never left to SUMO's own
+driver model: speed mode 0 (no safety checks)
 with ``setSpeed(v + a dt)`` under the ballistic update gives x += v dt + a dt^2 / 2 exactly; lane
 change mode 0 with lane changes applied by ``moveTo`` before the step, so that the lane and the
 position after a step follow the paper's transition (``changeLane`` would only act after SUMO's
 move, which mishandles a merge in the last metre of the ramp). An episode is reset by removing and
 re-adding vehicles in the running simulation (much faster than ``load()``, which restarts SUMO).
+Highway cars of :class:`sumo_merge.drivers.SumoDriver` are added without those modes: SUMO drives
+them, and the env only reads them.
 
 A started backend that is never closed is closed anyway, by a :func:`weakref.finalize` hook, when
 it is garbage-collected or the interpreter exits normally: SUMO writes its FCD file only up to its
@@ -47,10 +50,15 @@ def sumo_options(
     seed: int,
     fcd_path: str | Path | None = None,
     fcd_precision: int | None = None,
+    detect_collisions: bool = False,
 ) -> list[str]:
     """SUMO command-line options of the scenario (``sumo_net/merge.sumocfg`` mirrors them).
 
     ``fcd_path`` turns on the FCD output with ``fcd_precision`` decimal places (None: SUMO's).
+    ``detect_collisions``: SUMO's own collision detection runs and records what it sees
+    (``--collision.action warn``: nobody is removed or stopped, the warning itself is silenced);
+    otherwise it is off (``none``), as in every scenario whose cars all move by command, where it
+    could only see the overlaps that the env's rule sees.
     """
     opts = [
         "--step-length",
@@ -61,10 +69,11 @@ def sumo_options(
         str(int(seed)),
         "--time-to-teleport",
         "-1",
-        # Collisions are same-lane overlaps, detected by the environment itself; SUMO must not
-        # remove or teleport anybody, and must not count a small gap as a collision.
+        # Collisions are same-lane overlaps, detected by the environment (and reported by SUMO's
+        # own detection, SumoBackend.collided); SUMO must not remove or teleport anybody, and
+        # must not count a small gap as a collision.
         "--collision.action",
-        "none",
+        "warn" if detect_collisions else "none",
         "--collision.mingap-factor",
         "0",
         "--insertion-checks",
@@ -174,6 +183,7 @@ class SumoBackend:
         fcd_precision: int,
         interface: SumoInterface,
         gui: bool,
+        detect_collisions: bool = False,
     ) -> None:
         if interface not in SUMO_INTERFACES:
             raise ValueError(f"interface = {interface!r}: expected one of {list(SUMO_INTERFACES)}")
@@ -188,6 +198,7 @@ class SumoBackend:
         self.dt_s = float(dt_s)
         self.fcd_path = None if fcd_path is None else Path(fcd_path)
         self.fcd_precision = fcd_precision
+        self.detect_collisions = detect_collisions
         self.seed: int | None = None
         self._running = False
         self._present: set[str] = set()
@@ -205,6 +216,8 @@ class SumoBackend:
         self._sim_step = sim.simulationStep
         self._arrived_number = sim.simulation.getArrivedNumber
         self._arrived_ids = sim.simulation.getArrivedIDList
+        self._colliding_number = sim.simulation.getCollidingVehiclesNumber
+        self._colliding_ids = sim.simulation.getCollidingVehiclesIDList
         libsumo = sys.modules.get("libsumo")
         if libsumo is not None and sim is libsumo and hasattr(libsumo, "_libsumo"):
             # libsumo's Python API is SWIG's shadow layer: every call above is a Python function
@@ -217,6 +230,8 @@ class SumoBackend:
             self._sim_step = c.simulation_step
             self._arrived_number = c.simulation_getArrivedNumber
             self._arrived_ids = c.simulation_getArrivedIDList
+            self._colliding_number = c.simulation_getCollidingVehiclesNumber
+            self._colliding_ids = c.simulation_getCollidingVehiclesIDList
 
     @property
     def running(self) -> bool:
@@ -239,7 +254,9 @@ class SumoBackend:
         if self.fcd_path is not None:
             self.fcd_path.parent.mkdir(parents=True, exist_ok=True)
         args = ["-n", str(self.geometry.net_file), "-a", str(self.vtype_file)]
-        args += sumo_options(self.dt_s, seed, self.fcd_path, self.fcd_precision)
+        args += sumo_options(
+            self.dt_s, seed, self.fcd_path, self.fcd_precision, self.detect_collisions
+        )
         if self.interface == "libsumo":
             import libsumo  # here, not at the top: reading configs and --help never load SUMO
 
@@ -308,11 +325,14 @@ class SumoBackend:
         x_m: float,
         speed_mps: float,
         episode: int,
+        commanded: bool = True,
     ) -> None:
         """Queue a vehicle with its front bumper at road position ``x_m`` on the ramp or highway.
 
-        It enters SUMO at exactly that position and speed in the next :meth:`step`, and is
-        commanded from then on (speed mode 0, lane change mode 0).
+        It enters SUMO at exactly that position and speed in the next :meth:`step`. A
+        ``commanded`` vehicle is the env's from then on (speed mode 0, lane change mode 0: no
+        safety checks, no lane changes of SUMO's own); any other keeps SUMO's default modes and
+        is driven by the car-following and lane-change models of its vType.
         """
         seg = self.geometry.segment(role, x_m)
         v = self._sim.vehicle
@@ -325,8 +345,9 @@ class SumoBackend:
             departPos=repr(x_m - seg.start_m),
             departSpeed=repr(speed_mps),
         )
-        v.setSpeedMode(vehicle_id, 0)
-        v.setLaneChangeMode(vehicle_id, 0)
+        if commanded:
+            v.setSpeedMode(vehicle_id, 0)
+            v.setLaneChangeMode(vehicle_id, 0)
         if self.fcd_path is not None:
             v.setParameter(vehicle_id, EPISODE_PARAM, str(episode))
         self._present.add(vehicle_id)
@@ -352,6 +373,16 @@ class SumoBackend:
             self._present.difference_update(arrived)
             return arrived
         return ()
+
+    def collided(self, vehicle_id: str) -> bool:
+        """Whether SUMO's own collision detection saw ``vehicle_id`` run into a collision in the
+        last step (SUMO reports a collision in the step it starts; ``--collision.mingap-factor
+        0``: an overlap, nothing less). Always False without ``detect_collisions``."""
+        return (
+            self.detect_collisions
+            and self._colliding_number() > 0
+            and vehicle_id in self._colliding_ids()
+        )
 
     def read(self, vehicle_ids: Sequence[str]) -> tuple[list[float], list[float]]:
         """Road positions (front bumper, m) and speeds (m/s) of the vehicles, as SUMO has them."""

@@ -19,6 +19,7 @@ LAYERS: tuple[str, ...] = (
     "observation",  # the 12-entry observation
     "reward",  # the reward terms
     "driver_model",  # the six actions and Algorithm 1
+    "drivers",  # who drives a highway car: Algorithm1Driver, SumoDriver
     "traffic",  # the traffic presets as TrafficLayout objects
     "render",  # top-down frames of the road (numpy)
     "sumo_backend",  # the only module that talks to SUMO
