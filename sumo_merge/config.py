@@ -251,7 +251,8 @@ def _read_toml(path: Path, what: str) -> dict[str, Any]:
 
 
 def scenario_profile_names() -> list[str]:
-    """Names of the scenario profiles shipped in ``sumo_merge/scenarios`` ("authors", "paper")."""
+    """Names of the scenario profiles shipped in ``sumo_merge/scenarios`` ("authors", "paper",
+    "paper-sumo-drivers")."""
     folder = resources.files("sumo_merge.scenarios")
     return sorted(
         p.name.removesuffix(".toml") for p in folder.iterdir() if p.name.endswith(".toml")

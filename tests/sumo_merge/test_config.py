@@ -319,7 +319,7 @@ def test_scenario_from_dict_names_the_source_of_a_bad_value_or_table():
 
 # ---------------------------------------------------------------------------- scenario profiles
 def test_scenario_profiles_shipped() -> None:
-    assert scenario_profile_names() == ["authors", "paper"]
+    assert scenario_profile_names() == ["authors", "paper", "paper-sumo-drivers"]
     assert ScenarioConfig.from_profile("paper") == ScenarioConfig()
 
 

@@ -37,6 +37,7 @@ INFO_KEYS = {
     "ego_lane",
     "merged",
     "collision",
+    "collision_source",
     "finished",
     "sim_time_s",
     "reward_terms",
