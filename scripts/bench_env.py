@@ -1,6 +1,6 @@
 """Speed of SumoMerge-v0 against a bare libsumo loop on the same network, in one process.
 
-    python scripts/bench_env.py [--steps 20000] [--rounds 3] [--resets 20000]
+    python scripts/bench_env.py [--steps 20000] [--rounds 3] [--resets 20000] [--sumo-drivers-only]
 
 Prints JSON: env steps/s with random actions (paper and dense presets and the authors' scenario
 profile, the env itself and through ``gymnasium.make``), steps/s of a bare libsumo loop (per-car getPosition/getSpeed + setSpeed, no
@@ -8,6 +8,13 @@ Python logic, the same vehicles, re-inserted as often as the env resets), their 
 loop and ratio with libsumo's C functions called directly (as the env does), that loop reading
 through subscriptions instead of getters (and its speed relative to the getters), reset time
 and RSS growth over ``--resets`` resets. Rounds alternate bare loop and env; the median is kept.
+
+``sumo_drivers``: the scenario profile "paper-sumo-drivers" (every highway car driven by SUMO's
+Krauss) beside a bare libsumo loop of the same network, vehicle types and traffic (the ego
+commanded, the "dense" layout's cars at their mean gaps left to SUMO, the same inflow rule, SUMO's
+collision detection on, every car read every step, re-inserted as often as the env resets), with
+Python wrappers and with libsumo's C functions; the target is env >= 0.6 of the loop.
+``--sumo-drivers-only`` runs that part alone.
 
 ``breakdown_us_per_step``: for each of those scenarios, where an env step's time goes: SUMO's
 simulation step, its getters and its ``setSpeed`` calls (each timed around the call), and the
@@ -35,11 +42,15 @@ from sumo_merge import EGO_ID, HIGHWAY_PREFIX, ScenarioConfig, SumoMergeEnv
 from sumo_merge.names import EGO_TYPE, HIGHWAY_TYPE
 from sumo_merge.network import load_geometry
 from sumo_merge.sumo_backend import sumo_options
-from sumo_merge.traffic import PAPER
+from sumo_merge.traffic import DENSE, PAPER
+
+SUMO_DRIVERS_PROFILE = "paper-sumo-drivers"
+"""The scenario profile of the SUMO-drivers comparison."""
 
 TARGETS = {
     "env_paper_steps_per_s_min": 30_000,
     "ratio_env_paper_to_bare_min": 0.6,
+    "ratio_env_sumo_drivers_to_bare_min": 0.6,
     "reset_ms_max": 0.5,
     "rss_growth_mb_max": 1.0,
 }
@@ -134,6 +145,121 @@ def bare_loop(
     elapsed = time.perf_counter() - t0
     libsumo.close()
     return steps / elapsed
+
+
+def sumo_drivers_bare_loop(
+    steps: int, episode_steps: int, seed: int, direct: bool = False
+) -> float:
+    """Steps/s of libsumo alone on the "paper-sumo-drivers" scenario: its network, vehicle types
+    and SUMO options (collision detection on); the ego on the ramp at 0 m commanded by setSpeed
+    (speed mode 0, lane change mode 0); highway cars at the "dense" preset's mean front-to-front
+    gap from 0 m to the road end, left to SUMO's Krauss; a new car at 0 m once the rearmost one
+    is a mean gap away (the preset's inflow). Per step: every car's position and speed read, the
+    ego's speed set, one SUMO step, the collision count and the arrivals read, as the env does.
+    ``direct``: libsumo's C functions, not its Python wrappers."""
+    cfg = ScenarioConfig.from_profile(SUMO_DRIVERS_PROFILE)
+    geometry = load_geometry(cfg.net_file)
+    cmd = ["sumo", "-n", str(cfg.net_file), "-a", str(cfg.vtype_file)]
+    libsumo.start(cmd + sumo_options(cfg.dt_s, seed, detect_collisions=True))
+    v = libsumo.vehicle
+    routes = {}
+    for seg in geometry.highway + geometry.ramp:
+        if seg.edge_id not in routes:
+            routes[seg.edge_id] = f"route_from_{seg.edge_id}"
+            libsumo.route.add(routes[seg.edge_id], list(geometry.route_from(seg.edge_id)))
+    gap = DENSE.gap_mean_m
+    counter = [0]
+    present: list[str] = []
+
+    def add(vid: str, role: str, x: float, commanded: bool) -> None:
+        seg = geometry.segment(role, x)
+        v.add(
+            vid,
+            routes[seg.edge_id],
+            typeID=EGO_TYPE if vid == EGO_ID else HIGHWAY_TYPE,
+            depart="now",
+            departLane=str(seg.lane_index),
+            departPos=repr(x - seg.start_m),
+            departSpeed="9.0",
+        )
+        if commanded:
+            v.setSpeedMode(vid, 0)
+            v.setLaneChangeMode(vid, 0)
+        present.append(vid)
+
+    def insert() -> None:
+        for vid in present:
+            v.remove(vid)
+        present.clear()
+        add(EGO_ID, "ramp", 0.0, True)
+        x = geometry.road_length_m - gap / 2
+        while x >= 0.0:  # front-first, as the env keeps them
+            counter[0] += 1
+            add(f"{HIGHWAY_PREFIX}{counter[0]}", "highway", x, False)
+            x -= gap
+        libsumo.simulationStep()
+
+    get_position, get_speed, set_speed = v.getPosition, v.getSpeed, v.setSpeed
+    step = libsumo.simulationStep
+    sim = libsumo.simulation
+    arrived_number, arrived_ids = sim.getArrivedNumber, sim.getArrivedIDList
+    colliding_number = sim.getCollidingVehiclesNumber
+    if direct:
+        c = libsumo._libsumo
+        get_position, get_speed, set_speed = (
+            c.vehicle_getPosition,
+            c.vehicle_getSpeed,
+            c.vehicle_setSpeed,
+        )
+        step = c.simulation_step
+        arrived_number, arrived_ids = c.simulation_getArrivedNumber, c.simulation_getArrivedIDList
+        colliding_number = c.simulation_getCollidingVehiclesNumber
+    insert()
+    t0 = time.perf_counter()
+    for k in range(steps):
+        if k % episode_steps == episode_steps - 1:
+            insert()
+        rear_x = 0.0
+        for vid in present:
+            rear_x = get_position(vid)[0]
+            get_speed(vid)
+        set_speed(EGO_ID, 9.0)
+        step()
+        colliding_number()
+        if arrived_number():
+            gone = arrived_ids()
+            present[:] = [vid for vid in present if vid not in gone]
+        if rear_x >= gap:
+            counter[0] += 1
+            add(f"{HIGHWAY_PREFIX}{counter[0]}", "highway", 0.0, False)
+    elapsed = time.perf_counter() - t0
+    libsumo.close()
+    return steps / elapsed
+
+
+def sumo_drivers_comparison(steps: int, rounds: int, seed: int) -> dict[str, Any]:
+    """The env on "paper-sumo-drivers" beside :func:`sumo_drivers_bare_loop`, alternating, in
+    rounds; medians of steps/s and of the per-round ratios."""
+    env_sps, bare, bare_c, ep_len = [], [], [], []
+    for r in range(rounds):
+        env = SumoMergeEnv(ScenarioConfig.from_profile(SUMO_DRIVERS_PROFILE))
+        sps, mean_len = env_loop(env, steps, seed + r)
+        env.close()
+        env_sps.append(sps)
+        ep_len.append(mean_len)
+        episode_steps = max(2, round(mean_len))
+        bare.append(sumo_drivers_bare_loop(steps, episode_steps, seed + r))
+        bare_c.append(sumo_drivers_bare_loop(steps, episode_steps, seed + r, direct=True))
+    med = statistics.median
+    return {
+        "profile": SUMO_DRIVERS_PROFILE,
+        "env_steps_per_s": med(env_sps),
+        "bare_libsumo_steps_per_s": med(bare),
+        "ratio_env_to_bare": med(e / b for e, b in zip(env_sps, bare, strict=True)),
+        "bare_libsumo_c_calls_steps_per_s": med(bare_c),
+        "ratio_env_to_bare_c_calls": med(e / b for e, b in zip(env_sps, bare_c, strict=True)),
+        "mean_episode_steps": med(ep_len),
+    }
 
 
 def env_loop(env: gym.Env, steps: int, seed: int) -> tuple[float, float]:
@@ -285,7 +411,31 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rounds", type=int, default=3, help="alternating rounds (median kept)")
     parser.add_argument("--resets", type=int, default=20_000, help="resets of the soak")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--sumo-drivers-only",
+        action="store_true",
+        help="only the SUMO-drivers env beside its bare libsumo loop",
+    )
     args = parser.parse_args(argv)
+    sumo_drivers = sumo_drivers_comparison(args.steps, args.rounds, args.seed)
+    sumo_drivers_met = (
+        sumo_drivers["ratio_env_to_bare"] >= TARGETS["ratio_env_sumo_drivers_to_bare_min"]
+    )
+    if args.sumo_drivers_only:
+        print(
+            json.dumps(
+                {
+                    "python": platform.python_version(),
+                    "steps_per_measurement": args.steps,
+                    "rounds": args.rounds,
+                    "sumo_drivers": sumo_drivers,
+                    "target_ratio_env_to_bare_min": TARGETS["ratio_env_sumo_drivers_to_bare_min"],
+                    "target_met": sumo_drivers_met,
+                },
+                indent=2,
+            )
+        )
+        return 0
 
     bare, bare_c, bare_sub, paper, paper_make, dense, authors, ep_len = ([] for _ in range(8))
     for r in range(args.rounds):
@@ -341,6 +491,7 @@ def main(argv: list[str] | None = None) -> int:
         "breakdown_us_per_step": {
             name: median_round(rounds) for name, rounds in breakdowns.items()
         },
+        "sumo_drivers": sumo_drivers,
         "targets": TARGETS,
     }
     result["targets_met"] = {
@@ -350,6 +501,7 @@ def main(argv: list[str] | None = None) -> int:
         >= TARGETS["ratio_env_paper_to_bare_min"],
         "reset_ms": result["reset_ms_mean"] <= TARGETS["reset_ms_max"],
         "rss_growth_mb": result["rss_growth_mb_over_resets"] <= TARGETS["rss_growth_mb_max"],
+        "ratio_env_sumo_drivers_to_bare": sumo_drivers_met,
     }
     print(json.dumps(result, indent=2))
     return 0

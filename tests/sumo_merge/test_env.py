@@ -6,6 +6,7 @@ import math
 import warnings
 
 import gymnasium as gym
+import libsumo
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -768,3 +769,27 @@ def test_bench_env_breakdown_times_sumo_s_own_calls_inside_env_steps():
     assert breakdown["mean_vehicles"] > 5.0  # dense traffic: the ego and about a dozen cars
     assert 0.0 < sum(parts) < breakdown["env_us"]  # the env's Python costs something
     assert breakdown["steps_per_s_without_python"] == pytest.approx(1e6 / sum(parts))
+
+
+def test_bench_env_sumo_drivers_loop_runs_the_profile_s_cars_uncommanded():
+    """The bare loop of the SUMO-drivers comparison: the profile's network and vTypes, a dozen
+    highway cars left to SUMO (its default speed mode), the inflow keeping the road filled."""
+    bench_env = load_script("bench_env")
+    seen: dict[str, int] = {}
+    step = libsumo.simulationStep
+
+    def counting_step() -> None:
+        step()
+        for vid in libsumo.vehicle.getIDList():
+            seen[vid] = libsumo.vehicle.getSpeedMode(vid)
+
+    libsumo_step, libsumo.simulationStep = libsumo.simulationStep, counting_step
+    try:
+        assert bench_env.sumo_drivers_bare_loop(600, 200, 0) > 0.0
+    finally:
+        libsumo.simulationStep = libsumo_step
+    highway = {vid: mode for vid, mode in seen.items() if vid != "ego"}
+    assert seen["ego"] == 0 and set(highway.values()) == {31}
+    assert len(highway) > 12  # the initial column, then the inflow
+    result = bench_env.sumo_drivers_comparison(300, 1, 0)
+    assert result["env_steps_per_s"] > 0.0 and result["ratio_env_to_bare"] > 0.0
