@@ -176,7 +176,10 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     ``road_length_m``. All three come from the SUMO network (default 65 / 213 / 263 m). The ego
     starts on the ramp at 0 m; highway cars are driven by the paper's Algorithm 1 through SUMO
     speed commands and never change lanes (they see the ego as their leader once it has merged in
-    front of them). SUMO vehicle ids: ``ego`` and ``hw.<n>``.
+    front of them). With ``sumo_driver_fraction`` > 0, that share of them is driven by SUMO's own
+    car-following and lane-change models instead (:mod:`sumo_merge.drivers`; the scenario profile
+    "paper-sumo-drivers": all of them, by Krauss). The ego is always the paper's: commanded every
+    step, it changes lane only by its own merge request. SUMO vehicle ids: ``ego`` and ``hw.<n>``.
 
     ## Action Space
     ``Box([-a_max, -0.1], [a_max, 1.1], (2,), float32)``: acceleration a (m/s^2, a_max = 4.5) and
@@ -215,7 +218,10 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Episode End
     Terminated on a collision (the ego overlaps a car on its lane, a merge into an occupied spot
     included) or when the ego reaches the ramp end unmerged (c = -1), or when the ego's front
-    passes the road end (finished). Truncated after ``max_episode_s`` of simulated time.
+    passes the road end (finished). Truncated after ``max_episode_s`` of simulated time. With SUMO
+    drivers, SUMO's own collision detection also counts (whichever of the two sees a collision of
+    the ego first); without them it is off, as every car moves by command and SUMO could only see
+    the overlaps the env's rule sees.
 
     ## Scenario switches
     Each field below of :class:`~sumo_merge.ScenarioConfig` replaces one piece of the paper's text
@@ -285,7 +291,8 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Info
     ``ego_x_m``, ``ego_speed_mps``, ``ego_lane`` ("ramp" | "highway"), ``merged``, ``collision``,
-    ``finished``, ``sim_time_s`` (since the episode start), ``reward_terms`` (unweighted) and
+    ``collision_source`` (None, or who saw the collision: "env" its rule, "sumo" SUMO's own
+    detection, "both"), ``finished``, ``sim_time_s`` (since the episode start), ``reward_terms`` (unweighted) and
     ``front_gap_m``: on the highway, the bumper-to-bumper distance (m) from the ego's front to the
     rear of the car ahead of it (the car of the observation's front slot), at any distance (the
     observation and the headway term cap it at d_max), negative when the two overlap (a
@@ -365,6 +372,7 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             ego_length_m=self._len_ego,
         )
         self._drivers = DriverMix(config.sumo_driver_fraction, self._algorithm1)
+        self._all_commanded = not self._drivers.any_sumo
         self._normalise = make_normaliser(self.scale)
         self._reward = make_reward(p, config.reward, config.headway_shape)
         self._merge_threshold = self._merge_rule.threshold_m
@@ -502,7 +510,8 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         """
         if not self._live:
             raise RuntimeError("SumoMergeEnv.step called before reset() or after the episode ended")
-        ego = self._ego_decides(*self._action_values(action))
+        accel, lane_p = self._action_values(action)
+        ego = self._ego_decides(accel, lane_p)
         speeds, shifts = self._drivers.act(
             self._hw_x, self._hw_v, self._hw_ids, ego, self._uniform.draw
         )  # the highway drivers act (drivers.DriverMix.act)
@@ -512,7 +521,7 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             entered, upstream, entering = _NOBODY_ENTERS
         in_sumo, arrived = self._sumo_steps(ego, speeds, shifts)
         finished_by_sumo = self._read_state(ego, in_sumo, arrived, entered, upstream, entering)
-        return self._outcome(ego, finished_by_sumo)
+        return self._outcome(finished_by_sumo)
 
     # ------------------------------------------------------------------ the stages of a step
     def _ego_decides(self, accel: float, lane_p: float) -> EgoMove:
@@ -590,9 +599,12 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             in_sumo, speeds = [EGO_ID, *ids[:n_road]], speeds[: n_road + 1]
         else:
             in_sumo = [EGO_ID, *ids]
-        if not self._drivers.any_sumo:
+        if self._all_commanded:
             return in_sumo, backend.step(in_sumo, speeds)
-        sumo = self._drivers.sumo_driven
+        drivers = self._drivers
+        if drivers.all_sumo:  # the ego alone is commanded
+            return in_sumo, backend.step(in_sumo[:1], speeds[:1])
+        sumo = drivers.sumo_driven
         commanded = [(vid, s) for vid, s in zip(in_sumo, speeds, strict=False) if vid not in sumo]
         return in_sumo, backend.step([c[0] for c in commanded], [c[1] for c in commanded])
 
@@ -636,13 +648,12 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         return finished_by_sumo
 
     def _outcome(
-        self, ego: EgoMove, finished_by_sumo: bool
+        self, finished_by_sumo: bool
     ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Episode end and reward from the state at t + dt. A collision is the env's rule (the
         ego overlaps a car on its lane, or reaches the ramp end unmerged) or SUMO's own
         collision detection of the ego, whichever fires: ``info["collision_source"]``."""
-        on_ramp = ego[5] and not ego[6]
-        ego_x, ego_v = self._ego_x, self._ego_v
+        on_ramp, ego_x, ego_v = self._ego_on_ramp, self._ego_x, self._ego_v  # after any merge
         obs, front_gap, overlap = self._observe()
         by_env = overlap or (on_ramp and ego_x >= self._ramp_end - RAMP_END_TOLERANCE_M)
         by_sumo = self._sumo_detects_collisions and self._backend.collided(EGO_ID)
