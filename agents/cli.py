@@ -165,6 +165,46 @@ def cmd_train_skills(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_skill_diagnostics(args: argparse.Namespace) -> int:
+    """Each skill of a set driving alone: what ``train-skills --diagnostics`` writes at training
+    time, for any set (a shipped name or a folder), on its own scenario or an overridden one."""
+    from .diagnostics import DIAGNOSTICS_SEED, skill_diagnostics
+    from .skill_set import SkillSet
+
+    check_count("--diagnostic-episodes", args.diagnostic_episodes)
+    if args.seed is not None:
+        check_seed_option("--seed", args.seed, args.diagnostic_episodes)
+    tables = read_toml(args.config)
+    check_tables(args, tables, (SCENARIO_TABLE,))
+    try:
+        skill_set = SkillSet.load(args.skill_set)
+    except (FileNotFoundError, ValueError) as exc:
+        raise OptionError(f"--skill-set {exc}") from exc
+    if "scenario" in skill_set.metadata:
+        recorded = skill_set_scenario(skill_set, args.out_dir)
+        scenario = recorded_scenario(args, tables, recorded, skill_set_record(skill_set))
+    else:
+        scenario = scenario_from_options(args, tables)
+        print(scenario_line(args, tables, scenario))
+    refuse_fcd(scenario, args, tables, "the diagnostics write their own FCD file")
+    seed = args.seed
+    if seed is None:  # what train-skills used: the DIAYN seed; an imported set: the default
+        seed = (skill_set.metadata.get("diayn_config") or {}).get("seed", DIAGNOSTICS_SEED)
+    summary = skill_diagnostics(
+        skill_set,
+        scenario,
+        args.out_dir,
+        episodes_per_skill=args.diagnostic_episodes,
+        seed=seed,
+    )
+    print(summary.to_string(index=False))
+    print(
+        f"\n{args.diagnostic_episodes} roll-outs per skill (seeds {seed}..); wrote the "
+        f"summary, the episodes table, one time-space PNG per skill and the FCD to {args.out_dir}"
+    )
+    return 0
+
+
 def _train_dqn_agent(args: argparse.Namespace, table: str) -> int:
     """train-dqn (table "dqn") and train-hrl (table "hrl"): the same DQN machinery."""
     from .train import train_dqn, train_hrl
@@ -565,6 +605,43 @@ def _print_references(scenario: ScenarioConfig, episodes: int, seed: int, discre
         )
 
 
+def cmd_transfer(args: argparse.Namespace) -> int:
+    """Trained runs on other scenarios' roads and traffic (:mod:`agents.transfer`)."""
+    from sumo_merge.config import scenario_profile_names
+
+    from .transfer import TRANSFER_FILE, pooled, run_transfer, transfer_runs
+
+    check_count("--episodes", args.episodes)
+    check_count("--workers", args.workers)
+    check_seed_option("--seed", args.seed, args.episodes)
+    names = args.target or scenario_profile_names()
+    targets = {}
+    for name in names:
+        try:
+            targets[Path(name).stem if name.endswith(".toml") else name] = (
+                ScenarioConfig.from_profile(name)
+            )
+        except (FileNotFoundError, ValueError) as exc:
+            raise OptionError(f"--target {exc}") from exc
+    runs = []
+    for folder in args.runs:
+        if (folder / "config.json").is_file():
+            runs.append(folder)
+        else:
+            runs += transfer_runs([folder])
+    print(f"{len(runs)} runs and the reference policies on {', '.join(targets)}")
+    table = run_transfer(
+        runs, targets, args.out_dir, args.episodes, args.seed, workers=args.workers
+    )
+    summary = pooled(table)
+    print(summary.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+    refused = table[table["note"] != ""]
+    if len(refused):
+        print(f"\n{len(refused)} pairs not run (their note in the table says why)")
+    print(f"\n{args.episodes} episodes each (seeds {args.seed}..); wrote {args.out_dir / TRANSFER_FILE}")
+    return 0
+
+
 def cmd_baselines(args: argparse.Namespace) -> int:
     """The reference policies on a scenario: what an agent must beat."""
     check_count("--episodes", args.episodes)
@@ -729,6 +806,27 @@ def build_parser() -> argparse.ArgumentParser:
     _add_training_flags(p)
     p.set_defaults(func=cmd_train_skills)
 
+    p = sub.add_parser(
+        "skill-diagnostics",
+        help="each skill of a set driving alone: summary, episodes, time-space PNGs",
+    )
+    p.add_argument(
+        "--skill-set",
+        type=Path,
+        required=True,
+        help="a shipped skill set's name or a skill set folder (train-skills output)",
+    )
+    p.add_argument("--diagnostic-episodes", type=int, default=3, help="roll-outs per skill")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="seed of each skill's first roll-out (default: the set's DIAYN seed, as "
+        "train-skills --diagnostics used; the diagnostics' own default for a set without one)",
+    )
+    add_common_options(p, "runs/skill-diagnostics")
+    p.set_defaults(func=cmd_skill_diagnostics)
+
     p = sub.add_parser("train-dqn", help="the flat low-level DQN baseline")
     add_common_options(p, "runs/dqn")
     add_dataclass_options(p, DqnConfig)
@@ -876,6 +974,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--skill-set", type=Path, default=None, help="also an untrained HRL over it")
     add_common_options(p, "runs/baselines")
     p.set_defaults(func=cmd_baselines)
+
+    p = sub.add_parser(
+        "transfer", help="trained runs on other scenarios' roads and traffic: one table"
+    )
+    p.add_argument(
+        "runs",
+        nargs="+",
+        type=Path,
+        metavar="RUN_OR_EXPERIMENT",
+        help="run folders (config.json and policy.npz) or experiment folders holding "
+        "<agent>/seed_<k>/ runs (docs/results/<experiment>)",
+    )
+    p.add_argument(
+        "--target",
+        action="append",
+        default=None,
+        metavar="SCENARIO",
+        help="a scenario profile name or .toml whose road and traffic the runs drive "
+        "(repeat for several; default: every shipped one)",
+    )
+    p.add_argument("--episodes", type=int, default=100, help="episodes per run and target")
+    p.add_argument("--seed", type=int, default=100_000, help="seed of the first episode")
+    p.add_argument("--workers", type=int, default=1, help="processes (one run at a time each)")
+    p.add_argument(
+        "--out-dir",
+        type=Path,
+        default=Path("runs/transfer"),
+        help="output folder of transfer.csv; pairs already in it are skipped "
+        "(default: runs/transfer)",
+    )
+    p.set_defaults(func=cmd_transfer)
 
     p = sub.add_parser("rollout", help="roll out a saved agent or one skill: FCD + time-space PNG")
     p.add_argument("--model", type=Path, default=None, help="a saved model (model.zip)")

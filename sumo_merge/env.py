@@ -171,15 +171,20 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     """Highway on-ramp merge (Gurses et al.) simulated by SUMO through libsumo.
 
     ## Description
-    A straight road along the x axis: one highway lane and an on-ramp to its right that ends at
-    ``ramp_end_m``; merging is legal from ``merge_start_m``; the highway ends at
-    ``road_length_m``. All three come from the SUMO network (default 65 / 213 / 263 m). The ego
-    starts on the ramp at 0 m; highway cars are driven by the paper's Algorithm 1 through SUMO
-    speed commands and never change lanes (they see the ego as their leader once it has merged in
-    front of them). With ``sumo_driver_fraction`` > 0, that share of them is driven by SUMO's own
-    car-following and lane-change models instead (:mod:`sumo_merge.drivers`; the scenario profile
-    "paper-sumo-drivers": all of them, by Krauss). The ego is always the paper's: commanded every
-    step, it changes lane only by its own merge request. SUMO vehicle ids: ``ego`` and ``hw.<n>``.
+    A highway and an on-ramp to its right that ends at ``ramp_end_m``; merging is legal from
+    ``merge_start_m``; the highway ends at ``road_length_m``. All three come from the SUMO
+    network (:func:`sumo_merge.network.load_geometry`; the paper's straight road by default,
+    65 / 213 / 263 m), as metres along the lanes from the road start. The highway may have 1 to
+    6 lanes, the ramp be a lane of its edges or an edge of its own feeding an acceleration lane,
+    the road bend (the scenario library: ``ScenarioConfig.from_profile("two-lane")``, ...). The
+    ego starts on the ramp at 0 m and merges into the highway's rightmost lane, which it keeps
+    to the road end: the paper's action space has no other lane change. Highway cars are driven
+    by the paper's Algorithm 1 through SUMO speed commands on that rightmost lane and never
+    change lanes (they see the ego as their leader once it has merged in front of them); the
+    other lanes of a multi-lane highway carry none of them. With ``sumo_driver_fraction`` > 0,
+    that share of them is driven by SUMO's own car-following and lane-change models instead
+    (:mod:`sumo_merge.drivers`; the scenario profile "paper-sumo-drivers": all of them, by
+    Krauss, on the paper's road). SUMO vehicle ids: ``ego`` and ``hw.<n>``.
 
     ## Action Space
     ``Box([-a_max, -0.1], [a_max, 1.1], (2,), float32)``: acceleration a (m/s^2, a_max = 4.5) and
@@ -199,9 +204,13 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     3    merge_legal           on the ramp and x >= merge start
     4,5  front                 relative speed / (v_max - v_min), gap / d_max
     6,7  rear                  same
-    8,9  front-left            same (highway car ahead, ramp only)
-    10,11 rear-left            same (highway car behind, ramp only)
+    8,9  front-left            same, on the lane to the ego's left
+    10,11 rear-left            same
     ===  ====================  ======================================
+
+    The lane to the left of a ramp ego is the highway's rightmost lane; that of a merged ego is
+    the highway lane to its left, which Algorithm 1's traffic leaves empty: its slots are empty,
+    as on the paper's single-lane highway.
 
     With ``observation="authors"`` it is the authors' raw float16 layout instead
     (``Box(..., float16)``, :data:`sumo_merge.observation.RAW_OBSERVATION_NAMES`).
@@ -320,6 +329,14 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self.geometry = load_geometry(config.net_file, config.edges)
         self.vehicle_types = load_vehicle_types(config.vtype_file)
         check_driver_models(config.vtype_file)
+        if config.sumo_driver_fraction > 0.0 and self.geometry.highway_lanes > 1:
+            # The env keeps the highway cars as one front-first column on the ego's lane; SUMO's
+            # drivers would change lanes out of it.
+            raise ValueError(
+                f"sumo_driver_fraction = {config.sumo_driver_fraction}: SUMO's own drivers need a "
+                f"one-lane highway for now; {config.net_file} has {self.geometry.highway_lanes} "
+                "highway lanes (use 0: Algorithm 1 keeps the rightmost lane)"
+            )
         p = config.driver
         self.scale = ObservationScale(config.min_speed_mps, p.max_speed_mps, p.observation_range_m)
         self._raw_obs = config.observation == "authors"

@@ -170,14 +170,18 @@ def test_the_profile_ships_its_vtypes_next_to_it():
     assert 'carFollowModel="Krauss"' in path.read_text(encoding="utf-8")
 
 
-def test_a_profile_s_relative_vtype_file_is_next_to_the_profile(tmp_path, monkeypatch):
+def test_a_user_s_scenario_folder_of_sumo_drivers_reads_its_own_vtypes(tmp_path, monkeypatch):
     table, _ = scenario_profile(PROFILE)
-    (tmp_path / "types.add.xml").write_bytes(Path(table["vtype_file"]).read_bytes())
-    profile = tmp_path / "mine.toml"
-    profile.write_text('[scenario]\nsumo_driver_fraction = 1.0\nvtype_file = "types.add.xml"\n')
-    monkeypatch.chdir(Path(__file__).parent)  # not the profile's folder
-    cfg = ScenarioConfig.from_profile(profile)
-    assert Path(cfg.vtype_file) == tmp_path / "types.add.xml"
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    (folder / "types.add.xml").write_bytes(Path(table["vtype_file"]).read_bytes())
+    (folder / "scenario.toml").write_text(
+        '[scenario]\nsumo_driver_fraction = 1.0\nvtype_file = "types.add.xml"\n'
+    )
+    monkeypatch.chdir(Path(__file__).parent)  # not the folder
+    cfg = ScenarioConfig.from_profile(folder)
+    assert Path(cfg.vtype_file) == (folder / "types.add.xml").resolve()
+    check_driver_models(cfg.vtype_file)
 
 
 @pytest.mark.sumo
@@ -253,3 +257,9 @@ def test_sumo_s_own_model_names_are_accepted(tmp_path, model):
 def test_a_fraction_outside_0_1_is_refused(value):
     with pytest.raises(ValueError, match=r"ScenarioConfig\.sumo_driver_fraction = "):
         ScenarioConfig(sumo_driver_fraction=value)
+
+
+def test_sumo_drivers_on_a_multi_lane_highway_are_refused_for_now():
+    """The env keeps one column of highway cars on the ego's lane; SUMO's drivers would leave it."""
+    with pytest.raises(ValueError, match=r"one-lane highway for now; .* has 2 highway lanes"):
+        SumoMergeEnv(ScenarioConfig.from_profile("two-lane", sumo_driver_fraction=1.0))
