@@ -68,6 +68,7 @@ WORLD_FIELDS: tuple[str, ...] = (
     "n_highway_cars",
     "column_seed",
     "highway_driver",
+    "sumo_driver_fraction",
     "sumo_seed",
 )
 """ScenarioConfig fields a target scenario supplies: its road, its traffic and its drivers."""
