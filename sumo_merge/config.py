@@ -350,6 +350,10 @@ class ScenarioConfig:
     """Highway cars' Algorithm 1: "paper" (III-F: the paper's draws, leader within d_max);
     "authors": their draws, a leader at any distance, the ego seen after its move, positions with
     the unclipped acceleration."""
+    sumo_driver_fraction: float = 0.0
+    """Share of the highway cars that SUMO drives with its own models (the car-following and
+    lane-change models of the highway vType) instead of Algorithm 1: 0 (the paper: none), 1 (all),
+    in between each car is SUMO's with this probability (sumo_merge.drivers)."""
     merge_rule: MergeRule = "paper"
     """"paper": a merge request counts before the move, from the merge start (65 m); "authors":
     after the move, once the ego is past the merge start plus half a car length (67.5 m)."""
@@ -411,6 +415,7 @@ class ScenarioConfig:
         check_int(self, "column_seed", 0, COLUMN_SEED_LIMIT - 1, allow_none=True)
         for name, choices in self._SWITCHES.items():
             check_choice(self, name, choices)
+        check_real(self, "sumo_driver_fraction", 0.0, 1.0)
         check_int(self, "fcd_precision", 0)
         for name, kind in self._NESTED.items():
             if not isinstance(getattr(self, name), kind):

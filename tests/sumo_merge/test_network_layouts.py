@@ -63,10 +63,15 @@ def error_of(net_file: Path, edges: RoadEdges | None = None) -> str:
 
 
 # ---------------------------------------------------------------------------- the library
+SAME_ROAD_AS_PAPER = {"paper-sumo-drivers"}
+"""Library folders on the paper's network (their own vTypes only): no network to check here."""
+
+
 def test_every_library_folder_is_a_profile() -> None:
     folders = {p.name for p in LIBRARY_DIR.iterdir() if (p / "scenario.toml").is_file()}
-    assert folders == set(LIBRARY)
-    assert set(LIBRARY) | {"paper", "authors"} == set(scenario_profile_names())
+    assert folders == set(LIBRARY) | SAME_ROAD_AS_PAPER
+    assert not any((LIBRARY_DIR / name / "merge.net.xml").exists() for name in SAME_ROAD_AS_PAPER)
+    assert set(LIBRARY) | SAME_ROAD_AS_PAPER | {"paper", "authors"} == set(scenario_profile_names())
 
 
 @pytest.mark.parametrize("name", sorted(LIBRARY))
