@@ -81,3 +81,16 @@ def test_shipped_skill_sets_are_weights_and_metadata_only():
         assert (REPOSITORY / "docs" / "skill_sets" / folder.name / "diagnostics").is_dir()
     size = sum(p.stat().st_size for p in shipped.rglob("*") if p.is_file())
     assert size < 3_000_000
+
+
+def test_the_skill_learner_check_recomputes_from_committed_files(tmp_path):
+    """docs/results/skill-learner-check/spread.csv: the three DIAYN runs' diagnostics and R1's
+    high level over each, rebuilt from the committed diagnostics tables and eval.csv files."""
+    import shutil
+
+    from tests.conftest import load_script
+
+    check = RESULTS / "skill-learner-check"
+    shutil.copytree(check / "diagnostics", tmp_path / "diagnostics")
+    assert load_script("skill_set_spread").main([str(tmp_path)]) == 0
+    assert (tmp_path / "spread.csv").read_bytes() == (check / "spread.csv").read_bytes()

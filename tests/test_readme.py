@@ -66,6 +66,9 @@ DOCS = (
     "docs/results/README.md",
     "experiments/README.md",
     "docs/skill_sets/README.md",
+    "docs/results/skill-learner-check/README.md",
+    "docs/results/r1-second-skill-set-modelled/README.md",
+    "docs/results/r1-third-skill-set-modelled/README.md",
 )
 
 
