@@ -609,7 +609,15 @@ def cmd_transfer(args: argparse.Namespace) -> int:
     """Trained runs on other scenarios' roads and traffic (:mod:`agents.transfer`)."""
     from sumo_merge.config import scenario_profile_names
 
-    from .transfer import TRANSFER_FILE, pooled, run_transfer, transfer_runs
+    from .transfer import (
+        FIGURE_FILE,
+        POOLED_FILE,
+        TRANSFER_FILE,
+        plot_transfer,
+        pooled,
+        run_transfer,
+        transfer_runs,
+    )
 
     check_count("--episodes", args.episodes)
     check_count("--workers", args.workers)
@@ -634,11 +642,17 @@ def cmd_transfer(args: argparse.Namespace) -> int:
         runs, targets, args.out_dir, args.episodes, args.seed, workers=args.workers
     )
     summary = pooled(table)
+    out = args.out_dir
+    atomic_write(out / POOLED_FILE, lambda tmp: summary.to_csv(tmp, index=False))
+    plot_transfer(table, out / FIGURE_FILE)
     print(summary.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
     refused = table[table["note"] != ""]
     if len(refused):
         print(f"\n{len(refused)} pairs not run (their note in the table says why)")
-    print(f"\n{args.episodes} episodes each (seeds {args.seed}..); wrote {args.out_dir / TRANSFER_FILE}")
+    print(
+        f"\n{args.episodes} episodes each (seeds {args.seed}..); wrote {out / TRANSFER_FILE}, "
+        f"{POOLED_FILE} and {FIGURE_FILE}"
+    )
     return 0
 
 

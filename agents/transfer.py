@@ -48,10 +48,13 @@ from .records import exclusive_lock, final_policy_file, read_run_record, run_sce
 
 __all__ = [
     "AGENT_FIELDS",
+    "FIGURE_FILE",
+    "POOLED_FILE",
     "REFERENCE_AGENTS",
     "TRANSFER_COLUMNS",
     "TRANSFER_FILE",
     "WORLD_FIELDS",
+    "plot_transfer",
     "pooled",
     "read_transfer_table",
     "run_transfer",
@@ -121,6 +124,12 @@ no rates."""
 
 TRANSFER_FILE = "transfer.csv"
 """The table's file name in the output folder."""
+
+POOLED_FILE = "transfer_pooled.csv"
+"""The runs of one scenario, experiment and agent pooled (:func:`pooled`)."""
+
+FIGURE_FILE = "transfer.png"
+"""The pooled finish rates as agents x scenarios (:func:`plot_transfer`)."""
 
 
 def transfer_scenario(agent: ScenarioConfig, target: ScenarioConfig) -> ScenarioConfig:
@@ -243,13 +252,15 @@ def read_transfer_table(path: str | os.PathLike[str]) -> pd.DataFrame:
     path = Path(path)
     if not path.is_file():
         return pd.DataFrame(columns=list(TRANSFER_COLUMNS))
-    table = pd.read_csv(path, keep_default_na=False, na_values=[""])
+    text = ("scenario", "agent", "experiment", "run", "note")
+    numbers = {c: [""] for c in TRANSFER_COLUMNS if c not in text}  # "" -> NaN there only
+    table = pd.read_csv(
+        path, dtype=dict.fromkeys(text, str), keep_default_na=False, na_values=numbers
+    )
     if list(table.columns) != list(TRANSFER_COLUMNS):
         raise ValueError(
             f"{path}: columns {list(table.columns)}, expected {list(TRANSFER_COLUMNS)}"
         )
-    table["note"] = table["note"].fillna("")
-    table["run"] = table["run"].fillna("")
     return table
 
 
@@ -316,13 +327,53 @@ def _sorted(table: pd.DataFrame) -> pd.DataFrame:
 
 def pooled(table: pd.DataFrame) -> pd.DataFrame:
     """Runs of one scenario, experiment and agent pooled: the mean over the runs that were driven
-    and the standard error over them (NaN below two), and how many were not."""
+    and the standard error of the finish rate over them (NaN below two runs); ``runs`` counts the
+    runs driven, ``not_run`` those the env refused."""
+    keys = ["scenario", "experiment", "agent"]
     driven = table[table["note"] == ""]
-    groups = driven.groupby(["scenario", "experiment", "agent"], sort=True)
+    groups = driven.groupby(keys, sort=True)
     out = groups[["finish_rate", "collision_rate", "timeout_rate", "mean_speed_mps"]].mean()
-    sem = groups["finish_rate"].agg(
+    out["finish_rate_sem"] = groups["finish_rate"].agg(
         lambda s: s.std(ddof=1) / np.sqrt(len(s)) if len(s) > 1 else np.nan
     )
-    out["finish_rate_sem"] = sem
     out["runs"] = groups.size()
-    return out.reset_index()
+    refused = table[table["note"] != ""].groupby(keys).size().rename("not_run")
+    out = out.reset_index().merge(refused.reset_index(), on=keys, how="outer")
+    out["runs"] = out["runs"].fillna(0).astype(int)
+    out["not_run"] = out["not_run"].fillna(0).astype(int)
+    return out.sort_values(keys).reset_index(drop=True)
+
+
+def plot_transfer(table: pd.DataFrame, path: str | os.PathLike[str]) -> Path:
+    """The pooled finish rate of every experiment's agents and of the reference policies (rows)
+    on every scenario (columns), the value and the runs behind it in each cell; a cell is empty
+    where nothing was driven, "not run" where the env refused. PNG, written atomically."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    summary = pooled(table)
+    summary["row"] = summary["experiment"] + " / " + summary["agent"]
+    scenarios = list(dict.fromkeys(table["scenario"]))
+    rows = sorted(dict.fromkeys(summary["row"]), key=lambda r: (r.startswith("reference"), r))
+    grid = np.full((len(rows), len(scenarios)), np.nan)
+    labels = [["" for _ in scenarios] for _ in rows]
+    for _, r in summary.iterrows():
+        i, j = rows.index(r["row"]), scenarios.index(r["scenario"])
+        if r["runs"]:
+            grid[i, j] = r["finish_rate"]
+            runs = f"\n({r['runs']} runs)" if r["runs"] > 1 else ""
+            labels[i][j] = f"{r['finish_rate']:.2f}{runs}"
+        elif r["not_run"]:
+            labels[i][j] = "not run"
+    fig = Figure(figsize=(2.5 + 1.3 * len(scenarios), 1.2 + 0.55 * len(rows)))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    image = ax.imshow(grid, vmin=0.0, vmax=1.0, cmap="RdYlGn", aspect="auto")
+    for i, j in np.ndindex(grid.shape):
+        ax.text(j, i, labels[i][j], ha="center", va="center", fontsize=7)
+    ax.set_xticks(range(len(scenarios)), scenarios, rotation=30, ha="right", fontsize=8)
+    ax.set_yticks(range(len(rows)), rows, fontsize=8)
+    ax.set_title("finish rate on each scenario (runs pooled; greedy, seeded episodes)", fontsize=9)
+    fig.colorbar(image, ax=ax, fraction=0.03)
+    fig.tight_layout()
+    return atomic_write(Path(path), lambda tmp: fig.savefig(tmp, format="png", dpi=110))

@@ -12,6 +12,8 @@ from agents.transfer import (
     TRANSFER_COLUMNS,
     TRANSFER_FILE,
     WORLD_FIELDS,
+    plot_transfer,
+    pooled,
     read_transfer_table,
     run_transfer,
     transfer_runs,
@@ -73,6 +75,12 @@ def test_run_transfer_rates_refusals_and_resume(tmp_path):
     broken = ours.loc["broken"]
     assert broken["note"].startswith("not run: ") and "not_a_merge.net.xml" in broken["note"]
     assert broken["episodes"] == 0
+    summary = pooled(table).set_index(["scenario", "agent"])
+    assert summary.loc[("broken", "dqn"), "not_run"] == 1
+    assert summary.loc[("broken", "dqn"), "runs"] == 0
+    assert summary.loc[("paper", "dqn"), "runs"] == 1
+    picture = plot_transfer(table, tmp_path / "transfer.png").read_bytes()
+    assert picture.startswith(b"\x89PNG") and len(picture) > 10_000
     saved = read_transfer_table(out / TRANSFER_FILE)
     assert saved.shape == table.shape
     before = (out / TRANSFER_FILE).stat().st_mtime_ns
@@ -93,3 +101,17 @@ def test_the_same_run_gives_the_same_rates_as_its_own_evaluation(tmp_path):
     episodes = evaluate(final_policy_file(run), run_scenario(run), 3, 7)
     assert table.loc[0, "finish_rate"] == episodes["finished"].mean()
     assert table.loc[0, "mean_speed_mps"] == pytest.approx(episodes["mean_speed_mps"].mean())
+
+
+def test_the_transfer_command_writes_the_table_its_pooling_and_figure(tmp_path, capsys):
+    from agents.cli import main
+
+    run = R1 / "hrl" / "seed_3"
+    argv = ["transfer", str(run), "--target", "curved", "--episodes", "1"]
+    assert main(argv + ["--out-dir", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "1 runs and the reference policies on curved" in out
+    assert "1 episodes each (seeds 100000..)" in out
+    table = read_transfer_table(tmp_path / TRANSFER_FILE)
+    assert sorted(table["agent"]) == ["gap_acceptance", "hrl", "merge", "random"]
+    assert (tmp_path / "transfer_pooled.csv").is_file() and (tmp_path / "transfer.png").is_file()
