@@ -1,6 +1,7 @@
 """Speed of SumoMerge-v0 against a bare libsumo loop on the same network, in one process.
 
-    python scripts/bench_env.py [--steps 20000] [--rounds 3] [--resets 20000] [--sumo-drivers-only]
+    python scripts/bench_env.py [--steps 20000] [--rounds 3] [--resets 20000]
+        [--sumo-drivers-only | --library-only]
 
 Prints JSON: env steps/s with random actions (paper and dense presets and the authors' scenario
 profile, the env itself and through ``gymnasium.make``), steps/s of a bare libsumo loop (per-car getPosition/getSpeed + setSpeed, no
@@ -15,6 +16,10 @@ commanded, the "dense" layout's cars at their mean gaps left to SUMO, the same i
 collision detection on, every car read every step, re-inserted as often as the env resets), with
 Python wrappers and with libsumo's C functions; the target is env >= 0.6 of the loop.
 ``--sumo-drivers-only`` runs that part alone.
+
+``library``: every scenario profile (the paper, the authors' and each library scenario) beside a
+bare libsumo loop of its own network and traffic (libsumo's C functions; the cars commanded as
+Algorithm 1's are, or left to SUMO as its drivers are); ``--library-only`` runs that part alone.
 
 ``breakdown_us_per_step``: for each of those scenarios, where an env step's time goes: SUMO's
 simulation step, its getters and its ``setSpeed`` calls (each timed around the call), and the
@@ -39,6 +44,7 @@ import psutil
 
 import sumo_merge
 from sumo_merge import EGO_ID, HIGHWAY_PREFIX, ScenarioConfig, SumoMergeEnv
+from sumo_merge.config import scenario_profile_names
 from sumo_merge.names import EGO_TYPE, HIGHWAY_TYPE
 from sumo_merge.network import load_geometry
 from sumo_merge.sumo_backend import sumo_options
@@ -262,6 +268,129 @@ def sumo_drivers_comparison(steps: int, rounds: int, seed: int) -> dict[str, Any
     }
 
 
+def library_bare_loop(name: str, steps: int, episode_steps: int, seed: int) -> float:
+    """Steps/s of libsumo alone on library scenario ``name``: its network (routes from every
+    highway and ramp edge, however the net is drawn), vehicle types and SUMO options; the ego on
+    the ramp at 0 m commanded by setSpeed; the highway cars at the mean positions of the
+    scenario's traffic (the "paper" preset's places, else cars a "dense" mean gap apart from the
+    road end back to 0 m, fed at 0 m by that gap), commanded by setSpeed of their own speed when
+    Algorithm 1 drives them, left to SUMO when SUMO's drivers do (``sumo_driver_fraction`` 1).
+    Per step: every car's position and speed read, the commands, one SUMO step, the arrivals
+    (and, with SUMO drivers, the collision count) read, as the env does; re-inserted every
+    ``episode_steps``. libsumo's C functions, as the env calls them."""
+    cfg = ScenarioConfig.from_profile(name)
+    geometry = load_geometry(cfg.net_file, cfg.edges)
+    sumo_cars = cfg.sumo_driver_fraction >= 1.0
+    cmd = ["sumo", "-n", str(cfg.net_file), "-a", str(cfg.vtype_file)]
+    libsumo.start(cmd + sumo_options(cfg.dt_s, seed, detect_collisions=sumo_cars))
+    v = libsumo.vehicle
+    routes = {}
+    for seg in geometry.highway + geometry.ramp:
+        if seg.edge_id not in routes:
+            routes[seg.edge_id] = f"route_from_{seg.edge_id}"
+            libsumo.route.add(routes[seg.edge_id], list(geometry.route_from(seg.edge_id)))
+    if cfg.traffic == "paper":
+        places = [PAPER.headway_mean_m + PAPER.spacing_m * i for i in range(cfg.n_highway_cars)]
+        places = sorted((x for x in places if x < geometry.road_length_m), reverse=True)
+        gap = None
+    else:
+        gap = DENSE.gap_mean_m
+        places = []
+        x = geometry.road_length_m - gap / 2
+        while x >= 0.0:
+            places.append(x)
+            x -= gap
+    counter = [0]
+    present: list[str] = []
+    commanded: list[str] = []
+
+    def add(vid: str, role: str, x: float, command: bool) -> None:
+        seg = geometry.segment(role, x)
+        v.add(
+            vid,
+            routes[seg.edge_id],
+            typeID=EGO_TYPE if vid == EGO_ID else HIGHWAY_TYPE,
+            depart="now",
+            departLane=str(seg.lane_index),
+            departPos=repr(x - seg.start_m),
+            departSpeed="9.0",
+        )
+        if command:
+            v.setSpeedMode(vid, 0)
+            v.setLaneChangeMode(vid, 0)
+            commanded.append(vid)
+        present.append(vid)
+
+    def insert() -> None:
+        for vid in present:
+            v.remove(vid)
+        present.clear()
+        commanded.clear()
+        add(EGO_ID, "ramp", 0.0, True)
+        for x in places:
+            counter[0] += 1
+            add(f"{HIGHWAY_PREFIX}{counter[0]}", "highway", x, not sumo_cars)
+        libsumo.simulationStep()
+
+    c = libsumo._libsumo
+    get_position, get_speed, set_speed = (
+        c.vehicle_getPosition,
+        c.vehicle_getSpeed,
+        c.vehicle_setSpeed,
+    )
+    step = c.simulation_step
+    arrived_number, arrived_ids = c.simulation_getArrivedNumber, c.simulation_getArrivedIDList
+    colliding_number = c.simulation_getCollidingVehiclesNumber
+    insert()
+    t0 = time.perf_counter()
+    for k in range(steps):
+        if k % episode_steps == episode_steps - 1:
+            insert()
+        rear_x = 0.0
+        speeds = {}
+        for vid in present:
+            rear_x = get_position(vid)[0]
+            speeds[vid] = get_speed(vid)
+        for vid in commanded:
+            set_speed(vid, speeds.get(vid, 9.0))
+        step()
+        if sumo_cars:
+            colliding_number()
+        if arrived_number():
+            gone = arrived_ids()
+            present[:] = [vid for vid in present if vid not in gone]
+            commanded[:] = [vid for vid in commanded if vid not in gone]
+        if gap is not None and rear_x >= gap:
+            counter[0] += 1
+            add(f"{HIGHWAY_PREFIX}{counter[0]}", "highway", 0.0, not sumo_cars)
+    elapsed = time.perf_counter() - t0
+    libsumo.close()
+    return steps / elapsed
+
+
+def library_comparison(steps: int, rounds: int, seed: int) -> dict[str, Any]:
+    """Every scenario profile's env beside :func:`library_bare_loop` of its network and traffic,
+    alternating, in rounds; medians of steps/s and of the per-round ratios."""
+    med = statistics.median
+    out: dict[str, Any] = {}
+    for name in scenario_profile_names():
+        env_sps, bare, ep_len = [], [], []
+        for r in range(rounds):
+            env = SumoMergeEnv(ScenarioConfig.from_profile(name))
+            sps, mean_len = env_loop(env, steps, seed + r)
+            env.close()
+            env_sps.append(sps)
+            ep_len.append(mean_len)
+            bare.append(library_bare_loop(name, steps, max(2, round(mean_len)), seed + r))
+        out[name] = {
+            "env_steps_per_s": med(env_sps),
+            "bare_libsumo_c_calls_steps_per_s": med(bare),
+            "ratio_env_to_bare_c_calls": med(e / b for e, b in zip(env_sps, bare, strict=True)),
+            "mean_episode_steps": med(ep_len),
+        }
+    return out
+
+
 def env_loop(env: gym.Env, steps: int, seed: int) -> tuple[float, float]:
     """(steps/s, mean steps per episode) with uniform random actions, resets included."""
     rng = np.random.default_rng(seed)
@@ -416,7 +545,22 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="only the SUMO-drivers env beside its bare libsumo loop",
     )
+    parser.add_argument(
+        "--library-only",
+        action="store_true",
+        help="only every library scenario's env beside a bare libsumo loop of its net and traffic",
+    )
     args = parser.parse_args(argv)
+    if args.library_only:
+        library = library_comparison(args.steps, args.rounds, args.seed)
+        report = {
+            "python": platform.python_version(),
+            "steps_per_measurement": args.steps,
+            "rounds": args.rounds,
+            "library": library,
+        }
+        print(json.dumps(report, indent=2))
+        return 0
     sumo_drivers = sumo_drivers_comparison(args.steps, args.rounds, args.seed)
     sumo_drivers_met = (
         sumo_drivers["ratio_env_to_bare"] >= TARGETS["ratio_env_sumo_drivers_to_bare_min"]
@@ -492,6 +636,7 @@ def main(argv: list[str] | None = None) -> int:
             name: median_round(rounds) for name, rounds in breakdowns.items()
         },
         "sumo_drivers": sumo_drivers,
+        "library": library_comparison(args.steps, args.rounds, args.seed),
         "targets": TARGETS,
     }
     result["targets_met"] = {
