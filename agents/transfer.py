@@ -266,7 +266,12 @@ def read_transfer_table(path: str | os.PathLike[str]) -> pd.DataFrame:
 
 def _task(job: tuple[str | None, str | None, dict[str, ScenarioConfig], int, int]) -> list[dict]:
     run, reference, targets, episodes, seed = job
-    return transfer_rows(run, targets, episodes, seed, reference=reference)
+    try:
+        return transfer_rows(run, targets, episodes, seed, reference=reference)
+    except Exception as exc:  # a SUMO error holds objects that cannot cross to the parent
+        raise RuntimeError(
+            f"{run or reference} on {', '.join(targets)}: {type(exc).__name__}: {exc}"
+        ) from None
 
 
 def run_transfer(

@@ -194,6 +194,10 @@ class SumoBackend:
         self.interface = interface
         self.gui = gui
         self.geometry = geometry
+        ramp_route = set(geometry.route_from(geometry.ramp[0].edge_id))
+        self._first_merge_x_m = min(
+            seg.start_m for seg in geometry.highway if seg.edge_id in ramp_route
+        )
         self.vtype_file = Path(vtype_file)
         self.dt_s = float(dt_s)
         self.fcd_path = None if fcd_path is None else Path(fcd_path)
@@ -357,8 +361,17 @@ class SumoBackend:
         self._present.add(vehicle_id)
 
     def merge(self, vehicle_id: str, x_m: float) -> None:
-        """Move a ramp vehicle to the highway lane beside it, now (before the next step)."""
-        self.move(vehicle_id, "highway", x_m)
+        """Move a ramp vehicle to the highway lane beside it, now (before the next step).
+
+        Where the on-ramp is an edge of its own, the highway beside the ramp before the merge
+        zone is another edge than any on the ramp vehicle's route, and SUMO can move a vehicle
+        only onto its route: a merge at such an ``x_m`` (the authors' merge rule tests the
+        position after the move, so the position before it may lie up to one step's travel
+        short of the zone) puts the vehicle at the first highway position of its route, the
+        merge zone's start. On a road whose ramp is a lane of the highway's edges (the paper's)
+        every highway position is on the route, and nothing moves.
+        """
+        self.move(vehicle_id, "highway", max(x_m, self._first_merge_x_m))
 
     def move(self, vehicle_id: str, role: LaneRole, x_m: float) -> None:
         """Put a vehicle at road position ``x_m`` of the ramp or highway lane, now (before the

@@ -394,3 +394,20 @@ def test_the_paper_network_is_read_as_x_coordinates() -> None:
     assert geo.highway_lanes == 1
     assert geo.ramp_edges == ()
     assert sumolib.net.readNet(str(DEFAULT_NET_FILE)).getEdge("merge").getLaneNumber() == 2
+
+
+@pytest.mark.sumo
+def test_a_merge_just_short_of_a_separate_ramps_zone_lands_at_its_start():
+    """The authors' merge rule tests the position after the move; the ego is merged at its
+    position before it, which on `two-lane` may lie on the highway edge beside the ramp, off the
+    ego's route: SUMO's moveTo would refuse. It lands at the merge zone's start instead."""
+    scenario = ScenarioConfig.from_profile("two-lane", merge_rule="authors")
+    env = SumoMergeEnv(scenario)
+    try:
+        state = InitialState(ego_x_m=64.8, ego_speed_mps=29.0)
+        env.reset(seed=0, options={"initial_state": state})
+        _, _, terminated, _, info = env.step(np.array([0.0, 1.0], dtype=np.float32))
+        assert info["merged"] and not terminated
+        assert info["ego_x_m"] == pytest.approx(65.0 + 29.0 * scenario.dt_s)
+    finally:
+        env.close()
