@@ -94,3 +94,22 @@ def test_the_skill_learner_check_recomputes_from_committed_files(tmp_path):
     shutil.copytree(check / "diagnostics", tmp_path / "diagnostics")
     assert load_script("skill_set_spread").main([str(tmp_path)]) == 0
     assert (tmp_path / "spread.csv").read_bytes() == (check / "spread.csv").read_bytes()
+
+
+@pytest.mark.sumo
+def test_a_committed_transfer_row_recomputes_from_its_run():
+    """docs/results/transfer/transfer.csv: R1's flat DQN of seed 0 on `two-lane` (the authors'
+    merge rule on a ramp of its own edge), 100 seeded episodes, driven again."""
+    from agents.transfer import read_transfer_table, transfer_rows
+    from sumo_merge import ScenarioConfig
+
+    table = read_transfer_table(RESULTS / "transfer" / "transfer.csv")
+    run = "docs/results/r1-modelled/dqn/seed_0"
+    committed = table[(table["run"] == run) & (table["scenario"] == "two-lane")]
+    assert len(committed) == 1
+    (row,) = transfer_rows(
+        REPOSITORY / run, {"two-lane": ScenarioConfig.from_profile("two-lane")}, 100, 100_000
+    )
+    for column in ("episodes", "finish_rate", "collision_rate", "timeout_rate", "merge_rate"):
+        assert row[column] == committed.iloc[0][column], column
+    assert row["mean_speed_mps"] == pytest.approx(committed.iloc[0]["mean_speed_mps"])

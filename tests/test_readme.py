@@ -69,6 +69,7 @@ DOCS = (
     "docs/results/skill-learner-check/README.md",
     "docs/results/r1-second-skill-set-modelled/README.md",
     "docs/results/r1-third-skill-set-modelled/README.md",
+    "docs/results/transfer/README.md",
 )
 
 
