@@ -84,6 +84,19 @@ def skill_set_scenario(skill_set: SkillSet, out_dir: Path) -> ScenarioConfig:
     return dataclasses.replace(scenario, fcd_path=fcd)
 
 
+def skill_set_options_scenario(
+    args: argparse.Namespace, tables: dict, skill_set: SkillSet
+) -> ScenarioConfig:
+    """The scenario ``skill_set`` records with the user's overrides (a set that records none:
+    the options' scenario); prints the scenario line."""
+    if "scenario" in skill_set.metadata:
+        recorded = skill_set_scenario(skill_set, args.out_dir)
+        return recorded_scenario(args, tables, recorded, skill_set_record(skill_set))
+    scenario = scenario_from_options(args, tables)
+    print(scenario_line(args, tables, scenario))
+    return scenario
+
+
 def skill_set_record(skill_set: SkillSet) -> str:
     """Where a skill set's scenario is recorded, for the scenario line: ``the shipped skill set
     'authors-randomised'``, or its ``skill_set.json``."""
@@ -180,12 +193,7 @@ def cmd_skill_diagnostics(args: argparse.Namespace) -> int:
         skill_set = SkillSet.load(args.skill_set)
     except (FileNotFoundError, ValueError) as exc:
         raise OptionError(f"--skill-set {exc}") from exc
-    if "scenario" in skill_set.metadata:
-        recorded = skill_set_scenario(skill_set, args.out_dir)
-        scenario = recorded_scenario(args, tables, recorded, skill_set_record(skill_set))
-    else:
-        scenario = scenario_from_options(args, tables)
-        print(scenario_line(args, tables, scenario))
+    scenario = skill_set_options_scenario(args, tables, skill_set)
     refuse_fcd(scenario, args, tables, "the diagnostics write their own FCD file")
     seed = args.seed
     if seed is None:  # what train-skills used: the DIAYN seed; an imported set: the default
@@ -220,12 +228,7 @@ def _train_dqn_agent(args: argparse.Namespace, table: str) -> int:
         from .skill_set import SkillSet
 
         skill_set = SkillSet.load(config.skill_set)
-        if "scenario" in skill_set.metadata:
-            recorded = skill_set_scenario(skill_set, args.out_dir)
-            scenario = recorded_scenario(args, tables, recorded, skill_set_record(skill_set))
-        else:
-            scenario = scenario_from_options(args, tables)
-            print(scenario_line(args, tables, scenario))
+        scenario = skill_set_options_scenario(args, tables, skill_set)
     else:
         scenario = scenario_from_options(args, tables)
         print(scenario_line(args, tables, scenario))

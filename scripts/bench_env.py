@@ -156,91 +156,11 @@ def bare_loop(
 def sumo_drivers_bare_loop(
     steps: int, episode_steps: int, seed: int, direct: bool = False
 ) -> float:
-    """Steps/s of libsumo alone on the "paper-sumo-drivers" scenario: its network, vehicle types
-    and SUMO options (collision detection on); the ego on the ramp at 0 m commanded by setSpeed
-    (speed mode 0, lane change mode 0); highway cars at the "dense" preset's mean front-to-front
-    gap from 0 m to the road end, left to SUMO's Krauss; a new car at 0 m once the rearmost one
-    is a mean gap away (the preset's inflow). Per step: every car's position and speed read, the
-    ego's speed set, one SUMO step, the collision count and the arrivals read, as the env does.
+    """:func:`library_bare_loop` of the "paper-sumo-drivers" scenario: its network, vehicle
+    types and SUMO options (collision detection on); the ego on the ramp commanded; highway cars
+    at the "dense" preset's mean gap left to SUMO's Krauss, fed by the preset's inflow rule.
     ``direct``: libsumo's C functions, not its Python wrappers."""
-    cfg = ScenarioConfig.from_profile(SUMO_DRIVERS_PROFILE)
-    geometry = load_geometry(cfg.net_file)
-    cmd = ["sumo", "-n", str(cfg.net_file), "-a", str(cfg.vtype_file)]
-    libsumo.start(cmd + sumo_options(cfg.dt_s, seed, detect_collisions=True))
-    v = libsumo.vehicle
-    routes = {}
-    for seg in geometry.highway + geometry.ramp:
-        if seg.edge_id not in routes:
-            routes[seg.edge_id] = f"route_from_{seg.edge_id}"
-            libsumo.route.add(routes[seg.edge_id], list(geometry.route_from(seg.edge_id)))
-    gap = DENSE.gap_mean_m
-    counter = [0]
-    present: list[str] = []
-
-    def add(vid: str, role: str, x: float, commanded: bool) -> None:
-        seg = geometry.segment(role, x)
-        v.add(
-            vid,
-            routes[seg.edge_id],
-            typeID=EGO_TYPE if vid == EGO_ID else HIGHWAY_TYPE,
-            depart="now",
-            departLane=str(seg.lane_index),
-            departPos=repr(x - seg.start_m),
-            departSpeed="9.0",
-        )
-        if commanded:
-            v.setSpeedMode(vid, 0)
-            v.setLaneChangeMode(vid, 0)
-        present.append(vid)
-
-    def insert() -> None:
-        for vid in present:
-            v.remove(vid)
-        present.clear()
-        add(EGO_ID, "ramp", 0.0, True)
-        x = geometry.road_length_m - gap / 2
-        while x >= 0.0:  # front-first, as the env keeps them
-            counter[0] += 1
-            add(f"{HIGHWAY_PREFIX}{counter[0]}", "highway", x, False)
-            x -= gap
-        libsumo.simulationStep()
-
-    get_position, get_speed, set_speed = v.getPosition, v.getSpeed, v.setSpeed
-    step = libsumo.simulationStep
-    sim = libsumo.simulation
-    arrived_number, arrived_ids = sim.getArrivedNumber, sim.getArrivedIDList
-    colliding_number = sim.getCollidingVehiclesNumber
-    if direct:
-        c = libsumo._libsumo
-        get_position, get_speed, set_speed = (
-            c.vehicle_getPosition,
-            c.vehicle_getSpeed,
-            c.vehicle_setSpeed,
-        )
-        step = c.simulation_step
-        arrived_number, arrived_ids = c.simulation_getArrivedNumber, c.simulation_getArrivedIDList
-        colliding_number = c.simulation_getCollidingVehiclesNumber
-    insert()
-    t0 = time.perf_counter()
-    for k in range(steps):
-        if k % episode_steps == episode_steps - 1:
-            insert()
-        rear_x = 0.0
-        for vid in present:
-            rear_x = get_position(vid)[0]
-            get_speed(vid)
-        set_speed(EGO_ID, 9.0)
-        step()
-        colliding_number()
-        if arrived_number():
-            gone = arrived_ids()
-            present[:] = [vid for vid in present if vid not in gone]
-        if rear_x >= gap:
-            counter[0] += 1
-            add(f"{HIGHWAY_PREFIX}{counter[0]}", "highway", 0.0, False)
-    elapsed = time.perf_counter() - t0
-    libsumo.close()
-    return steps / elapsed
+    return library_bare_loop(SUMO_DRIVERS_PROFILE, steps, episode_steps, seed, direct=direct)
 
 
 def sumo_drivers_comparison(steps: int, rounds: int, seed: int) -> dict[str, Any]:
@@ -268,7 +188,9 @@ def sumo_drivers_comparison(steps: int, rounds: int, seed: int) -> dict[str, Any
     }
 
 
-def library_bare_loop(name: str, steps: int, episode_steps: int, seed: int) -> float:
+def library_bare_loop(
+    name: str, steps: int, episode_steps: int, seed: int, direct: bool = True
+) -> float:
     """Steps/s of libsumo alone on library scenario ``name``: its network (routes from every
     highway and ramp edge, however the net is drawn), vehicle types and SUMO options; the ego on
     the ramp at 0 m commanded by setSpeed; the highway cars at the mean positions of the
@@ -277,7 +199,8 @@ def library_bare_loop(name: str, steps: int, episode_steps: int, seed: int) -> f
     Algorithm 1 drives them, left to SUMO when SUMO's drivers do (``sumo_driver_fraction`` 1).
     Per step: every car's position and speed read, the commands, one SUMO step, the arrivals
     (and, with SUMO drivers, the collision count) read, as the env does; re-inserted every
-    ``episode_steps``. libsumo's C functions, as the env calls them."""
+    ``episode_steps``. ``direct``: libsumo's C functions, as the env calls them, else its Python
+    wrappers."""
     cfg = ScenarioConfig.from_profile(name)
     geometry = load_geometry(cfg.net_file, cfg.edges)
     sumo_cars = cfg.sumo_driver_fraction >= 1.0
@@ -332,15 +255,21 @@ def library_bare_loop(name: str, steps: int, episode_steps: int, seed: int) -> f
             add(f"{HIGHWAY_PREFIX}{counter[0]}", "highway", x, not sumo_cars)
         libsumo.simulationStep()
 
-    c = libsumo._libsumo
-    get_position, get_speed, set_speed = (
-        c.vehicle_getPosition,
-        c.vehicle_getSpeed,
-        c.vehicle_setSpeed,
-    )
-    step = c.simulation_step
-    arrived_number, arrived_ids = c.simulation_getArrivedNumber, c.simulation_getArrivedIDList
-    colliding_number = c.simulation_getCollidingVehiclesNumber
+    get_position, get_speed, set_speed = v.getPosition, v.getSpeed, v.setSpeed
+    step = libsumo.simulationStep
+    sim = libsumo.simulation
+    arrived_number, arrived_ids = sim.getArrivedNumber, sim.getArrivedIDList
+    colliding_number = sim.getCollidingVehiclesNumber
+    if direct:
+        c = libsumo._libsumo
+        get_position, get_speed, set_speed = (
+            c.vehicle_getPosition,
+            c.vehicle_getSpeed,
+            c.vehicle_setSpeed,
+        )
+        step = c.simulation_step
+        arrived_number, arrived_ids = c.simulation_getArrivedNumber, c.simulation_getArrivedIDList
+        colliding_number = c.simulation_getCollidingVehiclesNumber
     insert()
     t0 = time.perf_counter()
     for k in range(steps):
