@@ -5,6 +5,7 @@
     python scripts/bench_clock_costs.py --fit docs/results/<experiment> [--fit-seeds 5-9]
     python scripts/bench_clock_costs.py experiments/<spec>.toml --fit docs/results/<experiment>
                                         [--split spec]
+    python scripts/bench_clock_costs.py --skill-set NAME_OR_DIR [--steps 4000] [--rounds 3]
 
 ``training_clock = "modelled"`` (:mod:`agents.clock`) counts training time as fixed CPU seconds
 per low-level env step, per low-level step a skill drives, per agent step and per gradient step.
@@ -38,6 +39,19 @@ whose runs trained on the CPU-time clock; ``--split spec`` takes the split from 
 costs instead (the defaults unless it sets them: a fit of R2's logs, where a high level's env
 steps and decisions are not collinear), measuring nothing, so the same command gives the same
 costs on every machine.
+
+With ``--skill-set`` it puts a skill set's DIAYN training on the same clock, for comparing the
+cost of training skills with the training of the agents that use them (issue "Trained once,
+driven anywhere": what reusing skills saves). It measures, in one process, one after another:
+a DIAYN transition of the set's settings on the set's own scenario (its env step, the actor's
+action, SB3's buffer and callbacks; no learning), one DIAYN gradient step (the actor, both
+critics and the discriminator, as its training ran them), and the flat DQN's env step and
+gradient step at the modelled clock's defaults on the paper's road with the authors' traffic.
+Each DIAYN cost is then expressed on the clock's level: the default's cost times the measured
+ratio (the transition against the DQN env step, the DIAYN gradient step against the DQN's), so
+that the same command gives the same modelled seconds on a faster or a slower machine as far as
+the ratios hold. ``modelled_s`` is the set's recorded env steps and gradient steps at those
+costs.
 """
 
 from __future__ import annotations
@@ -62,9 +76,11 @@ from agents.checkpoints import read_sb3_data
 from agents.cli import spec_configs
 from agents.cli_options import OptionError
 from agents.clock import modelled_seconds
-from agents.config import MODELLED_COST_FIELDS, DqnSettings
+from agents.config import MODELLED_COST_FIELDS, DiaynConfig, DqnConfig, DqnSettings
+from agents.diayn import build_diayn, make_skill_vec_env
 from agents.dqn import LEARNING_NOT_STARTED, build_dqn
 from agents.records import EVAL_FILE, MODEL_FILE, read_run_record
+from agents.skill_set import SkillSet, resolve_skill_set
 from agents.train import agent_env_fn, train_dqn, train_hrl
 from sumo_merge import ScenarioConfig
 
@@ -120,6 +136,71 @@ def measure(agent: str, config: DqnSettings, scenario: ScenarioConfig, steps: in
         costs["modelled_gradient_step_s"] = (cpu - agent_steps * per_agent_step) / gradient_steps
     env.close()
     return costs
+
+
+def measure_diayn(config: DiaynConfig, scenario: ScenarioConfig, steps: int) -> dict:
+    """CPU seconds of one DIAYN transition (env step, actor, buffer; no learning) and of one
+    DIAYN gradient step (:meth:`agents.diayn.DIAYN.train`, fused when the settings allow it)."""
+    torch.set_num_threads(config.torch_threads)
+    env = make_skill_vec_env(dataclasses.replace(config, n_envs=1), scenario)
+    with tempfile.TemporaryDirectory() as tensorboard:
+        model = build_diayn(config, env, tensorboard_log=tensorboard)
+        model.learning_starts = 0  # the actor acts from the first step (no random warm-up)
+        model.gradient_steps = 0
+        model.learn(max(steps // 10, config.batch_size))  # warm-up; fills the buffer past a batch
+        per_step = _cpu_per(lambda: model.learn(steps, reset_num_timesteps=False), steps)
+        model.gradient_steps = config.gradient_steps
+        updates = model._n_updates
+        cpu = _cpu_per(lambda: model.learn(steps, reset_num_timesteps=False), 1)
+        gradient_steps = model._n_updates - updates
+    env.close()
+    return {"step_s": per_step, "gradient_step_s": (cpu - steps * per_step) / gradient_steps}
+
+
+def skill_set_clock(name_or_path: str, steps: int, rounds: int) -> dict[str, Any]:
+    """A skill set's DIAYN training on the modelled clock (see the module docstring)."""
+    skill_set = SkillSet.load(resolve_skill_set(name_or_path))
+    meta = skill_set.metadata
+    where = f"{skill_set.path}/skill_set.json"
+    if "diayn_config" not in meta or "training" not in meta:
+        raise ValueError(f"{where}: no diayn_config or training record (an imported set?)")
+    config = DiaynConfig.from_dict(meta["diayn_config"])
+    scenario = skill_set.scenario()
+    reference = DqnConfig()
+    paper = ScenarioConfig(traffic="authors")
+    measured = []
+    for _ in range(rounds):
+        dqn = measure("dqn", reference, paper, steps)
+        diayn = measure_diayn(config, scenario, steps)
+        measured.append(
+            {
+                **diayn,
+                "dqn_env_step_s": dqn["modelled_env_step_s"],
+                "dqn_gradient_step_s": dqn["modelled_gradient_step_s"],
+            }
+        )
+    ratios = {
+        "step": statistics.median(m["step_s"] / m["dqn_env_step_s"] for m in measured),
+        "gradient_step": statistics.median(
+            m["gradient_step_s"] / m["dqn_gradient_step_s"] for m in measured
+        ),
+    }
+    costs = {
+        "step_s": ratios["step"] * reference.modelled_env_step_s,
+        "gradient_step_s": ratios["gradient_step"] * reference.modelled_gradient_step_s,
+    }
+    training = meta["training"]
+    env_steps, gradient_steps = int(training["env_steps"]), int(training["gradient_steps"])
+    return {
+        "skill_set": str(name_or_path),
+        "env_steps": env_steps,
+        "gradient_steps": gradient_steps,
+        "ratios_to_dqn": ratios,
+        "costs_s": costs,
+        "rounds_s": measured,
+        "modelled_s": env_steps * costs["step_s"] + gradient_steps * costs["gradient_step_s"],
+        "wall_time_s": training.get("wall_time_s"),
+    }
 
 
 def check(agent: str, config: DqnSettings, scenario: ScenarioConfig, costs: dict, seconds: float):
@@ -249,6 +330,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--fit", type=Path, help="fit the costs to this experiment's runs")
     parser.add_argument("--fit-seeds", default="0-9", help="seeds to fit, e.g. 5-9 or 0,2")
     parser.add_argument(
+        "--skill-set", help="a skill set's DIAYN training on the modelled clock (no spec)"
+    )
+    parser.add_argument(
         "--split",
         choices=("measured", "spec"),
         help="with a spec and --fit: split the fitted costs as measured here (the default), or "
@@ -264,6 +348,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             seeds = list(range(int(low), int(high) + 1) if high else map(int, low.split(",")))
         except ValueError:
             parser.error(f"--fit-seeds {args.fit_seeds!r}: expected a range (5-9) or a list (0,2)")
+    if args.skill_set is not None:
+        if args.spec is not None or args.fit is not None:
+            parser.error("--skill-set: without a spec or --fit")
+        try:
+            result = skill_set_clock(args.skill_set, args.steps, args.rounds)
+        except (OSError, ValueError) as exc:
+            parser.error(str(exc))  # one line, exit status 2
+        result["machine"] = platform.processor() or platform.machine()
+        print(json.dumps(result, indent=2))
+        return 0
     if args.fit is not None and args.spec is None:
         try:
             print(json.dumps(fit(args.fit, seeds), indent=2))

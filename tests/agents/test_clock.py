@@ -265,3 +265,33 @@ def test_the_r1_authors_clock_costs_are_the_fit_of_the_authors_stored_runs(capsy
     with pytest.raises(SystemExit):
         main([str(tmp_path)])
     assert f"{tmp_path}: no */baseline_training_times.npy" in capsys.readouterr().err
+
+
+@pytest.mark.sumo
+def test_bench_clock_costs_puts_a_skill_sets_training_on_the_modelled_clock(capsys):
+    """--skill-set measures a DIAYN transition and gradient step beside the flat DQN's, and
+    prices the set's recorded training at the defaults' level times those ratios."""
+    main = load_script("bench_clock_costs").main
+    assert main(["--skill-set", "paper-randomised", "--steps", "300", "--rounds", "1"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    (measured,) = result["rounds_s"]
+    assert all(v > 0 for v in measured.values())
+    ratio = measured["step_s"] / measured["dqn_env_step_s"]
+    assert result["costs_s"]["step_s"] == pytest.approx(ratio * DqnConfig().modelled_env_step_s)
+    expected = (
+        result["env_steps"] * result["costs_s"]["step_s"]
+        + result["gradient_steps"] * result["costs_s"]["gradient_step_s"]
+    )
+    assert result["modelled_s"] == pytest.approx(expected)
+    assert (result["env_steps"], result["gradient_steps"]) == (2_708_523, 676_880)
+
+
+def test_bench_clock_costs_skill_set_refuses_bad_input_in_one_line(capsys):
+    main = load_script("bench_clock_costs").main
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--skill-set", "nope"])
+    assert exit_info.value.code == 2
+    assert "'nope'" in capsys.readouterr().err.strip().splitlines()[-1]
+    with pytest.raises(SystemExit):
+        main(["--skill-set", "paper-randomised", "--fit", "docs/results/r2-modelled"])
+    assert "--skill-set: without a spec or --fit" in capsys.readouterr().err
