@@ -1122,7 +1122,12 @@ def sumo_refusal(exc: RuntimeError) -> str | None:
         cmd = [str(a) for a in ast.literal_eval(m["cmd"])]
     except (ValueError, SyntaxError):
         cmd = []
-    named = {"-n": "network", "-a": "vehicle types", "--fcd-output": "FCD output"}
+    named = {
+        "-n": "network",
+        "-a": "vehicle types",
+        "-r": "route file",
+        "--fcd-output": "FCD output",
+    }
     files = [f"{named[a]} {b}" for a, b in itertools.pairwise(cmd) if a in named]
     given = f" on {', '.join(files)}" if files else ""
     return f"SUMO refused to start{given} (its own 'Error:' line above says why)"

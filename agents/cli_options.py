@@ -636,7 +636,7 @@ def _shown(value: Any) -> str:
     return repr(value) if isinstance(value, str) else _plain_words(str(value))
 
 
-SUMO_FILE_FIELDS = ("net_file", "vtype_file")
+SUMO_FILE_FIELDS = ("net_file", "vtype_file", "route_file")
 """The scenario's input files: the same file under another name is no change."""
 
 
@@ -655,7 +655,7 @@ def _flat_scenario(scenario: ScenarioConfig) -> dict[str, Any]:
 
 
 def _same(name: str, ours: Any, theirs: Any) -> bool:
-    if name in SUMO_FILE_FIELDS:
+    if name in SUMO_FILE_FIELDS and ours is not None and theirs is not None:
         return os.path.realpath(ours) == os.path.realpath(theirs)
     return ours == theirs
 

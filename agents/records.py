@@ -145,7 +145,7 @@ TRAINING_LOG_COLUMNS: tuple[str, ...] = (
 
 _DISTRIBUTIONS = ("sumo-merge", "stable-baselines3", "torch", "gymnasium", "numpy", "libsumo")
 """Distributions whose versions a run records."""
-_PATH_FIELDS = ("skill_set", "net_file", "vtype_file")
+_PATH_FIELDS = ("skill_set", "net_file", "vtype_file", "route_file")
 """Record fields holding paths. A saved one equals a current one when the record's
 :data:`FILE_DIGESTS_KEY` holds the current file's digest; in a record without one, when they
 resolve to the same path (``./x`` equals ``x``) or name two files with the same bytes. So a run

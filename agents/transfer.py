@@ -66,6 +66,7 @@ __all__ = [
 WORLD_FIELDS: tuple[str, ...] = (
     "net_file",
     "vtype_file",
+    "route_file",
     "edges",
     "traffic",
     "n_highway_cars",

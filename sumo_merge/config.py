@@ -249,7 +249,7 @@ def _read_toml(path: Path, what: str) -> dict[str, Any]:
 SCENARIO_FILE = "scenario.toml"
 """The profile of a scenario folder of the library (``sumo_merge/scenarios/<name>/``)."""
 
-SCENARIO_FOLDER_PATHS = ("net_file", "vtype_file")
+SCENARIO_FOLDER_PATHS = ("net_file", "vtype_file", "route_file")
 """Fields of a scenario folder's profile that name files of the folder: a relative path is
 taken relative to the folder."""
 
@@ -380,6 +380,13 @@ class ScenarioConfig:
     """The SUMO network (``.net.xml``); geometry is read from it."""
     vtype_file: str | Path = DEFAULT_VTYPE_FILE
     """SUMO additional file with the vTypes ``ego`` and ``highway`` (lengths are read from it)."""
+    route_file: str | Path | None = None
+    """SUMO demand (a ``.rou.xml`` of ``flow`` / ``vehicle`` / ``trip`` elements on the highway,
+    with SUMO's own ``departPos``, ``departSpeed``, ``vehsPerHour``, ...) that replaces the traffic
+    preset's highway cars and inflow (:func:`sumo_merge.traffic.check_route_file`); None: the preset's. With it,
+    ``traffic`` stays "paper" and means only the ego's start (N(9.01, 1) m/s on the ramp at 0 m),
+    ``n_highway_cars`` its default, and SUMO restarts every episode with a seed drawn from the
+    env's generator (``sumo_seed`` stays None)."""
     edges: RoadEdges = field(default_factory=RoadEdges)
     """Edge ids of the road sections in ``net_file``."""
     sumo_seed: int | None = None
@@ -433,15 +440,43 @@ class ScenarioConfig:
         check_bool(self, "gui")
         if self.gui and self.sumo_interface != "traci":
             fail(self, "gui", "False unless sumo_interface='traci' (sumo-gui runs over TraCI)")
-        for name in ("net_file", "vtype_file", "fcd_path"):
+        for name in ("net_file", "vtype_file", "route_file", "fcd_path"):
             value = getattr(self, name)
-            if value is None and name == "fcd_path":
+            optional = name in ("route_file", "fcd_path")
+            if value is None and optional:
                 continue
             if not isinstance(value, str | Path) or not str(value):
-                fail(self, name, "a path" + (" or None" if name == "fcd_path" else ""))
+                fail(self, name, "a path" + (" or None" if optional else ""))
             # Normalised, so that equal configs compare equal; a str, so that the config is
             # JSON-able as it is (Gymnasium's EnvSpec.to_json serialises gym.make's kwargs).
             object.__setattr__(self, name, os.fspath(Path(value)))
+        if self.route_file is not None:
+            self._check_route_file_alone()
+
+    def _check_route_file_alone(self) -> None:
+        """With a ``route_file`` the highway traffic is the file's alone: the fields that would
+        place other highway cars, or fix SUMO's seed across episodes, keep their defaults."""
+        alone = "the highway traffic comes from route_file"
+        if self.traffic != "paper":
+            fail(
+                self,
+                "traffic",
+                f"'paper' when route_file is set ({alone}; 'paper' then only "
+                "draws the ego's start)",
+            )
+        if self.n_highway_cars != PAPER_HIGHWAY_CARS:
+            fail(
+                self,
+                "n_highway_cars",
+                f"its default {PAPER_HIGHWAY_CARS} when route_file is set ({alone})",
+            )
+        if self.sumo_seed is not None:
+            fail(
+                self,
+                "sumo_seed",
+                "None when route_file is set (SUMO restarts every episode "
+                "with a seed drawn from the env's seed)",
+            )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON/TOML-able values of every field (paths as strings, nested tables)."""

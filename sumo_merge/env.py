@@ -10,7 +10,7 @@ from typing import Any, ClassVar, Literal
 import gymnasium as gym
 import numpy as np
 
-from .config import NGSIM_MEAN_SPEED_MPS, ScenarioConfig
+from .config import NGSIM_MEAN_SPEED_MPS, SUMO_SEED_LIMIT, ScenarioConfig
 from .driver_model import UniformStream
 from .drivers import Algorithm1Driver, DriverMix, EgoMove, check_driver_models
 from .names import EGO_ID, HIGHWAY_PREFIX, LANE_ROLES, LaneRole
@@ -27,7 +27,7 @@ from .observation import (
 from .render import RoadPicture
 from .reward import make_reward
 from .sumo_backend import SumoBackend, display_problem
-from .traffic import traffic_layout
+from .traffic import check_route_file, traffic_layout
 from .validation import check_choice, check_number, check_real
 
 RENDER_MODES = ("rgb_array", "human")
@@ -223,6 +223,12 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     Ego on the ramp at 0 m with speed N(9.01, 1) (9 m/s exactly for "authors"); highway traffic
     from the preset ("paper": n cars at 50 (i-1) + N(23.28, 1) m with speeds N(9.01, 1); "dense" and
     "authors": the authors' code, see below). All speeds are clipped to [v_min, v_max].
+    With a ``route_file`` the highway traffic is that file's SUMO demand instead (the preset's
+    cars and inflow are not placed; ``traffic`` stays "paper", whose ego start is kept): SUMO
+    restarts every episode and inserts it with its own insertion checks, Algorithm 1 taking
+    command of a car (or SUMO keeping it, per ``sumo_driver_fraction``) as it departs
+    (:func:`sumo_merge.traffic.check_route_file`). The FCD file then counts each episode's time
+    from 0.
 
     ## Episode End
     Terminated on a collision (the ego overlaps a car on its lane, a merge into an occupied spot
@@ -329,6 +335,12 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self.geometry = load_geometry(config.net_file, config.edges)
         self.vehicle_types = load_vehicle_types(config.vtype_file)
         check_driver_models(config.vtype_file)
+        self._demand = (
+            None
+            if config.route_file is None
+            else check_route_file(config.route_file, self.geometry, self.vehicle_types)
+        )
+        """The route file whose SUMO demand is the highway traffic, or None (the preset's)."""
         if config.sumo_driver_fraction > 0.0 and self.geometry.highway_lanes > 1:
             # The env keeps the highway cars as one front-first column on the ego's lane; SUMO's
             # drivers would change lanes out of it.
@@ -360,6 +372,7 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             interface="traci" if render_mode == "human" else config.sumo_interface,
             gui=config.gui or render_mode == "human",
             detect_collisions=config.sumo_driver_fraction > 0.0,
+            route_file=self._demand,
         )
         self._sumo_detects_collisions = self._backend.detect_collisions
         self._traffic = traffic_layout(config)
@@ -471,7 +484,14 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             initial.check(self.geometry, v_min, v_max)  # before SUMO is touched
         rng = self.np_random
         backend = self._backend
-        if not backend.running:
+        if self._demand is not None:
+            if initial is not None and initial.highway:
+                raise ValueError(
+                    "InitialState.highway: expected () with a route_file (the highway traffic is "
+                    f"the demand of {self._demand})"
+                )
+            backend.restart(self._demand_seed(seed), self._episode + 1)
+        elif not backend.running:
             sumo_seed = cfg.sumo_seed
             if sumo_seed is None:
                 sumo_seed = seed % 2**31 if seed is not None else int(rng.integers(2**31))
@@ -483,6 +503,9 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         if initial is not None:
             ego_v, ego_x, ego_role = initial.ego_speed_mps, initial.ego_x_m, initial.ego_lane
             cars = [(float(x), float(v)) for x, v in initial.highway]
+        elif self._demand is not None:  # the ego's start alone: the demand is SUMO's
+            ego_x, ego_role = EGO_START_X_M, EGO_START_LANE
+            ego_v, cars = self._traffic.ego_speed(rng, v_min, v_max), []
         else:
             ego_x, ego_role = EGO_START_X_M, EGO_START_LANE
             ego_v, cars = self._traffic.initial_vehicles(rng, self.road_length_m, v_min, v_max)
@@ -500,8 +523,15 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         for vid, (x, v), sumo in zip(self._hw_ids[:n_road], cars, sumo_driven, strict=False):
             backend.add(vid, types.highway_type, "highway", x, v, self._episode, not sumo)
         backend.step((), ())  # inserts everybody at their exact position and speed
+        if self._demand is not None:
+            self._hw_ids = self._departed(ego_expected=True)
         (self._ego_x,), (self._ego_v,) = backend.read((EGO_ID,))
         self._hw_x, self._hw_v = backend.read(self._hw_ids[:n_road] if upstream else self._hw_ids)
+        if self._demand is not None and len(self._hw_ids) > 1:  # front-first, as SUMO put them
+            order = sorted(range(len(self._hw_ids)), key=self._hw_x.__getitem__, reverse=True)
+            self._hw_ids = [self._hw_ids[k] for k in order]
+            self._hw_x = [self._hw_x[k] for k in order]
+            self._hw_v = [self._hw_v[k] for k in order]
         for _, x, v in upstream:
             self._hw_x.append(x)
             self._hw_v.append(v)
@@ -537,6 +567,8 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             entered, upstream, entering = _NOBODY_ENTERS
         in_sumo, arrived = self._sumo_steps(ego, speeds, shifts)
+        if self._demand is not None:  # SUMO inserted the demand's new cars in the step
+            entered = self._departed()
         finished_by_sumo = self._read_state(ego, in_sumo, arrived, entered, upstream, entering)
         return self._outcome(finished_by_sumo)
 
@@ -691,6 +723,35 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         """``x_m`` kept on a lane [0, end_m] for SUMO's moveTo (a move past the end is one past
         it anyway: the step then carries the car beyond)."""
         return min(max(x_m, 0.0), end_m)
+
+    def _demand_seed(self, seed: int | None) -> int:
+        """SUMO's seed for this episode of a route file's demand."""
+        if self.config.sumo_seed is not None:
+            return self.config.sumo_seed
+        if self._backend.seed is not None:
+            return self._backend.seed
+        return (
+            seed % SUMO_SEED_LIMIT
+            if seed is not None
+            else int(self.np_random.integers(SUMO_SEED_LIMIT))
+        )
+
+    def _departed(self, ego_expected: bool = False) -> list[str]:
+        """The demand's cars SUMO inserted in the last step, each given its driver
+        (``sumo_driver_fraction``): the env commands the Algorithm 1 ones from now on."""
+        departed = list(self._backend.departed())
+        if ego_expected:
+            if EGO_ID not in departed:
+                raise RuntimeError(
+                    f"SUMO did not insert the ego at the episode start (its insertion checks "
+                    f"refused it beside the demand of {self._demand})"
+                )
+            departed.remove(EGO_ID)
+        drivers, backend = self._drivers, self._backend
+        for vid in departed:
+            if not drivers.assign(vid):
+                backend.command(vid)
+        return departed
 
     def _add_entering_car(self) -> str:
         """Queue the inflow's next car at 0 m; it enters in the coming SUMO step."""

@@ -477,7 +477,8 @@ def _check_values(
         raise _fail(path, "file", f"malformed XML ({exc})") from exc
 
 
-def _readable_file(path: Path, what: str) -> None:
+def readable_file(path: Path, what: str) -> None:
+    """Raise ``FileNotFoundError`` / ``IsADirectoryError`` naming ``what`` unless ``path`` is a file."""
     if path.is_dir():
         raise IsADirectoryError(f"{what} {path} is a folder, expected a file")
     if not path.is_file():
@@ -488,7 +489,7 @@ def check_net_file(net_file: str | Path) -> None:
     """Refuse a network file with elements that are not a network's or values SUMO cannot take
     (module docstring): :class:`ScenarioError` naming the file, the element and the attribute."""
     path = Path(net_file)
-    _readable_file(path, "SUMO network file")
+    readable_file(path, "SUMO network file")
     _check_values(
         path,
         "a SUMO network",
@@ -502,7 +503,7 @@ def check_vtype_file(vtype_file: str | Path) -> None:
     """Refuse a vehicle-type file with other elements than vehicle types or values SUMO cannot
     take (module docstring): :class:`ScenarioError` naming the file, the vType and the attribute."""
     path = Path(vtype_file)
-    _readable_file(path, "SUMO vehicle-type file")
+    readable_file(path, "SUMO vehicle-type file")
     _check_values(
         path,
         "a SUMO vehicle-type file",

@@ -15,6 +15,14 @@ re-adding vehicles in the running simulation (much faster than ``load()``, which
 Highway cars of :class:`sumo_merge.drivers.SumoDriver` are added without those modes: SUMO drives
 them, and the env only reads them.
 
+With a route file (``ScenarioConfig.route_file``) the highway cars are SUMO's demand: SUMO inserts
+them itself, with its own insertion checks, and the env takes command of the Algorithm 1 ones as
+they depart (:meth:`SumoBackend.departed`, :meth:`SumoBackend.command`). SUMO's random stream can
+only be seeded when it starts, so such a backend restarts SUMO every episode
+(:meth:`SumoBackend.restart`); each run writes its own FCD file beside the FCD output, which is
+appended to it, every vehicle tagged with the run's episode, when the run ends
+(:class:`_EpisodeFcd`): one FCD file of every episode, times counted from each episode's start.
+
 A started backend that is never closed is closed anyway, by a :func:`weakref.finalize` hook, when
 it is garbage-collected or the interpreter exits normally: SUMO writes its FCD file only up to its
 output buffer until it is closed, so without the hook the file would lack its last time steps and
@@ -26,6 +34,7 @@ from __future__ import annotations
 import gc
 import itertools
 import os
+import re
 import sys
 import weakref
 from collections.abc import Sequence
@@ -51,8 +60,13 @@ def sumo_options(
     fcd_path: str | Path | None = None,
     fcd_precision: int | None = None,
     detect_collisions: bool = False,
+    insertion_checks: bool = False,
 ) -> list[str]:
     """SUMO command-line options of the scenario (``sumo_net/merge.sumocfg`` mirrors them).
+
+    ``insertion_checks``: SUMO's own checks for the vehicles it inserts (a route file's demand,
+    which SUMO places, delaying an insertion that is not safe); otherwise none, as every vehicle
+    is placed by the env exactly where its traffic preset says.
 
     ``fcd_path`` turns on the FCD output with ``fcd_precision`` decimal places (None: SUMO's).
     ``detect_collisions``: SUMO's own collision detection runs and records what it sees
@@ -76,8 +90,7 @@ def sumo_options(
         "warn" if detect_collisions else "none",
         "--collision.mingap-factor",
         "0",
-        "--insertion-checks",
-        "none",
+        *(() if insertion_checks else ("--insertion-checks", "none")),
         "--no-step-log",
         "true",
         "--no-warnings",
@@ -115,7 +128,64 @@ def _live_backend() -> SumoBackend | None:
     return None if _live is None else _live()
 
 
-def _end_simulation(sim: Any, fcd_path: Path | None, owner_pid: int) -> None:
+class _EpisodeFcd:
+    """The FCD output of a backend that restarts SUMO every episode: each run writes
+    :attr:`run_path` (beside :attr:`path`), whose time steps :meth:`append` adds to :attr:`path`
+    when the run ends, every ``<vehicle>`` tagged with the run's episode. :attr:`path` is a
+    complete FCD file after every run (SUMO's header once, then every run's time steps)."""
+
+    VEHICLE = re.compile(rb"(<vehicle [^>]*?)/>")
+    ROOT = b"<fcd-export"
+    CLOSE = b"</fcd-export>"
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.run_path = path.with_name(path.name + ".run")
+        self.episode = -1
+        """Episode of the current run."""
+        self._close_at: int | None = None
+        """Offset of the closing tag in :attr:`path`, once a run was appended (None: none yet)."""
+
+    @staticmethod
+    def _tagger(tag: bytes):
+        def add(match: re.Match[bytes]) -> bytes:
+            element = match.group(1).rstrip()
+            return element + b"/>" if b' episode="' in element else element + tag + b"/>"
+
+        return add
+
+    def append(self) -> None:
+        """Add the ended run's time steps to :attr:`path` and remove the run's own file."""
+        if not self.run_path.is_file():
+            return
+        _blank_header_timestamp(self.run_path)
+        data = self.run_path.read_bytes()
+        root = data.find(self.ROOT)
+        close = data.rfind(self.CLOSE)
+        if root < 0 or close < 0:
+            raise RuntimeError(f"{self.run_path}: SUMO's FCD output of one episode is incomplete")
+        body_start = data.index(b">", root) + 1
+        body = self.VEHICLE.sub(
+            self._tagger(b' episode="%d"' % self.episode), data[body_start:close]
+        )
+        if self._close_at is None:
+            with open(self.path, "wb") as fh:
+                fh.write(data[:body_start] + body)
+                self._close_at = fh.tell()
+                fh.write(data[close:])
+        else:
+            with open(self.path, "r+b") as fh:
+                fh.seek(self._close_at)
+                fh.write(body.removeprefix(b"\n"))  # the first run's body ends with one
+                self._close_at = fh.tell()
+                fh.write(data[close:])
+                fh.truncate()
+        self.run_path.unlink()
+
+
+def _end_simulation(
+    sim: Any, fcd_path: Path | None, owner_pid: int, episodes: _EpisodeFcd | None = None
+) -> None:
     """Close a simulation and complete its FCD file: the work of :meth:`SumoBackend.close`.
 
     Also the finalizer of a started backend (run when it is garbage-collected or at interpreter
@@ -126,15 +196,19 @@ def _end_simulation(sim: Any, fcd_path: Path | None, owner_pid: int) -> None:
     if os.getpid() != owner_pid:
         return
     sim.close()
-    if fcd_path is not None:
+    if episodes is not None:
+        episodes.append()
+    elif fcd_path is not None:
         _blank_header_timestamp(fcd_path)
 
 
-def _end_unattended(sim: Any, fcd_path: Path | None, owner_pid: int) -> None:
+def _end_unattended(
+    sim: Any, fcd_path: Path | None, owner_pid: int, episodes: _EpisodeFcd | None = None
+) -> None:
     """:func:`_end_simulation` as a finalizer: a failure (say, a TraCI SUMO that already died) is
     one line on stderr, not a traceback at garbage collection or interpreter exit."""
     try:
-        _end_simulation(sim, fcd_path, owner_pid)
+        _end_simulation(sim, fcd_path, owner_pid, episodes)
     except Exception as exc:
         print(f"sumo_merge: closing an unclosed SUMO simulation failed: {exc}", file=sys.stderr)
 
@@ -184,6 +258,7 @@ class SumoBackend:
         interface: SumoInterface,
         gui: bool,
         detect_collisions: bool = False,
+        route_file: str | Path | None = None,
     ) -> None:
         if interface not in SUMO_INTERFACES:
             raise ValueError(f"interface = {interface!r}: expected one of {list(SUMO_INTERFACES)}")
@@ -203,6 +278,11 @@ class SumoBackend:
         self.fcd_path = None if fcd_path is None else Path(fcd_path)
         self.fcd_precision = fcd_precision
         self.detect_collisions = detect_collisions
+        self.route_file = None if route_file is None else Path(route_file)
+        """SUMO's demand (a route file), or None: the env adds every vehicle."""
+        self._episode_fcd = (
+            None if self.route_file is None or self.fcd_path is None else _EpisodeFcd(self.fcd_path)
+        )
         self.seed: int | None = None
         self._running = False
         self._present: set[str] = set()
@@ -222,6 +302,7 @@ class SumoBackend:
         self._sim_step = sim.simulationStep
         self._arrived_number = sim.simulation.getArrivedNumber
         self._arrived_ids = sim.simulation.getArrivedIDList
+        self._departed_ids = sim.simulation.getDepartedIDList
         self._colliding_number = sim.simulation.getCollidingVehiclesNumber
         self._colliding_ids = sim.simulation.getCollidingVehiclesIDList
         libsumo = sys.modules.get("libsumo")
@@ -262,8 +343,16 @@ class SumoBackend:
         if self.fcd_path is not None:
             self.fcd_path.parent.mkdir(parents=True, exist_ok=True)
         args = ["-n", str(self.geometry.net_file), "-a", str(self.vtype_file)]
+        if self.route_file is not None:
+            args += ["-r", str(self.route_file)]
+        fcd = self.fcd_path if self._episode_fcd is None else self._episode_fcd.run_path
         args += sumo_options(
-            self.dt_s, seed, self.fcd_path, self.fcd_precision, self.detect_collisions
+            self.dt_s,
+            seed,
+            fcd,
+            self.fcd_precision,
+            self.detect_collisions,
+            insertion_checks=self.route_file is not None,
         )
         if self.interface == "libsumo":
             import libsumo  # here, not at the top: reading configs and --help never load SUMO
@@ -288,7 +377,7 @@ class SumoBackend:
                 raise RuntimeError(f"SUMO failed to start with {cmd}: {exc}") from exc
             self._bind(traci.getConnection(label))
         self._finalizer = weakref.finalize(
-            self, _end_unattended, self._sim, self.fcd_path, os.getpid()
+            self, _end_unattended, self._sim, self.fcd_path, os.getpid(), self._episode_fcd
         )
         self._running = True
         self.seed = seed
@@ -299,6 +388,27 @@ class SumoBackend:
                 route_id = f"route_from_{seg.edge_id}"
                 self._sim.route.add(route_id, list(self.geometry.route_from(seg.edge_id)))
                 self._routes[seg.edge_id] = route_id
+
+    def restart(self, seed: int, episode: int) -> None:
+        """End the running simulation, if any, and start a new one with ``--seed seed`` for
+        episode ``episode`` (a backend with a route file: its demand starts again, from SUMO's
+        random stream of this seed)."""
+        self.close()
+        if self._episode_fcd is not None:
+            self._episode_fcd.episode = episode
+        self.start(seed)
+
+    def departed(self) -> tuple[str, ...]:
+        """Ids of the vehicles SUMO inserted in the last step (a route file's demand; the ones
+        the env adds too)."""
+        return self._departed_ids()
+
+    def command(self, vehicle_id: str) -> None:
+        """Take command of a vehicle SUMO inserted: speed mode 0 and lane change mode 0, as for
+        a ``commanded`` vehicle of :meth:`add`."""
+        v = self._sim.vehicle
+        v.setSpeedMode(vehicle_id, 0)
+        v.setLaneChangeMode(vehicle_id, 0)
 
     def close(self) -> None:
         """End the simulation (flushes the FCD file). Safe to call twice."""
@@ -356,7 +466,7 @@ class SumoBackend:
         if commanded:
             v.setSpeedMode(vehicle_id, 0)
             v.setLaneChangeMode(vehicle_id, 0)
-        if self.fcd_path is not None:
+        if self.fcd_path is not None and self._episode_fcd is None:  # else: _EpisodeFcd tags
             v.setParameter(vehicle_id, EPISODE_PARAM, str(episode))
         self._present.add(vehicle_id)
 

@@ -10,6 +10,9 @@ environment asks the layout and never tests the preset's name. A new preset is a
 The random draws happen in a fixed order (ego speed, highway cars, first entry gap; then, per
 entering car, its speed and the next gap), so a seeded episode is a function of its seed (and,
 for the "authors" preset, of ``ScenarioConfig.column_seed``).
+
+A route file (``ScenarioConfig.route_file``) replaces a preset's highway cars and inflow by SUMO's
+own demand: :func:`check_route_file` and the section "SUMO demand" at the end of this module.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 from typing import ClassVar, Self
 
 import numpy as np
@@ -31,6 +35,7 @@ from .config import (
     ScenarioConfig,
 )
 from .names import TRAFFIC_PRESETS
+from .network import RoadGeometry, VehicleTypes, readable_file
 from .validation import check_int, check_real, fail
 
 Cars = list[tuple[float, float]]
@@ -349,3 +354,22 @@ def authors_column(seed: int, road_length_m: float, d: DenseTraffic = DENSE) -> 
     authors' ``constants.py`` draws at import after ``np.random.seed(seed)`` (numpy's legacy
     generator, ``RandomState(seed)``, whose normals their global ``np.random.normal`` returns)."""
     return column_positions(np.random.RandomState(seed), road_length_m, d)
+
+
+# ------------------------------------------------------------------------------ SUMO demand
+# A route file (.rou.xml) of flow, vehicle and trip elements on the highway replaces the traffic
+# preset's highway cars and inflow: SUMO inserts its vehicles itself, with its own departPos,
+# departSpeed, departLane and flow rates (vehsPerHour, period, probability, number), from its own
+# random stream, which the env seeds anew every episode (SumoBackend.restart with a seed drawn
+# from np_random). Each vehicle is driven per sumo_driver_fraction, as the preset's cars are: by
+# SUMO's models, or by Algorithm 1 from the step after it departs (speed mode 0 and lane change
+# mode 0 set as it departs). The preset ("paper") then only draws the ego's start.
+
+
+def check_route_file(
+    route_file: str | Path, geometry: RoadGeometry, vehicle_types: VehicleTypes
+) -> Path:
+    """The route file as a path, after checking that it is a file."""
+    path = Path(route_file)
+    readable_file(path, "SUMO route file")
+    return path

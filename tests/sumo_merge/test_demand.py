@@ -1,0 +1,145 @@
+"""Highway traffic from a user's SUMO route file (ScenarioConfig.route_file), on real libsumo."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import libsumo
+import pytest
+
+from agents.cli import main
+from sumo_merge import ScenarioConfig
+from sumo_merge.drivers import Algorithm1Driver, SumoDriver
+from sumo_merge.fcd import read_fcd
+from tests.sumo_merge.conftest import act
+
+SUMO_DEFAULT_SPEED_MODE = 31
+"""SUMO's speed mode of a car nobody commands (all safety checks on)."""
+FLOW = (
+    '<flow id="hw.main" type="highway" route="highway" begin="0" vehsPerHour="1393" '
+    'departLane="1" departPos="random" departSpeed="random"/>'
+)
+"""About NGSIM's 9.01 m/s at 23.28 m headway; random positions on the first edge, random speeds."""
+
+
+def route_file(tmp_path: Path, *elements: str, name: str = "demand.rou.xml") -> Path:
+    """A route file of the paper's highway route and ``elements``."""
+    path = tmp_path / name
+    body = "\n".join(f"    {e}" for e in elements)
+    path.write_text(
+        f'<routes>\n    <route id="highway" edges="approach merge exit"/>\n{body}\n</routes>\n',
+        encoding="utf-8",
+    )
+    return path
+
+
+def run(env, steps: int, lane_p: float = 0.0) -> list[dict]:
+    infos = []
+    for _ in range(steps):
+        *_, terminated, truncated, info = env.step(act(0.0, lane_p))
+        infos.append(info)
+        if terminated or truncated:
+            break
+    return infos
+
+
+# --------------------------------------------------------------------------- the demand drives
+@pytest.mark.sumo
+def test_flows_depart_and_algorithm1_drives_them(make_env, tmp_path):
+    env = make_env(route_file=str(route_file(tmp_path, FLOW)), max_episode_s=30.0)
+    env.reset(seed=0)
+    seen: set[str] = set()
+    for _ in range(200):
+        *_, terminated, truncated, _ = env.step(act(0.0, 0.0))
+        assert not (terminated or truncated)
+        seen.update(env._hw_ids)
+        modes = {libsumo.vehicle.getSpeedMode(vid) for vid in env._hw_ids}
+        assert modes <= {0}  # commanded from the step after it departed
+        xs = [x for x, _ in env.highway_cars]
+        assert xs == sorted(xs, reverse=True)  # front-first, as the env's own cars
+    assert len(seen) >= 6  # a car every 2.6 s for 20 s
+    assert all(vid.startswith("hw.main.") for vid in seen)
+    assert {type(env._drivers.driver_of(vid)) for vid in seen} == {Algorithm1Driver}
+    lanes = {libsumo.vehicle.getLaneID(vid) for vid in env._hw_ids}
+    assert lanes <= {"approach_1", "merge_1", "exit_0"}
+    # they drive: the front car has moved on from where it departed, on the first edge
+    assert env.highway_cars[0][0] > 65.0
+
+
+@pytest.mark.sumo
+def test_sumo_drivers_drive_the_demand_with_their_own_models(make_env, tmp_path):
+    config = ScenarioConfig.from_profile(
+        "paper-sumo-drivers", traffic="paper", route_file=str(route_file(tmp_path, FLOW))
+    )
+    env = make_env(config)
+    env.reset(seed=0)
+    run(env, 100)
+    assert env._hw_ids
+    assert {libsumo.vehicle.getSpeedMode(vid) for vid in env._hw_ids} == {SUMO_DEFAULT_SPEED_MODE}
+    assert {type(env._drivers.driver_of(vid)) for vid in env._hw_ids} == {SumoDriver}
+
+
+@pytest.mark.sumo
+def test_every_episode_restarts_the_demand_into_one_fcd_file(make_env, tmp_path):
+    fcd = tmp_path / "out.fcd.xml"
+    env = make_env(
+        route_file=str(route_file(tmp_path, FLOW)), fcd_path=str(fcd), max_episode_s=10.0
+    )
+    for seed in range(3):
+        env.reset(seed=seed)
+        infos = run(env, 1000, lane_p=1.0)
+        assert infos[-1]["sim_time_s"] <= 10.0
+    env.close()
+    df = read_fcd(fcd)
+    assert sorted(df.episode.unique()) == [0, 1, 2]
+    assert not df.episode.isna().any()  # every row tagged, also in the step a car departs
+    assert set(df.role) == {"ego", "highway"}
+    for _, episode in df.groupby("episode"):
+        assert episode.time_s.min() == 0.0  # each episode from its SUMO run's start
+        assert episode.vehicle_id.str.startswith("hw.main.0").any()
+    assert not fcd.with_name(fcd.name + ".run").exists()
+
+
+# --------------------------------------------------------------------------- the config
+@pytest.mark.parametrize(
+    ("field", "value", "expected"),
+    [
+        ("traffic", "dense", "ScenarioConfig.traffic = 'dense': expected 'paper' when route_file"),
+        ("n_highway_cars", 3, "ScenarioConfig.n_highway_cars = 3: expected its default 5"),
+        ("sumo_seed", 7, "ScenarioConfig.sumo_seed = 7: expected None when route_file is set"),
+    ],
+)
+def test_the_preset_s_traffic_is_refused_beside_a_route_file(field, value, expected):
+    with pytest.raises(ValueError, match=expected.replace("(", r"\(").replace(")", r"\)")):
+        ScenarioConfig(route_file="demand.rou.xml", **{field: value})
+
+
+def test_a_scenario_folder_s_route_file_is_a_file_of_the_folder(tmp_path, monkeypatch):
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    route_file(folder, FLOW, name="flows.rou.xml")
+    (folder / "scenario.toml").write_text('[scenario]\nroute_file = "flows.rou.xml"\n')
+    monkeypatch.chdir(tmp_path.parent)
+    config = ScenarioConfig.from_profile(folder)
+    assert config.route_file == str((folder / "flows.rou.xml").resolve())
+
+
+@pytest.mark.sumo
+def test_the_cli_runs_a_route_file(tmp_path, capsys):
+    path = route_file(tmp_path, FLOW)
+    out = tmp_path / "out"
+    argv = ["demo", "--episodes", "1", "--route-file", str(path), "--out-dir", str(out)]
+    assert main(argv) == 0
+    assert capsys.readouterr().out.splitlines()[0] == (
+        f"scenario: paper with route_file {str(path)!r} (from --route-file)"
+    )
+    assert (read_fcd(out / "demo.fcd.xml").role == "highway").any()
+
+
+def test_a_missing_route_file_is_one_line(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["demo", "--route-file", "missing.rou.xml", "--out-dir", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2, err
+    assert "SUMO route file not found: missing.rou.xml" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
