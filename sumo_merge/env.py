@@ -490,7 +490,7 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
                     "InitialState.highway: expected () with a route_file (the highway traffic is "
                     f"the demand of {self._demand})"
                 )
-            backend.restart(self._demand_seed(seed), self._episode + 1)
+            backend.restart(self._demand_seed(), self._episode + 1)
         elif not backend.running:
             sumo_seed = cfg.sumo_seed
             if sumo_seed is None:
@@ -724,17 +724,11 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         it anyway: the step then carries the car beyond)."""
         return min(max(x_m, 0.0), end_m)
 
-    def _demand_seed(self, seed: int | None) -> int:
-        """SUMO's seed for this episode of a route file's demand."""
-        if self.config.sumo_seed is not None:
-            return self.config.sumo_seed
-        if self._backend.seed is not None:
-            return self._backend.seed
-        return (
-            seed % SUMO_SEED_LIMIT
-            if seed is not None
-            else int(self.np_random.integers(SUMO_SEED_LIMIT))
-        )
+    def _demand_seed(self) -> int:
+        """SUMO's seed for this episode of a route file's demand: the env's first draw of the
+        episode, so that the episode (SUMO's departures, departPos "random", probability flows,
+        its drivers' dawdling) is a function of the reset's seed alone, whatever ran before."""
+        return int(self.np_random.integers(SUMO_SEED_LIMIT))
 
     def _departed(self, ego_expected: bool = False) -> list[str]:
         """The demand's cars SUMO inserted in the last step, each given its driver

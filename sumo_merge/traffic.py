@@ -360,8 +360,9 @@ def authors_column(seed: int, road_length_m: float, d: DenseTraffic = DENSE) -> 
 # A route file (.rou.xml) of flow, vehicle and trip elements on the highway replaces the traffic
 # preset's highway cars and inflow: SUMO inserts its vehicles itself, with its own departPos,
 # departSpeed, departLane and flow rates (vehsPerHour, period, probability, number), from its own
-# random stream, which the env seeds anew every episode (SumoBackend.restart with a seed drawn
-# from np_random). Each vehicle is driven per sumo_driver_fraction, as the preset's cars are: by
+# random stream, which the env seeds anew every episode: SumoBackend.restart with --seed the
+# first draw of the episode from np_random, so the same reset seed gives the same episode (and
+# FCD bytes), whatever episodes ran before, and another seed other traffic. Each vehicle is driven per sumo_driver_fraction, as the preset's cars are: by
 # SUMO's models, or by Algorithm 1 from the step after it departs (speed mode 0 and lane change
 # mode 0 set as it departs). The preset ("paper") then only draws the ego's start.
 

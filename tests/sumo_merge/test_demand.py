@@ -143,3 +143,79 @@ def test_a_missing_route_file_is_one_line(tmp_path, capsys):
     assert exit_info.value.code == 2, err
     assert "SUMO route file not found: missing.rou.xml" in err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+
+
+# --------------------------------------------------------------------------- re-seeded
+RANDOM_FLOWS = (
+    FLOW,
+    '<flow id="hw.sparse" type="highway" route="highway" begin="0" end="20" probability="0.1" '
+    'departLane="1" departPos="random" departSpeed="random"/>',
+)
+
+
+def episode_trace(env, seed: int, steps: int = 150) -> list[tuple]:
+    """The highway cars (id, x, v) after every step of the episode of ``seed``."""
+    env.reset(seed=seed)
+    trace = []
+    for _ in range(steps):
+        *_, terminated, truncated, _ = env.step(act(0.0, 1.0))
+        trace.append(tuple(zip(env._hw_ids, env._hw_x, env._hw_v, strict=True)))
+        if terminated or truncated:
+            break
+    return trace
+
+
+@pytest.mark.sumo
+def test_the_same_seed_gives_the_same_fcd_bytes(make_env, tmp_path):
+    path = route_file(tmp_path, *RANDOM_FLOWS)
+    fcd = tmp_path / "run.fcd.xml"
+    contents = []
+    for _ in range(2):
+        env = make_env(route_file=str(path), fcd_path=str(fcd), max_episode_s=15.0)
+        for seed in (3, 4):
+            episode_trace(env, seed)
+        env.close()
+        contents.append(fcd.read_bytes())
+        fcd.unlink()
+    assert contents[0] == contents[1]
+    assert b"hw.sparse." in contents[0]  # the probability flow departed too
+
+
+@pytest.mark.sumo
+def test_a_seeded_episode_does_not_depend_on_the_episodes_before(make_env, tmp_path):
+    env = make_env(route_file=str(route_file(tmp_path, *RANDOM_FLOWS)))
+    alone = episode_trace(env, 11)
+    episode_trace(env, 12)
+    env.reset()  # an unseeded episode in between
+    assert episode_trace(env, 11) == alone
+
+
+def departures(fcd: Path) -> dict[int, list[tuple]]:
+    """Per episode, SUMO's insertion of each car: (id, time, x, speed) of its first FCD row, as
+    SUMO placed it before the env commanded anything."""
+    df = read_fcd(fcd)
+    first = df[df.role == "highway"].groupby(["episode", "vehicle_id"], sort=False).head(1)
+    return {
+        int(e): [tuple(r) for r in g[["vehicle_id", "time_s", "x_m", "speed_mps"]].to_numpy()]
+        for e, g in first.groupby("episode")
+    }
+
+
+@pytest.mark.sumo
+def test_different_seeds_give_different_departures(make_env, tmp_path):
+    fcd = tmp_path / "run.fcd.xml"
+    env = make_env(
+        route_file=str(route_file(tmp_path, *RANDOM_FLOWS)), fcd_path=str(fcd), max_episode_s=20.0
+    )
+    for seed in (0, 1, 0):
+        episode_trace(env, seed, steps=200)
+    env.reset()  # unseeded: the env's stream goes on, and draws new traffic too
+    run(env, 200)
+    env.close()
+    by_episode = departures(fcd)
+    first = {e: cars[0] for e, cars in by_episode.items()}
+    assert first[0][0] == "hw.main.0" and first[0][2:] != first[1][2:]  # random departPos, speed
+    assert by_episode[0] == by_episode[2]  # seed 0 again
+    assert len({tuple(cars) for cars in by_episode.values()}) == 3
+    sparse = [[c[1] for c in cars if c[0].startswith("hw.sparse.")] for cars in by_episode.values()]
+    assert sparse[0] != sparse[1]  # the probability flow's departure times
