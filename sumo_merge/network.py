@@ -402,6 +402,7 @@ _NAME_ATTRIBUTES = frozenset(
         "value",
         "color",
         "vTypes",
+        "route",
     }
 )
 """Attributes that name things (ids, references, free text): never read as numbers, so a name
@@ -509,6 +510,29 @@ def check_vtype_file(vtype_file: str | Path) -> None:
         "a SUMO vehicle-type file",
         VTYPE_FILE_ROOTS,
         lambda tag: tag in VTYPE_FILE_ELEMENTS or tag.startswith("carFollowing-"),
+        lambda tag: VTYPE_VALUES if tag == "vType" else {},
+    )
+
+
+ROUTE_FILE_ELEMENTS = frozenset(
+    {"vType", "vTypeDistribution", "route", "vehicle", "flow", "trip", "param"}
+)
+"""What a route file of the highway's demand may hold besides its root ``<routes>`` (and
+``carFollowing-*`` models of its vTypes): vehicle types, routes and the vehicles, flows and trips
+on them; nothing that would write files, stop vehicles or add persons."""
+
+
+def check_route_values(route_file: str | Path) -> None:
+    """Refuse a route file with other elements than :data:`ROUTE_FILE_ELEMENTS`, a DOCTYPE, or
+    values SUMO cannot take, as :func:`check_vtype_file` does for vehicle types (what the demand
+    may be on this road is :func:`sumo_merge.traffic.check_route_file`'s)."""
+    path = Path(route_file)
+    readable_file(path, "SUMO route file")
+    _check_values(
+        path,
+        "a SUMO route file of the highway's demand",
+        ("routes",),
+        lambda tag: tag in ROUTE_FILE_ELEMENTS or tag.startswith("carFollowing-"),
         lambda tag: VTYPE_VALUES if tag == "vType" else {},
     )
 

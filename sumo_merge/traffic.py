@@ -18,6 +18,8 @@ own demand: :func:`check_route_file` and the section "SUMO demand" at the end of
 from __future__ import annotations
 
 import math
+import re
+import xml.parsers.expat
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from functools import lru_cache
@@ -34,8 +36,9 @@ from .config import (
     PAPER_HIGHWAY_CARS,
     ScenarioConfig,
 )
-from .names import TRAFFIC_PRESETS
-from .network import RoadGeometry, VehicleTypes, readable_file
+from .drivers import SUMO_CAR_FOLLOW_MODELS, SUMO_LANE_CHANGE_MODELS
+from .names import EGO_ID, HIGHWAY_PREFIX, TRAFFIC_PRESETS
+from .network import RoadGeometry, ScenarioError, VehicleTypes, check_route_values
 from .validation import check_int, check_real, fail
 
 Cars = list[tuple[float, float]]
@@ -367,10 +370,415 @@ def authors_column(seed: int, road_length_m: float, d: DenseTraffic = DENSE) -> 
 # mode 0 set as it departs). The preset ("paper") then only draws the ego's start.
 
 
+DEPART_POS_WORDS = ("random", "free", "random_free", "base", "last", "stop", "splitFront")
+"""SUMO's ``departPos`` keywords."""
+DEPART_SPEED_WORDS = ("random", "max", "desired", "speedLimit", "last", "avg")
+"""SUMO's ``departSpeed`` keywords."""
+FLOW_RATES = ("vehsPerHour", "period", "probability")
+"""A flow's rate attributes: SUMO takes one of them (or ``number`` over ``begin``..``end``)."""
+SUMO_DEFAULT_LENGTH_M = 5.0
+"""Length of a vType that gives none and no ``vClass`` (SUMO's passenger car)."""
+DEMAND_ELEMENTS = ("vehicle", "flow", "trip")
+"""The elements that put cars on the road."""
+_CHILDREN: dict[str, tuple[str, ...]] = {
+    "routes": ("vType", "vTypeDistribution", "route", *DEMAND_ELEMENTS),
+    "vType": ("param",),
+    "vTypeDistribution": ("vType",),
+    "route": ("param",),
+    **dict.fromkeys(DEMAND_ELEMENTS, ("route", "param")),
+}
+"""Where each element of a route file may be (a ``carFollowing-*`` model: in a vType)."""
+
+
+def _vtype_lengths(vtype_file: Path) -> tuple[dict[str, float | None], set[str]]:
+    """The vTypes of the vehicle-type file (id -> length, None for SUMO's default) and its
+    vTypeDistribution ids (the file is checked already, by :func:`load_vehicle_types`)."""
+    lengths: dict[str, float | None] = {}
+    distributions: set[str] = set()
+    parser = xml.parsers.expat.ParserCreate()
+
+    def start(tag: str, attrs: dict[str, str]) -> None:
+        if tag == "vType" and "id" in attrs:
+            lengths[attrs["id"]] = _type_length(attrs)
+        elif tag == "vTypeDistribution" and "id" in attrs:
+            distributions.add(attrs["id"])
+
+    parser.StartElementHandler = start
+    with open(vtype_file, "rb") as f:
+        parser.ParseFile(f)
+    return lengths, distributions
+
+
+def _type_length(attrs: dict[str, str]) -> float | None:
+    """A vType's length: its ``length``, SUMO's default 5 m without one (and without a vClass,
+    or vClass passenger), or None: a vClass's own default length, which is not read here."""
+    if "length" in attrs:
+        return float(attrs["length"])  # a positive number: check_route_values / check_vtype_file
+    return SUMO_DEFAULT_LENGTH_M if attrs.get("vClass", "passenger") == "passenger" else None
+
+
+def _seconds(text: str | None, low: float = 0.0) -> float | None:
+    """A time in seconds >= ``low``, or None if ``text`` is none."""
+    try:
+        value = float(text) if text is not None else math.nan
+    except ValueError:
+        return None
+    return value if math.isfinite(value) and value >= low else None
+
+
+class _RouteFileCheck:
+    """One pass of expat over a route file: each problem a :class:`ScenarioError` naming the
+    file, the element (tag, id, line) and what was expected (:func:`check_route_file`)."""
+
+    def __init__(self, path: Path, geometry: RoadGeometry, vehicle_types: VehicleTypes) -> None:
+        self.path = path
+        self.geometry = geometry
+        self.vehicle_types = vehicle_types
+        self.highway = geometry.highway_edges or (
+            geometry.edges.approach,
+            geometry.edges.merge,
+            geometry.edges.exit,
+        )
+        self.type_lengths, distributions = _vtype_lengths(vehicle_types.vtype_file)
+        self.vtype_file_types = set(self.type_lengths) | distributions
+        self.distributions = distributions
+        self.routes: dict[str, tuple[str, ...]] = {}
+        self.cars: set[str] = set()
+        self.open: list[tuple[str, dict[str, str], str]] = []
+        """The open elements: (tag, attributes, label)."""
+        self.embedded_route: tuple[str, ...] | None = None
+        self.distribution_members: list[str] = []
+        self.parser = xml.parsers.expat.ParserCreate()
+        self.parser.StartElementHandler = self.start
+        self.parser.EndElementHandler = self.end
+
+    def run(self) -> None:
+        with open(self.path, "rb") as f:
+            self.parser.ParseFile(f)  # malformed XML: check_route_values has refused it
+        if not self.cars:
+            raise ScenarioError(
+                f"{self.path}: <routes>: no vehicle, flow or trip: expected the highway's demand"
+            )
+
+    # -------------------------------------------------------------------- helpers
+    def fail(self, label: str, problem: str) -> ScenarioError:
+        return ScenarioError(f"{self.path}: {label}: {problem}")
+
+    def label(self, tag: str, attrs: dict[str, str]) -> str:
+        line = self.parser.CurrentLineNumber
+        ident = attrs.get("id")
+        return f"{tag} {ident!r} (line {line})" if ident is not None else f"<{tag}> (line {line})"
+
+    def highway_text(self) -> str:
+        return f"[{', '.join(repr(e) for e in self.highway)}] of {self.geometry.net_file}"
+
+    def check_edges(self, label: str, name: str, edges: tuple[str, ...]) -> tuple[str, ...]:
+        """A route's edges: consecutive edges of the highway path, to the road end."""
+        for edge in edges:
+            if edge not in self.highway:
+                raise self.fail(
+                    label,
+                    f"{name}: edge {edge!r} is not on the highway: expected edges of the "
+                    f"highway path {self.highway_text()}",
+                )
+        first = self.highway.index(edges[0]) if edges else 0
+        if not edges or edges != self.highway[first:]:
+            raise self.fail(
+                label,
+                f"{name} = {' '.join(edges)!r}: expected consecutive edges of the highway path "
+                f"{self.highway_text()} to its end {self.highway[-1]!r} (the env's cars leave "
+                "the road there)",
+            )
+        return edges
+
+    def lanes_of(self, edge: str) -> int:
+        return sum(1 for lane in self.geometry.lane_roles if lane.rpartition("_")[0] == edge)
+
+    def highway_segment(self, edge: str):
+        return next(seg for seg in self.geometry.highway if seg.edge_id == edge)
+
+    # -------------------------------------------------------------------- elements
+    def start(self, tag: str, attrs: dict[str, str]) -> None:
+        label = self.label(tag, attrs)
+        parent = self.open[-1][0] if self.open else None
+        if parent is None:
+            if tag != "routes":
+                raise self.fail(label, "expected the root <routes> of a SUMO route file")
+        elif tag.startswith("carFollowing-"):
+            if parent != "vType":
+                raise self.fail(label, f"not expected in <{parent}>: a model belongs in a <vType>")
+        elif tag not in _CHILDREN.get(parent, ()):
+            inside = ", ".join(f"<{t}>" for t in _CHILDREN.get(parent, ())) or "nothing"
+            raise self.fail(label, f"not expected in <{parent}>: expected {inside}")
+        if tag == "param" and attrs.get("key") == "episode":
+            raise self.fail(label, "key 'episode' is the env's (each car's episode in the FCD)")
+        if tag == "vType":
+            self.vtype(label, attrs, in_distribution=parent == "vTypeDistribution")
+        elif tag == "vTypeDistribution":
+            self.distribution_members = []
+            distribution = self.new_type(label, attrs)
+            self.distributions.add(distribution)
+            self.vtype_file_types.add(distribution)
+        elif tag == "route":
+            if "edges" not in attrs:
+                raise self.fail(label, "expected edges")
+            edges = self.check_edges(label, "edges", tuple(attrs["edges"].split()))
+            if parent == "routes":
+                if "id" not in attrs:
+                    raise self.fail(label, "expected an id")
+                self.routes[attrs["id"]] = edges
+            else:
+                self.embedded_route = edges
+        elif tag in DEMAND_ELEMENTS:
+            self.embedded_route = None
+            self.car(label, tag, attrs)
+        self.open.append((tag, attrs, label))
+
+    def end(self, tag: str) -> None:
+        _, attrs, label = self.open.pop()
+        if tag in DEMAND_ELEMENTS:
+            self.car_route(label, tag, attrs)
+        elif tag == "vTypeDistribution":
+            members = self.distribution_members + attrs.get("vTypes", "").split()
+            if not members:
+                raise self.fail(label, "expected vTypes or <vType> elements in it")
+            for member in members:
+                self.used_type(label, "vTypes", member)
+
+    def new_type(self, label: str, attrs: dict[str, str]) -> str:
+        type_id = attrs.get("id")
+        if not type_id:
+            raise self.fail(label, "expected an id")
+        if type_id in self.vtype_file_types:
+            raise self.fail(
+                label,
+                f"id {type_id!r} is a vType of {self.vehicle_types.vtype_file} already: "
+                "expected a new id (or use that one)",
+            )
+        return type_id
+
+    def vtype(self, label: str, attrs: dict[str, str], in_distribution: bool) -> None:
+        type_id = self.new_type(label, attrs)
+        for what, value, choices in (
+            ("carFollowModel", attrs.get("carFollowModel"), SUMO_CAR_FOLLOW_MODELS),
+            ("laneChangeModel", attrs.get("laneChangeModel"), SUMO_LANE_CHANGE_MODELS),
+        ):
+            if value is not None and value not in choices:
+                raise self.fail(
+                    label, f"{what} = {value!r}: expected one of {list(choices)} (SUMO's names)"
+                )
+        self.type_lengths[type_id] = _type_length(attrs)
+        self.vtype_file_types.add(type_id)
+        if in_distribution:
+            self.distribution_members.append(type_id)
+
+    def used_type(self, label: str, what: str, type_id: str) -> None:
+        """A type a car or distribution uses: known, not the ego's, of the highway cars' length."""
+        types = self.vehicle_types
+        if type_id == types.ego_type:
+            raise self.fail(
+                label,
+                f"{what} = {type_id!r} is the ego's vType: expected a highway car's, such as "
+                f"{types.highway_type!r}",
+            )
+        if type_id not in self.vtype_file_types:
+            raise self.fail(
+                label,
+                f"{what} = {type_id!r}: unknown vType: expected one of "
+                f"{sorted(self.vtype_file_types - {types.ego_type})} (of "
+                f"{types.vtype_file} or of this file, defined before it)",
+            )
+        if type_id in self.distributions:
+            return  # its members were checked where it was defined
+        length = self.type_lengths.get(type_id)
+        if length != types.highway_length_m:
+            got = "a vClass default" if length is None else f"{length:g} m"
+            raise self.fail(
+                label,
+                f"{what} = {type_id!r} has length {got}: expected {types.highway_length_m:g} m, "
+                f"the length of vType {types.highway_type!r} of {types.vtype_file} (the env "
+                "measures every highway car's gap with it)",
+            )
+
+    def car(self, label: str, tag: str, attrs: dict[str, str]) -> None:
+        """A vehicle, flow or trip's own attributes (its route: :meth:`car_route`)."""
+        vid = attrs.get("id")
+        if not vid:
+            raise self.fail(label, "expected an id")
+        if vid == EGO_ID:
+            raise self.fail(
+                label, f"id {EGO_ID!r} is the ego's: expected another id (the env adds the ego)"
+            )
+        if not vid.startswith(HIGHWAY_PREFIX):
+            raise self.fail(
+                label,
+                f"id {vid!r}: expected an id starting with {HIGHWAY_PREFIX!r}, the env's highway "
+                "cars' (their role in the FCD file)",
+            )
+        if vid in self.cars:
+            raise self.fail(label, f"id {vid!r} is taken by an element before it")
+        self.cars.add(vid)
+        if "type" not in attrs:
+            raise self.fail(
+                label,
+                f"expected a type (SUMO's default vType is no highway car's): such as "
+                f"{self.vehicle_types.highway_type!r}",
+            )
+        self.used_type(label, "type", attrs["type"])
+        if tag == "flow":
+            self.flow(label, attrs)
+        elif _seconds(attrs.get("depart")) is None:
+            raise self.fail(
+                label, f"depart = {attrs.get('depart')!r}: expected a time in seconds >= 0"
+            )
+        speed = attrs.get("departSpeed")
+        if speed is not None and speed not in DEPART_SPEED_WORDS and _seconds(speed) is None:
+            raise self.fail(
+                label,
+                f"departSpeed = {speed!r}: expected a speed in m/s >= 0 or one of "
+                f"{list(DEPART_SPEED_WORDS)}",
+            )
+
+    def flow(self, label: str, attrs: dict[str, str]) -> None:
+        rates = [name for name in FLOW_RATES if name in attrs]
+        if len(rates) > 1:
+            raise self.fail(label, f"{' and '.join(rates)}: expected one of {list(FLOW_RATES)}")
+        begin = _seconds(attrs.get("begin", "0"))
+        if begin is None:
+            raise self.fail(label, f"begin = {attrs['begin']!r}: expected a time in seconds >= 0")
+        if "end" in attrs and _seconds(attrs["end"], begin) is None:
+            raise self.fail(label, f"end = {attrs['end']!r}: expected a time >= begin {begin:g} s")
+        if "number" in attrs:
+            number = attrs["number"]
+            if not number.isdigit() or int(number) < 1:
+                raise self.fail(label, f"number = {number!r}: expected an integer >= 1")
+        if not rates:
+            if "number" not in attrs or "end" not in attrs:
+                raise self.fail(
+                    label,
+                    f"no rate: expected one of {list(FLOW_RATES)}, or number with end (a flow "
+                    "without an end is fine: each episode restarts the demand)",
+                )
+            return
+        rate, value = rates[0], attrs[rates[0]]
+        number = _seconds(value)
+        if rate == "period" and (m := re.fullmatch(r"exp\((.*)\)", value)):
+            number = _seconds(m.group(1))
+        good = number is not None and number > 0 and (rate != "probability" or number <= 1)
+        if not good:
+            expected = {
+                "vehsPerHour": "cars per hour > 0",
+                "period": "seconds > 0, or exp(rate) with rate > 0",
+                "probability": "a probability per second in (0, 1]",
+            }[rate]
+            raise self.fail(label, f"{rate} = {value!r}: expected {expected}")
+
+    def car_route(self, label: str, tag: str, attrs: dict[str, str]) -> None:
+        """A car's route (attribute, embedded, or from/to) and its departure on it."""
+        if self.embedded_route is not None:
+            edges = self.embedded_route
+        elif "route" in attrs:
+            if attrs["route"] not in self.routes:
+                raise self.fail(
+                    label,
+                    f"route = {attrs['route']!r}: no <route> of that id before it: expected "
+                    f"one of {sorted(self.routes)}",
+                )
+            edges = self.routes[attrs["route"]]
+        elif tag != "vehicle" and "from" in attrs and "to" in attrs:
+            for name in ("from", "to"):
+                if attrs[name] not in self.highway:
+                    raise self.fail(
+                        label,
+                        f"{name}: edge {attrs[name]!r} is not on the highway: expected edges of "
+                        f"the highway path {self.highway_text()}",
+                    )
+            first = self.highway.index(attrs["from"])
+            if attrs["to"] != self.highway[-1]:
+                raise self.fail(
+                    label,
+                    f"to = {attrs['to']!r}: expected the highway's last edge "
+                    f"{self.highway[-1]!r} (the env's cars leave the road there)",
+                )
+            edges = self.highway[first:]
+            for via in attrs.get("via", "").split():
+                if via not in edges:
+                    raise self.fail(
+                        label,
+                        f"via: edge {via!r} is not on the highway from {attrs['from']!r}: "
+                        f"expected edges of the highway path {self.highway_text()}",
+                    )
+        else:
+            how = "a route (attribute or <route> in it)"
+            raise self.fail(
+                label, f"expected {how}" + ("" if tag == "vehicle" else ", or from and to")
+            )
+        self.departure(label, attrs, edges[0])
+
+    def departure(self, label: str, attrs: dict[str, str], edge: str) -> None:
+        """``departLane`` and ``departPos`` on the edge the car departs from."""
+        seg = self.highway_segment(edge)
+        lanes = self.lanes_of(edge)
+        lane = attrs.get("departLane")
+        expected = (
+            f"expected {seg.lane_index}: lane {seg.lane_index} of edge {edge!r} is the highway "
+            "lane the env's highway cars drive on"
+        )
+        if lane is None or lane == "first":
+            if seg.lane_index != 0:
+                raise self.fail(
+                    label,
+                    f"departLane = {lane or 'first (SUMO default)'!r}: lane 0 of edge {edge!r} is "
+                    f"the {self.geometry.lane_roles.get(f'{edge}_0', 'ramp')}; {expected}",
+                )
+        elif not lane.isdigit():
+            raise self.fail(label, f"departLane = {lane!r}: {expected}")
+        elif int(lane) >= lanes:
+            raise self.fail(
+                label,
+                f"departLane = {lane!r}: edge {edge!r} has lanes 0 to {lanes - 1}; {expected}",
+            )
+        elif int(lane) != seg.lane_index:
+            role = self.geometry.lane_roles.get(f"{edge}_{lane}", "highway")
+            raise self.fail(
+                label, f"departLane = {lane!r}: lane {lane} is the {role}'s; {expected}"
+            )
+        pos = attrs.get("departPos")
+        length = seg.end_m - seg.start_m
+        if pos is not None and pos not in DEPART_POS_WORDS:
+            try:
+                value = float(pos)
+            except ValueError:
+                value = math.nan
+            if not -length <= value <= length:
+                raise self.fail(
+                    label,
+                    f"departPos = {pos!r}: expected a position in metres on edge {edge!r} "
+                    f"(-{length:g} to {length:g}, negative from its end) or one of "
+                    f"{list(DEPART_POS_WORDS)}",
+                )
+
+
 def check_route_file(
     route_file: str | Path, geometry: RoadGeometry, vehicle_types: VehicleTypes
 ) -> Path:
-    """The route file as a path, after checking that it is a file."""
+    """The route file as a path, after checking, before SUMO starts, that the env can drive its
+    demand on this road: each problem a :class:`~sumo_merge.network.ScenarioError` naming the
+    file, the element (tag, id, line) and what was expected.
+
+    Its elements and values first (:func:`sumo_merge.network.check_route_values`: XML, no
+    DOCTYPE, only vTypes, routes, vehicles, flows and trips); then: every route, ``from``,
+    ``to`` and ``via`` on the highway path, a route running on it to the road end; every car
+    (vehicle, flow, trip) with an id starting ``hw.`` (never the ego's ``ego``), a known vType
+    that is not the ego's and has the highway cars' length (vTypes and distributions of the
+    vehicle-type file or of this file, with SUMO's model names), ``departLane`` the highway lane
+    the env's cars drive on (SUMO's default "first" only where that is lane 0), ``departPos`` on
+    the departure edge and ``departSpeed`` a speed or SUMO's keyword; a vehicle or trip a
+    ``depart`` time, a flow one rate (``vehsPerHour``, ``period`` or ``exp(rate)``,
+    ``probability``) or ``number`` with ``end``. A flow without an end is fine: the episodes end
+    (``max_episode_s``), and each one restarts the demand. At least one car.
+    """
     path = Path(route_file)
-    readable_file(path, "SUMO route file")
+    check_route_values(path)
+    _RouteFileCheck(path, geometry, vehicle_types).run()
     return path

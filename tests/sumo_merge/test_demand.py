@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import libsumo
 import pytest
 
 from agents.cli import main
-from sumo_merge import ScenarioConfig
+from sumo_merge import ScenarioConfig, SumoMergeEnv
 from sumo_merge.drivers import Algorithm1Driver, SumoDriver
 from sumo_merge.fcd import read_fcd
 from tests.sumo_merge.conftest import act
@@ -219,3 +220,235 @@ def test_different_seeds_give_different_departures(make_env, tmp_path):
     assert len({tuple(cars) for cars in by_episode.values()}) == 3
     sparse = [[c[1] for c in cars if c[0].startswith("hw.sparse.")] for cars in by_episode.values()]
     assert sparse[0] != sparse[1]  # the probability flow's departure times
+
+
+# --------------------------------------------------------------------------- bad input
+GOOD_TYPE = '<vType id="car" length="5" carFollowModel="IDM"/>'
+
+
+def _flow(**attrs: str) -> str:
+    """The good flow FLOW with ``attrs`` changed (None removes one)."""
+    values = {
+        "id": "hw.main",
+        "type": "highway",
+        "route": "highway",
+        "begin": "0",
+        "vehsPerHour": "1393",
+        "departLane": "1",
+        "departPos": "random",
+    }
+    values.update(attrs)
+    text = " ".join(f'{k}="{v}"' for k, v in values.items() if v is not None)
+    return f"<flow {text}/>"
+
+
+BAD_ROUTE_FILES = [
+    # (case, the route file's text or its elements after the highway route, the message)
+    ("not XML", "route_file = 'flows'\n", "demand.rou.xml: file: malformed XML (syntax error"),
+    (
+        "another root",
+        "<additional/>\n",
+        "demand.rou.xml: <additional> (line 1): not a SUMO route file of the highway's demand: "
+        "expected the root <routes>",
+    ),
+    (
+        "a DOCTYPE",
+        '<!DOCTYPE routes [<!ENTITY x SYSTEM "/etc/passwd">]>\n<routes/>\n',
+        "<!DOCTYPE routes> (line 1): a SUMO route file of the highway's demand needs no DOCTYPE",
+    ),
+    (
+        "a person",
+        ['<person id="p" depart="0"/>', FLOW],
+        "person 'p' (line 3): not an element of a SUMO route file of the highway's demand",
+    ),
+    ("no demand", [], "<routes>: no vehicle, flow or trip: expected the highway's demand"),
+    (
+        "an edge off the highway",
+        ['<route id="off" edges="approach nowhere"/>'],
+        "route 'off' (line 3): edges: edge 'nowhere' is not on the highway: expected edges of the "
+        "highway path ['approach', 'merge', 'exit'] of",
+    ),
+    (
+        "a route short of the road end",
+        ['<route id="short" edges="approach merge"/>'],
+        "route 'short' (line 3): edges = 'approach merge': expected consecutive edges of the "
+        "highway path ['approach', 'merge', 'exit'] of",
+    ),
+    (
+        "a route that skips an edge",
+        ['<flow id="hw.f" type="highway" vehsPerHour="100"><route edges="approach exit"/></flow>'],
+        "<route> (line 3): edges = 'approach exit': expected consecutive edges",
+    ),
+    (
+        "a trip to an edge before the end",
+        ['<trip id="hw.t" type="highway" depart="0" from="approach" to="merge" departLane="1"/>'],
+        "trip 'hw.t' (line 3): to = 'merge': expected the highway's last edge 'exit'",
+    ),
+    (
+        "the ego's id",
+        ['<vehicle id="ego" type="highway" route="highway" depart="0" departLane="1"/>'],
+        "vehicle 'ego' (line 3): id 'ego' is the ego's: expected another id (the env adds the ego)",
+    ),
+    (
+        "an id without the highway prefix",
+        [_flow(id="main")],
+        "flow 'main' (line 3): id 'main': expected an id starting with 'hw.'",
+    ),
+    (
+        "an unknown vType",
+        [_flow(type="truck")],
+        "flow 'hw.main' (line 3): type = 'truck': unknown vType: expected one of ['highway'] (of",
+    ),
+    ("the ego's vType", [_flow(type="ego")], "type = 'ego' is the ego's vType: expected a"),
+    ("no vType", [_flow(type=None)], "flow 'hw.main' (line 3): expected a type (SUMO's default"),
+    (
+        "a vType of another length",
+        ['<vType id="long" length="12"/>', _flow(type="long")],
+        "flow 'hw.main' (line 4): type = 'long' has length 12 m: expected 5 m, the length of "
+        "vType 'highway' of",
+    ),
+    (
+        "a vType of an unknown model",
+        ['<vType id="car" carFollowModel="Kraus"/>', _flow(type="car")],
+        "vType 'car' (line 3): carFollowModel = 'Kraus': expected one of ['Krauss'",
+    ),
+    (
+        "a vType the vtype file has",
+        ['<vType id="highway" length="5"/>', FLOW],
+        "vType 'highway' (line 3): id 'highway' is a vType of",
+    ),
+    (
+        "a flow without a rate or bound",
+        [_flow(vehsPerHour=None)],
+        "flow 'hw.main' (line 3): no rate: expected one of ['vehsPerHour', 'period', "
+        "'probability'], or number with end",
+    ),
+    (
+        "a flow with two rates",
+        [_flow(period="2")],
+        "flow 'hw.main' (line 3): vehsPerHour and period: expected one of",
+    ),
+    (
+        "a probability above 1",
+        [_flow(vehsPerHour=None, probability="1.5")],
+        "probability = '1.5': expected a probability per second in (0, 1]",
+    ),
+    (
+        "an end before the begin",
+        [_flow(begin="10", end="5")],
+        "end = '5': expected a time >= begin",
+    ),
+    (
+        "departLane beyond the lanes",
+        [_flow(departLane="2")],
+        "flow 'hw.main' (line 3): departLane = '2': edge 'approach' has lanes 0 to 1; expected 1: "
+        "lane 1 of edge 'approach' is the highway lane the env's highway cars drive on",
+    ),
+    (
+        "departLane on the ramp",
+        [_flow(departLane="0")],
+        "departLane = '0': lane 0 is the ramp's; expected 1",
+    ),
+    (
+        "SUMO's default departLane, the ramp here",
+        [_flow(departLane=None)],
+        "departLane = 'first (SUMO default)': lane 0 of edge 'approach' is the ramp; expected 1",
+    ),
+    (
+        "departPos off the edge",
+        [_flow(departPos="70")],
+        "departPos = '70': expected a position in metres on edge 'approach' (-65 to 65",
+    ),
+    (
+        "departSpeed not a speed",
+        [_flow(departSpeed="fast")],
+        "departSpeed = 'fast': expected a speed in m/s >= 0 or one of ['random'",
+    ),
+    (
+        "a route not defined",
+        [_flow(route="elsewhere")],
+        "route = 'elsewhere': no <route> of that id before it: expected one of ['highway']",
+    ),
+    (
+        "a non-finite number",
+        [_flow(vehsPerHour="nan")],
+        "vehsPerHour = 'nan': expected a finite number",
+    ),
+]
+
+
+def _bad_route_file(tmp_path: Path, content) -> Path:
+    if isinstance(content, str):
+        path = tmp_path / "demand.rou.xml"
+        path.write_text(content, encoding="utf-8")
+        return path
+    return route_file(tmp_path, *content)
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [case[1:] for case in BAD_ROUTE_FILES],
+    ids=[case[0] for case in BAD_ROUTE_FILES],
+)
+def test_a_route_file_that_does_not_fit_is_one_line_before_sumo_starts(
+    content, message, tmp_path, capsys, monkeypatch
+):
+    path = _bad_route_file(tmp_path, content)
+
+    def no_sumo(*args, **kwargs):
+        raise AssertionError("SUMO started")
+
+    monkeypatch.setattr(libsumo, "start", no_sumo)
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["demo", "--episodes", "1", "--route-file", str(path), "--out-dir", str(out)])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2, err
+    assert err.startswith("sumo-merge demo: error: "), err
+    assert message in err, err
+    assert str(path) in err, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.sumo
+@pytest.mark.parametrize(
+    "elements",
+    [
+        [FLOW],
+        [_flow(vehsPerHour=None, period="exp(0.4)", end="50")],
+        [_flow(vehsPerHour=None, number="5", end="10", departPos="0", departSpeed="desired")],
+        [GOOD_TYPE, _flow(type="car", departPos="-3")],
+        [
+            '<vTypeDistribution id="mix"><vType id="a" length="5" probability="0.5"/>'
+            '<vType id="b" length="5" carFollowModel="IDM" probability="0.5"/></vTypeDistribution>',
+            _flow(type="mix"),
+        ],
+        ['<trip id="hw.t" type="highway" depart="1" from="merge" to="exit" departLane="1"/>'],
+        [
+            '<vehicle id="hw.v" type="highway" depart="0" departLane="0" departPos="10">'
+            '<route edges="exit"/><param key="note" value="on the last edge"/></vehicle>'
+        ],
+    ],
+    ids=["flow", "exp-period", "number-end", "own-vtype", "distribution", "trip", "vehicle"],
+)
+def test_sumo_s_demand_forms_are_accepted_and_run(elements, tmp_path, make_env):
+    env = make_env(route_file=str(route_file(tmp_path, *elements)), max_episode_s=12.0)
+    env.reset(seed=1)
+    seen: set[str] = set()
+    for _ in range(100):
+        env.step(act(0.0, 0.0))
+        seen.update(env._hw_ids)
+    assert seen and all(vid.startswith("hw.") for vid in seen)
+
+
+def test_a_flow_off_a_separate_ramp_edge_is_refused(tmp_path):
+    config = ScenarioConfig.from_profile("two-lane")
+    path = tmp_path / "ramp.rou.xml"
+    path.write_text(
+        '<routes>\n    <flow id="hw.r" type="highway" vehsPerHour="100">'
+        '<route edges="ramp merge exit"/></flow>\n</routes>\n',
+        encoding="utf-8",
+    )
+    with pytest.raises(ValueError, match="edges: edge 'ramp' is not on the highway"):
+        SumoMergeEnv(dataclasses.replace(config, route_file=str(path)))
