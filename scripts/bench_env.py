@@ -195,8 +195,10 @@ def library_bare_loop(
     highway and ramp edge, however the net is drawn), vehicle types and SUMO options; the ego on
     the ramp at 0 m commanded by setSpeed; the highway cars at the mean positions of the
     scenario's traffic (the "paper" preset's places, else cars a "dense" mean gap apart from the
-    road end back to 0 m, fed at 0 m by that gap), commanded by setSpeed of their own speed when
-    Algorithm 1 drives them, left to SUMO when SUMO's drivers do (``sumo_driver_fraction`` 1).
+    road end back to 0 m, fed at 0 m by that gap; a scenario's route file: its demand, inserted by
+    SUMO, in a SUMO restarted every episode as the env's), commanded by setSpeed of their own
+    speed when Algorithm 1 drives them, left to SUMO when SUMO's drivers do
+    (``sumo_driver_fraction`` 1).
     Per step: every car's position and speed read, the commands, one SUMO step, the arrivals
     (and, with SUMO drivers, the collision count) read, as the env does; re-inserted every
     ``episode_steps``. ``direct``: libsumo's C functions, as the env calls them, else its Python
@@ -204,15 +206,27 @@ def library_bare_loop(
     cfg = ScenarioConfig.from_profile(name)
     geometry = load_geometry(cfg.net_file, cfg.edges)
     sumo_cars = cfg.sumo_driver_fraction >= 1.0
-    cmd = ["sumo", "-n", str(cfg.net_file), "-a", str(cfg.vtype_file)]
-    libsumo.start(cmd + sumo_options(cfg.dt_s, seed, detect_collisions=sumo_cars))
+    demand = cfg.route_file
+    args = ["-n", str(cfg.net_file), "-a", str(cfg.vtype_file)]
+    args += [] if demand is None else ["-r", str(demand)]
+    args += sumo_options(
+        cfg.dt_s, seed, detect_collisions=sumo_cars, insertion_checks=demand is not None
+    )
+    libsumo.start(["sumo", *args])
     v = libsumo.vehicle
     routes = {}
-    for seg in geometry.highway + geometry.ramp:
-        if seg.edge_id not in routes:
-            routes[seg.edge_id] = f"route_from_{seg.edge_id}"
-            libsumo.route.add(routes[seg.edge_id], list(geometry.route_from(seg.edge_id)))
-    if cfg.traffic == "paper":
+
+    def add_routes() -> None:
+        routes.clear()
+        for seg in geometry.highway + geometry.ramp:
+            if seg.edge_id not in routes:
+                routes[seg.edge_id] = f"route_from_{seg.edge_id}"
+                libsumo.route.add(routes[seg.edge_id], list(geometry.route_from(seg.edge_id)))
+
+    add_routes()
+    if demand is not None:
+        places, gap = [], None
+    elif cfg.traffic == "paper":
         places = [PAPER.headway_mean_m + PAPER.spacing_m * i for i in range(cfg.n_highway_cars)]
         places = sorted((x for x in places if x < geometry.road_length_m), reverse=True)
         gap = None
@@ -244,9 +258,22 @@ def library_bare_loop(
             commanded.append(vid)
         present.append(vid)
 
+    def departed() -> None:
+        for vid in libsumo.simulation.getDepartedIDList():
+            if vid != EGO_ID:
+                present.append(vid)
+                if not sumo_cars:
+                    v.setSpeedMode(vid, 0)
+                    v.setLaneChangeMode(vid, 0)
+                    commanded.append(vid)
+
     def insert() -> None:
-        for vid in present:
-            v.remove(vid)
+        if demand is not None:  # the env's restart, its demand from the start again
+            libsumo.simulation.load(args)
+            add_routes()
+        else:
+            for vid in present:
+                v.remove(vid)
         present.clear()
         commanded.clear()
         add(EGO_ID, "ramp", 0.0, True)
@@ -254,6 +281,8 @@ def library_bare_loop(
             counter[0] += 1
             add(f"{HIGHWAY_PREFIX}{counter[0]}", "highway", x, not sumo_cars)
         libsumo.simulationStep()
+        if demand is not None:
+            departed()
 
     get_position, get_speed, set_speed = v.getPosition, v.getSpeed, v.setSpeed
     step = libsumo.simulationStep
@@ -289,6 +318,8 @@ def library_bare_loop(
             gone = arrived_ids()
             present[:] = [vid for vid in present if vid not in gone]
             commanded[:] = [vid for vid in commanded if vid not in gone]
+        if demand is not None:
+            departed()
         if gap is not None and rear_x >= gap:
             counter[0] += 1
             add(f"{HIGHWAY_PREFIX}{counter[0]}", "highway", 0.0, not sumo_cars)

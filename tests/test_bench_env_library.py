@@ -10,7 +10,7 @@ from tests.conftest import load_script
 pytestmark = pytest.mark.sumo
 
 
-@pytest.mark.parametrize("name", ["two-lane", "i80", "paper-sumo-drivers"])
+@pytest.mark.parametrize("name", ["two-lane", "i80", "paper-sumo-drivers", "paper-flows"])
 def test_the_bare_loop_runs_each_kind_of_network_and_driver(name):
     assert load_script("bench_env").library_bare_loop(name, 300, 120, 0) > 0.0
 

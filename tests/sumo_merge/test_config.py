@@ -325,6 +325,7 @@ def test_scenario_profiles_shipped() -> None:
         "i80",
         "long-merge",
         "paper",
+        "paper-flows",
         "paper-sumo-drivers",
         "two-lane",
     ]

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from pathlib import Path
 
 import libsumo
+import numpy as np
 import pytest
 
 from agents.cli import main
@@ -74,7 +76,10 @@ def test_sumo_drivers_drive_the_demand_with_their_own_models(make_env, tmp_path)
     )
     env = make_env(config)
     env.reset(seed=0)
-    run(env, 100)
+    for _ in range(100):
+        run(env, 1)
+        lanes = {libsumo.vehicle.getLaneID(vid) for vid in env._hw_ids}
+        assert lanes <= {"approach_1", "merge_1", "exit_0"}  # never onto the ramp
     assert env._hw_ids
     assert {libsumo.vehicle.getSpeedMode(vid) for vid in env._hw_ids} == {SUMO_DEFAULT_SPEED_MODE}
     assert {type(env._drivers.driver_of(vid)) for vid in env._hw_ids} == {SumoDriver}
@@ -452,3 +457,28 @@ def test_a_flow_off_a_separate_ramp_edge_is_refused(tmp_path):
     )
     with pytest.raises(ValueError, match="edges: edge 'ramp' is not on the highway"):
         SumoMergeEnv(dataclasses.replace(config, route_file=str(path)))
+
+
+# --------------------------------------------------------------------------- the library
+@pytest.mark.sumo
+def test_paper_flows_keeps_ngsim_s_speed_and_headway(make_env):
+    """Mean speed 9.01 m/s and front-to-front headway 23.28 m of NGSIM (paper III-A), measured on
+    the road over seeded episodes of an ego that merges at once (as paper-sumo-drivers')."""
+    config = ScenarioConfig.from_profile("paper-flows")
+    assert Path(config.route_file).parent.name == "paper-flows"
+    env = make_env(config)
+    speeds, headways, cars_seen = [], [], set()
+    for seed in range(6):
+        env.reset(seed=seed)
+        while True:
+            *_, terminated, truncated, _ = env.step(act(0.0, 1.0))
+            cars = [c for c in env.highway_cars if 0.0 <= c[0] <= env.road_length_m]
+            speeds += [v for _, v in cars]
+            headways += [a[0] - b[0] for a, b in itertools.pairwise(cars)]
+            cars_seen.update(env._hw_ids)
+            if terminated or truncated:
+                break
+    assert abs(np.mean(speeds) - 9.01) < 0.5
+    assert abs(np.mean(headways) - 23.28) < 1.5
+    assert {vid.rsplit(".", 1)[0] for vid in cars_seen} >= {"hw.fill_merge", "hw.inflow"}
+    assert {type(env._drivers.driver_of(vid)) for vid in env._hw_ids} == {SumoDriver}

@@ -63,7 +63,7 @@ def error_of(net_file: Path, edges: RoadEdges | None = None) -> str:
 
 
 # ---------------------------------------------------------------------------- the library
-SAME_ROAD_AS_PAPER = {"paper-sumo-drivers"}
+SAME_ROAD_AS_PAPER = {"paper-sumo-drivers", "paper-flows"}
 """Library folders on the paper's network (their own vTypes only): no network to check here."""
 
 
