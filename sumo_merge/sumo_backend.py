@@ -44,7 +44,7 @@ from typing import Any
 import sumolib
 
 from .names import SUMO_INTERFACES, LaneRole, SumoInterface
-from .network import RoadGeometry
+from .network import RoadGeometry, ScenarioError
 
 EPISODE_PARAM = "episode"
 """Generic vehicle parameter holding the 0-based episode counter (written to the FCD file)."""
@@ -321,6 +321,25 @@ class SumoBackend:
             self._arrived_ids = c.simulation_getArrivedIDList
             self._colliding_number = c.simulation_getCollidingVehiclesNumber
             self._colliding_ids = c.simulation_getCollidingVehiclesIDList
+        if self.route_file is not None:
+            self._sim_step = self._demand_step(self._sim_step)
+
+    def _demand_step(self, sim_step: Any) -> Any:
+        """``sim_step`` raising :class:`ScenarioError` naming the route file when SUMO stops on
+        its demand (a check of SUMO's own that :func:`sumo_merge.traffic.check_route_file` does
+        not make, such as a departSpeed above the vType's maxSpeed), instead of SUMO's error."""
+        route_file, sim = self.route_file, self._sim
+
+        def step() -> None:
+            try:
+                sim_step()
+            except Exception as exc:  # libsumo's or TraCI's FatalTraCIError / TraCIException
+                raise ScenarioError(
+                    f"{route_file}: SUMO stopped on its demand at t = "
+                    f"{sim.simulation.getTime():g} s: {exc}"
+                ) from exc
+
+        return step
 
     @property
     def running(self) -> bool:

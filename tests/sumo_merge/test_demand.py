@@ -482,3 +482,16 @@ def test_paper_flows_keeps_ngsim_s_speed_and_headway(make_env):
     assert abs(np.mean(headways) - 23.28) < 1.5
     assert {vid.rsplit(".", 1)[0] for vid in cars_seen} >= {"hw.fill_merge", "hw.inflow"}
     assert {type(env._drivers.driver_of(vid)) for vid in env._hw_ids} == {SumoDriver}
+
+
+@pytest.mark.sumo
+def test_sumo_stopping_on_the_demand_mid_run_is_one_line(tmp_path, capsys):
+    """A check of SUMO's own that check_route_file does not make (a departSpeed above the
+    vType's maxSpeed of 50 m/s): SUMO stops in its step, the CLI says so in one line."""
+    path = route_file(tmp_path, _flow(departSpeed="60"))
+    with pytest.raises(SystemExit) as exit_info:
+        main(["demo", "--episodes", "1", "--route-file", str(path), "--out-dir", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2, err
+    assert f"{path}: SUMO stopped on its demand at t = 0 s: Departure speed for vehicle" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
