@@ -456,13 +456,13 @@ class ScenarioConfig:
     def _check_route_file_alone(self) -> None:
         """With a ``route_file`` the highway traffic is the file's alone: the fields that would
         place other highway cars, or fix SUMO's seed across episodes, keep their defaults."""
-        alone = "the highway traffic comes from route_file"
+        alone = "the highway's cars are its demand alone"
         if self.traffic != "paper":
             fail(
                 self,
                 "traffic",
-                f"'paper' when route_file is set ({alone}; 'paper' then only "
-                "draws the ego's start)",
+                f"'paper' when route_file is set ({alone}; 'paper' then only draws the ego's "
+                "start)",
             )
         if self.n_highway_cars != PAPER_HIGHWAY_CARS:
             fail(

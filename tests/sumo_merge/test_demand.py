@@ -495,3 +495,25 @@ def test_sumo_stopping_on_the_demand_mid_run_is_one_line(tmp_path, capsys):
     assert exit_info.value.code == 2, err
     assert f"{path}: SUMO stopped on its demand at t = 0 s: Departure speed for vehicle" in err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (
+            ["--traffic", "dense"],
+            "error: --traffic must be 'paper' when --route-file is set (the highway's cars are "
+            "its demand alone; 'paper' then only draws the ego's start), got 'dense'",
+        ),
+        (["--n-highway-cars", "3"], "error: --n-highway-cars must be its default 5 when"),
+        (["--sumo-seed", "5"], "error: --sumo-seed must be none when --route-file is set"),
+    ],
+)
+def test_the_preset_s_traffic_beside_a_route_file_is_one_line(options, message, tmp_path, capsys):
+    path = route_file(tmp_path, FLOW)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["demo", "--route-file", str(path), *options, "--out-dir", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2, err
+    assert message in err, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
