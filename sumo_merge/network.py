@@ -402,6 +402,7 @@ _NAME_ATTRIBUTES = frozenset(
         "value",
         "color",
         "vTypes",
+        "route",
     }
 )
 """Attributes that name things (ids, references, free text): never read as numbers, so a name
@@ -477,7 +478,8 @@ def _check_values(
         raise _fail(path, "file", f"malformed XML ({exc})") from exc
 
 
-def _readable_file(path: Path, what: str) -> None:
+def readable_file(path: Path, what: str) -> None:
+    """Raise ``FileNotFoundError`` / ``IsADirectoryError`` naming ``what`` unless ``path`` is a file."""
     if path.is_dir():
         raise IsADirectoryError(f"{what} {path} is a folder, expected a file")
     if not path.is_file():
@@ -488,7 +490,7 @@ def check_net_file(net_file: str | Path) -> None:
     """Refuse a network file with elements that are not a network's or values SUMO cannot take
     (module docstring): :class:`ScenarioError` naming the file, the element and the attribute."""
     path = Path(net_file)
-    _readable_file(path, "SUMO network file")
+    readable_file(path, "SUMO network file")
     _check_values(
         path,
         "a SUMO network",
@@ -502,12 +504,35 @@ def check_vtype_file(vtype_file: str | Path) -> None:
     """Refuse a vehicle-type file with other elements than vehicle types or values SUMO cannot
     take (module docstring): :class:`ScenarioError` naming the file, the vType and the attribute."""
     path = Path(vtype_file)
-    _readable_file(path, "SUMO vehicle-type file")
+    readable_file(path, "SUMO vehicle-type file")
     _check_values(
         path,
         "a SUMO vehicle-type file",
         VTYPE_FILE_ROOTS,
         lambda tag: tag in VTYPE_FILE_ELEMENTS or tag.startswith("carFollowing-"),
+        lambda tag: VTYPE_VALUES if tag == "vType" else {},
+    )
+
+
+ROUTE_FILE_ELEMENTS = frozenset(
+    {"vType", "vTypeDistribution", "route", "vehicle", "flow", "trip", "param"}
+)
+"""What a route file of the highway's demand may hold besides its root ``<routes>`` (and
+``carFollowing-*`` models of its vTypes): vehicle types, routes and the vehicles, flows and trips
+on them; nothing that would write files, stop vehicles or add persons."""
+
+
+def check_route_values(route_file: str | Path) -> None:
+    """Refuse a route file with other elements than :data:`ROUTE_FILE_ELEMENTS`, a DOCTYPE, or
+    values SUMO cannot take, as :func:`check_vtype_file` does for vehicle types (what the demand
+    may be on this road is :func:`sumo_merge.traffic.check_route_file`'s)."""
+    path = Path(route_file)
+    readable_file(path, "SUMO route file")
+    _check_values(
+        path,
+        "a SUMO route file of the highway's demand",
+        ("routes",),
+        lambda tag: tag in ROUTE_FILE_ELEMENTS or tag.startswith("carFollowing-"),
         lambda tag: VTYPE_VALUES if tag == "vType" else {},
     )
 
