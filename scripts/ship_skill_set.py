@@ -8,8 +8,9 @@ that ``--skill-set <name>`` finds it) and ``docs/skill_sets/<name>/``: ``trainin
 which stay in the repository. The checkpoint, the replay buffer and the FCD file of the
 diagnostics stay behind. The run must be finished (its skill set saved) and the
 shipped folder must not exist yet (``--replace`` overwrites it). The recorded scenario's
-``net_file`` and ``vtype_file`` are dropped where they are this package's own files, so that the
-shipped set reads the network of wherever the package is installed; the set's integrity
+``net_file`` and ``vtype_file`` are dropped where they are this package's own files, and the
+paths of a scenario library folder become its name (``scenario_profile``), so that the shipped
+set reads the files of wherever the package is installed; the set's integrity
 digests (checked when the run's set is loaded) are then recorded again for that copy.
 
 python scripts/ship_skill_set.py --add-digest agents/skill_sets/*/skill_set
@@ -35,7 +36,14 @@ from agents.skill_set import (
     add_digest,
     reseal_after_edit,
 )
-from sumo_merge.config import DEFAULT_NET_FILE, DEFAULT_VTYPE_FILE
+from sumo_merge.config import (
+    DEFAULT_NET_FILE,
+    DEFAULT_VTYPE_FILE,
+    SCENARIO_FOLDER_PATHS,
+    SCENARIO_PROFILE_KEY,
+    ScenarioConfig,
+    scenario_profile_names,
+)
 
 DIAGNOSTICS_DIR = "diagnostics"
 SKILL_SET_DOCS_DIR = Path(__file__).resolve().parents[1] / "docs" / "skill_sets"
@@ -44,12 +52,40 @@ SHIPPED_DIAGNOSTICS = (SKILLS_SUMMARY_FILE, "skills_episodes.csv", "skill_*_time
 """What of the diagnostics folder is shipped (not the FCD file: it is rebuilt by a roll-out)."""
 
 
+def _library_profile(scenario: dict) -> str | None:
+    """The scenario profile whose SUMO files the recorded paths are, field by field (the same
+    bytes: another checkout's copy too; a field the profile leaves unset unset here too), or
+    None when the recorded paths are all the package's defaults or no profile has them."""
+    recorded = {k: scenario.get(k) for k in SCENARIO_FOLDER_PATHS}
+    default = ScenarioConfig()
+
+    def same(value: str | None, path: object) -> bool:
+        if value is None or path is None:
+            return value is None and path is None
+        return same_file(value, str(path))
+
+    if all(same(v, getattr(default, k)) for k, v in recorded.items() if v is not None):
+        return None
+    for name in scenario_profile_names():
+        profile = ScenarioConfig.from_dict({SCENARIO_PROFILE_KEY: name})
+        if all(same(v, getattr(profile, k)) for k, v in recorded.items()):
+            return name
+    return None
+
+
 def _portable_scenario(metadata: Path) -> None:
-    """Drop the recorded scenario's paths that are the package's own network files (their
-    defaults, or copies with the same bytes, as in another checkout), so that loading resolves
-    them where the package is installed."""
+    """Make the recorded scenario's paths portable, so that loading resolves them where the
+    package is installed: paths that are files of a scenario library folder become that
+    folder's profile name (``scenario_profile``, which :meth:`ScenarioConfig.from_dict` starts
+    from), and paths that are the package's own network files (their defaults, or copies with
+    the same bytes, as in another checkout) are dropped."""
     doc = read_json(metadata)
     scenario = doc.get("scenario", {})
+    profile = _library_profile(scenario)
+    if profile is not None:
+        for key in SCENARIO_FOLDER_PATHS:
+            scenario.pop(key, None)
+        doc["scenario"] = {SCENARIO_PROFILE_KEY: profile, **scenario}
     for key, default in (("net_file", DEFAULT_NET_FILE), ("vtype_file", DEFAULT_VTYPE_FILE)):
         value = scenario.get(key)
         if value is not None and same_file(value, default):

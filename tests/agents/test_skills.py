@@ -349,6 +349,32 @@ def test_ship_script_copies_a_finished_run_without_its_checkpoint(tmp_path, monk
     assert not (shipped / "other").exists()
 
 
+def test_ship_script_names_a_library_scenario_by_its_profile(tmp_path, monkeypatch):
+    """A set trained on a library scenario records that folder's files as this checkout's
+    paths; shipped, it names the profile instead, so another checkout finds its own copies."""
+    module = load_script("ship_skill_set")
+    shipped = tmp_path / "shipped"
+    monkeypatch.setattr(agents.skill_set, "SHIPPED_SKILL_SETS_DIR", shipped)
+    monkeypatch.setattr(module, "SHIPPED_SKILL_SETS_DIR", shipped)
+    monkeypatch.setattr(module, "SKILL_SET_DOCS_DIR", tmp_path / "docs")
+    run = tmp_path / "run"
+    skills = _random_skill_set(4)
+    library = sumo_merge.ScenarioConfig.from_profile("paper-sumo-drivers")
+    elsewhere = tmp_path / "checkout" / "vtypes.add.xml"  # the folder's file, another checkout
+    elsewhere.parent.mkdir()
+    elsewhere.write_bytes(Path(library.vtype_file).read_bytes())
+    skills.metadata["scenario"] = {**library.to_dict(), "vtype_file": str(elsewhere)}
+    skills.save(run / "skill_set")
+    (run / "training_log.csv").write_text("episode\n0\n")
+    assert module.main([str(run), "library-demo"]) == 0
+    doc = json.loads((shipped / "library-demo" / "skill_set" / "skill_set.json").read_text())
+    assert doc["scenario"]["scenario_profile"] == "paper-sumo-drivers"
+    assert not {"net_file", "vtype_file", "route_file"} & set(doc["scenario"])
+    assert SkillSet.load("library-demo").scenario() == library
+    # Another vehicle-type file (other bytes) is no library folder's: its path stays.
+    assert module._library_profile({**library.to_dict(), "vtype_file": str(run / "x")}) is None
+
+
 def test_skill_set_files_are_plain_weights_and_json(tmp_path):
     folder = _random_skill_set().save(tmp_path / "skills")
     for name in ("actor.pt", "discriminator.pt"):
