@@ -72,6 +72,7 @@ WORLD_FIELDS: tuple[str, ...] = (
     "column_seed",
     "highway_driver",
     "sumo_driver_fraction",
+    "traffic_lanes",
     "sumo_seed",
 )
 """ScenarioConfig fields a target scenario supplies: its road, its traffic and its drivers."""

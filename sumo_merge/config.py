@@ -25,6 +25,7 @@ from .names import (
     MERGE_RULES,
     OBSERVATION_ENCODINGS,
     SUMO_INTERFACES,
+    TRAFFIC_LANES,
     TRAFFIC_PRESETS,
     AccelClip,
     ActionSampler,
@@ -34,6 +35,7 @@ from .names import (
     MergeRule,
     ObservationEncoding,
     SumoInterface,
+    TrafficLanes,
     TrafficPreset,
 )
 from .network import RoadEdges
@@ -354,6 +356,10 @@ class ScenarioConfig:
     """Share of the highway cars that SUMO drives with its own models (the car-following and
     lane-change models of the highway vType) instead of Algorithm 1: 0 (the paper: none), 1 (all),
     in between each car is SUMO's with this probability (sumo_merge.drivers)."""
+    traffic_lanes: TrafficLanes = "rightmost"
+    """Highway lanes the traffic fills and feeds: "rightmost" (the ego's lane; the paper's road has
+    no other) or "all" (the preset's layout and inflow on every highway lane, each lane drawn
+    independently). Cars leave their lane only if SUMO drives them (sumo_driver_fraction)."""
     merge_rule: MergeRule = "paper"
     """"paper": a merge request counts before the move, from the merge start (65 m); "authors":
     after the move, once the ego is past the merge start plus half a car length (67.5 m)."""
@@ -416,6 +422,7 @@ class ScenarioConfig:
         for name, choices in self._SWITCHES.items():
             check_choice(self, name, choices)
         check_real(self, "sumo_driver_fraction", 0.0, 1.0)
+        check_choice(self, "traffic_lanes", TRAFFIC_LANES)
         check_int(self, "fcd_precision", 0)
         for name, kind in self._NESTED.items():
             if not isinstance(getattr(self, name), kind):

@@ -236,6 +236,55 @@ class Algorithm1Driver(HighwayCarDriver):
             lead_x, lead_v, lead_len, has_lead = x, v, len_hw, True
         return speeds, shifts
 
+    def act_by_lane(
+        self,
+        xs: list[float],
+        vs: list[float],
+        lanes: list[int],
+        ego: EgoMove,
+        uniform: Callable[[], float],
+        sumo_driven: list[bool] | None = None,
+    ) -> tuple[list[float], dict[int, float] | None]:
+        """:meth:`act` on a highway of several lanes: ``lanes[k]`` is car k's lane (counted from
+        the rightmost, the ego's), and a car's leader is the nearest car ahead of it on its own
+        lane (the ego, once on the highway, on the rightmost lane). The draws are :meth:`act`'s:
+        one per Algorithm 1 car, front-first over all lanes; with every car on one lane this is
+        :meth:`act` exactly."""
+        dt, v_min, v_max, d_max, len_hw, len_ego, hw_range, drive = self._constants
+        ex, ev, ex_next, ev_next, _, on_ramp, merging = ego
+        unclipped = self.moves_unclipped
+        if self.sees_ego_after_move:
+            ego_pending, ego_lead_x, ego_lead_v = not on_ramp or merging, ex_next, ev_next
+        else:
+            ego_pending, ego_lead_x, ego_lead_v = not on_ramp, ex, ev
+        speeds = [ev_next]
+        add_speed = speeds.append
+        leaders: dict[int, tuple[float, float, float]] = {}
+        """Lane -> (x, v, length) of the last car seen on it (the leader of the next one)."""
+        shifts: dict[int, float] | None = None
+        for k, (x, v, lane) in enumerate(zip(xs, vs, lanes, strict=True)):
+            if ego_pending and lane == 0 and ego_lead_x >= x:
+                leaders[0] = (ego_lead_x, ego_lead_v, len_ego)
+                ego_pending = False
+            if sumo_driven is not None and sumo_driven[k]:
+                add_speed(v)
+                leaders[lane] = (x, v, len_hw)
+                continue
+            lead = leaders.get(lane)
+            if lead is not None and (gap := lead[0] - lead[2] - x) < hw_range:
+                rel = lead[1] - v
+            else:
+                gap, rel = d_max, v
+            v_free = v + drive(v, gap, rel, uniform()) * dt
+            v_new = v_min if v_free < v_min else v_max if v_free > v_max else v_free
+            if unclipped and v_new != v_free:
+                if shifts is None:
+                    shifts = {}
+                shifts[k] = 0.5 * dt * (v_free - v_new)
+            add_speed(v_new)
+            leaders[lane] = (x, v, len_hw)
+        return speeds, shifts
+
 
 class DriverMix:
     """Which driver each highway car gets, and the highway drivers' stage of a step.
@@ -294,6 +343,23 @@ class DriverMix:
                 return False
         self.sumo_driven.add(vehicle_id)
         return True
+
+    def act_by_lane(
+        self,
+        xs: list[float],
+        vs: list[float],
+        ids: list[str],
+        lanes: list[int],
+        ego: EgoMove,
+        uniform: Callable[[], float],
+    ) -> tuple[list[float], dict[int, float] | None]:
+        """:attr:`act` on a highway of several lanes (``lanes``: each car's, from the rightmost;
+        :meth:`Algorithm1Driver.act_by_lane`)."""
+        if self.all_sumo:
+            return [ego[3], *vs], None
+        sumo = self.sumo_driven
+        driven = [vid in sumo for vid in ids] if self.mixed else None
+        return self._algorithm1.act_by_lane(xs, vs, lanes, ego, uniform, driven)
 
     def left(self, vehicle_ids: tuple[str, ...]) -> None:
         """Cars that left the road."""

@@ -146,8 +146,10 @@ class InitialState:
     ego_x_m: float = EGO_START_X_M
     ego_speed_mps: float = NGSIM_MEAN_SPEED_MPS
     ego_lane: LaneRole = EGO_START_LANE
-    highway: tuple[tuple[float, float], ...] = ()
-    """(x_m, speed_mps) of each highway car (x from -UPSTREAM_LIMIT_M, before the road end)."""
+    highway: tuple[tuple[float, float] | tuple[float, float, int], ...] = ()
+    """(x_m, speed_mps) of each highway car (x from -UPSTREAM_LIMIT_M, before the road end), on
+    the rightmost highway lane, or (x_m, speed_mps, lane) with ``lane`` the highway lane counted
+    from the rightmost (0) on a multi-lane highway with traffic on every lane or SUMO drivers."""
 
     def check(self, geometry: RoadGeometry, v_min: float, v_max: float) -> None:
         """Raise ``ValueError`` naming the field if the state does not fit the road (a highway
@@ -157,10 +159,20 @@ class InitialState:
         check_real(self, "ego_x_m", 0.0, end, high_open=True)
         check_real(self, "ego_speed_mps", v_min, v_max)
         for i, car in enumerate(self.highway):
-            if len(car) != 2:
-                raise ValueError(f"InitialState.highway[{i}] = {car!r}: expected (x_m, speed_mps)")
-            x_m, speed_mps = car
+            if len(car) not in (2, 3):
+                raise ValueError(
+                    f"InitialState.highway[{i}] = {car!r}: expected (x_m, speed_mps) or "
+                    "(x_m, speed_mps, lane)"
+                )
+            x_m, speed_mps = car[0], car[1]
             label = f"InitialState.highway[{i}]"
+            if len(car) == 3:
+                lane = car[2]
+                if type(lane) is not int or not 0 <= lane < geometry.highway_lanes:
+                    raise ValueError(
+                        f"{label} lane = {lane!r}: expected a highway lane 0 to "
+                        f"{geometry.highway_lanes - 1} (0 the rightmost) of {geometry.net_file}"
+                    )
             check_number(
                 f"{label} x_m", x_m, -UPSTREAM_LIMIT_M, geometry.road_length_m, high_open=True
             )
@@ -179,12 +191,15 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     the road bend (the scenario library: ``ScenarioConfig.from_profile("two-lane")``, ...). The
     ego starts on the ramp at 0 m and merges into the highway's rightmost lane, which it keeps
     to the road end: the paper's action space has no other lane change. Highway cars are driven
-    by the paper's Algorithm 1 through SUMO speed commands on that rightmost lane and never
-    change lanes (they see the ego as their leader once it has merged in front of them); the
-    other lanes of a multi-lane highway carry none of them. With ``sumo_driver_fraction`` > 0,
-    that share of them is driven by SUMO's own car-following and lane-change models instead
-    (:mod:`sumo_merge.drivers`; the scenario profile "paper-sumo-drivers": all of them, by
-    Krauss, on the paper's road). SUMO vehicle ids: ``ego`` and ``hw.<n>``.
+    by the paper's Algorithm 1 through SUMO speed commands and never change lanes (they see the
+    ego as their leader once it has merged in front of them); the traffic fills the rightmost
+    lane, or every highway lane (``traffic_lanes="all"``: the preset's layout and inflow per
+    lane). With ``sumo_driver_fraction`` > 0, that share of them is driven by SUMO's own
+    car-following and lane-change models instead (:mod:`sumo_merge.drivers`; the scenario
+    profile "paper-sumo-drivers": all of them, by Krauss, on the paper's road; "two-lane": with
+    lane changes), and the env then reads every car's lane from SUMO each step: leaders,
+    followers, the observation, the collision rule and the inflow work per lane. SUMO vehicle
+    ids: ``ego`` and ``hw.<n>``.
 
     ## Action Space
     ``Box([-a_max, -0.1], [a_max, 1.1], (2,), float32)``: acceleration a (m/s^2, a_max = 4.5) and
@@ -209,8 +224,8 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     ===  ====================  ======================================
 
     The lane to the left of a ramp ego is the highway's rightmost lane; that of a merged ego is
-    the highway lane to its left, which Algorithm 1's traffic leaves empty: its slots are empty,
-    as on the paper's single-lane highway.
+    the highway lane to its left (empty on the paper's single-lane highway, and where the
+    traffic keeps the rightmost lane).
 
     With ``observation="authors"`` it is the authors' raw float16 layout instead
     (``Box(..., float16)``, :data:`sumo_merge.observation.RAW_OBSERVATION_NAMES`).
@@ -226,7 +241,7 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Episode End
     Terminated on a collision (the ego overlaps a car on its lane, a merge into an occupied spot
-    included) or when the ego reaches the ramp end unmerged (c = -1), or when the ego's front
+    included; a car beside it on another lane is none) or when the ego reaches the ramp end unmerged (c = -1), or when the ego's front
     passes the road end (finished). Truncated after ``max_episode_s`` of simulated time. With SUMO
     drivers, SUMO's own collision detection also counts (whichever of the two sees a collision of
     the ego first); without them it is off, as every car moves by command and SUMO could only see
@@ -329,14 +344,6 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self.geometry = load_geometry(config.net_file, config.edges)
         self.vehicle_types = load_vehicle_types(config.vtype_file)
         check_driver_models(config.vtype_file)
-        if config.sumo_driver_fraction > 0.0 and self.geometry.highway_lanes > 1:
-            # The env keeps the highway cars as one front-first column on the ego's lane; SUMO's
-            # drivers would change lanes out of it.
-            raise ValueError(
-                f"sumo_driver_fraction = {config.sumo_driver_fraction}: SUMO's own drivers need a "
-                f"one-lane highway for now; {config.net_file} has {self.geometry.highway_lanes} "
-                "highway lanes (use 0: Algorithm 1 keeps the rightmost lane)"
-            )
         p = config.driver
         self.scale = ObservationScale(config.min_speed_mps, p.max_speed_mps, p.observation_range_m)
         self._raw_obs = config.observation == "authors"
@@ -390,6 +397,19 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         )
         self._drivers = DriverMix(config.sumo_driver_fraction, self._algorithm1)
         self._all_commanded = not self._drivers.any_sumo
+        n_lanes = self.geometry.highway_lanes
+        self._fed_lanes = n_lanes if config.traffic_lanes == "all" else 1
+        """Highway lanes the traffic fills and feeds, from the rightmost."""
+        self._per_lane = self._drivers.any_sumo or self._fed_lanes > 1
+        """Whether the step reads the highway cars per lane: with SUMO's drivers (who may
+        change lanes) or traffic on several lanes. Otherwise every highway car keeps the
+        rightmost lane, one front-first column (the paper's road, Algorithm 1 alone)."""
+        self._read_lanes = self._per_lane and n_lanes > 1
+        """Whether SUMO's lane of every car is read each step (a one-lane highway has one)."""
+        if self._per_lane:
+            self._cars_enter = self._cars_enter_by_lane  # type: ignore[method-assign]
+            self._read_state = self._read_state_by_lane  # type: ignore[method-assign]
+            self._observe = self._observe_by_lane  # type: ignore[method-assign]
         self._normalise = make_normaliser(self.scale)
         self._reward = make_reward(p, config.reward, config.headway_shape)
         self._merge_threshold = self._merge_rule.threshold_m
@@ -406,6 +426,11 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._hw_ids: list[str] = []
         self._hw_x: list[float] = []
         self._hw_v: list[float] = []
+        self._hw_lane: list[int] = []
+        """Highway lane of each highway car (counted from the rightmost, -1 off the highway),
+        kept when :attr:`_per_lane`."""
+        self._entry_gaps: list[float] = []
+        """The inflow's next entry gap of every fed lane, when :attr:`_per_lane`."""
         self._n_upstream = 0
         self._ahead = -1
         """Index of the highway car ahead of the ego (the observation's), -1 if none."""
@@ -459,6 +484,15 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         before the road start included, with negative x)."""
         return tuple(zip(self._hw_x, self._hw_v, strict=True))
 
+    @property
+    def highway_car_lanes(self) -> tuple[int, ...]:
+        """The highway lane of each car of :attr:`highway_cars`, counted from the rightmost (0,
+        the ego's lane; -1: off the highway, e.g. on an acceleration lane), as SUMO had it after
+        the last step."""
+        if self._per_lane:
+            return tuple(self._hw_lane)
+        return (0,) * len(self._hw_x)
+
     # ------------------------------------------------------------------ gym API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -482,23 +516,38 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._uniform = UniformStream(rng)
         if initial is not None:
             ego_v, ego_x, ego_role = initial.ego_speed_mps, initial.ego_x_m, initial.ego_lane
-            cars = [(float(x), float(v)) for x, v in initial.highway]
+            cars = [(float(c[0]), float(c[1]), c[2] if len(c) == 3 else 0) for c in initial.highway]
+            if not self._per_lane and any(lane for _, _, lane in cars):
+                raise ValueError(
+                    "InitialState.highway: a car on lane > 0, but Algorithm 1's traffic keeps the "
+                    "rightmost lane (0) unless ScenarioConfig.traffic_lanes = 'all' or "
+                    "sumo_driver_fraction > 0"
+                )
         else:
             ego_x, ego_role = EGO_START_X_M, EGO_START_LANE
-            ego_v, cars = self._traffic.initial_vehicles(rng, self.road_length_m, v_min, v_max)
-        self._entry_gap_m = self._traffic.entry_gap(rng)
-        cars.sort(key=lambda c: -c[0])  # front-first
+            ego_v, by_lane = self._traffic.initial_vehicles_by_lane(
+                rng, self.road_length_m, v_min, v_max, self._fed_lanes
+            )
+            cars = [(x, v, lane) for lane, column in enumerate(by_lane) for x, v in column]
+        if self._per_lane:
+            self._entry_gaps = [self._traffic.entry_gap(rng) for _ in range(self._fed_lanes)]
+        else:
+            self._entry_gap_m = self._traffic.entry_gap(rng)
+        cars.sort(key=lambda c: -c[0])  # front-first (a stable sort: lanes in order at one x)
         types = self.vehicle_types
         backend.add(EGO_ID, types.ego_type, ego_role, ego_x, ego_v, self._episode)
         self._hw_ids = [f"{HIGHWAY_PREFIX}{i}" for i in range(len(cars))]
+        self._hw_lane = [lane for _, _, lane in cars]
         self._next_car = len(cars)
         drivers = self._drivers
         drivers.start_episode(rng)  # draws nothing from rng itself (drivers.DriverMix)
         sumo_driven = [drivers.assign(vid) for vid in self._hw_ids]
-        upstream = [(vid, x, v) for vid, (x, v) in zip(self._hw_ids, cars, strict=True) if x < 0.0]
+        upstream = [
+            (vid, x, v) for vid, (x, v, _) in zip(self._hw_ids, cars, strict=True) if x < 0.0
+        ]
         n_road = len(cars) - len(upstream)
-        for vid, (x, v), sumo in zip(self._hw_ids[:n_road], cars, sumo_driven, strict=False):
-            backend.add(vid, types.highway_type, "highway", x, v, self._episode, not sumo)
+        for vid, (x, v, lane), sumo in zip(self._hw_ids[:n_road], cars, sumo_driven, strict=False):
+            backend.add(vid, types.highway_type, "highway", x, v, self._episode, not sumo, lane)
         backend.step((), ())  # inserts everybody at their exact position and speed
         (self._ego_x,), (self._ego_v,) = backend.read((EGO_ID,))
         self._hw_x, self._hw_v = backend.read(self._hw_ids[:n_road] if upstream else self._hw_ids)
@@ -529,9 +578,14 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             raise RuntimeError("SumoMergeEnv.step called before reset() or after the episode ended")
         accel, lane_p = self._action_values(action)
         ego = self._ego_decides(accel, lane_p)
-        speeds, shifts = self._drivers.act(
-            self._hw_x, self._hw_v, self._hw_ids, ego, self._uniform.draw
-        )  # the highway drivers act (drivers.DriverMix.act)
+        if self._per_lane:  # the highway drivers act (drivers.DriverMix.act)
+            speeds, shifts = self._drivers.act_by_lane(
+                self._hw_x, self._hw_v, self._hw_ids, self._hw_lane, ego, self._uniform.draw
+            )
+        else:
+            speeds, shifts = self._drivers.act(
+                self._hw_x, self._hw_v, self._hw_ids, ego, self._uniform.draw
+            )
         if self._n_upstream or self._inflow:
             entered, upstream, entering = self._cars_enter(speeds, shifts)
         else:
@@ -606,12 +660,11 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         ids = self._hw_ids
         n_road = len(ids) - self._n_upstream
         if shifts:
-            xs = self._hw_x
+            xs, lanes = self._hw_x, self._hw_lane if self._per_lane else None
             for k, car_shift in shifts.items():
                 if k < n_road:
-                    backend.move(
-                        ids[k], "highway", self._on_lane(xs[k] + car_shift, self._road_end)
-                    )
+                    x_new = self._on_lane(xs[k] + car_shift, self._road_end)
+                    backend.move(ids[k], "highway", x_new, lanes[k] if lanes else 0)
         if self._n_upstream:
             in_sumo, speeds = [EGO_ID, *ids[:n_road]], speeds[: n_road + 1]
         else:
@@ -664,6 +717,144 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._steps += 1
         return finished_by_sumo
 
+    # ------------------------------------------------------------------ the stages per lane
+    def _cars_enter_by_lane(
+        self, speeds: list[float], shifts: dict[int, float] | None
+    ) -> tuple[list[str], list[tuple[str, float, float, int]], list[str]]:
+        """:meth:`_cars_enter` with the cars' lanes: a car before the road start enters on its
+        lane, and every fed lane has its own inflow, due once that lane's rearmost car is the
+        lane's fresh gap away (lanes from the rightmost; their draws in that order). Returns
+        (entered ids, cars still upstream (id, x, v, lane), the inflow's ids)."""
+        xs, vs, ids, lanes = self._hw_x, self._hw_v, self._hw_ids, self._hw_lane
+        n_cars = len(ids)
+        entered: list[str] = []
+        upstream: list[tuple[str, float, float, int]] = []
+        if self._n_upstream:
+            highway_type = self.vehicle_types.highway_type
+            backend, sumo = self._backend, self._drivers.sumo_driven
+            dt = self._dt
+            for k in range(n_cars - self._n_upstream, n_cars):
+                v_new = speeds[k + 1]
+                x_next = xs[k] + 0.5 * (vs[k] + v_new) * dt + (shifts or {}).get(k, 0.0)
+                if x_next >= 0.0:
+                    commanded = ids[k] not in sumo
+                    backend.add(
+                        ids[k],
+                        highway_type,
+                        "highway",
+                        x_next,
+                        v_new,
+                        self._episode,
+                        commanded,
+                        lanes[k],
+                    )
+                    entered.append(ids[k])
+                else:
+                    upstream.append((ids[k], x_next, v_new, lanes[k]))
+        entering: list[str] = []
+        if self._inflow:
+            one_lane = self._fed_lanes == 1 and not self._read_lanes
+            for lane, gap in enumerate(self._entry_gaps):
+                if one_lane:
+                    rear = n_cars - 1
+                else:  # this lane's rearmost car
+                    rear = next((k for k in range(n_cars - 1, -1, -1) if lanes[k] == lane), -1)
+                if rear < 0:
+                    due = True
+                elif self._inflow_after_move:
+                    rear_next = xs[rear] + 0.5 * (vs[rear] + speeds[rear + 1]) * self._dt
+                    due = rear_next + (shifts or {}).get(rear, 0.0) > gap
+                else:
+                    due = xs[rear] >= gap
+                if due:
+                    entering.append(self._add_entering_car(lane))
+        return entered, upstream, entering
+
+    def _read_state_by_lane(
+        self,
+        ego: EgoMove,
+        in_sumo: list[str],
+        arrived: tuple[str, ...],
+        entered: list[str],
+        upstream: list[tuple[str, float, float, int]],
+        entering: list[str],
+    ) -> bool:
+        """:meth:`_read_state` with every car's lane as SUMO has it (one lane read per car, on a
+        highway of several lanes), highway cars front-first over all lanes."""
+        ids = in_sumo
+        finished_by_sumo = False
+        if arrived:
+            finished_by_sumo = EGO_ID in arrived
+            ids = [vid for vid in ids if vid not in arrived]
+            self._drivers.left(arrived)
+        ids += entered
+        if entering:
+            ids += entering
+        if self._read_lanes:
+            xs, vs, lanes = self._backend.read_lanes(ids)
+        else:
+            xs, vs = self._backend.read(ids)
+            lanes = [0] * len(xs)
+        if finished_by_sumo:  # SUMO removed the ego past the road end: its state is the command's
+            ego_x, ego_v = ego[2], ego[3]
+        else:
+            ego_x, ego_v = xs[0], vs[0]
+            del ids[0], xs[0], vs[0], lanes[0]
+        for vid, x, v, lane in upstream:
+            ids.append(vid)
+            xs.append(x)
+            vs.append(v)
+            lanes.append(lane)
+        self._n_upstream = len(upstream)
+        if xs != sorted(xs, reverse=True):  # cars side by side on two lanes, or overlapping
+            order = sorted(range(len(xs)), key=xs.__getitem__, reverse=True)
+            ids, xs, vs = [ids[k] for k in order], [xs[k] for k in order], [vs[k] for k in order]
+            lanes = [lanes[k] for k in order]
+        self._hw_ids, self._hw_x, self._hw_v, self._hw_lane = ids, xs, vs, lanes
+        self._ego_x, self._ego_v = ego_x, ego_v
+        self._steps += 1
+        return finished_by_sumo
+
+    def _observe_by_lane(self) -> tuple[np.ndarray, float, bool]:
+        """:meth:`_observe` from the cars of each lane: the ego's own lane (on the highway its
+        rightmost lane) for front and rear, the lane to its left (for a ramp ego the highway's
+        rightmost lane) for front-left and rear-left; the env's collision rule on the ego's
+        lane alone."""
+        d_max = self._d_max
+        x, v, on_ramp = self._ego_x, self._ego_v, self._ego_on_ramp
+        xs, vs, lanes = self._hw_x, self._hw_v, self._hw_lane
+        len_hw, len_ego = self._len_hw, self._len_ego
+        empty = (v, d_max)
+        if self._read_lanes:
+            rightmost = [k for k, lane in enumerate(lanes) if lane == 0]
+        else:
+            rightmost = list(range(len(xs)))
+        a, b, overlap = neighbours(x, [xs[k] for k in rightmost], len_hw, len_ego)
+        ahead = rightmost[a] if a >= 0 else -1
+        behind = rightmost[b] if b >= 0 else -1
+        self._ahead = ahead  # for info["front_gap_m"]
+        ahead_slot = empty if ahead < 0 else slot(xs[ahead] - len_hw - x, vs[ahead], v, d_max)
+        behind_slot = empty if behind < 0 else slot(x - len_ego - xs[behind], vs[behind], v, d_max)
+        if on_ramp:
+            front = slot(self._ramp_end - x, 0.0, v, d_max)
+            slots = (front, empty, ahead_slot, behind_slot)
+            overlap = False
+        else:
+            front = ahead_slot
+            left_slots = (empty, empty)
+            if self._read_lanes:
+                left = [k for k, lane in enumerate(lanes) if lane == 1]
+                a, b, _ = neighbours(x, [xs[k] for k in left], len_hw, len_ego)
+                left_slots = (
+                    empty if a < 0 else slot(xs[left[a]] - len_hw - x, vs[left[a]], v, d_max),
+                    empty if b < 0 else slot(x - len_ego - xs[left[b]], vs[left[b]], v, d_max),
+                )
+            slots = (front, behind_slot, *left_slots)
+        if self._raw_obs:
+            return raw(v, on_ramp, self._merge_rule.past(x), slots, d_max), front[1], overlap
+        values = self._normalise(v, on_ramp, on_ramp and self._merge_rule.past(x), *slots)
+        return np.array(values, np.float32), front[1], overlap
+
     def _outcome(
         self, finished_by_sumo: bool
     ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -692,16 +883,19 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         it anyway: the step then carries the car beyond)."""
         return min(max(x_m, 0.0), end_m)
 
-    def _add_entering_car(self) -> str:
-        """Queue the inflow's next car at 0 m; it enters in the coming SUMO step."""
+    def _add_entering_car(self, lane: int = 0) -> str:
+        """Queue the inflow's next car at 0 m of highway lane ``lane``; it enters in the coming
+        SUMO step."""
         vid = f"{HIGHWAY_PREFIX}{self._next_car}"
         self._next_car += 1
         speed = self._traffic.entry_speed(self.np_random, self._v_min, self._v_max)
         commanded = not self._drivers.assign(vid)
-        self._backend.add(
-            vid, self.vehicle_types.highway_type, "highway", 0.0, speed, self._episode, commanded
-        )
-        self._entry_gap_m = self._traffic.entry_gap(self.np_random)
+        highway_type = self.vehicle_types.highway_type
+        self._backend.add(vid, highway_type, "highway", 0.0, speed, self._episode, commanded, lane)
+        if self._per_lane:
+            self._entry_gaps[lane] = self._traffic.entry_gap(self.np_random)
+        else:
+            self._entry_gap_m = self._traffic.entry_gap(self.np_random)
         return vid
 
     def render(self) -> np.ndarray | None:

@@ -28,6 +28,11 @@ TRAFFIC_PRESETS: tuple[str, ...] = ("paper", "dense", "authors")
 filled and fed at NGSIM headways, drawn afresh every episode) or "authors" (the authors' released
 code exactly: a fixed column of positions, a car beside or behind the ego, the ego at 9 m/s)."""
 
+TrafficLanes = Literal["rightmost", "all"]
+TRAFFIC_LANES: tuple[str, ...] = ("rightmost", "all")
+"""Which highway lanes the traffic preset fills and feeds: "rightmost" (the ego's lane, the paper's
+one-lane highway) or "all" (a column of the preset on every highway lane, drawn per lane)."""
+
 ActionVariant = Literal["paper", "authors"]
 ACTION_VARIANTS: tuple[str, ...] = ("paper", "authors")
 """Shorthand of :class:`sumo_merge.DiscreteActions` for both its switches at once

@@ -19,9 +19,10 @@ Order (index: name):
 ====  ======================  ==========================================================
 
 The lane to the left of a ramp vehicle is the highway's rightmost lane; that of a vehicle on a
-multi-lane highway the highway lane to its left (:meth:`sumo_merge.RoadGeometry.left_of`), which
-the paper's Algorithm 1 traffic leaves empty; on the paper's single-lane highway there is none.
-Either way those slots are then empty, so the paper's road keeps its numbers.
+multi-lane highway the highway lane to its left (:meth:`sumo_merge.RoadGeometry.left_of`), where
+the env sees the cars SUMO has there (traffic on every lane, or SUMO's drivers changing lanes);
+on the paper's single-lane highway there is none, so its slots are empty and the paper's road
+keeps its numbers.
 
 A slot with no vehicle within d_max has relative speed v (the observer's own speed) and gap d_max
 (paper text). For a ramp vehicle the end of the ramp is a vehicle with zero speed ahead of it. A

@@ -198,6 +198,12 @@ class SumoBackend:
         self._first_merge_x_m = min(
             seg.start_m for seg in geometry.highway if seg.edge_id in ramp_route
         )
+        self.lane_rank: dict[str, int] = {
+            f"{seg.edge_id}_{seg.lane_index + k}": k
+            for seg in geometry.highway
+            for k in range(geometry.highway_lanes)
+        }
+        """Highway lane id -> its place from the right (0: the rightmost highway lane, the ego's)."""
         self.vtype_file = Path(vtype_file)
         self.dt_s = float(dt_s)
         self.fcd_path = None if fcd_path is None else Path(fcd_path)
@@ -334,8 +340,10 @@ class SumoBackend:
         speed_mps: float,
         episode: int,
         commanded: bool = True,
+        lane: int = 0,
     ) -> None:
-        """Queue a vehicle with its front bumper at road position ``x_m`` on the ramp or highway.
+        """Queue a vehicle with its front bumper at road position ``x_m`` on the ramp or highway
+        (``lane``: the highway lane, counted from the rightmost, 0).
 
         It enters SUMO at exactly that position and speed in the next :meth:`step`. A
         ``commanded`` vehicle is the env's from then on (speed mode 0, lane change mode 0: no
@@ -349,7 +357,7 @@ class SumoBackend:
             self._routes[seg.edge_id],
             typeID=type_id,
             depart="now",
-            departLane=str(seg.lane_index),
+            departLane=str(seg.lane_index + lane),
             departPos=repr(x_m - seg.start_m),
             departSpeed=repr(speed_mps),
         )
@@ -373,11 +381,13 @@ class SumoBackend:
         """
         self.move(vehicle_id, "highway", max(x_m, self._first_merge_x_m))
 
-    def move(self, vehicle_id: str, role: LaneRole, x_m: float) -> None:
-        """Put a vehicle at road position ``x_m`` of the ramp or highway lane, now (before the
-        next step, which then moves it on by its commanded speed as usual)."""
+    def move(self, vehicle_id: str, role: LaneRole, x_m: float, lane: int = 0) -> None:
+        """Put a vehicle at road position ``x_m`` of the ramp or highway lane (``lane``: the
+        highway lane counted from the rightmost), now (before the next step, which then moves it
+        on by its commanded speed as usual)."""
         seg = self.geometry.segment(role, x_m)
-        self._sim.vehicle.moveTo(vehicle_id, seg.lane_id, x_m - seg.start_m)
+        lane_id = seg.lane_id if not lane else f"{seg.edge_id}_{seg.lane_index + lane}"
+        self._sim.vehicle.moveTo(vehicle_id, lane_id, x_m - seg.start_m)
 
     def step(self, vehicle_ids: Sequence[str], speeds_mps: Sequence[float]) -> tuple[str, ...]:
         """Command the speeds, advance one step; return the ids that left the road in it."""
@@ -415,6 +425,21 @@ class SumoBackend:
         else:
             xs = [x for x, _ in map(self._get_position, vehicle_ids)]
         return xs, list(map(self._get_speed, vehicle_ids))
+
+    def read_lanes(self, vehicle_ids: Sequence[str]) -> tuple[list[float], list[float], list[int]]:
+        """:meth:`read`'s positions and speeds, and each vehicle's highway lane counted from the
+        rightmost (:attr:`lane_rank`; -1 off the highway: the ramp, the acceleration lane), from
+        one lane read per vehicle (the lane that also places it on a road not along +x)."""
+        lane_ids = list(map(self._get_lane, vehicle_ids))
+        rank = self.lane_rank.get
+        lanes = [rank(lane_id, -1) for lane_id in lane_ids]
+        if self.geometry.along_lanes:
+            offsets = self.geometry.lane_offsets
+            starts = map(offsets.__getitem__, lane_ids)
+            xs = list(map(float.__add__, starts, map(self._get_lane_position, vehicle_ids)))
+        else:
+            xs = [x for x, _ in map(self._get_position, vehicle_ids)]
+        return xs, list(map(self._get_speed, vehicle_ids)), lanes
 
 
 def sumo_binary(gui: bool = False) -> str:

@@ -86,6 +86,24 @@ class TrafficLayout(ABC):
         ego = self.ego_speed(rng, min_speed_mps, max_speed_mps)
         return ego, self.highway_cars(rng, road_length_m, min_speed_mps, max_speed_mps)
 
+    def initial_vehicles_by_lane(
+        self,
+        rng: np.random.Generator,
+        road_length_m: float,
+        min_speed_mps: float,
+        max_speed_mps: float,
+        lanes: int,
+    ) -> tuple[float, list[Cars]]:
+        """:meth:`initial_vehicles` on ``lanes`` highway lanes (``traffic_lanes = "all"``): the
+        ego's speed, then each lane's cars drawn independently, rightmost lane first; with one
+        lane the very draws of :meth:`initial_vehicles`."""
+        ego = self.ego_speed(rng, min_speed_mps, max_speed_mps)
+        cars = [
+            self.highway_cars(rng, road_length_m, min_speed_mps, max_speed_mps)
+            for _ in range(lanes)
+        ]
+        return ego, cars
+
     def ego_speed(
         self, rng: np.random.Generator, min_speed_mps: float, max_speed_mps: float
     ) -> float:

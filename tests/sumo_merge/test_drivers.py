@@ -258,8 +258,3 @@ def test_a_fraction_outside_0_1_is_refused(value):
     with pytest.raises(ValueError, match=r"ScenarioConfig\.sumo_driver_fraction = "):
         ScenarioConfig(sumo_driver_fraction=value)
 
-
-def test_sumo_drivers_on_a_multi_lane_highway_are_refused_for_now():
-    """The env keeps one column of highway cars on the ego's lane; SUMO's drivers would leave it."""
-    with pytest.raises(ValueError, match=r"one-lane highway for now; .* has 2 highway lanes"):
-        SumoMergeEnv(ScenarioConfig.from_profile("two-lane", sumo_driver_fraction=1.0))
