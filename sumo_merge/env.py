@@ -307,8 +307,8 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
     its FCD file is always complete (only a crash cuts it: ``read_fcd(path, partial=True)``).
 
     ## Rendering
-    ``render_mode="rgb_array"``: ``render()`` returns a top-down ``uint8`` frame of the road and
-    its cars (:mod:`sumo_merge.render`; ``metadata["render_fps"]`` is one frame per step), what
+    ``render_mode="rgb_array"``: ``render()`` returns a top-down ``uint8`` frame of the ramp, the
+    highway's rightmost lane and their cars (:mod:`sumo_merge.render`; ``metadata["render_fps"]`` is one frame per step), what
     Gymnasium's ``RecordVideo`` records. ``render_mode="human"``: SUMO's own viewer, sumo-gui,
     shows every step (over TraCI, whatever ``sumo_interface`` says; needs a display, refused in
     ``__init__`` without one); ``render()`` then returns None.
@@ -907,7 +907,10 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             self._background = self._picture.background()
         if self._episode < 0:
             return self._background.copy()
-        return self._picture.frame(self._background, self._ego_x, self._ego_on_ramp, self._hw_x)
+        cars = self._hw_x
+        if self._read_lanes:  # the picture has one highway lane: the ego's
+            cars = [x for x, lane in zip(cars, self._hw_lane, strict=True) if lane == 0]
+        return self._picture.frame(self._background, self._ego_x, self._ego_on_ramp, cars)
 
     def close(self) -> None:
         """End the SUMO simulation (completes the FCD file). Safe to call twice; without it, SUMO

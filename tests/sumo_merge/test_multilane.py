@@ -10,14 +10,12 @@ import libsumo
 import pytest
 
 from sumo_merge import InitialState, ScenarioConfig, SumoMergeEnv
-from sumo_merge.config import scenario_profile
+from sumo_merge.drivers import check_driver_models
 from sumo_merge.episodes import run_episode
 from sumo_merge.observation import OBSERVATION_NAMES
 from sumo_merge.policies import reference_policy
 from tests.sumo_merge.conftest import act, start
 
-KRAUSS_VTYPES = scenario_profile("paper-sumo-drivers")[0]["vtype_file"]
-"""Krauss/LC2013 highway cars (the profile "paper-sumo-drivers")."""
 SLOT = {name: i for i, name in enumerate(OBSERVATION_NAMES)}
 
 PAPER_SUMO_DRIVERS_FCD_SHA256 = "361c4c9d9f08506098641850b92f2795d12f55c0d8b7c3c947de0e61039a0789"
@@ -26,9 +24,11 @@ by the env as it was before it read the highway per lane (one front-first column
 
 
 def two_lane(**overrides) -> ScenarioConfig:
-    """The two-lane road with SUMO's Krauss/LC2013 drivers (unless overridden)."""
-    fields = {"sumo_driver_fraction": 1.0, "vtype_file": KRAUSS_VTYPES, **overrides}
-    return ScenarioConfig.from_profile("two-lane", **fields)
+    """The library's two-lane scenario (SUMO's Krauss/LC2013 drivers), with ``overrides``."""
+    return ScenarioConfig.from_profile("two-lane", **overrides)
+
+
+ALGORITHM1_ONLY = {"sumo_driver_fraction": 0.0}
 
 
 def lane_changes(env: SumoMergeEnv, seed: int) -> tuple[set[str], dict[str, set[int]]]:
@@ -59,6 +59,14 @@ def sumo_lane_indices(env: SumoMergeEnv) -> dict[str, int]:
 
 
 # --------------------------------------------------------------------------- lane changes
+def test_the_two_lane_profile_is_sumo_s_drivers_on_both_lanes():
+    cfg = two_lane()
+    assert (cfg.traffic, cfg.traffic_lanes, cfg.sumo_driver_fraction) == ("dense", "all", 1.0)
+    vtypes = Path(cfg.vtype_file).read_text(encoding="utf-8")
+    assert 'carFollowModel="Krauss" laneChangeModel="LC2013"' in vtypes
+    check_driver_models(cfg.vtype_file)
+
+
 @pytest.mark.sumo
 def test_sumo_drivers_change_lanes_on_the_two_lane_highway(make_env):
     env = make_env(two_lane(traffic="dense"))
@@ -147,7 +155,7 @@ def test_every_lane_has_its_own_inflow(make_env, fraction):
 
 @pytest.mark.sumo
 def test_algorithm1_alone_on_every_lane_keeps_its_lanes(make_env):
-    env = make_env(ScenarioConfig.from_profile("two-lane", traffic="dense", traffic_lanes="all"))
+    env = make_env(two_lane(**ALGORITHM1_ONLY))
     changed, lanes = lane_changes(env, seed=3)
     assert not changed and {lane for seen in lanes.values() for lane in seen} == {0, 1}
 
@@ -287,7 +295,7 @@ def test_seeded_two_lane_runs_give_the_same_fcd_bytes(tmp_path):
 # --------------------------------------------------------------------------- bad input
 @pytest.mark.sumo
 def test_a_car_on_another_lane_is_refused_where_algorithm1_keeps_the_rightmost(make_env):
-    env = make_env(ScenarioConfig.from_profile("two-lane"))
+    env = make_env(two_lane(traffic_lanes="rightmost", **ALGORITHM1_ONLY))
     with pytest.raises(ValueError, match=r"^InitialState.highway: a car on lane > 0") as caught:
         start(env, highway=((50.0, 9.0, 1),))
     assert "\n" not in str(caught.value)

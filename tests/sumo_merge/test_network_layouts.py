@@ -23,7 +23,7 @@ from sumo_merge.config import scenario_profile, scenario_profile_names
 from sumo_merge.fcd import read_fcd
 from sumo_merge.netbuild import NET_FILE_NAME, build_network
 from sumo_merge.network import MAX_HIGHWAY_LANES, RoadEdges, ScenarioError, load_geometry
-from sumo_net import DEFAULT_NET_FILE
+from sumo_net import DEFAULT_NET_FILE, DEFAULT_VTYPE_FILE
 
 from ..conftest import load_script
 from .test_network import SOURCES, edit_xml, find, net_summary
@@ -39,6 +39,13 @@ LIBRARY = {
 """The library's scenarios and the geometry their networks must have."""
 RANDOM_STEPS = 200
 PAPER_LENGTHS = ("curved", "two-lane")
+PAPER_TRAFFIC = {
+    "traffic": "paper",
+    "traffic_lanes": "rightmost",
+    "sumo_driver_fraction": 0.0,
+    "vtype_file": DEFAULT_VTYPE_FILE,
+}
+"""The paper's traffic and drivers (two-lane's own are SUMO's, on both lanes)."""
 """Library scenarios whose road has the paper's lengths along the lanes (65 / 213 / 263 m)."""
 TRAJECTORY_TOLERANCE_M = 1e-6
 """How far positions on a road measured along its lanes may differ from the same positions as
@@ -192,7 +199,7 @@ def test_positions_along_lanes_give_the_paper_trajectories(name: str, tmp_path: 
     # A road of the paper's lengths along its lanes, bent or with its ramp on an edge of its own,
     # is the paper's road: the same seed and actions give the paper's episode.
     paper, _ = run_random(ScenarioConfig(fcd_path=tmp_path / "paper.xml"), seed=5)
-    config = ScenarioConfig.from_profile(name, fcd_path=tmp_path / "fcd.xml")
+    config = ScenarioConfig.from_profile(name, fcd_path=tmp_path / "fcd.xml", **PAPER_TRAFFIC)
     bent, _ = run_random(config, seed=5)
     assert len(bent) == len(paper)
     for ours, theirs in zip(bent, paper, strict=True):

@@ -46,6 +46,23 @@ def test_frames_show_the_cars_where_the_env_has_them():
     assert not _columns_of(road, "ego", slice(None)).size  # before the first reset: no cars
 
 
+def test_a_two_lane_frame_shows_the_ego_s_lane_alone():
+    """The picture has one highway lane, the ego's: a car on the lane to its left is not drawn
+    there (it would look like a collision)."""
+    scenario = sumo_merge.ScenarioConfig.from_profile("two-lane", traffic="paper")
+    env = SumoMergeEnv(scenario, render_mode="rgb_array")
+    try:
+        start = InitialState(ego_x_m=40.0, highway=((120.0, 9.0, 0), (200.0, 9.0, 1)))
+        env.reset(seed=0, options={"initial_state": start})
+        frame = env.render()
+    finally:
+        env.close()
+    picture = env._picture
+    top, lane = picture.lane_top(False), picture.lane_px
+    cars = _columns_of(frame, "highway", slice(top, top + lane))
+    assert cars.size and cars.max() <= picture._x(125.0)  # the rightmost lane's car alone
+
+
 def test_a_mode_the_env_does_not_have_is_refused(monkeypatch):
     with pytest.raises(ValueError, match="render_mode = 'ansi': expected None or one of"):
         SumoMergeEnv(render_mode="ansi")
