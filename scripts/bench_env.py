@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import platform
 import statistics
 import sys
@@ -195,15 +196,24 @@ def library_bare_loop(
     highway and ramp edge, however the net is drawn), vehicle types and SUMO options; the ego on
     the ramp at 0 m commanded by setSpeed; the highway cars at the mean positions of the
     scenario's traffic (the "paper" preset's places, else cars a "dense" mean gap apart from the
-    road end back to 0 m, fed at 0 m by that gap), commanded by setSpeed of their own speed when
-    Algorithm 1 drives them, left to SUMO when SUMO's drivers do (``sumo_driver_fraction`` 1).
-    Per step: every car's position and speed read, the commands, one SUMO step, the arrivals
-    (and, with SUMO drivers, the collision count) read, as the env does; re-inserted every
-    ``episode_steps``. ``direct``: libsumo's C functions, as the env calls them, else its Python
-    wrappers."""
+    road end back to 0 m, fed at 0 m by that gap), on the rightmost lane or, with
+    ``traffic_lanes = "all"``, on every highway lane (each lane fed by its own rearmost car),
+    commanded by setSpeed of their own speed when Algorithm 1 drives them, left to SUMO when
+    SUMO's drivers do (``sumo_driver_fraction`` 1). Per step: every car's position and speed
+    read (and its lane, where SUMO's drivers may change lanes on a multi-lane highway), the
+    commands, one SUMO step, the arrivals (and, with SUMO drivers, the collision count) read, as
+    the env does; re-inserted every ``episode_steps``. ``direct``: libsumo's C functions, as the
+    env calls them, else its Python wrappers."""
     cfg = ScenarioConfig.from_profile(name)
     geometry = load_geometry(cfg.net_file, cfg.edges)
     sumo_cars = cfg.sumo_driver_fraction >= 1.0
+    n_lanes = geometry.highway_lanes if cfg.traffic_lanes == "all" else 1
+    read_lanes = sumo_cars and geometry.highway_lanes > 1
+    rank = {
+        f"{seg.edge_id}_{seg.lane_index + k}": k
+        for seg in geometry.highway
+        for k in range(geometry.highway_lanes)
+    }
     cmd = ["sumo", "-n", str(cfg.net_file), "-a", str(cfg.vtype_file)]
     libsumo.start(cmd + sumo_options(cfg.dt_s, seed, detect_collisions=sumo_cars))
     v = libsumo.vehicle
@@ -224,17 +234,19 @@ def library_bare_loop(
             places.append(x)
             x -= gap
     counter = [0]
+    lane_of: dict[str, int] = {}
+    """The lane each car was added on (an Algorithm 1 car keeps it)."""
     present: list[str] = []
     commanded: list[str] = []
 
-    def add(vid: str, role: str, x: float, command: bool) -> None:
+    def add(vid: str, role: str, x: float, command: bool, lane: int = 0) -> None:
         seg = geometry.segment(role, x)
         v.add(
             vid,
             routes[seg.edge_id],
             typeID=EGO_TYPE if vid == EGO_ID else HIGHWAY_TYPE,
             depart="now",
-            departLane=str(seg.lane_index),
+            departLane=str(seg.lane_index + lane),
             departPos=repr(x - seg.start_m),
             departSpeed="9.0",
         )
@@ -243,6 +255,7 @@ def library_bare_loop(
             v.setLaneChangeMode(vid, 0)
             commanded.append(vid)
         present.append(vid)
+        lane_of[vid] = lane
 
     def insert() -> None:
         for vid in present:
@@ -250,12 +263,14 @@ def library_bare_loop(
         present.clear()
         commanded.clear()
         add(EGO_ID, "ramp", 0.0, True)
-        for x in places:
-            counter[0] += 1
-            add(f"{HIGHWAY_PREFIX}{counter[0]}", "highway", x, not sumo_cars)
+        for lane in range(n_lanes):
+            for x in places:
+                counter[0] += 1
+                add(f"{HIGHWAY_PREFIX}{counter[0]}", "highway", x, not sumo_cars, lane)
         libsumo.simulationStep()
 
     get_position, get_speed, set_speed = v.getPosition, v.getSpeed, v.setSpeed
+    get_lane = v.getLaneID
     step = libsumo.simulationStep
     sim = libsumo.simulation
     arrived_number, arrived_ids = sim.getArrivedNumber, sim.getArrivedIDList
@@ -270,28 +285,58 @@ def library_bare_loop(
         step = c.simulation_step
         arrived_number, arrived_ids = c.simulation_getArrivedNumber, c.simulation_getArrivedIDList
         colliding_number = c.simulation_getCollidingVehiclesNumber
+        get_lane = c.vehicle_getLaneID
     insert()
     t0 = time.perf_counter()
-    for k in range(steps):
-        if k % episode_steps == episode_steps - 1:
-            insert()
-        rear_x = 0.0
-        speeds = {}
-        for vid in present:
-            rear_x = get_position(vid)[0]
-            speeds[vid] = get_speed(vid)
-        for vid in commanded:
-            set_speed(vid, speeds.get(vid, 9.0))
-        step()
-        if sumo_cars:
-            colliding_number()
-        if arrived_number():
-            gone = arrived_ids()
-            present[:] = [vid for vid in present if vid not in gone]
-            commanded[:] = [vid for vid in commanded if vid not in gone]
-        if gap is not None and rear_x >= gap:
-            counter[0] += 1
-            add(f"{HIGHWAY_PREFIX}{counter[0]}", "highway", 0.0, not sumo_cars)
+    if n_lanes == 1 and not read_lanes:  # one column: its rearmost car is the last one
+        for k in range(steps):
+            if k % episode_steps == episode_steps - 1:
+                insert()
+            rear_x = 0.0
+            speeds = {}
+            for vid in present:
+                rear_x = get_position(vid)[0]
+                speeds[vid] = get_speed(vid)
+            for vid in commanded:
+                set_speed(vid, speeds.get(vid, 9.0))
+            step()
+            if sumo_cars:
+                colliding_number()
+            if arrived_number():
+                gone = arrived_ids()
+                present[:] = [vid for vid in present if vid not in gone]
+                commanded[:] = [vid for vid in commanded if vid not in gone]
+            if gap is not None and rear_x >= gap:
+                counter[0] += 1
+                add(f"{HIGHWAY_PREFIX}{counter[0]}", "highway", 0.0, not sumo_cars)
+    else:  # per lane: each lane's rearmost car, from the cars' lanes (SUMO's, or as added)
+        for k in range(steps):
+            if k % episode_steps == episode_steps - 1:
+                insert()
+            rear_x = [math.inf] * n_lanes
+            speeds = {}
+            for vid in present[1:]:  # the ego first
+                x = get_position(vid)[0]
+                lane = rank.get(get_lane(vid), -1) if read_lanes else lane_of[vid]
+                if 0 <= lane < n_lanes and x < rear_x[lane]:
+                    rear_x[lane] = x
+                speeds[vid] = get_speed(vid)
+            get_position(EGO_ID)
+            get_speed(EGO_ID)
+            for vid in commanded:
+                set_speed(vid, speeds.get(vid, 9.0))
+            step()
+            if sumo_cars:
+                colliding_number()
+            if arrived_number():
+                gone = arrived_ids()
+                present[:] = [vid for vid in present if vid not in gone]
+                commanded[:] = [vid for vid in commanded if vid not in gone]
+            if gap is not None:
+                for lane, rear in enumerate(rear_x):
+                    if rear >= gap:
+                        counter[0] += 1
+                        add(f"{HIGHWAY_PREFIX}{counter[0]}", "highway", 0.0, not sumo_cars, lane)
     elapsed = time.perf_counter() - t0
     libsumo.close()
     return steps / elapsed

@@ -21,6 +21,7 @@ from .observation import (
     ObservationScale,
     make_normaliser,
     neighbours,
+    neighbours_front_first,
     raw,
     slot,
 )
@@ -554,6 +555,14 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         for _, x, v in upstream:
             self._hw_x.append(x)
             self._hw_v.append(v)
+        if self._per_lane and self._hw_x != sorted(self._hw_x, reverse=True):
+            # front-first, as the per-lane stages need it (read back from SUMO, two cars at
+            # nearly one x on two lanes may have swapped by rounding)
+            order = sorted(range(len(self._hw_x)), key=self._hw_x.__getitem__, reverse=True)
+            self._hw_ids = [self._hw_ids[k] for k in order]
+            self._hw_x = [self._hw_x[k] for k in order]
+            self._hw_v = [self._hw_v[k] for k in order]
+            self._hw_lane = [self._hw_lane[k] for k in order]
         self._n_upstream = len(upstream)
         self._ego_on_ramp = ego_role == "ramp"
         self._steps = 0
@@ -673,7 +682,7 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             return in_sumo, backend.step(in_sumo, speeds)
         drivers = self._drivers
         if drivers.all_sumo:  # the ego alone is commanded
-            return in_sumo, backend.step(in_sumo[:1], speeds[:1])
+            return in_sumo, backend.step((EGO_ID,), (speeds[0],))
         sumo = drivers.sumo_driven
         commanded = [(vid, s) for vid, s in zip(in_sumo, speeds, strict=False) if vid not in sumo]
         return in_sumo, backend.step([c[0] for c in commanded], [c[1] for c in commanded])
@@ -752,13 +761,21 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
                 else:
                     upstream.append((ids[k], x_next, v_new, lanes[k]))
         entering: list[str] = []
-        if self._inflow:
-            one_lane = self._fed_lanes == 1 and not self._read_lanes
+        if self._inflow and not self._read_lanes:  # one lane: its rearmost car is the last one
+            gap = self._entry_gaps[0]
+            if not xs:
+                due = True
+            elif self._inflow_after_move:
+                rear_next = xs[-1] + 0.5 * (vs[-1] + speeds[-1]) * self._dt
+                due = rear_next + (shifts or {}).get(n_cars - 1, 0.0) > gap
+            else:
+                due = xs[-1] >= gap
+            if due:
+                entering.append(self._add_entering_car(0))
+        elif self._inflow:
             for lane, gap in enumerate(self._entry_gaps):
-                if one_lane:
-                    rear = n_cars - 1
-                else:  # this lane's rearmost car
-                    rear = next((k for k in range(n_cars - 1, -1, -1) if lanes[k] == lane), -1)
+                # this lane's rearmost car
+                rear = next((k for k in range(n_cars - 1, -1, -1) if lanes[k] == lane), -1)
                 if rear < 0:
                     due = True
                 elif self._inflow_after_move:
@@ -790,26 +807,32 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         ids += entered
         if entering:
             ids += entering
-        if self._read_lanes:
+        read_lanes = self._read_lanes
+        if read_lanes:
             xs, vs, lanes = self._backend.read_lanes(ids)
-        else:
+        else:  # one lane: every car's is 0
             xs, vs = self._backend.read(ids)
-            lanes = [0] * len(xs)
         if finished_by_sumo:  # SUMO removed the ego past the road end: its state is the command's
             ego_x, ego_v = ego[2], ego[3]
         else:
             ego_x, ego_v = xs[0], vs[0]
-            del ids[0], xs[0], vs[0], lanes[0]
+            del ids[0], xs[0], vs[0]
+            if read_lanes:
+                del lanes[0]
         for vid, x, v, lane in upstream:
             ids.append(vid)
             xs.append(x)
             vs.append(v)
-            lanes.append(lane)
+            if read_lanes:
+                lanes.append(lane)
         self._n_upstream = len(upstream)
         if xs != sorted(xs, reverse=True):  # cars side by side on two lanes, or overlapping
             order = sorted(range(len(xs)), key=xs.__getitem__, reverse=True)
             ids, xs, vs = [ids[k] for k in order], [xs[k] for k in order], [vs[k] for k in order]
-            lanes = [lanes[k] for k in order]
+            if read_lanes:
+                lanes = [lanes[k] for k in order]
+        if not read_lanes:
+            lanes = [0] * len(xs)
         self._hw_ids, self._hw_x, self._hw_v, self._hw_lane = ids, xs, vs, lanes
         self._ego_x, self._ego_v = ego_x, ego_v
         self._steps += 1
@@ -822,16 +845,17 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
         lane alone."""
         d_max = self._d_max
         x, v, on_ramp = self._ego_x, self._ego_v, self._ego_on_ramp
-        xs, vs, lanes = self._hw_x, self._hw_v, self._hw_lane
+        xs, vs = self._hw_x, self._hw_v
         len_hw, len_ego = self._len_hw, self._len_ego
         empty = (v, d_max)
         if self._read_lanes:
+            lanes = self._hw_lane
             rightmost = [k for k, lane in enumerate(lanes) if lane == 0]
-        else:
-            rightmost = list(range(len(xs)))
-        a, b, overlap = neighbours(x, [xs[k] for k in rightmost], len_hw, len_ego)
-        ahead = rightmost[a] if a >= 0 else -1
-        behind = rightmost[b] if b >= 0 else -1
+            a, b, overlap = neighbours_front_first(x, [xs[k] for k in rightmost], len_hw, len_ego)
+            ahead = rightmost[a] if a >= 0 else -1
+            behind = rightmost[b] if b >= 0 else -1
+        else:  # one lane: all of them
+            ahead, behind, overlap = neighbours_front_first(x, xs, len_hw, len_ego)
         self._ahead = ahead  # for info["front_gap_m"]
         ahead_slot = empty if ahead < 0 else slot(xs[ahead] - len_hw - x, vs[ahead], v, d_max)
         behind_slot = empty if behind < 0 else slot(x - len_ego - xs[behind], vs[behind], v, d_max)
@@ -843,8 +867,8 @@ class SumoMergeEnv(gym.Env[np.ndarray, np.ndarray]):
             front = ahead_slot
             left_slots = (empty, empty)
             if self._read_lanes:
-                left = [k for k, lane in enumerate(lanes) if lane == 1]
-                a, b, _ = neighbours(x, [xs[k] for k in left], len_hw, len_ego)
+                left = [k for k, lane in enumerate(self._hw_lane) if lane == 1]
+                a, b, _ = neighbours_front_first(x, [xs[k] for k in left], len_hw, len_ego)
                 left_slots = (
                     empty if a < 0 else slot(xs[left[a]] - len_hw - x, vs[left[a]], v, d_max),
                     empty if b < 0 else slot(x - len_ego - xs[left[b]], vs[left[b]], v, d_max),

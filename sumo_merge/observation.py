@@ -50,6 +50,8 @@ empty.
 
 from __future__ import annotations
 
+import operator
+from bisect import bisect_right
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -219,6 +221,23 @@ def neighbours(
                 best_behind, behind = -d, i
             if -d < own_length_m:
                 overlap = True
+    return ahead, behind, overlap
+
+
+def neighbours_front_first(
+    x_m: float, xs: list[float], lengths_m: float, own_length_m: float
+) -> tuple[int, int, bool]:
+    """:func:`neighbours` of a lane whose ``xs`` are front-first (non-increasing), by bisection:
+    the same indices (the first of equal positions) and the same overlap (the nearest car on
+    either side is the one that overlaps first)."""
+    i = bisect_right(xs, -x_m, key=operator.neg)  # xs[:i] are ahead (x >= x_m)
+    ahead = i - 1
+    while ahead > 0 and xs[ahead - 1] == xs[ahead]:
+        ahead -= 1
+    behind = i if i < len(xs) else -1
+    overlap = (ahead >= 0 and xs[ahead] - x_m < lengths_m) or (
+        behind >= 0 and x_m - xs[behind] < own_length_m
+    )
     return ahead, behind, overlap
 
 

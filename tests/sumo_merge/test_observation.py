@@ -16,6 +16,7 @@ from sumo_merge.observation import (
     REL_SPEED_ENTRIES,
     ObservationScale,
     neighbours,
+    neighbours_front_first,
     normalise,
     slot,
 )
@@ -218,3 +219,20 @@ def test_neighbours_overlap_uses_the_right_lengths() -> None:
 def test_neighbours_overlap_with_any_vehicle_not_only_nearest() -> None:
     # the nearest ahead is far, but one behind overlaps
     assert neighbours(100.0, [150.0, 97.0, 50.0], 5.0, 5.0) == (0, 1, True)
+
+
+def test_neighbours_of_a_front_first_lane_are_those_of_the_scan() -> None:
+    """The bisection of a front-first lane gives :func:`neighbours`' answer: indices (the first
+    of equal positions), overlap, at and between the cars, with ties and lengths that differ."""
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(1500):
+        n = int(rng.integers(0, 9))
+        xs = sorted(np.round(rng.uniform(0.0, 80.0, n) / 2.5) * 2.5, reverse=True)  # ties
+        xs = [float(x) for x in xs]
+        lengths = (float(rng.choice([5.0, 7.0])), float(rng.choice([4.0, 5.0])))
+        probes = [*xs, *(x + d for x in xs for d in (-5.0, -0.5, 0.5, 5.0)), -1.0, 90.0]
+        for x in probes:
+            assert neighbours_front_first(x, xs, *lengths) == neighbours(x, xs, *lengths)
+            checked += 1
+    assert checked > 20_000
