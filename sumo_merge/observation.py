@@ -19,9 +19,10 @@ Order (index: name):
 ====  ======================  ==========================================================
 
 The lane to the left of a ramp vehicle is the highway's rightmost lane; that of a vehicle on a
-multi-lane highway the highway lane to its left (:meth:`sumo_merge.RoadGeometry.left_of`), which
-the paper's Algorithm 1 traffic leaves empty; on the paper's single-lane highway there is none.
-Either way those slots are then empty, so the paper's road keeps its numbers.
+multi-lane highway the highway lane to its left (:meth:`sumo_merge.RoadGeometry.left_of`), where
+the env sees the cars SUMO has there (traffic on every lane, or SUMO's drivers changing lanes);
+on the paper's single-lane highway there is none, so its slots are empty and the paper's road
+keeps its numbers.
 
 A slot with no vehicle within d_max has relative speed v (the observer's own speed) and gap d_max
 (paper text). For a ramp vehicle the end of the ramp is a vehicle with zero speed ahead of it. A
@@ -49,6 +50,8 @@ empty.
 
 from __future__ import annotations
 
+import operator
+from bisect import bisect_right
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -218,6 +221,23 @@ def neighbours(
                 best_behind, behind = -d, i
             if -d < own_length_m:
                 overlap = True
+    return ahead, behind, overlap
+
+
+def neighbours_front_first(
+    x_m: float, xs: list[float], lengths_m: float, own_length_m: float
+) -> tuple[int, int, bool]:
+    """:func:`neighbours` of a lane whose ``xs`` are front-first (non-increasing), by bisection:
+    the same indices (the first of equal positions) and the same overlap (the nearest car on
+    either side is the one that overlaps first)."""
+    i = bisect_right(xs, -x_m, key=operator.neg)  # xs[:i] are ahead (x >= x_m)
+    ahead = i - 1
+    while ahead > 0 and xs[ahead - 1] == xs[ahead]:
+        ahead -= 1
+    behind = i if i < len(xs) else -1
+    overlap = (ahead >= 0 and xs[ahead] - x_m < lengths_m) or (
+        behind >= 0 and x_m - xs[behind] < own_length_m
+    )
     return ahead, behind, overlap
 
 
