@@ -456,7 +456,7 @@ def test_a_flow_off_a_separate_ramp_edge_is_refused(tmp_path):
         encoding="utf-8",
     )
     with pytest.raises(ValueError, match="edges: edge 'ramp' is not on the highway"):
-        SumoMergeEnv(dataclasses.replace(config, route_file=str(path)))
+        SumoMergeEnv(dataclasses.replace(config, route_file=str(path), traffic="paper"))
 
 
 # --------------------------------------------------------------------------- the library
