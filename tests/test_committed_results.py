@@ -99,30 +99,31 @@ def test_the_skill_learner_check_recomputes_from_committed_files(tmp_path):
 @pytest.mark.sumo
 def test_a_committed_transfer_row_recomputes_from_its_run():
     """docs/results/transfer/transfer.csv: R1's flat DQN of seed 0 on `two-lane` (the authors'
-    merge rule on a ramp of its own edge), 100 seeded episodes, driven again. The row was driven
-    on `two-lane` as it was then: the paper's 5 Algorithm 1 cars on the rightmost lane (the
-    library's two-lane has SUMO's drivers on both lanes since; its rows are re-run)."""
+    merge rule on a ramp of its own edge; SUMO's drivers changing lanes on both highway lanes),
+    100 seeded episodes, driven again."""
     from agents.transfer import read_transfer_table, transfer_rows
     from sumo_merge import ScenarioConfig
-    from sumo_net import DEFAULT_VTYPE_FILE
-
-    then = {
-        "traffic": "paper",
-        "traffic_lanes": "rightmost",
-        "sumo_driver_fraction": 0.0,
-        "vtype_file": DEFAULT_VTYPE_FILE,
-    }
 
     table = read_transfer_table(RESULTS / "transfer" / "transfer.csv")
     run = "docs/results/r1-modelled/dqn/seed_0"
     committed = table[(table["run"] == run) & (table["scenario"] == "two-lane")]
     assert len(committed) == 1
     (row,) = transfer_rows(
-        REPOSITORY / run,
-        {"two-lane": ScenarioConfig.from_profile("two-lane", **then)},
-        100,
-        100_000,
+        REPOSITORY / run, {"two-lane": ScenarioConfig.from_profile("two-lane")}, 100, 100_000
     )
     for column in ("episodes", "finish_rate", "collision_rate", "timeout_rate", "merge_rate"):
         assert row[column] == committed.iloc[0][column], column
     assert row["mean_speed_mps"] == pytest.approx(committed.iloc[0]["mean_speed_mps"])
+
+
+def test_the_transfer_break_even_recomputes_from_committed_files(tmp_path):
+    """docs/results/transfer/break_even.csv: the three arms' curves (each experiment's committed
+    fig5_summary.csv, itself rebuilt above) and the skill sets' modelled training cost."""
+    import shutil
+
+    from tests.conftest import load_script
+
+    shutil.copytree(RESULTS / "transfer" / "skill_costs", tmp_path / "skill_costs")
+    assert load_script("transfer_break_even").main([str(tmp_path)]) == 0
+    rebuilt = (tmp_path / "break_even.csv").read_bytes()
+    assert rebuilt == (RESULTS / "transfer" / "break_even.csv").read_bytes()
